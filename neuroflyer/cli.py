@@ -1,0 +1,53 @@
+"""The one command line: ``neuroflyer <subcommand>``.
+
+Each subcommand lives in its own module under ``neuroflyer.apps`` and exposes ``configure(parser)`` and
+``run(args) -> int``. Modules are imported only when their subcommand runs, so ``neuroflyer --help`` stays
+fast and does not pull in torch or Lava.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+#: subcommand -> (module implementing it, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "fly": ("neuroflyer.apps.fly", "fly one episode with a backend and print its pose errors and timing"),
+    "eval": ("neuroflyer.apps.evaluate", "evaluate backends over seeded episodes and write results.json"),
+    "train": ("neuroflyer.train.cli", "train the PPO actor-critic with rsl-rl"),
+    "export": ("neuroflyer.netx.cli_export", "convert a trained actor into a netx SDNN file"),
+    "verify": ("neuroflyer.netx.cli_verify", "check the fast emulator against netx in Lava, bit for bit"),
+    "bench": ("neuroflyer.apps.bench", "benchmarks: env, train, inference, lava"),
+}
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="neuroflyer", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    wanted = _requested_command(argv)
+    for name, (module, help_text) in COMMANDS.items():
+        cmd_parser = sub.add_parser(name, help=help_text, description=help_text)
+        # Only the chosen subcommand's module is imported; the others just register their help line.
+        if name == wanted:
+            importlib.import_module(module).configure(cmd_parser)
+    return parser
+
+
+def _requested_command(argv: list[str] | None) -> str | None:
+    args = sys.argv[1:] if argv is None else argv
+    return next((a for a in args if not a.startswith("-")), None)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser(argv).parse_args(argv)
+    module = importlib.import_module(COMMANDS[args.command][0])
+    try:
+        return int(module.run(args) or 0)
+    except KeyboardInterrupt:
+        print("neuroflyer: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
