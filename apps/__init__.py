@@ -1,0 +1,1 @@
+"""Applications behind the ``neuroflyer`` CLI: flying episodes, evaluation, Lava graphs and benchmarks."""

@@ -27,7 +27,7 @@ def make_actor(hidden_dims: tuple[int, ...] = HIDDEN_DIMS) -> nn.Sequential:
     """The actor as rsl-rl 2.3.3's ``ActorCritic`` lays it out (so state-dict keys line up)."""
     layers: list[nn.Module] = []
     dims = (OBS_DIM, *hidden_dims)
-    for d_in, d_out in zip(dims[:-1], dims[1:]):
+    for d_in, d_out in zip(dims[:-1], dims[1:], strict=False):
         layers += [nn.Linear(d_in, d_out), nn.ReLU()]
     layers.append(nn.Linear(dims[-1], ACTION_DIM))
     return nn.Sequential(*layers)
@@ -72,14 +72,18 @@ def load_policy(path: str | Path) -> LoadedPolicy:
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as exc:  # torch raises several unrelated types for corrupt files
-        raise CheckpointError(f"{path} is not a readable torch checkpoint ({type(exc).__name__}: {exc})") from exc
+        raise CheckpointError(
+            f"{path} is not a readable torch checkpoint ({type(exc).__name__}: {exc})"
+        ) from exc
     if not isinstance(ckpt, dict) or "model_state_dict" not in ckpt:
         raise CheckpointError(f"{path} is not an rsl-rl checkpoint (no 'model_state_dict')")
     info = dict((ckpt.get("infos") or {}).get("neuroflyer", {}))
     activation = info.get("activation", ACTIVATION)
     if activation != ACTIVATION:
         raise CheckpointError(f"{path}: actor activation is {activation!r}; the SDNN conversion needs 'relu'")
-    actor_state = {k[len("actor.") :]: v for k, v in ckpt["model_state_dict"].items() if k.startswith("actor.")}
+    actor_state = {
+        k[len("actor.") :]: v for k, v in ckpt["model_state_dict"].items() if k.startswith("actor.")
+    }
     shapes = {k: tuple(v.shape) for k, v in actor_state.items()}
     expected = {k: tuple(v.shape) for k, v in make_actor().state_dict().items()}
     if shapes != expected:

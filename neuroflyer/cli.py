@@ -34,9 +34,18 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+_argv: list[str] = []
+
+
+def current_argv() -> list[str]:
+    """The arguments being parsed, for subcommands that register their own lazily imported sub-subcommands."""
+    return _argv
+
+
 def _requested_command(argv: list[str] | None) -> str | None:
-    args = sys.argv[1:] if argv is None else argv
-    return next((a for a in args if not a.startswith("-")), None)
+    global _argv
+    _argv = list(sys.argv[1:] if argv is None else argv)
+    return next((a for a in _argv if not a.startswith("-")), None)
 
 
 def main(argv: list[str] | None = None) -> int:

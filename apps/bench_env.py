@@ -1,0 +1,61 @@
+"""``neuroflyer bench env``: control steps per second of the environment against raw ``mujoco.rollout``.
+
+The baseline steps the same per-robot models with zero control and nothing else; the environment adds
+observations, rewards, terminations and resets. Their ratio says how much the MDP code costs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--num-envs", default="1024,4096", help="comma-separated robot counts")
+    parser.add_argument("--steps", type=int, default=100, help="control steps per measurement")
+    parser.add_argument("--repeats", type=int, default=3, help="best of this many measurements")
+
+
+def _best_rate(fn, n_envs: int, steps: int, repeats: int) -> float:
+    fn()  # warm up thread pools and caches
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            fn()
+        best = min(best, time.perf_counter() - t0)
+    return n_envs * steps / best
+
+
+def run(args: argparse.Namespace) -> int:
+    from mujoco import rollout
+
+    from neuroflyer.envs import AstrobeeEnv, EnvConfig, RandomizationConfig
+
+    print(
+        f"{'robots':>7} {'raw rollout':>14} {'environment':>14} {'ratio':>6}   (control steps/s, best of "
+        f"{args.repeats} x {args.steps})"
+    )
+    for n in (int(v) for v in args.num_envs.split(",")):
+        env = AstrobeeEnv(EnvConfig(randomization=RandomizationConfig(enabled=True)), num_envs=n, seed=0)
+        state = env._state.copy()
+        out = np.zeros_like(env._state_out)
+        ctrl = np.zeros_like(env._ctrl)
+        pool = env._rollout
+
+        def raw():
+            kw = dict(skip_checks=True, nstep=env.cfg.decimation, state=out)
+            if pool is not None:
+                pool.rollout(env.models, env._datas, state, ctrl, **kw)
+            else:
+                rollout.rollout(env.models, env._datas, state, ctrl, **kw)
+            state[:] = out[:, -1]
+
+        action = np.zeros((n, 6))
+        raw_rate = _best_rate(raw, n, args.steps, args.repeats)
+        env_rate = _best_rate(lambda: env.step(action), n, args.steps, args.repeats)
+        print(f"{n:7d} {raw_rate:14,.0f} {env_rate:14,.0f} {env_rate / raw_rate:6.2f}")
+        env.close()
+    return 0

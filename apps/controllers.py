@@ -1,0 +1,69 @@
+"""Batched controllers behind one interface: ``reset()``, then ``controller(obs (N, 12)) -> actions (N, 6)``.
+
+``pd`` and ``torch`` are stateless; ``emulator`` carries the SDNN's state from one control step to the next,
+as the network on Loihi 2 does. The Lava backends fly inside a process graph instead (``neuroflyer.apps.graph``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from neuroflyer.envs import EnvConfig
+
+BATCHED_BACKENDS = ("pd", "torch", "emulator")
+LAVA_BACKENDS = ("lava-cpu", "loihi2")
+BACKENDS = BATCHED_BACKENDS + LAVA_BACKENDS
+
+DEFAULT_POLICY = Path(__file__).resolve().parent.parent / "models" / "policies" / "astrobee_ppo.pt"
+"""The shipped policy (``models/policies/``; its README gives the command and seed that made it)."""
+DEFAULT_NET = DEFAULT_POLICY.with_name("astrobee_sdnn.net")
+"""The shipped SDNN, exported from the shipped policy."""
+
+
+class Controller(Protocol):
+    def reset(self) -> None: ...
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray: ...
+
+
+class TorchController:
+    """The float ANN, exactly as trained (actions clipped to the actuator range)."""
+
+    def __init__(self, policy_path: str | Path):
+        import torch
+
+        from neuroflyer.models.actor import load_policy
+
+        self._torch = torch
+        self.policy = load_policy(policy_path)
+
+    def reset(self) -> None:
+        """Stateless."""
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        with self._torch.no_grad():
+            out = self.policy.actor(self._torch.as_tensor(obs, dtype=self._torch.float32))
+        return np.clip(out.numpy().astype(np.float64), -1.0, 1.0)
+
+
+def default_path_for(backend: str) -> Path:
+    return DEFAULT_POLICY if backend in ("torch",) else DEFAULT_NET
+
+
+def make_controller(backend: str, path: str | Path | None, batch: int, env_cfg: EnvConfig) -> Controller:
+    """A batched controller for ``batch`` robots. ``path`` is a checkpoint (torch) or a netx file (emulator)."""
+    if backend == "pd":
+        from neuroflyer.models.pd import PDController
+
+        return PDController(env_cfg)
+    path = Path(path) if path is not None else default_path_for(backend)
+    if backend == "torch":
+        return TorchController(path)
+    if backend == "emulator":
+        from neuroflyer.netx.emulator import Emulator
+
+        return Emulator.from_file(path, batch=batch)
+    raise ValueError(f"backend {backend!r} is not batched; choose one of {', '.join(BATCHED_BACKENDS)}")

@@ -1,0 +1,1 @@
+"""MDP terms as small pure functions of the robots' state: observations, rewards, terminations."""

@@ -1,0 +1,162 @@
+"""Training configuration as dataclasses, turned into the nested dict rsl-rl 2.3.3 expects.
+
+Defaults start from Isaac Lab's quadcopter / reach PPO settings and were tuned on this task (see
+``shared/research/ppo_prototype.md``): 24 steps per robot and iteration, 5 epochs of 4 mini-batches, an adaptive
+learning rate held near a KL of 0.01.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from dataclasses import dataclass, field
+
+from neuroflyer.envs.config import (
+    EnvConfig,
+    ObservationConfig,
+    RandomizationConfig,
+    RewardConfig,
+    TaskConfig,
+)
+from neuroflyer.envs.robot import RobotConfig
+from neuroflyer.models.actor import ACTIVATION, HIDDEN_DIMS
+
+
+@dataclass
+class PolicyConfig:
+    """rsl-rl ``ActorCritic`` arguments. The actor shape and activation are fixed by the SDNN conversion."""
+
+    actor_hidden_dims: list[int] = field(default_factory=lambda: list(HIDDEN_DIMS))
+    """Hidden widths of the actor (12 -> 64 -> 64 -> 6)."""
+    critic_hidden_dims: list[int] = field(default_factory=lambda: [128, 128])
+    """Hidden widths of the critic (never exported, so it may be wider)."""
+    activation: str = ACTIVATION
+    """Activation of both networks; ReLU, because netx's Sigma-Delta neurons are rectifying."""
+    init_noise_std: float = 1.0
+    """Initial standard deviation of the Gaussian action noise."""
+
+
+@dataclass
+class AlgorithmConfig:
+    """rsl-rl ``PPO`` arguments."""
+
+    num_learning_epochs: int = 5
+    """Passes over each rollout."""
+    num_mini_batches: int = 4
+    """Mini-batches per pass."""
+    clip_param: float = 0.2
+    """PPO's ratio clip."""
+    gamma: float = 0.99
+    """Discount (a 10 s horizon at 10 Hz)."""
+    lam: float = 0.95
+    """GAE lambda."""
+    value_loss_coef: float = 1.0
+    """Weight of the value loss."""
+    entropy_coef: float = 0.001
+    """Weight of the entropy bonus."""
+    learning_rate: float = 1.0e-3
+    """Initial Adam learning rate."""
+    max_grad_norm: float = 1.0
+    """Gradient clip."""
+    use_clipped_value_loss: bool = True
+    """Clip the value update like the policy's."""
+    schedule: str = "adaptive"
+    """``adaptive`` moves the learning rate to hold the KL near ``desired_kl``."""
+    desired_kl: float = 0.01
+    """Target KL for the adaptive schedule."""
+
+
+@dataclass
+class CurriculumConfig:
+    """Random goals start close and grow as the policy succeeds (as the APIARY flight policy was trained)."""
+
+    enabled: bool = True
+    """Use the curriculum."""
+    start: float = 0.3
+    """Initial fraction of the goal ranges."""
+    step: float = 0.1
+    """Increase of that fraction each time the success rate clears ``promote_at``."""
+    promote_at: float = 0.5
+    """Success rate (2 cm, 1 degree at the end of an episode) over the last ``window`` episodes to promote."""
+    window: int = 512
+    """Episodes over which the success rate is measured."""
+
+
+@dataclass
+class TrainConfig:
+    """One training run; saved as ``config.json`` beside its checkpoints so the run can be reproduced."""
+
+    seed: int = 1
+    """Seeds torch, the environment's goal stream and its domain randomisation."""
+    num_envs: int = 1024
+    """Robots simulated in parallel (1024 was fastest in wall clock on 2 cores)."""
+    iterations: int = 400
+    """PPO iterations."""
+    num_steps_per_env: int = 24
+    """Control steps collected per robot per iteration."""
+    save_interval: int = 50
+    """Write a checkpoint every this many iterations (and always at the end and on Ctrl-C)."""
+    torch_threads: int = 2
+    """Torch intra-op threads (2 was about 25 % faster than 1 on this 2-core machine)."""
+    init_at_random_ep_len: bool = True
+    """Spread the robots' episode phases so that resets do not arrive in waves."""
+    empirical_normalization: bool = False
+    """Off: the observation scales are fixed in the environment, which the SDNN conversion relies on."""
+    env: EnvConfig = field(default_factory=lambda: EnvConfig(randomization=RandomizationConfig(enabled=True)))
+    """Environment, with domain randomisation on."""
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    """Actor-critic networks."""
+    algorithm: AlgorithmConfig = field(default_factory=AlgorithmConfig)
+    """PPO hyperparameters."""
+    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
+    """Goal-range curriculum."""
+
+    def to_rsl_rl(self) -> dict:
+        """A fresh dict each call: rsl-rl pops ``class_name`` out of it while it builds the runner."""
+        return copy.deepcopy(
+            {
+                "seed": self.seed,
+                "num_steps_per_env": self.num_steps_per_env,
+                "save_interval": self.save_interval,
+                "empirical_normalization": self.empirical_normalization,
+                "logger": "tensorboard",
+                "policy": {"class_name": "ActorCritic", **dataclasses.asdict(self.policy)},
+                "algorithm": {"class_name": "PPO", **dataclasses.asdict(self.algorithm)},
+            }
+        )
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> TrainConfig:
+        """Inverse of ``to_dict``; unknown keys are an error so a stale or mistyped config cannot load quietly."""
+        return _from_dict(cls, d)
+
+
+_NESTED = {
+    "env": EnvConfig,
+    "policy": PolicyConfig,
+    "algorithm": AlgorithmConfig,
+    "curriculum": CurriculumConfig,
+    "robot": RobotConfig,
+    "task": TaskConfig,
+    "observation": ObservationConfig,
+    "reward": RewardConfig,
+    "randomization": RandomizationConfig,
+}
+
+
+def _from_dict(cls, d: dict):
+    names = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = set(d) - set(names)
+    if unknown:
+        raise ValueError(f"{cls.__name__}: unknown configuration keys {sorted(unknown)}")
+    kwargs = {}
+    for key, value in d.items():
+        if key in _NESTED and isinstance(value, dict):
+            value = _from_dict(_NESTED[key], value)
+        elif isinstance(value, list) and isinstance(names[key].default, tuple):
+            value = tuple(value)
+        kwargs[key] = value
+    return cls(**kwargs)
