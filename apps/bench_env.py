@@ -45,17 +45,16 @@ def run(args: argparse.Namespace) -> int:
         ctrl = np.zeros_like(env._ctrl)
         pool = env._rollout
 
-        def raw():
-            kw = dict(skip_checks=True, nstep=env.cfg.decimation, state=out)
-            if pool is not None:
-                pool.rollout(env.models, env._datas, state, ctrl, **kw)
-            else:
-                rollout.rollout(env.models, env._datas, state, ctrl, **kw)
+        step_raw = pool.rollout if pool is not None else rollout.rollout
+        kw = dict(skip_checks=True, nstep=env.cfg.decimation, state=out)
+
+        def raw(env=env, state=state, out=out, ctrl=ctrl, step_raw=step_raw, kw=kw):
+            step_raw(env.models, env._datas, state, ctrl, **kw)
             state[:] = out[:, -1]
 
         action = np.zeros((n, 6))
         raw_rate = _best_rate(raw, n, args.steps, args.repeats)
-        env_rate = _best_rate(lambda: env.step(action), n, args.steps, args.repeats)
+        env_rate = _best_rate(lambda env=env, action=action: env.step(action), n, args.steps, args.repeats)
         print(f"{n:7d} {raw_rate:14,.0f} {env_rate:14,.0f} {env_rate / raw_rate:6.2f}")
         env.close()
     return 0

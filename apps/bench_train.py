@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
         times: list[tuple[float, float]] = []
 
         class Timed(AstrobeeRunner):
-            def log(self, locs, width=80, pad=35):
+            def log(self, locs, width=80, pad=35, times=times):
                 times.append((locs["collection_time"], locs["learn_time"]))
 
         with tempfile.TemporaryDirectory() as tmp:

@@ -77,7 +77,7 @@ def _episode_means(ep_infos: list[dict]) -> dict[str, float]:
 
 def seed_everything(seed: int) -> None:
     random.seed(seed)
-    np.random.seed(seed)
+    np.random.seed(seed)  # noqa: NPY002 - libraries that draw from numpy's global stream
     torch.manual_seed(seed)
 
 
