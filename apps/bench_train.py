@@ -7,6 +7,8 @@ the collected batch. The bare environment stepped with zero actions in the same 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import tempfile
 import time
 from pathlib import Path
@@ -52,7 +54,8 @@ def run(args: argparse.Namespace) -> int:
             def log(self, locs, width=80, pad=35, times=times):
                 times.append((locs["collection_time"], locs["learn_time"]))
 
-        with tempfile.TemporaryDirectory() as tmp:
+        # rsl-rl prints the networks and its git bookkeeping; only the measurements belong in the output.
+        with tempfile.TemporaryDirectory() as tmp, contextlib.redirect_stdout(io.StringIO()):
             vec = AstrobeeVecEnv(cfg.env, cfg.num_envs, seed=cfg.seed, curriculum=cfg.curriculum)
             runner = Timed(vec, cfg, Path(tmp), "bench")
             runner.learn(cfg.iterations)
