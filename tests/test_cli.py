@@ -4,6 +4,15 @@ import sys
 
 from neuroflyer.cli import COMMANDS, main
 
+METRICS = (
+    "final_position_m",
+    "final_orientation_deg",
+    "rmse_position_m",
+    "rmse_orientation_deg",
+    "success_rate",
+)
+BARE = ("models", "train", "apps", "netx", "processes", "envs")
+
 
 def test_help_lists_every_subcommand_with_its_line(capsys):
     try:
@@ -62,7 +71,7 @@ def test_eval_writes_one_record_per_backend_and_task(tmp_path):
 
 
 def test_no_bare_top_level_packages_are_importable_outside_the_repo(tmp_path):
-    code = "import importlib.util as u; print([m for m in ('models','train','apps','netx','processes','envs') if u.find_spec(m)])"
+    code = f"import importlib.util as u; print([m for m in {BARE!r} if u.find_spec(m)])"
     out = subprocess.run(
         [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, check=True
     )
