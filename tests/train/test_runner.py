@@ -50,3 +50,24 @@ def test_bad_checkpoints_are_named(tmp_path):
     torch.save(ckpt, wide)
     with pytest.raises(CheckpointError, match="12-64-64-6"):
         load_policy(wide)
+
+
+def test_ctrl_c_saves_a_checkpoint_before_it_stops(tmp_path, monkeypatch):
+    from neuroflyer.train.vec_env import AstrobeeVecEnv
+
+    real_step = AstrobeeVecEnv.step
+    calls = {"n": 0}
+
+    def step_then_interrupt(self, actions):
+        calls["n"] += 1
+        if calls["n"] == 8 * 3 + 2:  # inside the fourth iteration
+            raise KeyboardInterrupt
+        return real_step(self, actions)
+
+    monkeypatch.setattr(AstrobeeVecEnv, "step", step_then_interrupt)
+    cfg = TrainConfig(num_envs=16, iterations=10, num_steps_per_env=8, save_interval=100, torch_threads=1)
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg, tmp_path, command="test")
+    saved = sorted(p.name for p in tmp_path.glob("model_*.pt"))
+    assert saved == ["model_0.pt", "model_2.pt"], saved
+    assert load_policy(tmp_path / "model_2.pt").info["iteration"] == 2
