@@ -49,6 +49,22 @@ class TorchController:
         return np.clip(out.numpy().astype(np.float64), -1.0, 1.0)
 
 
+class EmulatorController:
+    """The SDNN in the bit-exact fixed-point emulator: what Lava and Loihi 2 compute, for many robots at once."""
+
+    def __init__(self, net_path: str | Path, batch: int):
+        from neuroflyer.netx.emulator import Emulator
+
+        self.emulator = Emulator.from_file(net_path, batch=batch)
+
+    def reset(self) -> None:
+        """Zero the network state, as a freshly started Lava network is."""
+        self.emulator.reset()
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return self.emulator.act(obs)
+
+
 def default_path_for(backend: str) -> Path:
     return DEFAULT_POLICY if backend in ("torch",) else DEFAULT_NET
 
@@ -63,7 +79,5 @@ def make_controller(backend: str, path: str | Path | None, batch: int, env_cfg: 
     if backend == "torch":
         return TorchController(path)
     if backend == "emulator":
-        from neuroflyer.netx.emulator import Emulator
-
-        return Emulator.from_file(path, batch=batch)
+        return EmulatorController(path, batch)
     raise ValueError(f"backend {backend!r} is not batched; choose one of {', '.join(BATCHED_BACKENDS)}")
