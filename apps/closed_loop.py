@@ -1,0 +1,465 @@
+"""The Lava closed loop: environment -> quantize -> SDNN -> dequantize -> environment, on the CPU or Loihi 2.
+
+::
+
+    MujocoEnv.obs_out -> Quantize.inp   Quantize.out -> net.in_layer.neuron.a_in      (lava-cpu)
+                                        Quantize.out -> PyToNxAdapter -> net.inp      (loihi2: host Delta)
+    net.out -> Dequantize.inp  (loihi2: net.out -> NxToPyAdapter -> Dequantize.inp)
+    Dequantize.out -> MujocoEnv.act_in
+
+The SDNN is the netx file loaded by lava-dl's ``netx.hdf5.Network``. Timing is the environment process's
+(``neuroflyer.processes.mujoco_env.process.MujocoEnv``): K = ``steps_per_control`` Lava steps per control step
+with the observation held, the last step's output applied, the network's state kept across control steps; the
+emulator's ``act`` follows the same contract, which is why the two closed loops agree bit for bit.
+
+Reliability: every run ends with the runtime stopped and no forked model process left behind, whatever
+happened. A failure in a model process is raised as ``LavaRunError`` carrying the original exception's type and
+message and the part of the episode flown until then.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import signal
+import tempfile
+import threading
+import time
+from collections.abc import Callable, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TypeVar
+
+import numpy as np
+
+from neuroflyer.apps.episodes import Episode
+from neuroflyer.apps.run_configs import lava_cpu_config, loihi2_config, require_backend
+from neuroflyer.envs import EnvConfig
+from neuroflyer.netx.errors import NetxError
+from neuroflyer.netx.metadata import SdnnMetadata, read_metadata
+from neuroflyer.netx.network import DELTA, load_network, require_shape
+
+T = TypeVar("T")
+
+STOP_TIMEOUT_S = 10.0
+"""How long a healthy runtime gets to stop before its model processes are terminated."""
+
+
+class _Measured:
+    """What a failed or interrupted closed-loop run still hands back."""
+
+    cause_type: str = ""
+    """Class name of the original exception (raised in a model process, or KeyboardInterrupt here)."""
+    cause_message: str = ""
+    """Its message."""
+    child_traceback: str = ""
+    """The traceback text from the model process, where the failure happened in one."""
+    partial: Episode | None = None
+    """The control steps flown before the failure, as an Episode (None where none completed)."""
+    episodes: list[Episode] = []
+    """The complete episodes of earlier seeds, then ``partial``."""
+
+    def _set_cause(self, cause_type: str, cause_message: str, child_traceback: str = "") -> None:
+        self.cause_type, self.cause_message, self.child_traceback = cause_type, cause_message, child_traceback
+        self.episodes = []
+
+
+class LavaRunError(_Measured, RuntimeError):
+    """A Lava run that failed in a model process (or in compiling or starting); names the original cause."""
+
+
+class LavaInterrupted(_Measured, KeyboardInterrupt):
+    """Ctrl-C during a Lava run; still a KeyboardInterrupt, so command lines exit as for any interrupt."""
+
+
+@dataclass
+class LavaGraph:
+    """The four processes of one closed loop (and the Loihi 2 adapters, where used)."""
+
+    env: object
+    """``MujocoEnv``."""
+    quantize: object
+    """``Quantize``."""
+    net: object
+    """lava-dl ``netx.hdf5.Network``."""
+    dequantize: object
+    """``Dequantize``."""
+    meta: SdnnMetadata
+    """The netx file's metadata."""
+    steps_per_control: int
+    """K, Lava steps per control step."""
+    adapters: list = field(default_factory=list)
+    """Embedded I/O adapters between host and chip (loihi2 only)."""
+
+    @property
+    def episode_length(self) -> int:
+        return self.env.env_cfg.episode_length
+
+    @property
+    def num_steps(self) -> int:
+        """Lava steps of the whole episode."""
+        return self.steps_per_control * self.episode_length
+
+
+def load_checked(net_path: str | Path | None) -> tuple[Path, SdnnMetadata]:
+    """Validate a netx file for the closed loop before any Lava process exists (``NetxError`` if unusable)."""
+    from neuroflyer.apps.controllers import DEFAULT_NET
+    from neuroflyer.models.actor import ACTION_DIM, OBS_DIM
+
+    path = Path(net_path) if net_path is not None else DEFAULT_NET
+    net = load_network(path)
+    require_shape(net, OBS_DIM, ACTION_DIM)
+    if net.layers[0].neuron != DELTA:
+        raise NetxError(f"{path}: layer 0 is not an SDNN Input (Delta) layer; the closed loop feeds its a_in")
+    meta = read_metadata(path)
+    if meta is None:
+        raise NetxError(
+            f"{path}: no neuroflyer metadata (input gain, output scale and bias); export the file with "
+            "`neuroflyer export`"
+        )
+    return path, meta
+
+
+def build_graph(
+    net_path: str | Path | None,
+    env_cfg: EnvConfig,
+    seed: int,
+    *,
+    backend: str = "lava-cpu",
+    steps_per_control: int | None = None,
+    host_delta: bool | None = None,
+    record_path: str | None = None,
+) -> LavaGraph:
+    """Build and connect the closed-loop graph (nothing is compiled or started).
+
+    Args:
+        net_path: netx file with the project's metadata; None means the shipped ``DEFAULT_NET``.
+        env_cfg: environment settings (task, episode length, dynamics scales, ...).
+        seed: episode seed.
+        backend: ``lava-cpu`` or ``loihi2`` (refused here when lava-loihi is missing).
+        steps_per_control: K; None takes the file's ``steps_per_control``. 1 is the pipelined mode.
+        host_delta: run the Input layer's Delta encoding in the quantize process and skip netx's Input block
+            (what Loihi 2 needs; default: only for loihi2). On the CPU it gives the same actions.
+        record_path: passed to ``MujocoEnv`` (the per-step record that survives a failure).
+    """
+    require_backend(backend)
+    path, meta = load_checked(net_path)
+    from lava.lib.dl import netx
+
+    from neuroflyer.processes.dequantize.process import Dequantize
+    from neuroflyer.processes.mujoco_env.process import MujocoEnv
+    from neuroflyer.processes.quantize.process import Quantize
+
+    k = int(steps_per_control or meta.steps_per_control)
+    on_chip = backend == "loihi2"
+    host_delta = on_chip if host_delta is None else bool(host_delta)
+    env = MujocoEnv(seed=seed, steps_per_control=k, env_cfg=env_cfg, record_path=record_path)
+    input_vth = load_network(path).layers[0].vth
+    quantize = Quantize(
+        shape=(meta.obs_dim,), input_gain=meta.input_gain, delta_encode=host_delta, vth=input_vth
+    )
+    dequantize = Dequantize(
+        shape=(meta.action_dim,),
+        output_scale=meta.output_scale,
+        output_bias=meta.output_bias,
+        sign_extend=on_chip,
+    )
+    # skip_layers=1 drops the Input block; netx then gives the first Dense 16-bit graded input messages.
+    net = netx.hdf5.Network(net_config=str(path), skip_layers=1 if host_delta else 0)
+    env.obs_out.connect(quantize.inp)
+    adapters = []
+    if on_chip:
+        from lava.proc import embedded_io as eio
+
+        to_chip = eio.spike.PyToNxAdapter(shape=net.inp.shape, num_message_bits=16)
+        from_chip = eio.spike.NxToPyAdapter(shape=net.out.shape, num_message_bits=24)
+        quantize.out.connect(to_chip.inp)
+        to_chip.out.connect(net.inp)
+        net.out.connect(from_chip.inp)
+        from_chip.out.connect(dequantize.inp)
+        adapters = [to_chip, from_chip]
+    else:
+        quantize.out.connect(net.inp if host_delta else net.in_layer.neuron.a_in)
+        net.out.connect(dequantize.inp)
+    dequantize.out.connect(env.act_in)
+    return LavaGraph(env, quantize, net, dequantize, meta, k, adapters)
+
+
+def fly_lava_episodes(
+    backend: str,
+    net_path: str | Path | None,
+    env_cfg: EnvConfig,
+    seeds: Sequence[int],
+    progress: Callable[[str], None] | None = None,
+    steps_per_control: int | None = None,
+    host_delta: bool | None = None,
+) -> list[Episode]:
+    """Fly one episode per seed in Lava, ``env_cfg.episode_length`` control steps each, a fresh network each.
+
+    Each episode is one ``run(RunSteps(K * episode_length))`` call. The returned episodes carry ``timing``
+    (compile, start-up and run seconds, wall ms per Lava step, profiler figures on Loihi 2) and ``counts``
+    (saturated observation and action entries, 24-bit overflows of the output).
+
+    Raises:
+        ValueError / BackendUnavailable: unknown backend, or loihi2 without lava-loihi (before anything builds).
+        NetxError: the netx file is missing, not a netx SDNN of the actor's shape, or has no metadata.
+        LavaRunError: a model process failed or the run was interrupted; ``.episodes`` holds what was flown.
+    """
+    require_backend(backend)
+    path, _ = load_checked(net_path)
+    episodes: list[Episode] = []
+    for seed in seeds:
+        try:
+            episode = fly_lava_episode(backend, path, env_cfg, int(seed), steps_per_control, host_delta)
+        except (LavaRunError, LavaInterrupted) as exc:
+            exc.episodes = [*episodes, *([exc.partial] if exc.partial is not None else [])]
+            raise
+        episodes.append(episode)
+        if progress is not None:
+            t = episode.timing
+            progress(
+                f"{backend} {env_cfg.task.name} seed {seed}: final {100 * episode.final_position_m:.3f} cm, "
+                f"{episode.final_orientation_deg:.3f} deg ({t['ms_per_lava_step']:.2f} ms per Lava step)"
+            )
+    return episodes
+
+
+def fly_lava_episode(
+    backend: str,
+    net_path: str | Path | None,
+    env_cfg: EnvConfig,
+    seed: int,
+    steps_per_control: int | None = None,
+    host_delta: bool | None = None,
+) -> Episode:
+    """One episode of ``fly_lava_episodes``."""
+    from neuroflyer.processes.mujoco_env.process import RECORD_COLUMNS
+
+    with tempfile.TemporaryDirectory(prefix="neuroflyer-lava-") as tmp:
+        record_path = str(Path(tmp) / "record.npy")
+        record = np.lib.format.open_memmap(
+            record_path, mode="w+", dtype=np.float64, shape=(env_cfg.episode_length, RECORD_COLUMNS)
+        )
+        record[:] = np.nan
+        record.flush()
+        del record
+        graph = build_graph(
+            net_path,
+            env_cfg,
+            seed,
+            backend=backend,
+            steps_per_control=steps_per_control,
+            host_delta=host_delta,
+            record_path=record_path,
+        )
+        profilers = None
+        if backend == "loihi2":
+            run_cfg, profilers = loihi2_config(graph.num_steps)
+        else:
+            run_cfg = lava_cpu_config()
+        try:
+            episode, timing = run_graph(
+                graph.env, run_cfg, graph.num_steps, lambda: read_episode(graph, env_cfg.task.name, seed)
+            )
+        except (LavaRunError, LavaInterrupted) as exc:
+            exc.partial = read_record(record_path, env_cfg.task.name, seed)
+            done = 0 if exc.partial is None else len(exc.partial.position_error_m)
+            exc.args = (
+                f"Lava closed loop, {env_cfg.task.name} seed {seed}: stopped after {done} of "
+                f"{graph.episode_length} control steps: {exc.args[0]}",
+            )
+            raise
+    episode.timing = {
+        **timing,
+        "steps_per_control": graph.steps_per_control,
+        **(profilers.summary() if profilers is not None else {}),
+    }
+    return episode
+
+
+def run_graph(root, run_cfg, num_steps: int, read: Callable[[], T]) -> tuple[T, dict]:
+    """Compile, start and run the graph ``root`` belongs to for ``num_steps``, ``read`` it, and always clean up.
+
+    One ``run(RunSteps(num_steps))``. Whatever happens, the runtime is stopped and every model process forked
+    for it is gone when this returns or raises (``shutdown``).
+
+    Args:
+        root: any process of the graph.
+        run_cfg: the Lava run configuration.
+        num_steps: Lava time steps to run.
+        read: called after the run, while the runtime is still up (``Var.get`` works only then).
+
+    Returns:
+        ``(read(), timing)``: timing has ``compile_s``, ``startup_s`` (forking the model processes),
+        ``run_s``, ``lava_steps`` and ``ms_per_lava_step``.
+
+    Raises:
+        LavaRunError: a model process failed (its exception's type and message are in the error's message and
+            attributes, its traceback in ``child_traceback``), or compiling failed.
+        LavaInterrupted: Ctrl-C.
+    """
+    from lava.magma.core.run_conditions import RunSteps
+
+    before = set(mp.active_children())
+    healthy = True
+    try:
+        t0 = time.perf_counter()
+        executable = root.compile(run_cfg)
+        t1 = time.perf_counter()
+        with _sigint_ignored_in_children():
+            root.create_runtime(executable=executable)
+        t2 = time.perf_counter()
+        root.run(condition=RunSteps(num_steps=num_steps, blocking=False))
+        root.wait()
+        t3 = time.perf_counter()
+        result = read()
+    except BaseException as exc:
+        healthy = isinstance(exc, KeyboardInterrupt)
+        raise _run_error(exc, root.runtime) from exc
+    finally:
+        shutdown(root, before, healthy)
+    timing = {
+        "compile_s": t1 - t0,
+        "startup_s": t2 - t1,
+        "run_s": t3 - t2,
+        "lava_steps": num_steps,
+        "ms_per_lava_step": 1e3 * (t3 - t2) / num_steps,
+    }
+    return result, timing
+
+
+def read_episode(graph: LavaGraph, task: str, seed: int) -> Episode:
+    """The episode from the environment process's Vars (the runtime must be paused, i.e. after a run)."""
+    env = graph.env
+    n = int(env.control_step.get()[0])
+    episode = Episode(
+        task,
+        seed,
+        np.asarray(env.position_error_m.get())[:n].copy(),
+        np.degrees(np.asarray(env.orientation_error_rad.get())[:n]),
+        np.asarray(env.observations.get())[:n].copy(),
+        np.asarray(env.actions.get())[:n].copy(),
+        bool(env.failed.get()[0]),
+    )
+    episode.counts = {
+        "saturated_observations": int(graph.quantize.saturated.get()[0]),
+        "saturated_actions": int(graph.dequantize.saturated.get()[0]),
+        "output_overflows_24bit": int(graph.dequantize.overflow.get()[0]),
+    }
+    return episode
+
+
+def read_record(record_path: str, task: str, seed: int) -> Episode | None:
+    """The control steps the environment process recorded before a failure, as an Episode (None if none)."""
+    try:
+        rec = np.load(record_path)
+    except (OSError, ValueError):
+        return None
+    n = int(np.argmin(np.isfinite(rec[:, 0]))) if not np.isfinite(rec[:, 0]).all() else len(rec)
+    if n == 0:
+        return None
+    rec = rec[:n]
+    return Episode(task, seed, rec[:, 0], np.degrees(rec[:, 1]), rec[:, 8:20], rec[:, 2:8], bool(rec[-1, 20]))
+
+
+def shutdown(root, before: set, healthy: bool) -> None:
+    """Stop the runtime, then make sure no model process forked for it outlives this call.
+
+    A healthy runtime (finished, or interrupted between steps) is stopped through Lava's ``stop()``. After a
+    model process failed, lava 0.10.0's runtime services have already exited and ``stop()`` would wait forever
+    for their answer, so the remaining model processes are terminated and the message infrastructure
+    (shared memory) is shut down directly. lava 0.10.0 has no public call for that; the private attributes
+    used are those of ``lava.magma.runtime.runtime.Runtime``.
+    """
+    runtime = root.runtime
+    if runtime is not None:
+        stopped = healthy and _call_with_timeout(runtime.stop, STOP_TIMEOUT_S)
+        if not stopped:
+            infra = getattr(runtime, "_messaging_infrastructure", None)
+            for actor in getattr(infra, "actors", []):
+                if _alive(actor):
+                    actor.terminate()
+            _call_with_timeout(infra.stop, STOP_TIMEOUT_S)
+            watchdog = getattr(runtime, "_watchdog_manager", None)
+            if watchdog is not None:
+                _call_with_timeout(watchdog.stop, STOP_TIMEOUT_S)
+            # Process.__del__ calls stop() again; a runtime marked stopped only re-runs the idempotent shutdowns.
+            runtime._is_started = runtime._is_running = False
+    for child in set(mp.active_children()) - before:
+        child.join(timeout=1.0)
+        if child.is_alive():
+            child.terminate()
+            child.join(timeout=1.0)
+        if child.is_alive():
+            child.kill()
+            child.join(timeout=1.0)
+
+
+def _run_error(exc: BaseException, runtime) -> LavaRunError | LavaInterrupted:
+    """Turn what this process saw into an error that names the original cause."""
+    child = _child_exception(runtime) if runtime is not None else None
+    if isinstance(exc, KeyboardInterrupt):
+        err = LavaInterrupted("interrupted (Ctrl-C)")
+        err._set_cause("KeyboardInterrupt", "interrupted")
+        return err
+    if child is not None:
+        cause, tb = child
+        cause_type, cause_message = type(cause).__name__, str(cause)
+    else:
+        cause_type, cause_message, tb = type(exc).__name__, str(exc), getattr(exc, "trace", "")
+    err = LavaRunError(f"{cause_type}: {cause_message}")
+    err._set_cause(cause_type, cause_message, tb)
+    return err
+
+
+def _child_exception(runtime) -> tuple[BaseException, str] | None:
+    """The first exception a model process reported (lava only logs it and raises a generic RuntimeError)."""
+    infra = getattr(runtime, "_messaging_infrastructure", None)
+    for actor in getattr(infra, "actors", []):
+        try:
+            reported = actor.exception
+        except (OSError, EOFError, ValueError):
+            continue
+        if reported:
+            return reported
+    return None
+
+
+def _alive(process: mp.Process) -> bool:
+    try:
+        return process.is_alive()
+    except ValueError:  # lava closes the Process objects it joined
+        return False
+
+
+def _call_with_timeout(fn: Callable[[], object], timeout: float) -> bool:
+    """Run ``fn`` in a daemon thread; True if it returned without raising within ``timeout`` seconds."""
+    outcome: list[bool] = []
+
+    def target():
+        try:
+            fn()
+            outcome.append(True)
+        except Exception:
+            outcome.append(False)
+
+    thread = threading.Thread(target=target, daemon=True)
+    thread.start()
+    thread.join(timeout)
+    return bool(outcome and outcome[0])
+
+
+@contextmanager
+def _sigint_ignored_in_children():
+    """Fork the model processes with SIGINT ignored, so Ctrl-C reaches only this process, which stops them.
+
+    Otherwise a terminal's Ctrl-C kills every model process mid-step and the runtime can no longer be stopped.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)

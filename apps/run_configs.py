@@ -1,0 +1,102 @@
+"""Lava run configurations for the closed loop: ``lava-cpu`` (fixed-point simulation) and ``loihi2`` (the chip).
+
+``loihi2`` needs lava-loihi, Intel's extension for INRC members. Without it lava 0.10.0's ``Loihi2HwCfg()``
+fails deep inside with ``NameError: CLoihiProcessModel``, so the backend is refused here first, before any
+process is built or compiled.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+LAVA_BACKENDS = ("lava-cpu", "loihi2")
+
+LOIHI_MISSING = (
+    "the loihi2 backend needs lava-loihi (Intel's Lava extension for Loihi 2: its compiler, the embedded I/O "
+    "adapters lava.proc.embedded_io and the profilers lava.utils.loihi2_profiler), which is not installed here. "
+    "It is available to members of Intel's Neuromorphic Research Community (INRC, "
+    "https://intel-ncl.atlassian.net/wiki/spaces/INRC); install it into this environment on an INRC host with "
+    "access to a Loihi 2 system, or fly on the CPU with --backend lava-cpu."
+)
+
+
+class BackendUnavailable(RuntimeError):
+    """A backend that cannot run in this installation; the message says what to install."""
+
+
+def loihi2_available() -> bool:
+    """Whether lava-loihi can be imported (lava's own probe: ``lava.utils.loihi.is_installed``)."""
+    from lava.utils import loihi
+
+    return loihi.is_installed() and loihi.is_installed("lava.proc.embedded_io")
+
+
+def require_backend(backend: str) -> None:
+    """Raise unless ``backend`` can run here: ``ValueError`` for an unknown name, ``BackendUnavailable`` else."""
+    if backend not in LAVA_BACKENDS:
+        raise ValueError(f"unknown Lava backend {backend!r}; choose one of {', '.join(LAVA_BACKENDS)}")
+    if backend == "loihi2" and not loihi2_available():
+        raise BackendUnavailable(LOIHI_MISSING)
+
+
+def lava_cpu_config(extra: dict | None = None):
+    """``Loihi2SimCfg`` on the fixed-point CPU models, with the project's drift-corrected SigmaDelta.
+
+    Args:
+        extra: more ``{Process class: ProcessModel class}`` exceptions (tests map ring buffers here).
+    """
+    from lava.magma.core.run_configs import Loihi2SimCfg
+    from lava.proc.sdn.process import SigmaDelta
+
+    from neuroflyer.netx.lava_models import PySigmaDeltaModelFixedCorrected
+
+    exceptions = {SigmaDelta: PySigmaDeltaModelFixedCorrected, **(extra or {})}
+    return Loihi2SimCfg(select_tag="fixed_pt", exception_proc_model_map=exceptions)
+
+
+@dataclass
+class Loihi2Profilers:
+    """lava-loihi's profilers attached to a hardware run; read them after the run."""
+
+    power: Any
+    """``lava.utils.loihi2_profiler.Loihi2Power``: board power over the run."""
+    execution_time: Any
+    """``lava.utils.loihi2_profiler.Loihi2ExecutionTime``: chip time per step and per phase."""
+
+    def summary(self) -> dict:
+        """The profilers' headline figures (microseconds and watts, as lava-loihi reports them)."""
+        import numpy as np
+
+        out = {}
+        for key, obj, attr in (
+            ("chip_us_per_step", self.execution_time, "avg_time_per_step"),
+            ("total_power_w", self.power, "total_power"),
+            ("static_power_w", self.power, "static_total_power"),
+        ):
+            value = getattr(obj, attr, None)
+            if value is not None:
+                out[key] = float(np.mean(value))
+        return out
+
+
+def loihi2_config(num_steps: int):
+    """``Loihi2HwCfg`` with lava-loihi's power and execution-time profilers switched on.
+
+    Written against lava-loihi's documented interface (the lava-dl netx hardware tests and PilotNet
+    benchmark), not run here: lava-loihi is not installable without INRC access.
+
+    Returns:
+        ``(run_cfg, Loihi2Profilers)``.
+    """
+    require_backend("loihi2")
+    from lava.magma.core.run_configs import Loihi2HwCfg
+    from lava.utils import loihi2_profiler
+
+    profilers = Loihi2Profilers(
+        power=loihi2_profiler.Loihi2Power(num_steps=num_steps),
+        execution_time=loihi2_profiler.Loihi2ExecutionTime(buffer_size=num_steps),
+    )
+    # netx blocks are SubProcessModels over lava.proc processes that lava-loihi maps onto neurocores.
+    cfg = Loihi2HwCfg(select_sub_proc_model=True, callback_fxs=[profilers.power, profilers.execution_time])
+    return cfg, profilers

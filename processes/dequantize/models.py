@@ -1,0 +1,46 @@
+"""CPU model of the dequantize adapter."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+from lava.magma.core.decorator import implements, requires
+from lava.magma.core.model.py.model import PyLoihiProcessModel
+from lava.magma.core.model.py.ports import PyInPort, PyOutPort
+from lava.magma.core.model.py.type import LavaPyType
+from lava.magma.core.resources import CPU
+from lava.magma.core.sync.protocols.loihi_protocol import LoihiProtocol
+
+from neuroflyer.netx import fixed_point as fp
+from neuroflyer.processes.dequantize.process import Dequantize
+
+STATE_LIMIT_INT = 1 << (fp.STATE_BITS - 1)
+
+
+@implements(proc=Dequantize, protocol=LoihiProtocol)
+@requires(CPU)
+class PyDequantizeModel(PyLoihiProcessModel):
+    """Untagged, so it is selected under any ``select_tag``."""
+
+    inp: PyInPort = LavaPyType(PyInPort.VEC_DENSE, np.int32, precision=24)
+    out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, float)
+    saturated: np.ndarray = LavaPyType(np.ndarray, int)
+    overflow: np.ndarray = LavaPyType(np.ndarray, int)
+
+    def __init__(self, proc_params) -> None:
+        super().__init__(proc_params)
+        # dequantize_action reads only these two fields of the file's metadata.
+        self.meta = SimpleNamespace(
+            output_scale=proc_params["output_scale"], output_bias=proc_params["output_bias"]
+        )
+        self.sign_extend = proc_params["sign_extend"]
+
+    def run_spk(self) -> None:
+        y = self.inp.recv()
+        if self.sign_extend:
+            y = fp.sign_extend_24(y)
+        self.overflow[0] += int(np.count_nonzero(np.abs(y.astype(np.int64)) >= STATE_LIMIT_INT))
+        action = fp.dequantize_action(y, self.meta)
+        self.saturated[0] += int(np.count_nonzero(np.abs(action) >= 1.0))
+        self.out.send(action)

@@ -1,0 +1,131 @@
+"""The Astrobee simulation as a Lava process: actions in, observations out, one episode recorded in Vars."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from lava.magma.core.process.ports.ports import InPort, OutPort
+from lava.magma.core.process.process import AbstractProcess
+from lava.magma.core.process.variable import Var
+
+from neuroflyer.envs.config import EnvConfig
+
+OBS_DIM = 12
+ACTION_DIM = 6
+RECORD_COLUMNS = 2 + ACTION_DIM + OBS_DIM + 1
+"""Columns of one control step in the record file: errors (2), action, observation, failed flag."""
+
+
+class MujocoEnv(AbstractProcess):
+    """One Astrobee flying one seeded episode, stepped by the SDNN's actions.
+
+    The model builds ``neuroflyer.envs.AstrobeeEnv(env_cfg, num_envs=1)``, the very class PPO trained on and
+    the emulator closed loop flies, and resets it with ``seeds=[seed]``.
+
+    Timing, with K = ``steps_per_control`` and the Lava time step t = 1, 2, ...::
+
+        obs_out.send(obs)                          # the held observation, every step
+        y = act_in.recv()                          # the dequantized network output of this same step
+        if t % K == 0 and control_step < episode_length:
+            record(obs, y)                         # the observation the action was computed from
+            obs = env.step(y)                      # sent from step t + 1 on
+            record(errors after the step)
+            control_step += 1
+
+    Outputs of the other K - 1 steps are received and dropped. The network's state is never reset, so the
+    held observation lets the SDNN's three Dense delays settle (K >= 4 reaches the steady state of a constant
+    input); K = 1 is the pipelined mode, in which every action comes from an observation three steps old.
+
+    The episode goes on after a termination (leaving the workspace) exactly as the batched evaluation does,
+    with ``failed`` set; once ``episode_length`` control steps are done the process holds its last observation
+    and ignores actions. A simulation that diverges raises ``EnvError`` in the model, which stops the run.
+
+    Parameters
+    ----------
+    seed : int
+        Episode seed: fixes the goal (and the dynamics, where randomisation is on).
+    steps_per_control : int
+        Lava time steps per control step, K (the netx file's ``steps_per_control``).
+    env_cfg : EnvConfig, optional
+        Environment settings (default ``EnvConfig()``). ``auto_reset`` is always turned off: the process
+        records a single episode and reads its final state.
+    task, episode_length, mass_scale, inertia_scale, thrust_scale : optional
+        Override the fields of ``env_cfg`` of the same names (``task`` sets ``env_cfg.task.name``).
+    record_path : str, optional
+        A ``.npy`` file of shape (episode_length, RECORD_COLUMNS) made with ``numpy.lib.format.open_memmap``
+        that the model also writes each control step into (position error, orientation error, action,
+        observation, failed). Vars die with the runtime; this file is what survives a run that fails.
+    """
+
+    def __init__(
+        self,
+        *,
+        seed: int,
+        steps_per_control: int = 4,
+        env_cfg: EnvConfig | None = None,
+        task: str | None = None,
+        episode_length: int | None = None,
+        mass_scale: float | None = None,
+        inertia_scale: float | None = None,
+        thrust_scale: float | None = None,
+        record_path: str | None = None,
+        name: str | None = None,
+    ) -> None:
+        cfg = env_cfg or EnvConfig()
+        if task is not None and task != cfg.task.name:
+            cfg = dataclasses.replace(cfg, task=dataclasses.replace(cfg.task, name=task))
+        overrides = dict(
+            episode_length=episode_length,
+            mass_scale=mass_scale,
+            inertia_scale=inertia_scale,
+            thrust_scale=thrust_scale,
+        )
+        cfg = dataclasses.replace(
+            cfg, auto_reset=False, **{k: v for k, v in overrides.items() if v is not None}
+        )
+        if int(steps_per_control) < 1:
+            raise ValueError(f"steps_per_control must be >= 1, got {steps_per_control}")
+        if cfg.episode_length < 1:
+            raise ValueError(f"episode_length must be >= 1, got {cfg.episode_length}")
+        super().__init__(
+            seed=int(seed),
+            steps_per_control=int(steps_per_control),
+            env_cfg=cfg,
+            record_path=None if record_path is None else str(record_path),
+            name=name,
+        )
+        length = cfg.episode_length
+        self.act_in = InPort(shape=(ACTION_DIM,))
+        self.obs_out = OutPort(shape=(OBS_DIM,))
+
+        self.obs = Var(shape=(OBS_DIM,), init=0.0)
+        """The observation being sent (held for K steps)."""
+        self.qpos = Var(shape=(7,), init=np.array([0, 0, 0, 1, 0, 0, 0], dtype=float))
+        """Pose: position (m) and attitude quaternion (w, x, y, z)."""
+        self.goal_pos = Var(shape=(3,), init=0.0)
+        self.goal_quat = Var(shape=(4,), init=np.array([1, 0, 0, 0], dtype=float))
+        self.position_error_m = Var(shape=(length,), init=0.0)
+        """Distance to the goal after each control step."""
+        self.orientation_error_rad = Var(shape=(length,), init=0.0)
+        """Angle to the goal attitude after each control step."""
+        self.actions = Var(shape=(length, ACTION_DIM), init=0.0)
+        """The action applied at each control step."""
+        self.observations = Var(shape=(length, OBS_DIM), init=0.0)
+        """The observation each applied action was computed from."""
+        self.control_step = Var(shape=(1,), init=0)
+        """Control steps applied so far."""
+        self.lava_step = Var(shape=(1,), init=0)
+        """Lava time steps run so far."""
+        self.done = Var(shape=(1,), init=0)
+        """1 once all ``episode_length`` control steps are applied."""
+        self.failed = Var(shape=(1,), init=0)
+        """1 once the episode terminated (the robot left the workspace)."""
+
+    @property
+    def env_cfg(self) -> EnvConfig:
+        return self.proc_params["env_cfg"]
+
+    @property
+    def steps_per_control(self) -> int:
+        return self.proc_params["steps_per_control"]

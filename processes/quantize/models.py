@@ -1,0 +1,51 @@
+"""CPU model of the quantize adapter."""
+
+from __future__ import annotations
+
+import numpy as np
+from lava.magma.core.decorator import implements, requires
+from lava.magma.core.model.py.model import PyLoihiProcessModel
+from lava.magma.core.model.py.ports import PyInPort, PyOutPort
+from lava.magma.core.model.py.type import LavaPyType
+from lava.magma.core.resources import CPU
+from lava.magma.core.sync.protocols.loihi_protocol import LoihiProtocol
+
+from neuroflyer.netx import fixed_point as fp
+from neuroflyer.processes.quantize.process import Quantize
+
+
+@implements(proc=Quantize, protocol=LoihiProtocol)
+@requires(CPU)
+class PyQuantizeModel(PyLoihiProcessModel):
+    """Untagged, so it is selected under any ``select_tag``."""
+
+    inp: PyInPort = LavaPyType(PyInPort.VEC_DENSE, float)
+    out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, np.int32, precision=24)
+    saturated: np.ndarray = LavaPyType(np.ndarray, int)
+    act: np.ndarray = LavaPyType(np.ndarray, np.int32, precision=24)
+    residue: np.ndarray = LavaPyType(np.ndarray, np.int32, precision=24)
+
+    def __init__(self, proc_params) -> None:
+        super().__init__(proc_params)
+        self.gain = proc_params["input_gain"]
+        self.delta_encode = proc_params["delta_encode"]
+        self.vth = np.int32(proc_params["vth"])
+
+    def run_spk(self) -> None:
+        x = self.inp.recv()
+        if not np.isfinite(x).all():
+            raise ValueError(
+                f"non-finite observation at Lava step {self.time_step}: entries "
+                f"{np.flatnonzero(~np.isfinite(x)).tolist()} of {np.array2string(x, precision=3)}"
+            )
+        q, n_sat = fp.quantize_observation(x, input_gain=self.gain)
+        self.saturated[0] += n_sat
+        if not self.delta_encode:
+            self.out.send(q)
+            return
+        a = np.left_shift(q, fp.SPIKE_EXP + fp.STATE_EXP)
+        delta = a - self.act + self.residue
+        s = np.where(np.abs(delta) >= self.vth, delta, 0).astype(np.int32)
+        self.residue = (delta - s).astype(np.int32)
+        self.act = a
+        self.out.send(np.right_shift(s, fp.STATE_EXP))

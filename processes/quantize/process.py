@@ -1,0 +1,72 @@
+"""Float observations -> the integers the SDNN's input layer takes."""
+
+from __future__ import annotations
+
+from lava.magma.core.process.ports.ports import InPort, OutPort
+from lava.magma.core.process.process import AbstractProcess
+from lava.magma.core.process.variable import Var
+
+
+class Quantize(AbstractProcess):
+    """Scale, round and saturate observations for the input Delta neuron, or delta-encode them on the host.
+
+    Dynamics per Lava time step (``neuroflyer.netx.fixed_point.quantize_observation``)::
+
+        x = inp.recv()                              # float observation; non-finite values raise
+        q = round(input_gain * x * 2**6)            # the units of the Delta neuron's a_in
+        saturated += count(|q| > INPUT_INT_LIMIT)   # counted, then
+        q = clip(q, +-INPUT_INT_LIMIT)              # 2047 keeps (q << 12) inside Loihi 2's 24-bit state
+
+    With ``delta_encode`` (Loihi 2, where netx's Input block is skipped and the first Dense receives graded
+    spikes from the host) the model then runs the Input block's Delta neuron itself, the arithmetic of lava
+    0.10.0's ``PyDeltaModelFixed`` (state_exp = spike_exp = 6)::
+
+        a       = q << 12
+        delta   = a - act + residue
+        s       = delta if |delta| >= vth else 0
+        residue = delta - s
+        act     = a
+        out.send(s >> 6)                            # graded spikes, x * 2**12
+
+    Otherwise ``out`` sends q, to be connected to ``net.in_layer.neuron.a_in``.
+
+    Parameters
+    ----------
+    shape : tuple
+        Observation shape, (12,).
+    input_gain : float
+        The network sees input_gain * obs (the netx file's metadata).
+    delta_encode : bool
+        Send Delta-encoded graded spikes instead of q.
+    vth : int
+        The Input block's threshold in state units (vThMant << 12); used with ``delta_encode``.
+    """
+
+    def __init__(
+        self,
+        *,
+        shape: tuple[int, ...] = (12,),
+        input_gain: float,
+        delta_encode: bool = False,
+        vth: int = 0,
+        name: str | None = None,
+    ) -> None:
+        super().__init__(
+            shape=tuple(shape),
+            input_gain=float(input_gain),
+            delta_encode=bool(delta_encode),
+            vth=int(vth),
+            name=name,
+        )
+        self.inp = InPort(shape=shape)
+        self.out = OutPort(shape=shape)
+        self.saturated = Var(shape=(1,), init=0)
+        """Observation entries saturated at ``fixed_point.INPUT_INT_LIMIT`` so far."""
+        self.act = Var(shape=shape, init=0)
+        """Delta encoder: the last encoded value (state units)."""
+        self.residue = Var(shape=shape, init=0)
+        """Delta encoder: change not yet sent (state units)."""
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return self.proc_params["shape"]
