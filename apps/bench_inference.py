@@ -1,0 +1,91 @@
+"""``neuroflyer bench inference``: time one inference of the SDNN in Lava, in the emulator and as a torch ANN.
+
+An inference is one Lava time step of the whole network for one robot. All timings run in this process, one
+after another, so their ratios are comparable on a shared machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--net", type=Path, default=None, help="netx file (default: a synthetic actor, converted)"
+    )
+    parser.add_argument("--lava-steps", type=int, default=300, help="timed Lava steps (batch 1)")
+    parser.add_argument("--batch", type=int, default=1024, help="large batch for the emulator and torch")
+    parser.add_argument(
+        "--seconds", type=float, default=1.0, help="time spent per emulator/torch measurement"
+    )
+
+
+def _rate(fn, seconds: float) -> float:
+    """Calls of ``fn`` per second, timed over about ``seconds`` after one warm-up call."""
+    fn()
+    n, start = 0, time.perf_counter()
+    while (elapsed := time.perf_counter() - start) < seconds or n < 3:
+        fn()
+        n += 1
+    return n / elapsed
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from neuroflyer.netx import fixed_point as fp
+    from neuroflyer.netx.convert import convert_actor
+    from neuroflyer.netx.emulator import Emulator
+    from neuroflyer.netx.errors import NetxError
+    from neuroflyer.netx.lava_run import run_in_lava
+    from neuroflyer.netx.network import load_actor_network
+    from neuroflyer.netx.synthetic import episode_observations, scaled_random_actor
+
+    torch.set_num_threads(1)  # a robot's actor gets one core; keeps torch from fighting the other jobs
+    actor = scaled_random_actor(0)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = args.net
+        if path is None:
+            path = Path(tmp) / "bench.net"
+            convert_actor(actor, episode_observations(4, 500, seed=1), path)
+        try:
+            _, meta = load_actor_network(path)  # a converted actor, 12 -> 6, with metadata
+        except NetxError as exc:
+            print(f"neuroflyer bench inference: {exc}")
+            return 2
+        emu1 = Emulator.from_file(path, batch=1)
+        obs = episode_observations(1, args.lava_steps + 20, seed=2)
+        x_seq, _ = fp.quantize_observation(obs, meta)
+        lava = run_in_lava(path, x_seq, warmup_steps=20)
+        lava_rate = 1.0 / lava.seconds_per_step
+
+        x1 = x_seq[:1]
+        emu_rate1 = _rate(lambda: emu1.step(x1), args.seconds)
+        emu_b = Emulator.from_file(path, batch=args.batch)
+        xb = np.repeat(x_seq[:1], args.batch, axis=0)
+        emu_rate_b = _rate(lambda: emu_b.step(xb), args.seconds) * args.batch
+
+        o1 = torch.as_tensor(obs[:1], dtype=torch.float32)
+        ob = torch.as_tensor(np.repeat(obs[:1], args.batch, axis=0), dtype=torch.float32)
+        with torch.no_grad():
+            torch_rate1 = _rate(lambda: actor(o1), args.seconds)
+            torch_rate_b = _rate(lambda: actor(ob), args.seconds) * args.batch
+
+    print("inference = one Lava time step of the whole network for one robot (torch: one forward pass)")
+    print(f"{'backend':34s} {'inferences/s':>14s} {'us/inference':>13s} {'vs Lava':>9s}")
+    rows = [
+        ("Lava CPU fixed_pt, batch 1", lava_rate),
+        ("emulator, batch 1", emu_rate1),
+        (f"emulator, batch {args.batch}", emu_rate_b),
+        ("torch float actor, batch 1", torch_rate1),
+        (f"torch float actor, batch {args.batch}", torch_rate_b),
+    ]
+    for name, rate in rows:
+        print(f"{name:34s} {rate:14,.0f} {1e6 / rate:13.2f} {rate / lava_rate:8.0f}x")
+    print(f"Lava: {lava.seconds_per_step * 1e3:.2f} ms/step over {args.lava_steps} timed steps")
+    return 0

@@ -1,0 +1,94 @@
+"""``neuroflyer export``: convert a trained actor checkpoint into a netx SDNN file and print its report."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from neuroflyer.netx.errors import NetxError
+
+CALIBRATION_TASKS = ("undock", "random")
+"""Tasks flown to record calibration observations."""
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--policy", required=True, type=Path, help="rsl-rl checkpoint written by `train`")
+    parser.add_argument("--out", required=True, type=Path, help="netx file to write (.net)")
+    parser.add_argument("--threshold", type=float, default=0.1, help="hidden delta threshold (default 0.1)")
+    parser.add_argument(
+        "--input-threshold", type=float, default=None, help="input layer threshold (default: --threshold)"
+    )
+    parser.add_argument("--steps-per-control", type=int, default=4, help="Lava steps per control step")
+    parser.add_argument(
+        "--input-gain", type=float, default=None, help="fixed input gain (default: calibrated)"
+    )
+    parser.add_argument(
+        "--no-rescale", action="store_true", help="export the weights unscaled (must fit 8 bit)"
+    )
+    parser.add_argument(
+        "--state-target", type=float, default=24.0, help="largest calibrated state (24-bit limit 32)"
+    )
+    parser.add_argument(
+        "--message-target",
+        type=float,
+        default=7.5,
+        help="largest calibrated per-step change (16-bit limit 8); 'inf' ignores the width (simulation only)",
+    )
+    parser.add_argument(
+        "--calibration-obs",
+        type=Path,
+        default=None,
+        help=".npy (n, 12) observations instead of flying episodes",
+    )
+    parser.add_argument("--calibration-seeds", type=int, default=20, help="episodes per task to record")
+    parser.add_argument(
+        "--stock-sigma-delta", action="store_true", help="report with lava 0.10.0's SigmaDelta"
+    )
+
+
+def calibration_observations(actor, args: argparse.Namespace) -> np.ndarray:
+    """Observations for calibration: from ``--calibration-obs`` or recorded by flying the float actor."""
+    if args.calibration_obs is not None:
+        try:
+            return np.load(args.calibration_obs)
+        except (OSError, ValueError) as exc:
+            raise NetxError(f"cannot read calibration observations {args.calibration_obs}: {exc}") from exc
+    try:
+        from neuroflyer.apps.episodes import record_observations
+    except ImportError as exc:
+        raise NetxError(
+            f"cannot record calibration observations ({exc}); pass --calibration-obs FILE.npy instead"
+        ) from exc
+    return record_observations(actor, tasks=CALIBRATION_TASKS, seeds=range(args.calibration_seeds))
+
+
+def run(args: argparse.Namespace) -> int:
+    from neuroflyer.models.actor import CheckpointError, load_policy
+    from neuroflyer.netx.convert import ConversionConfig, convert_actor
+    from neuroflyer.netx.report import format_report
+    from neuroflyer.netx.rescale import ScaleLimits
+
+    try:
+        policy = load_policy(args.policy)
+        obs = calibration_observations(policy.actor, args)
+        config = ConversionConfig(
+            threshold=args.threshold,
+            input_threshold=args.input_threshold,
+            steps_per_control=args.steps_per_control,
+            input_gain=args.input_gain,
+            rescale=not args.no_rescale,
+            limits=ScaleLimits(state_target=args.state_target, message_target=args.message_target),
+            corrected=not args.stock_sigma_delta,
+        )
+        result = convert_actor(
+            policy.actor, obs, args.out, config, source_sha256=policy.sha256, source_path=str(policy.path)
+        )
+    except (NetxError, CheckpointError) as exc:
+        print(f"neuroflyer export: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {result.path} (from {policy.path}, sha256 {policy.sha256[:12]})")
+    print(format_report(result.meta.report))
+    return 0

@@ -1,0 +1,192 @@
+"""Torch ReLU actor -> slayer sigma-delta blocks -> netx HDF5 file with the project's metadata.
+
+The blocks are lava-dl's own (``slayer.block.sigma_delta.Input``, two ``Dense``, ``Output``), exported with
+their ``export_hdf5`` into ``layer/<i>``, so the file is what lava-dl's tools write and netx reads. Hidden
+biases go through ``MeanOnlyBatchNorm`` (running_mean = -b), the only bias route slayer exports; the output
+bias and the per-action output scale are applied by the host (``fixed_point.dequantize_action``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+import torch
+from torch import nn
+
+from neuroflyer.models.actor import ACTION_DIM, OBS_DIM
+from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.errors import NetxError
+from neuroflyer.netx.metadata import SdnnMetadata, write_metadata
+from neuroflyer.netx.rescale import ScaleLimits, Scales, apply_scales, choose_scales
+
+
+@dataclass
+class ConversionConfig:
+    """Options of the ANN -> SDNN conversion."""
+
+    threshold: float = 0.1
+    """Delta threshold of the hidden layers in activation units (slayer floors it to 1/64: 0.1 -> 6/64)."""
+    input_threshold: float | None = None
+    """Threshold of the input Delta layer in units of input_gain * obs; None means ``threshold``."""
+    steps_per_control: int = 4
+    """Lava steps the SDNN gets per control step with the observation held (>= 3 Dense delays + 1)."""
+    input_gain: float | None = None
+    """Fixed input gain c; None chooses it by calibration (capped at ``limits.max_input_gain``)."""
+    rescale: bool = True
+    """Rescale layers by ReLU homogeneity; without it weights beyond the 8-bit range are an error."""
+    limits: ScaleLimits | None = None
+    """Bounds for the rescaling (defaults: ``ScaleLimits()``)."""
+    corrected: bool = True
+    """Measure the report with the drift-corrected SigmaDelta model (what the project runs in Lava)."""
+
+
+def actor_parameters(actor: nn.Module) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Weights and biases of the actor's Linear layers as float64 arrays, checking it is 12-64-64-6 ReLU."""
+    mods = list(actor.children()) if isinstance(actor, nn.Sequential) else []
+    linears = [m for m in mods if isinstance(m, nn.Linear)]
+    acts = [m for m in mods if not isinstance(m, nn.Linear)]
+    if len(linears) != 3 or len(acts) != 2 or not all(isinstance(m, nn.ReLU) for m in acts):
+        kinds = [type(m).__name__ for m in mods] or [type(actor).__name__]
+        raise NetxError(f"the SDNN conversion needs Linear-ReLU-Linear-ReLU-Linear; got {kinds}")
+    if linears[0].in_features != OBS_DIM or linears[-1].out_features != ACTION_DIM:
+        raise NetxError(
+            f"actor maps {linears[0].in_features} -> {linears[-1].out_features}; "
+            f"expected {OBS_DIM} -> {ACTION_DIM}"
+        )
+    weights = [m.weight.detach().double().numpy() for m in linears]
+    biases = [m.bias.detach().double().numpy() for m in linears]
+    return weights, biases
+
+
+def threshold_mant(threshold: float) -> int:
+    """vThMant slayer exports for a float threshold (floor to 1/64, as ``Neuron.v_th_mant``)."""
+    if threshold < 0:
+        raise NetxError(f"threshold {threshold} is negative")
+    return int(threshold * fp.WEIGHT_SCALE)
+
+
+def build_blocks(
+    weights: list[np.ndarray], biases: list[np.ndarray], threshold: float, input_threshold: float
+) -> nn.ModuleList:
+    """slayer blocks Input -> Dense -> Dense -> Output holding the (already rescaled) float parameters."""
+    from lava.lib.dl import slayer
+
+    relu = torch.nn.functional.relu
+    base = {"threshold": threshold, "activation": relu}
+    hidden = {**base, "norm": slayer.neuron.norm.MeanOnlyBatchNorm}
+    blocks = nn.ModuleList(
+        [slayer.block.sigma_delta.Input({"threshold": input_threshold, "activation": relu})]
+    )
+    for w, b in zip(weights[:-1], biases, strict=False):
+        blk = slayer.block.sigma_delta.Dense(hidden, w.shape[1], w.shape[0])
+        blk.synapse.weight.data[:] = torch.as_tensor(w, dtype=torch.float32).reshape(blk.synapse.weight.shape)
+        blk.neuron.norm.running_mean = -torch.as_tensor(b, dtype=torch.float32)
+        blk.neuron.norm.update = False
+        blocks.append(blk)
+    out = slayer.block.sigma_delta.Output(base, weights[-1].shape[1], weights[-1].shape[0])
+    out.synapse.weight.data[:] = torch.as_tensor(weights[-1], dtype=torch.float32).reshape(
+        out.synapse.weight.shape
+    )
+    blocks.append(out)
+    blocks.eval()
+    # slayer only learns its blocks' shapes from a forward pass, and export_hdf5 writes those shapes.
+    with torch.no_grad():
+        x = torch.zeros(1, weights[0].shape[1], 2)
+        for blk in blocks:
+            x = blk(x)
+    return blocks
+
+
+def export_blocks(blocks: nn.ModuleList, path: str | Path, meta: SdnnMetadata) -> None:
+    """Write the blocks as ``layer/<i>`` (lava-dl's layout) and the metadata as ``neuroflyer/``."""
+    with h5py.File(path, "w") as h5:
+        layer = h5.create_group("layer")
+        for i, blk in enumerate(blocks):
+            blk.export_hdf5(layer.create_group(str(i)))
+        write_metadata(h5, meta)
+
+
+def quantize_like_slayer(x: np.ndarray) -> np.ndarray:
+    """slayer's ``quantize_8bit(x, descale=True)``: round to even integers (x * 64), clamp to [-256, 254]."""
+    q = np.round(np.asarray(x) * fp.WEIGHT_SCALE / fp.WEIGHT_STEP) * fp.WEIGHT_STEP
+    return np.clip(q, fp.WEIGHT_MIN, fp.WEIGHT_MAX)
+
+
+@dataclass
+class Converted:
+    """What ``convert_actor`` produced."""
+
+    path: Path
+    """The netx file written."""
+    meta: SdnnMetadata
+    """Its metadata (the report is ``meta.report``)."""
+    scales: Scales
+    """The rescaling factors."""
+
+
+def convert_actor(
+    actor: nn.Module,
+    observations: np.ndarray,
+    out_path: str | Path,
+    config: ConversionConfig | None = None,
+    source_sha256: str = "",
+    source_path: str = "",
+) -> Converted:
+    """Convert ``actor`` into a netx SDNN file calibrated on ``observations`` (n, 12) and report on it.
+
+    Raises:
+        NetxError: wrong architecture, bad options, or (without rescaling) weights that would saturate.
+    """
+    from neuroflyer.netx.report import build_report
+
+    cfg = config or ConversionConfig()
+    if cfg.steps_per_control < 1:
+        raise NetxError(f"steps_per_control must be >= 1, got {cfg.steps_per_control}")
+    weights, biases = actor_parameters(actor)
+    obs = np.asarray(observations, dtype=np.float64)
+    if obs.ndim != 2 or obs.shape[1] != OBS_DIM or len(obs) < 2 or not np.isfinite(obs).all():
+        raise NetxError(
+            f"calibration observations must be a finite (n >= 2, {OBS_DIM}) array; got {obs.shape}"
+        )
+    limits = cfg.limits or ScaleLimits()
+    if cfg.rescale:
+        scales = choose_scales(weights, biases, obs, limits, cfg.input_gain)
+    else:
+        gain = 1.0 if cfg.input_gain is None else float(cfg.input_gain)
+        scales = Scales(gain, (1.0,) * (len(weights) - 1), np.ones(weights[-1].shape[0]))
+    sw, sb = apply_scales(weights, biases, scales)
+    if not cfg.rescale:
+        for i, arr in enumerate([*sw, *sb]):
+            if np.abs(arr).max() > fp.WEIGHT_LIMIT:
+                what = f"layer {i + 1} weights" if i < len(sw) else f"layer {i - len(sw) + 1} biases"
+                raise NetxError(
+                    f"{what} reach {np.abs(arr).max():.3f}, beyond the 8-bit range +-{fp.WEIGHT_LIMIT:.3f}; "
+                    "they would saturate. Convert with rescaling enabled."
+                )
+    input_threshold = cfg.threshold if cfg.input_threshold is None else cfg.input_threshold
+    vth, vth_in = threshold_mant(cfg.threshold), threshold_mant(input_threshold)
+    meta = SdnnMetadata(
+        obs_dim=OBS_DIM,
+        action_dim=ACTION_DIM,
+        input_gain=scales.input_gain,
+        output_scale=scales.output,
+        output_bias=biases[-1].copy(),
+        layer_scales=scales.hidden,
+        threshold=vth / fp.WEIGHT_SCALE,
+        input_threshold=vth_in / fp.WEIGHT_SCALE,
+        steps_per_control=int(cfg.steps_per_control),
+        obs_limit=fp.INPUT_INT_LIMIT / (fp.WEIGHT_SCALE * scales.input_gain),
+        corrected_sigma_delta=cfg.corrected,
+        source_sha256=source_sha256,
+        source_path=str(source_path),
+    )
+    blocks = build_blocks(sw, sb, vth / fp.WEIGHT_SCALE, vth_in / fp.WEIGHT_SCALE)
+    out_path = Path(out_path)
+    export_blocks(blocks, out_path, meta)
+    meta.report = build_report(out_path, meta, weights, biases, scales, sw, sb, obs, cfg.corrected)
+    with h5py.File(out_path, "r+") as h5:
+        write_metadata(h5, meta)
+    return Converted(path=out_path, meta=meta, scales=scales)

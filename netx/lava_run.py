@@ -1,0 +1,92 @@
+"""Run a netx file in Lava on the CPU (``fixed_pt``) with a given integer input sequence.
+
+This is the reference the emulator is checked against, and what ``bench inference`` times. It drives the input
+the way the project's Lava graph does: straight into the Input block's Delta neuron (``a_in``, ints x * 2**6),
+because netx leaves the Input block's own ``inp`` port unconnected (lava_sdnn.md pitfall 1). A file whose
+first layer is a Dense is driven through ``net.inp`` with graded spikes.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from neuroflyer.netx.network import load_network
+
+
+@dataclass
+class LavaRun:
+    """Outputs of one Lava run."""
+
+    outputs: np.ndarray
+    """(T, n_out) int32 output of the final Sigma at each step."""
+    seconds_per_step: float
+    """Wall time of the timed run per step (compilation and start-up excluded when warm-up > 0)."""
+
+
+def run_config(corrected: bool = True):
+    """``Loihi2SimCfg``: fixed-point CPU models, the corrected SigmaDelta, int32 ring buffers."""
+    from lava.magma.core.run_configs import Loihi2SimCfg
+    from lava.proc.io import sink, source
+    from lava.proc.sdn.process import SigmaDelta
+
+    exceptions = {source.RingBuffer: source.PySendModelFixed, sink.RingBuffer: sink.PyReceiveModelFixed}
+    if corrected:
+        from neuroflyer.netx.lava_models import PySigmaDeltaModelFixedCorrected
+
+        exceptions[SigmaDelta] = PySigmaDeltaModelFixedCorrected
+    return Loihi2SimCfg(select_tag="fixed_pt", exception_proc_model_map=exceptions)
+
+
+def run_in_lava(
+    path: str | Path,
+    x_int: np.ndarray,
+    corrected: bool = True,
+    input_message_bits: int = 16,
+    warmup_steps: int = 0,
+) -> LavaRun:
+    """Feed ``x_int`` (T, n_in) through the file's network in Lava and return every step's output.
+
+    Args:
+        path: netx file; checked with ``load_network`` first, so a bad file fails before any Lava process
+            starts.
+        x_int: integer inputs, one row per Lava step.
+        corrected: use ``PySigmaDeltaModelFixedCorrected`` instead of lava 0.10.0's stock SigmaDelta model.
+        input_message_bits: passed to ``netx.hdf5.Network`` (matters only when layer 0 is a Dense).
+        warmup_steps: steps run (and discarded from the timing, not from ``outputs``) before the timed part;
+            the first ``run`` call compiles and forks the model processes.
+    """
+    net_desc = load_network(
+        path, input_message_bits=input_message_bits
+    )  # raises NetxError before Lava starts
+    from lava.lib.dl import netx
+    from lava.magma.core.run_conditions import RunSteps
+    from lava.proc.io import sink, source
+
+    x_int = np.asarray(x_int)
+    steps = x_int.shape[0]
+    net = netx.hdf5.Network(net_config=str(path), input_message_bits=input_message_bits)
+    try:
+        src = source.RingBuffer(data=x_int.T.astype(np.int32))
+        if net_desc.input_is_delta:
+            src.s_out.connect(net.in_layer.neuron.a_in)
+        else:
+            src.s_out.connect(net.inp)
+        out = sink.RingBuffer(shape=net.out.shape, buffer=steps)
+        net.out.connect(out.a_in)
+        cfg = run_config(corrected)
+        warm = min(max(warmup_steps, 0), steps - 1)
+        if warm:
+            net.run(condition=RunSteps(num_steps=warm), run_cfg=cfg)
+        start = time.perf_counter()
+        net.run(condition=RunSteps(num_steps=steps - warm), run_cfg=cfg)
+        elapsed = time.perf_counter() - start
+        data = out.data.get()
+    finally:
+        net.stop()
+    return LavaRun(
+        outputs=np.asarray(data).T.astype(np.int32), seconds_per_step=elapsed / max(steps - warm, 1)
+    )

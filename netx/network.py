@@ -1,0 +1,247 @@
+"""A netx SDNN file read the way lava-dl's ``netx.hdf5.Network`` builds it, as plain integer arrays.
+
+The emulator runs on this description. Every integer here is the one Lava's ``fixed_pt`` models end up using:
+weights after netx's ``optimize_weight_bits`` and Lava Dense's clip/truncate, thresholds and biases after the
+SigmaDelta process's ``<< (spike_exp + state_exp)``. Reading the file (not our metadata) keeps the emulator
+usable on any netx SDNN, such as lava-dl's PilotNet.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.errors import NetxError
+from neuroflyer.netx.metadata import open_netx
+
+DELTA = "delta"
+SIGMA_DELTA = "sigma_delta"
+SIGMA = "sigma"
+
+
+@dataclass
+class Layer:
+    """One netx block: an optional Dense synapse followed by one neuron population."""
+
+    neuron: str
+    """``DELTA`` (netx Input block), ``SIGMA_DELTA`` (Dense + ReLU) or ``SIGMA`` (Dense + integrator)."""
+    n_in: int
+    """Inputs of the block (equal to ``n_out`` for the Input block)."""
+    n_out: int
+    """Neurons in the block."""
+    vth: int = 0
+    """Delta threshold in state units (vThMant << 12); unused by SIGMA."""
+    bias: np.ndarray | None = None
+    """Per-neuron bias in state units (int32), SIGMA_DELTA only."""
+    weight: np.ndarray | None = None
+    """(n_out, n_in) int32 weights exactly as Lava's Dense model multiplies them; None for the Input block."""
+    weight_exp: int = 0
+    """Shift applied to the Dense accumulator: left if positive, right (floor) if negative."""
+    graded_input: bool = True
+    """False when the Dense gets ``num_message_bits = 0`` and Lava treats inputs as binary spikes."""
+    vth_mant: int = 0
+    """The file's vThMant (threshold * 64), kept for reports."""
+
+
+@dataclass
+class NetxNetwork:
+    """The layers of a netx SDNN file in order, plus where the input goes."""
+
+    layers: list[Layer]
+    """Blocks as netx creates them (the input-without-neuron and flatten entries produce none)."""
+    path: str = ""
+    """File the network was read from."""
+
+    @property
+    def n_in(self) -> int:
+        return self.layers[0].n_in
+
+    @property
+    def n_out(self) -> int:
+        return self.layers[-1].n_out
+
+    @property
+    def input_is_delta(self) -> bool:
+        """True when inputs go to a Delta neuron's ``a_in`` (ints x * 2**6), False for a Dense (spikes)."""
+        return self.layers[0].neuron == DELTA
+
+    def with_thresholds(self, vth_mant: int | None = None, input_vth_mant: int | None = None) -> NetxNetwork:
+        """A copy with other thresholds (for the report's threshold-0 comparison); weights are shared."""
+        shift = fp.SPIKE_EXP + fp.STATE_EXP
+        layers = []
+        for layer in self.layers:
+            new = Layer(**vars(layer))
+            mant = input_vth_mant if layer.neuron == DELTA else vth_mant
+            if mant is not None and layer.neuron != SIGMA:
+                new.vth, new.vth_mant = int(mant) << shift, int(mant)
+            layers.append(new)
+        return NetxNetwork(layers=layers, path=self.path)
+
+
+def load_network(path: str | Path, input_message_bits: int = 16) -> NetxNetwork:
+    """Read a netx SDNN file.
+
+    Args:
+        path: the ``.net`` file.
+        input_message_bits: what ``netx.hdf5.Network`` is given for a first layer that is a Dense (graded
+            input unless 0); an Input block overrides it with its own 16 bits, exactly as netx does.
+
+    Raises:
+        NetxError: missing or non-HDF5 file, no ``layer`` group, or a layer the SDNN emulator does not model.
+    """
+    with open_netx(path) as h5:
+        if "layer" not in h5:
+            raise NetxError(f"{path} is HDF5 but not a netx network (no 'layer' group)")
+        group = h5["layer"]
+        layers: list[Layer] = []
+        message_bits = input_message_bits
+        n_prev: int | None = None
+        for i in range(len(group)):
+            if str(i) not in group:
+                raise NetxError(f"{path}: layers are not numbered 0..{len(group) - 1} (no layer/{i})")
+            cfg = group[str(i)]
+            kind = _string(cfg["type"][()])
+            where = f"{path}: layer {i} ({kind})"
+            if kind == "input":
+                n = int(np.prod(cfg["shape"][()]))
+                n_prev = n
+                if "neuron" in cfg:
+                    neuron = _neuron(cfg["neuron"], where)
+                    if "weight" in cfg or "bias" in cfg:
+                        # Lava's Input block ignores its transform; refusing keeps the file's meaning clear.
+                        raise NetxError(f"{where}: input transforms (weight/bias) are not supported")
+                    layers.append(Layer(neuron=DELTA, n_in=n, n_out=n, **_threshold(neuron)))
+                    message_bits = neuron["message_bits"]
+            elif kind == "flatten":
+                continue  # a reshape only; dense layers see the same flat vector
+            elif kind == "dense":
+                if "delay" in cfg:
+                    raise NetxError(f"{where}: synaptic delays are not supported")
+                if "neuron" not in cfg:
+                    raise NetxError(f"{where}: a dense layer without an SDNN neuron is not supported")
+                neuron = _neuron(cfg["neuron"], where)
+                w_file = cfg["weight"][()].astype(int)  # NetDict truncates the stored floats the same way
+                n_out = int(np.prod(cfg["shape"][()]))
+                if w_file.ndim == 1:
+                    w_file = w_file.reshape(n_out, -1)
+                if w_file.shape[0] != n_out or (n_prev is not None and w_file.shape[1] != n_prev):
+                    raise NetxError(f"{where}: weight shape {w_file.shape} does not fit {n_prev} -> {n_out}")
+                weight, weight_exp = lava_dense_weights(w_file)
+                layer = Layer(
+                    neuron=SIGMA if neuron["sigma_output"] else SIGMA_DELTA,
+                    n_in=w_file.shape[1],
+                    n_out=n_out,
+                    weight=weight,
+                    weight_exp=weight_exp,
+                    graded_input=message_bits > 0,
+                )
+                if not neuron["sigma_output"]:
+                    vars(layer).update(_threshold(neuron))
+                    bias = cfg["bias"][()].astype(int) if "bias" in cfg else np.zeros(n_out, dtype=int)
+                    shift = fp.SPIKE_EXP + fp.STATE_EXP
+                    layer.bias = np.broadcast_to(bias.astype(np.int32), (n_out,)).copy() << np.int32(shift)
+                layers.append(layer)
+                message_bits = neuron["message_bits"]
+                n_prev = n_out
+            else:
+                raise NetxError(f"{where}: layer type {kind!r} is not supported by the SDNN emulator")
+    if not layers:
+        raise NetxError(f"{path}: no layers")
+    if layers[-1].neuron != SIGMA:
+        # The project reads integer states from a Sigma; a spiking last layer would need a decoder.
+        raise NetxError(f"{path}: the last layer is not a Sigma (sigma_output) layer")
+    return NetxNetwork(layers=layers, path=str(path))
+
+
+def require_shape(net: NetxNetwork, n_in: int, n_out: int) -> None:
+    """Raise ``NetxError`` unless the network maps ``n_in`` inputs to ``n_out`` outputs."""
+    if (net.n_in, net.n_out) != (n_in, n_out):
+        raise NetxError(
+            f"{net.path}: network has {net.n_in} inputs and {net.n_out} outputs; expected {n_in} -> {n_out}"
+        )
+
+
+def netx_optimize_weight_bits(weight: np.ndarray) -> tuple[np.ndarray, int, int]:
+    """lava-dl 0.6.0 ``netx.utils.optimize_weight_bits``, restated so the emulator does not import netx.
+
+    Returns ``(weights, num_weight_bits, weight_exponent)``; a test checks it against the original. The
+    arithmetic is kept line for line (including the clip to [-256, 254] of mixed-sign matrices) because Lava
+    uses its output.
+    """
+    max_w, min_w = np.max(weight), np.min(weight)
+    if (max_w > 254 and min_w < 0) or (min_w < -256 and max_w > 0):
+        weight = np.clip(weight, -256, 254)
+        max_w, min_w = np.max(weight), np.min(weight)
+    if max_w < 0:
+        scale, is_signed = -256 / min_w, 0
+    elif min_w >= 0:
+        scale, is_signed = 255 / max_w, 0
+    else:
+        scale, is_signed = np.min([127 / max_w, -128 / min_w]), 1
+    scale_bits = np.floor(np.log2(scale)) + is_signed
+    n = 8
+    while n > 0 and np.sum(np.abs(weight / (2**n) - np.round(weight / (2**n)))) != 0:
+        n -= 1
+    n -= is_signed
+    num_weight_bits = 8 - scale_bits - n
+    weight = np.left_shift(weight.astype(np.int32), int(scale_bits))
+    return weight.astype(int), int(num_weight_bits), int(-scale_bits)
+
+
+def lava_dense_weights(w_file: np.ndarray) -> tuple[np.ndarray, int]:
+    """The int32 weight matrix and accumulator shift Lava's ``PyDenseModelBitAcc`` uses for file weights."""
+    # Imported here: lava.utils is light, but the emulator should not pay for it unless it reads a file.
+    from lava.utils.weightutils import clip_weights, determine_sign_mode, truncate_weights
+
+    weight, num_weight_bits, weight_exp = netx_optimize_weight_bits(w_file)
+    weight = weight.astype(np.int32)  # the Dense Var is int32
+    # netx does not pass its sign mode to the synapse: the Dense model re-derives it from the shifted weights.
+    sign_mode = determine_sign_mode(weight)
+    weight = clip_weights(weight, sign_mode, num_bits=8)
+    weight = truncate_weights(weight, sign_mode, num_weight_bits)
+    return np.ascontiguousarray(weight, dtype=np.int32), weight_exp
+
+
+def _string(value) -> str:
+    if isinstance(value, np.ndarray):
+        value = value.reshape(-1)[0]
+    return value.decode("ascii") if isinstance(value, bytes) else str(value)
+
+
+def _neuron(cfg, where: str) -> dict:
+    kind = _string(cfg["type"][()])
+    if kind != "SDNN":
+        raise NetxError(f"{where}: neuron type {kind!r} is not an SDNN neuron")
+    return {
+        "vth_mant": int(cfg["vThMant"][()]) if "vThMant" in cfg else 0,
+        "sigma_output": "sigma_output" in cfg,
+        "message_bits": int(cfg["messageBits"][()]) if "messageBits" in cfg else fp.MESSAGE_BITS,
+    }
+
+
+def _threshold(neuron: dict) -> dict:
+    return {"vth": neuron["vth_mant"] << (fp.SPIKE_EXP + fp.STATE_EXP), "vth_mant": neuron["vth_mant"]}
+
+
+def load_actor_network(path: str | Path):
+    """A converted actor's file: its network (checked to be OBS_DIM -> ACTION_DIM) and its metadata.
+
+    This is what the project's Lava graph and the emulator's ``act`` need; a plain netx file is refused.
+
+    Raises:
+        NetxError: missing, non-HDF5 or unsupported file, no neuroflyer metadata, or another shape.
+    """
+    from neuroflyer.models.actor import ACTION_DIM, OBS_DIM
+    from neuroflyer.netx.metadata import read_metadata
+
+    net = load_network(path)
+    require_shape(net, OBS_DIM, ACTION_DIM)
+    meta = read_metadata(path)
+    if meta is None:
+        raise NetxError(f"{path}: no neuroflyer metadata (not written by `neuroflyer export`)")
+    if not net.input_is_delta:
+        raise NetxError(f"{path}: layer 0 is not an Input (Delta) block; observations cannot be fed")
+    return net, meta

@@ -1,0 +1,33 @@
+"""Small netx files for the netx tests (a module of its own: ``conftest`` is not importable by name)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+PILOTNET = Path(__file__).resolve().parents[3] / "shared" / "peer" / "pilotnet_sdnn_dense.net"
+
+
+def write_sdnn(path: Path, sizes: list[int], weights: list[np.ndarray], biases=None, vth=(0, 0)) -> Path:
+    """A netx SDNN file written with h5py: Input(sizes[0]) -> Dense ... -> Output, weights in x64 units."""
+    biases = biases or [None] * (len(weights) - 1)
+    with h5py.File(path, "w") as h5:
+        g = h5.create_group("layer/0")
+        g.create_dataset("type", (1,), "S10", [b"input"])
+        g.create_dataset("shape", data=np.array([sizes[0]]))
+        g.create_dataset("neuron/type", data="SDNN")
+        g.create_dataset("neuron/vThMant", data=vth[0])
+        for i, w in enumerate(weights, start=1):
+            g = h5.create_group(f"layer/{i}")
+            g.create_dataset("type", (1,), "S10", [b"dense"])
+            g.create_dataset("shape", data=np.array([w.shape[0]]))
+            g.create_dataset("weight", data=np.asarray(w, dtype=np.float32))
+            g.create_dataset("neuron/type", data="SDNN")
+            g.create_dataset("neuron/vThMant", data=vth[1])
+            if i == len(weights):
+                g.create_dataset("neuron/sigma_output", data=True)
+            elif biases[i - 1] is not None:
+                g.create_dataset("bias", data=np.asarray(biases[i - 1], dtype=np.float32))
+    return path

@@ -1,0 +1,70 @@
+import numpy as np
+import pytest
+import torch
+from netx_helpers import PILOTNET, write_sdnn
+
+from neuroflyer.cli import main
+
+
+def _checkpoint(path, actor, activation="relu"):
+    state = {f"actor.{k}": v for k, v in actor.state_dict().items()}
+    torch.save({"model_state_dict": state, "infos": {"neuroflyer": {"activation": activation}}}, path)
+    return path
+
+
+def test_export_then_verify(tmp_path, actor, calibration_obs, capsys):
+    np.save(tmp_path / "obs.npy", calibration_obs)
+    ckpt = _checkpoint(tmp_path / "policy.pt", actor)
+    out = tmp_path / "actor.net"
+    rc = main(
+        ["export", "--policy", str(ckpt), "--out", str(out), "--calibration-obs", str(tmp_path / "obs.npy")]
+    )
+    printed = capsys.readouterr().out
+    assert rc == 0 and out.exists()
+    assert "open-loop |action error|" in printed and "threshold 0" in printed
+    assert main(["verify", str(out), "--steps", "40"]) == 0
+    assert "largest |emulator - Lava| difference: 0 integer units" in capsys.readouterr().out
+
+
+def test_verify_pilotnet(capsys):
+    assert main(["verify", str(PILOTNET), "--steps", "30", "--seed", "2"]) == 0
+    assert "difference: 0 integer units" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("case", ["missing", "not_hdf5"])
+def test_verify_bad_file_exits_2(tmp_path, case, capsys):
+    path = tmp_path / "x.net"
+    if case == "not_hdf5":
+        path.write_bytes(b"\x00garbage")
+    assert main(["verify", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "does not exist" in err if case == "missing" else "not an HDF5 file" in err
+
+
+def test_export_checkpoint_with_other_activation_exits_2(tmp_path, actor, calibration_obs, capsys):
+    np.save(tmp_path / "obs.npy", calibration_obs)
+    ckpt = _checkpoint(tmp_path / "policy.pt", actor, activation="elu")
+    rc = main(
+        [
+            "export",
+            "--policy",
+            str(ckpt),
+            "--out",
+            str(tmp_path / "a.net"),
+            "--calibration-obs",
+            str(tmp_path / "obs.npy"),
+        ]
+    )
+    assert rc == 2 and "activation is 'elu'" in capsys.readouterr().err
+
+
+def test_bench_refuses_other_shape(tmp_path, capsys):
+    path = write_sdnn(tmp_path / "13_5.net", [13], [np.full((8, 13), 2), np.full((5, 8), 2)])
+    import argparse
+
+    from neuroflyer.apps import bench_inference
+
+    parser = argparse.ArgumentParser()
+    bench_inference.configure(parser)
+    assert bench_inference.run(parser.parse_args(["--net", str(path)])) == 2
+    assert "expected 12 -> 6" in capsys.readouterr().out

@@ -1,0 +1,90 @@
+import numpy as np
+import pytest
+from netx_helpers import write_sdnn
+
+from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.emulator import Emulator
+from neuroflyer.netx.errors import NetxError
+
+
+@pytest.fixture
+def two_neuron_file(tmp_path):
+    # Input(2) -> Dense 2->2 (identity, weight 1.0 = 64) -> Output 2->1 (weight 1.0), thresholds 0.
+    return write_sdnn(tmp_path / "two.net", [2], [np.eye(2) * 64, np.array([[64.0, 0.0]])])
+
+
+def test_counts_on_a_hand_built_two_neuron_network(two_neuron_file):
+    emu = Emulator.from_file(two_neuron_file)
+    x = np.array([[64, 0], [64, 0], [128, 0], [128, 0]])  # input neuron 0 changes at steps 1 and 3
+    y = emu.run(x)
+    # Two Dense delays: the change at step 1 reaches the output at step 3, the one at step 3 at step 5.
+    assert y[:, 0].tolist() == [0, 0, 1 << 18, 1 << 18]
+    counts = emu.counts()
+    assert counts.names == ["input", "dense1", "output"]
+    np.testing.assert_allclose(counts.messages, [2 / 4, 2 / 4, 1.0])  # output: its 1 value every step
+    np.testing.assert_allclose(counts.synops, [0.0, 2 * 2 / 4, 2 * 1 / 4])
+    np.testing.assert_allclose(counts.dense_macs, [0, 4, 2])
+
+
+def _upstream_corrected(sigma, act_sent, a_in, bias, vth):
+    """lava PR #875's formulation (act = what receivers reconstructed), for one step."""
+    sigma = sigma + a_in
+    act = np.maximum(sigma + bias, 0)
+    delta = act - act_sent
+    s_out = np.right_shift(np.where(np.abs(delta) >= vth, delta, 0), 6)
+    return sigma, act_sent + (s_out << 6), s_out
+
+
+def test_corrected_residue_form_equals_upstream_formulation(tmp_path):
+    rng = np.random.default_rng(3)
+    path = write_sdnn(
+        tmp_path / "n.net", [3], [rng.integers(-40, 40, (4, 3)) * 2, np.eye(4)[:2] * 64], vth=(0, 2)
+    )
+    emu = Emulator.from_file(path, corrected=True)
+    w1 = emu.net.layers[1]
+    sigma, sent = np.zeros(4, np.int64), np.zeros(4, np.int64)
+    x = rng.integers(-200, 200, (40, 3))
+    msgs = []
+    for t in range(40):
+        emu.step(x[t][None])
+        msgs.append(emu._s_out[3:, 0].copy())
+    # Drive the upstream formula with the same Dense inputs (input Delta spikes delayed one step).
+    s_in = np.diff(np.vstack([np.zeros((1, 3)), x]), axis=0).astype(np.int64) << 6
+    a = np.zeros(4, np.int64)
+    for t in range(40):
+        sigma, sent, s_out = _upstream_corrected(sigma, sent, a, w1.bias.astype(np.int64), w1.vth)
+        assert s_out.tolist() == msgs[t].tolist(), t
+        a = (
+            (w1.weight.astype(np.int64) @ s_in[t]) >> -w1.weight_exp
+            if w1.weight_exp < 0
+            else w1.weight @ s_in[t]
+        )
+
+
+def test_batch_rows_are_independent_and_equal_batch_one(exported):
+    rng = np.random.default_rng(1)
+    x = rng.integers(-300, 300, (30, 3, 12))
+    batched = Emulator.from_file(exported.path, batch=3).run(x)
+    for b in range(3):
+        single = Emulator.from_file(exported.path).run(x[:, b])
+        np.testing.assert_array_equal(batched[:, b], single)
+
+
+def test_act_holds_the_observation_for_steps_per_control(exported, calibration_obs):
+    meta = exported.meta
+    emu = Emulator.from_file(exported.path)
+    ref = Emulator.from_file(exported.path)
+    for obs in calibration_obs[:20]:
+        a = emu.act(obs[None])
+        x, _ = fp.quantize_observation(obs[None], meta)
+        for _ in range(meta.steps_per_control):
+            y = ref.step(x)
+        np.testing.assert_array_equal(a, fp.dequantize_action(y, meta))
+    assert emu.act(np.zeros((1, 12))).shape == (1, 6)
+
+
+def test_act_needs_metadata():
+    from netx_helpers import PILOTNET
+
+    with pytest.raises(NetxError, match="no neuroflyer metadata"):
+        Emulator.from_file(PILOTNET).act(np.zeros((1, 2560)))

@@ -1,0 +1,37 @@
+"""The emulator against netx in Lava (CPU, fixed_pt): equal to the last integer. A few seconds each."""
+
+import numpy as np
+import pytest
+from netx_helpers import PILOTNET
+
+from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.emulator import Emulator
+from neuroflyer.netx.lava_run import run_in_lava
+from neuroflyer.netx.synthetic import episode_observations
+
+
+@pytest.mark.parametrize("corrected", [True, False])
+def test_exported_actor_matches_lava_bit_for_bit(exported, corrected):
+    obs = episode_observations(1, 20, seed=11)
+    x, _ = fp.quantize_observation(np.repeat(obs, exported.meta.steps_per_control, axis=0), exported.meta)
+    lava = run_in_lava(exported.path, x, corrected=corrected)
+    emulated = Emulator.from_file(exported.path, corrected=corrected).run(x)
+    assert np.abs(lava.outputs).max() > 0
+    np.testing.assert_array_equal(emulated, lava.outputs)
+
+
+def test_corrected_and_stock_models_differ(exported):
+    obs = episode_observations(1, 20, seed=11)
+    x, _ = fp.quantize_observation(np.repeat(obs, 4, axis=0), exported.meta)
+    stock = Emulator.from_file(exported.path, corrected=False).run(x)
+    corrected = Emulator.from_file(exported.path, corrected=True).run(x)
+    assert np.any(stock != corrected)
+
+
+def test_pilotnet_matches_lava_bit_for_bit():
+    rng = np.random.default_rng(5)
+    x = np.clip(np.cumsum(rng.integers(-24, 25, (50, 2560)), axis=0), -256, 254)
+    lava = run_in_lava(PILOTNET, x)
+    emulated = Emulator.from_file(PILOTNET).run(x)
+    assert np.abs(lava.outputs).max() > 0
+    np.testing.assert_array_equal(emulated, lava.outputs)

@@ -1,0 +1,78 @@
+import h5py
+import numpy as np
+import pytest
+from netx_helpers import PILOTNET, write_sdnn
+
+from neuroflyer.netx.errors import NetxError
+from neuroflyer.netx.network import (
+    DELTA,
+    SIGMA,
+    SIGMA_DELTA,
+    load_actor_network,
+    load_network,
+    netx_optimize_weight_bits,
+)
+
+
+def test_optimize_weight_bits_matches_netx():
+    from lava.lib.dl.netx.utils import optimize_weight_bits
+
+    rng = np.random.default_rng(0)
+    cases = [
+        rng.integers(-128, 128, (5, 7)) * 2,
+        rng.integers(0, 40, (3, 4)) * 2,
+        -rng.integers(1, 60, (3, 4)),
+        rng.integers(-300, 300, (4, 4)),
+        np.array([[64, 0], [0, 64]]),
+    ]
+    for w in cases:
+        ours = netx_optimize_weight_bits(w.copy())
+        theirs = optimize_weight_bits(w.copy())
+        np.testing.assert_array_equal(ours[0], theirs[0])
+        assert ours[1:] == (theirs[1], theirs[2]), w
+
+
+def test_pilotnet_layers_are_read_as_netx_builds_them():
+    net = load_network(PILOTNET)
+    assert [layer.neuron for layer in net.layers] == [DELTA, SIGMA_DELTA, SIGMA_DELTA, SIGMA_DELTA, SIGMA]
+    assert [(layer.n_in, layer.n_out) for layer in net.layers] == [
+        (2560, 2560),
+        (2560, 100),
+        (100, 50),
+        (50, 10),
+        (10, 1),
+    ]
+    assert [layer.vth_mant for layer in net.layers[:4]] == [0, 23, 1, 6]
+    assert net.input_is_delta
+
+
+@pytest.mark.parametrize("kind", ["missing", "text", "hdf5_without_layers"])
+def test_bad_files_raise_netx_error(tmp_path, kind):
+    path = tmp_path / "bad.net"
+    if kind == "text":
+        path.write_text("not a network")
+    elif kind == "hdf5_without_layers":
+        with h5py.File(path, "w") as h5:
+            h5.create_group("something")
+    with pytest.raises(
+        NetxError,
+        match={"missing": "does not exist", "text": "not an HDF5", "hdf5_without_layers": "no 'layer'"}[kind],
+    ):
+        load_network(path)
+
+
+def test_other_shape_is_refused_where_ours_is_required(tmp_path):
+    path = write_sdnn(tmp_path / "13_5.net", [13], [np.full((8, 13), 2), np.full((5, 8), 2)])
+    net = load_network(path)
+    assert (net.n_in, net.n_out) == (13, 5)
+    with pytest.raises(NetxError, match="13 inputs and 5 outputs; expected 12 -> 6"):
+        load_actor_network(path)
+
+
+def test_unsupported_layer_type_is_named(tmp_path):
+    path = write_sdnn(tmp_path / "conv.net", [4], [np.full((3, 4), 2), np.full((2, 3), 2)])
+    with h5py.File(path, "r+") as h5:
+        del h5["layer/1/type"]
+        h5["layer/1"].create_dataset("type", (1,), "S10", [b"conv"])
+    with pytest.raises(NetxError, match="layer 1.*'conv' is not supported"):
+        load_network(path)
