@@ -34,6 +34,8 @@ from neuroflyer.netx.network import DELTA, SIGMA, SIGMA_DELTA, NetxNetwork, load
 
 MAX_FLOAT_FAN_IN = 1 << 13
 """Largest fan-in whose float64 matmul is provably exact (see the module docstring)."""
+COUNT_CHUNK = 32
+"""Steps of nonzero-message masks kept before they are summed (one cheap numpy call per step)."""
 
 
 @dataclass
@@ -151,7 +153,8 @@ class Emulator:
         self._acc_i = np.zeros((n_den, b), np.int64)
         self._y = self._sigma[self.n_sd :]
         self._any_vth = bool(self._vth.any())
-        self._nonzero = np.zeros((n_spk, b), bool)
+        # Counting: each step writes its nonzero mask into the next slot; full chunks are summed at once.
+        self._nonzero = np.zeros((COUNT_CHUNK, n_spk, b), bool)
         self._zeros = np.zeros((n_spk, b), i32)  # comparing with an array skips numpy's slow scalar path
         # numpy scalars of the right type, for the same reason (a Python int costs ~1 us per call at batch 1).
         self._state_exp = np.int32(fp.STATE_EXP)
@@ -171,17 +174,37 @@ class Emulator:
             require_shape(net, meta.obs_dim, meta.action_dim)
         return cls(net, batch, corrected, meta, **kwargs)
 
-    def reset(self) -> None:
-        """Zero every state and buffer, as a freshly built Lava network starts."""
-        for arr in (self._act, self._r, self._sigma, self._buf, self._row_counts, self._x_counts):
+    def reset(self, rows: np.ndarray | list[int] | None = None) -> None:
+        """Zero the network state, as a freshly built Lava network starts.
+
+        Args:
+            rows: batch indices (or a boolean mask of length B) of the robots to reset, e.g. those whose episode
+                just ended; None resets all of them and the counts.
+        """
+        if rows is not None:
+            cols = np.asarray(rows)
+            for arr in (self._act, self._r, self._sigma, self._buf):
+                arr[:, cols] = 0
+            self._sigma[: self.n_sd, cols] = self._bias
+            return
+        for arr in (
+            self._act,
+            self._r,
+            self._sigma,
+            self._buf,
+            self._row_counts,
+            self._x_counts,
+            self._nonzero,
+        ):
             arr.fill(0)
+        self._slot = 0
         # SigmaDelta rows hold sigma + bias: one add less per step, same act (int32 sums are modular).
         self._sigma[: self.n_sd] += self._bias
         self._steps = 0
         self._peak_state = np.zeros(len(self.net.layers), np.int64)
         self._peak_message = np.zeros(len(self.net.layers), np.int64)
         self.saturated = 0
-        """Observation entries ``act`` saturated at the input limit since the last reset."""
+        """Observation entries ``act`` saturated at the input limit since the last full reset."""
 
     def step(self, x_int: np.ndarray) -> np.ndarray:
         """One Lava time step.
@@ -204,7 +227,7 @@ class Emulator:
         else:
             np.copyto(self._x, x_t, casting="unsafe")
         if nsd:
-            np.maximum(self._sigma[:nsd], 0, out=act[nd:])  # sigma rows hold sigma + bias, see reset
+            np.maximum(self._sigma[:nsd], self._zeros[:nsd], out=act[nd:])  # rows hold sigma + bias (reset)
         np.add(act, self._r, out=delta)  # = act_new - act + residue
         if self._any_vth:
             np.abs(delta, out=self._tmp)
@@ -222,8 +245,10 @@ class Emulator:
         if self.track_peaks:
             self._record_peaks()
         if self.counting:
-            np.not_equal(s_out, self._zeros, out=self._nonzero)
-            self._row_counts += self._nonzero
+            np.not_equal(s_out, self._zeros, out=self._nonzero[self._slot])
+            self._slot += 1
+            if self._slot == COUNT_CHUNK:
+                self._flush_counts()
             if not self.has_delta:
                 self._x_counts += self._x != 0
         self._dense_step()
@@ -264,6 +289,7 @@ class Emulator:
 
         The output Sigma sends its whole state every step, so its messages are ``n_out`` per inference.
         """
+        self._flush_counts()
         n = max(self._steps * self.batch, 1)
         names = _layer_names(self.net)
         rows = self._row_counts.sum(axis=1)
@@ -286,6 +312,10 @@ class Emulator:
             "state": self._peak_state / float(1 << fp.OUTPUT_EXP),
             "message": self._peak_message / float(1 << fp.MESSAGE_EXP),
         }
+
+    def _flush_counts(self) -> None:
+        self._row_counts += self._nonzero[: self._slot].sum(axis=0)
+        self._slot = 0
 
     def _dense_step(self) -> None:
         # Each Dense computes next step's buffer from this step's spikes (Lava sends a_buff before receiving).

@@ -88,3 +88,16 @@ def test_act_needs_metadata():
 
     with pytest.raises(NetxError, match="no neuroflyer metadata"):
         Emulator.from_file(PILOTNET).act(np.zeros((1, 2560)))
+
+
+def test_reset_of_some_rows_restarts_only_those_robots(exported):
+    rng = np.random.default_rng(4)
+    x = rng.integers(-300, 300, (12, 2, 12))
+    emu = Emulator.from_file(exported.path, batch=2)
+    emu.run(x[:6])
+    emu.reset(rows=[1])
+    out = emu.run(x[6:])
+    fresh = Emulator.from_file(exported.path).run(x[6:, 1])
+    continued = Emulator.from_file(exported.path).run(x[:, 0])[6:]
+    np.testing.assert_array_equal(out[:, 1], fresh)
+    np.testing.assert_array_equal(out[:, 0], continued)
