@@ -29,6 +29,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--no-rescale", action="store_true", help="export the weights unscaled (must fit 8 bit)"
     )
     parser.add_argument(
+        "--greedy-scales", action="store_true", help="largest scales the limits allow, without the search"
+    )
+    parser.add_argument(
         "--state-target", type=float, default=24.0, help="largest calibrated state (24-bit limit 32)"
     )
     parser.add_argument(
@@ -80,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
             steps_per_control=args.steps_per_control,
             input_gain=args.input_gain,
             rescale=not args.no_rescale,
+            search_scales=not args.greedy_scales,
             limits=ScaleLimits(state_target=args.state_target, message_target=args.message_target),
             corrected=not args.stock_sigma_delta,
         )

@@ -20,7 +20,7 @@ from neuroflyer.models.actor import ACTION_DIM, OBS_DIM
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.metadata import SdnnMetadata, write_metadata
-from neuroflyer.netx.rescale import ScaleLimits, Scales, apply_scales, choose_scales
+from neuroflyer.netx.rescale import ScaleLimits, Scales, SdnnTarget, apply_scales, choose_scales
 
 
 @dataclass
@@ -37,6 +37,8 @@ class ConversionConfig:
     """Fixed input gain c; None chooses it by calibration (capped at ``limits.max_input_gain``)."""
     rescale: bool = True
     """Rescale layers by ReLU homogeneity; without it weights beyond the 8-bit range are an error."""
+    search_scales: bool = True
+    """Pick the scales with the smallest quantized error within the limits (else the largest allowed)."""
     limits: ScaleLimits | None = None
     """Bounds for the rescaling (defaults: ``ScaleLimits()``)."""
     corrected: bool = True
@@ -153,7 +155,14 @@ def convert_actor(
         )
     limits = cfg.limits or ScaleLimits()
     if cfg.rescale:
-        scales = choose_scales(weights, biases, obs, limits, cfg.input_gain)
+        input_threshold = cfg.threshold if cfg.input_threshold is None else cfg.input_threshold
+        target = SdnnTarget(
+            threshold_mant(cfg.threshold),
+            threshold_mant(input_threshold),
+            cfg.steps_per_control,
+            cfg.corrected,
+        )
+        scales = choose_scales(weights, biases, obs, limits, cfg.input_gain, cfg.search_scales, target)
     else:
         gain = 1.0 if cfg.input_gain is None else float(cfg.input_gain)
         scales = Scales(gain, (1.0,) * (len(weights) - 1), np.ones(weights[-1].shape[0]))

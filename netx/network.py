@@ -129,20 +129,8 @@ def load_network(path: str | Path, input_message_bits: int = 16) -> NetxNetwork:
                     w_file = w_file.reshape(n_out, -1)
                 if w_file.shape[0] != n_out or (n_prev is not None and w_file.shape[1] != n_prev):
                     raise NetxError(f"{where}: weight shape {w_file.shape} does not fit {n_prev} -> {n_out}")
-                weight, weight_exp = lava_dense_weights(w_file)
-                layer = Layer(
-                    neuron=SIGMA if neuron["sigma_output"] else SIGMA_DELTA,
-                    n_in=w_file.shape[1],
-                    n_out=n_out,
-                    weight=weight,
-                    weight_exp=weight_exp,
-                    graded_input=message_bits > 0,
-                )
-                if not neuron["sigma_output"]:
-                    vars(layer).update(_threshold(neuron))
-                    bias = cfg["bias"][()].astype(int) if "bias" in cfg else np.zeros(n_out, dtype=int)
-                    shift = fp.SPIKE_EXP + fp.STATE_EXP
-                    layer.bias = np.broadcast_to(bias.astype(np.int32), (n_out,)).copy() << np.int32(shift)
+                bias = cfg["bias"][()].astype(int) if "bias" in cfg else None
+                layer = dense_layer(w_file, bias, neuron, graded_input=message_bits > 0)
                 layers.append(layer)
                 message_bits = neuron["message_bits"]
                 n_prev = n_out
@@ -154,6 +142,49 @@ def load_network(path: str | Path, input_message_bits: int = 16) -> NetxNetwork:
         # The project reads integer states from a Sigma; a spiking last layer would need a decoder.
         raise NetxError(f"{path}: the last layer is not a Sigma (sigma_output) layer")
     return NetxNetwork(layers=layers, path=str(path))
+
+
+def dense_layer(
+    w_file: np.ndarray, bias: np.ndarray | None, neuron: dict, graded_input: bool = True
+) -> Layer:
+    """A Dense block as netx builds it from file integers (weights and bias in x64 units, already int)."""
+    weight, weight_exp = lava_dense_weights(w_file)
+    n_out = w_file.shape[0]
+    layer = Layer(
+        neuron=SIGMA if neuron["sigma_output"] else SIGMA_DELTA,
+        n_in=w_file.shape[1],
+        n_out=n_out,
+        weight=weight,
+        weight_exp=weight_exp,
+        graded_input=graded_input,
+    )
+    if not neuron["sigma_output"]:
+        vars(layer).update(_threshold(neuron))
+        bias = np.zeros(n_out, dtype=int) if bias is None else bias
+        shift = fp.SPIKE_EXP + fp.STATE_EXP
+        layer.bias = np.broadcast_to(bias.astype(np.int32), (n_out,)).copy() << np.int32(shift)
+    return layer
+
+
+def sdnn_from_arrays(
+    weights: list[np.ndarray], biases: list[np.ndarray], vth_mant: int, input_vth_mant: int
+) -> NetxNetwork:
+    """The network netx would build from a file holding these integer weights and biases (x64 units).
+
+    Layout as ``neuroflyer export`` writes it: Input Delta, SigmaDelta layers, Sigma output. Used to try
+    conversions without writing files.
+    """
+    n_in = weights[0].shape[1]
+    layers = [Layer(neuron=DELTA, n_in=n_in, n_out=n_in, **_threshold({"vth_mant": int(input_vth_mant)}))]
+    for i, w in enumerate(weights):
+        last = i == len(weights) - 1
+        neuron = {"vth_mant": int(vth_mant), "sigma_output": last, "message_bits": fp.MESSAGE_BITS}
+        layers.append(
+            dense_layer(
+                np.asarray(w).astype(int), None if last else np.asarray(biases[i]).astype(int), neuron
+            )
+        )
+    return NetxNetwork(layers=layers, path="<in memory>")
 
 
 def require_shape(net: NetxNetwork, n_in: int, n_out: int) -> None:

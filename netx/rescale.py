@@ -20,6 +20,7 @@ activation changes within ``message_target`` of the 16-bit limit 8.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -73,14 +74,55 @@ def float_layers(weights: list[np.ndarray], biases: list[np.ndarray], x: np.ndar
     return out
 
 
+SEARCH_GAINS = (1.0, 0.7, 0.5, 0.35, 0.25)
+"""Fractions of the largest allowed input gain tried by the search."""
+SEARCH_FRACTIONS = tuple(np.geomspace(0.15, 1.0, 8))
+"""Fractions of the largest allowed hidden scale tried by the search, per layer."""
+SEARCH_SAMPLES = 1000
+"""Calibration observations the search's error estimate uses (evenly spaced)."""
+EMULATED_CANDIDATES = 12
+"""Best candidates by the quantized estimate that are then run through the SDNN emulator at the thresholds."""
+EMULATED_WINDOWS = (4, 250)
+"""(robots, observations each): contiguous calibration windows the emulated comparison flies open loop."""
+
+
+@dataclass
+class SdnnTarget:
+    """The fixed-point settings the scales will be used with, so the search can emulate them."""
+
+    vth_mant: int
+    """Hidden-layer vThMant."""
+    input_vth_mant: int
+    """Input layer vThMant."""
+    steps_per_control: int = 4
+    """Lava steps per observation."""
+    corrected: bool = True
+    """Which SigmaDelta model to emulate."""
+
+
 def choose_scales(
     weights: list[np.ndarray],
     biases: list[np.ndarray],
     obs: np.ndarray,
     limits: ScaleLimits | None = None,
     input_gain: float | None = None,
+    search: bool = True,
+    target: SdnnTarget | None = None,
 ) -> Scales:
-    """Largest scales within ``limits`` on the calibration observations ``obs`` (n, n_in), layer by layer."""
+    """Scales within ``limits`` on the calibration observations ``obs`` (n, n_in).
+
+    Without ``search`` every scale is the largest allowed, layer by layer. That is not always best: with the
+    output scale pinned by its state bound, a larger S2 shrinks the last layer's weights (W3' = S3 / S2 W3)
+    onto fewer 8-bit levels, and a larger input gain does the same to W1. So by default the input gain and the
+    hidden scales are also tried at fractions of their largest values, and the choice with the smallest mean
+    |action error| of the quantized network (8-bit weights and biases, inputs on the 1/64 grid; what the SDNN
+    computes at threshold 0) against the float actor on the calibration data wins. Every candidate respects
+    the limits, since scaling down only moves states and messages further from them.
+
+    Thresholds change the picture (a smaller input gain makes a fixed input threshold coarser in observation
+    units), so with a ``target`` the best candidates by that estimate are flown open loop through the SDNN
+    emulator at the target's thresholds, on windows of the calibration data, and the best of those wins.
+    """
     limits = limits or ScaleLimits()
     obs = np.asarray(obs, dtype=np.float64)
     if obs.ndim != 2 or obs.shape[0] < 2 or obs.shape[1] != weights[0].shape[1]:
@@ -95,7 +137,8 @@ def choose_scales(
     def bound(value: float, limit: float) -> float:
         return limit / value if value > 0 else np.inf
 
-    if input_gain is None:
+    fixed_gain = input_gain is not None
+    if not fixed_gain:
         input_gain = min(
             limits.max_input_gain,
             bound(np.abs(obs).max(), limits.state_target),
@@ -104,29 +147,103 @@ def choose_scales(
     if not np.isfinite(input_gain) or input_gain <= 0:
         raise NetxError(f"input gain {input_gain} is not a positive number")
 
-    hidden, prev = [], input_gain
-    for w, b, z in zip(weights[:-1], biases[:-1], pre[:-1], strict=False):
+    # Bounds of each hidden scale that do not depend on the previous layer's scale.
+    hidden_bounds = []
+    for b, z in zip(biases[:-1], pre[:-1], strict=True):
         h = np.maximum(z, 0.0)
-        s = min(
-            prev * bound(np.abs(w).max(), limits.weight),
-            bound(np.abs(b).max(), limits.weight),
-            bound(max(np.abs(z - b).max(), h.max()), limits.state_target),  # sigma and act are both states
-            bound(step_change(h), limits.message_target),
-        )
-        hidden.append(float(s))
-        prev = s
-    w_out, z_out = weights[-1], pre[-1]
-    output = np.array(
-        [
+        hidden_bounds.append(
             min(
-                prev * bound(np.abs(w_out[j]).max(), limits.weight),
-                bound(np.abs(z_out[:, j]).max(), limits.state_target),
+                bound(np.abs(b).max(), limits.weight),
+                bound(max(np.abs(z - b).max(), h.max()), limits.state_target),  # sigma and act are states
+                bound(step_change(h), limits.message_target),
             )
-            for j in range(w_out.shape[0])
-        ]
+        )
+    w_max = [np.abs(w).max() for w in weights[:-1]]
+    out_w_max = np.abs(weights[-1]).max(axis=1)
+    out_bounds = np.array(
+        [bound(np.abs(pre[-1][:, j]).max(), limits.state_target) for j in range(len(out_w_max))]
     )
-    output[~np.isfinite(output)] = 1.0  # an action whose row is all zero: any scale works
-    return Scales(input_gain=float(input_gain), hidden=tuple(hidden), output=output)
+
+    def build(gain: float, fractions) -> Scales:
+        hidden, prev = [], gain
+        for f, u, m in zip(fractions, hidden_bounds, w_max, strict=True):
+            prev = f * min(u, prev * bound(m, limits.weight))
+            hidden.append(float(prev))
+        output = np.minimum(out_bounds, prev * np.array([bound(m, limits.weight) for m in out_w_max]))
+        output[~np.isfinite(output)] = 1.0  # an action whose row is all zero: any scale works
+        return Scales(input_gain=float(gain), hidden=tuple(hidden), output=output)
+
+    greedy = build(input_gain, [1.0] * len(hidden_bounds))
+    if not search:
+        return greedy
+    idx = np.linspace(0, len(obs) - 1, min(len(obs), SEARCH_SAMPLES)).astype(int)
+    sample = obs[idx]
+    truth = np.clip(float_layers(weights, biases, sample)[-1] + biases[-1], -1.0, 1.0)
+    gains = [input_gain] if fixed_gain else [input_gain * g for g in SEARCH_GAINS]
+    candidates = [greedy] + [
+        build(gain, fractions)
+        for gain in gains
+        for fractions in itertools.product(SEARCH_FRACTIONS, repeat=len(hidden_bounds))
+    ]
+    errors = [quantized_error(weights, biases, c, sample, truth) for c in candidates]
+    order = np.argsort(errors, kind="stable")
+    if target is None:
+        return candidates[order[0]]
+    shortlist = [candidates[0]] + [candidates[i] for i in order[:EMULATED_CANDIDATES] if i != 0]
+    emulated = [emulated_error(weights, biases, c, obs, target) for c in shortlist]
+    return shortlist[int(np.argmin(emulated))]
+
+
+def quantized_error(
+    weights: list[np.ndarray], biases: list[np.ndarray], scales: Scales, obs: np.ndarray, target: np.ndarray
+) -> float:
+    """Mean |action error| of the network with ``scales`` after slayer's 8-bit quantization, inputs on 1/64."""
+    sw, sb = apply_scales(weights, biases, scales)
+    qw = [_quantize_8bit(w) for w in sw]
+    qb = [_quantize_8bit(b) for b in sb] + [np.zeros(sw[-1].shape[0])]
+    u = np.rint(obs * scales.input_gain * fp.WEIGHT_SCALE) / fp.WEIGHT_SCALE
+    y = float_layers(qw, qb, u)[-1] / scales.output + biases[-1]
+    return float(np.abs(np.clip(y, -1.0, 1.0) - target).mean())
+
+
+def emulated_error(
+    weights: list[np.ndarray], biases: list[np.ndarray], scales: Scales, obs: np.ndarray, target: SdnnTarget
+) -> float:
+    """Mean |action error| of the SDNN with ``scales`` flown open loop (emulated) on calibration windows."""
+    from neuroflyer.netx.emulator import Emulator
+    from neuroflyer.netx.metadata import SdnnMetadata
+    from neuroflyer.netx.network import sdnn_from_arrays
+
+    sw, sb = apply_scales(weights, biases, scales)
+    to_int = [np.rint(_quantize_8bit(a) * fp.WEIGHT_SCALE).astype(int) for a in (*sw, *sb)]
+    net = sdnn_from_arrays(to_int[: len(sw)], to_int[len(sw) :], target.vth_mant, target.input_vth_mant)
+    meta = SdnnMetadata(
+        obs_dim=obs.shape[1],
+        action_dim=sw[-1].shape[0],
+        input_gain=scales.input_gain,
+        output_scale=scales.output,
+        output_bias=biases[-1],
+        layer_scales=scales.hidden,
+        threshold=target.vth_mant / fp.WEIGHT_SCALE,
+        input_threshold=target.input_vth_mant / fp.WEIGHT_SCALE,
+        steps_per_control=target.steps_per_control,
+    )
+    robots, length = EMULATED_WINDOWS
+    length = min(length, len(obs) // robots) or len(obs)
+    robots = min(robots, len(obs) // length)
+    starts = np.linspace(0, len(obs) - length, robots).astype(int)
+    windows = np.stack([obs[s : s + length] for s in starts], axis=1)  # (length, robots, n_in)
+    truth = np.clip(float_layers(weights, biases, windows.reshape(-1, obs.shape[1]))[-1] + biases[-1], -1, 1)
+    emu = Emulator(net, batch=robots, corrected=target.corrected, meta=meta, counting=False)
+    actions = np.stack([emu.act(o) for o in windows])
+    return float(np.abs(actions.reshape(truth.shape) - truth).mean())
+
+
+def _quantize_8bit(x: np.ndarray) -> np.ndarray:
+    step = fp.WEIGHT_STEP / fp.WEIGHT_SCALE
+    return np.clip(
+        np.round(x / step) * step, fp.WEIGHT_MIN / fp.WEIGHT_SCALE, fp.WEIGHT_MAX / fp.WEIGHT_SCALE
+    )
 
 
 def apply_scales(

@@ -91,3 +91,41 @@ def test_unscaled_weights_that_would_saturate_are_refused(calibration_obs, tmp_p
     with pytest.raises(NetxError, match="layer 2 weights reach 9.000.*would saturate"):
         convert_actor(actor, calibration_obs, tmp_path / "x.net", ConversionConfig(rescale=False))
     assert not (tmp_path / "x.net").exists()
+
+
+def test_scale_search_is_no_worse_than_greedy(actor, calibration_obs):
+    from neuroflyer.netx.rescale import SdnnTarget, emulated_error, float_layers, quantized_error
+
+    weights, biases = actor_parameters(actor)
+    target = SdnnTarget(vth_mant=6, input_vth_mant=6)
+    greedy = choose_scales(weights, biases, calibration_obs, search=False)
+    searched = choose_scales(weights, biases, calibration_obs, target=target)
+    assert emulated_error(weights, biases, searched, calibration_obs, target) <= emulated_error(
+        weights, biases, greedy, calibration_obs, target
+    )
+    truth = np.clip(float_layers(weights, biases, calibration_obs)[-1] + biases[-1], -1, 1)
+    by_estimate = choose_scales(weights, biases, calibration_obs)
+    assert quantized_error(weights, biases, by_estimate, calibration_obs, truth) <= quantized_error(
+        weights, biases, greedy, calibration_obs, truth
+    )
+
+
+def test_in_memory_network_equals_the_file(exported):
+    from neuroflyer.netx.network import load_network, sdnn_from_arrays
+
+    with h5py.File(exported.path, "r") as h5:
+        w = [h5[f"layer/{i}/weight"][()].astype(int) for i in (1, 2, 3)]
+        b = [h5[f"layer/{i}/bias"][()].astype(int) for i in (1, 2)]
+    built = sdnn_from_arrays(w, b, vth_mant=6, input_vth_mant=6)
+    loaded = load_network(exported.path)
+    for x, y in zip(built.layers, loaded.layers, strict=True):
+        assert (x.neuron, x.n_in, x.n_out, x.vth, x.weight_exp) == (
+            y.neuron,
+            y.n_in,
+            y.n_out,
+            y.vth,
+            y.weight_exp,
+        )
+        for name in ("weight", "bias"):
+            a, c = getattr(x, name), getattr(y, name)
+            assert (a is None and c is None) or np.array_equal(a, c)
