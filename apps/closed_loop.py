@@ -310,11 +310,11 @@ def run_graph(root, run_cfg, num_steps: int, read: Callable[[], T]) -> tuple[T, 
             root.create_runtime(executable=executable)
         t2 = time.perf_counter()
         root.run(condition=RunSteps(num_steps=num_steps, blocking=False))
-        root.wait()
+        _wait(root.runtime)
         t3 = time.perf_counter()
         result = read()
     except BaseException as exc:
-        healthy = isinstance(exc, KeyboardInterrupt)
+        healthy = False
         raise _run_error(exc, root.runtime) from exc
     finally:
         shutdown(root, before, healthy)
@@ -365,10 +365,10 @@ def read_record(record_path: str, task: str, seed: int) -> Episode | None:
 def shutdown(root, before: set, healthy: bool) -> None:
     """Stop the runtime, then make sure no model process forked for it outlives this call.
 
-    A healthy runtime (finished, or interrupted between steps) is stopped through Lava's ``stop()``. After a
-    model process failed, lava 0.10.0's runtime services have already exited and ``stop()`` would wait forever
-    for their answer, so the remaining model processes are terminated and the message infrastructure
-    (shared memory) is shut down directly. lava 0.10.0 has no public call for that; the private attributes
+    A run that finished is stopped through Lava's ``stop()``. After a failure or a Ctrl-C that cannot work in
+    lava 0.10.0 (the runtime services have exited or are blocked, and an interrupted ``wait`` may still hold
+    their channel), so the remaining model processes are terminated and the message infrastructure (shared
+    memory) is shut down directly. lava 0.10.0 has no public call for that; the private attributes
     used are those of ``lava.magma.runtime.runtime.Runtime``.
     """
     runtime = root.runtime
@@ -393,6 +393,42 @@ def shutdown(root, before: set, healthy: bool) -> None:
         if child.is_alive():
             child.kill()
             child.join(timeout=1.0)
+
+
+class _ModelProcessEnded(RuntimeError):
+    """A model process ended during the run while the others still waited for it."""
+
+
+def _wait(runtime, poll_s: float = 0.05, grace_s: float = 1.0) -> None:
+    """``runtime.wait()`` that cannot hang on a failed model process, and that Ctrl-C interrupts at once.
+
+    In lava 0.10.0 a model that raises before sending its step's output leaves its receivers blocked, and the
+    runtime service then waits for their answers forever, so ``wait()`` never returns. The wait therefore runs
+    in a helper thread while this one watches the model processes: one that has ended while the wait is still
+    pending ``grace_s`` later is a failure (a finished run keeps every model process alive until ``stop``).
+    """
+    outcome: dict = {}
+
+    def target():
+        try:
+            runtime.wait()
+        except BaseException as exc:  # handed to the calling thread
+            outcome["error"] = exc
+
+    waiter = threading.Thread(target=target, name="lava-wait", daemon=True)
+    waiter.start()
+    actors = runtime._messaging_infrastructure.actors
+    ended_at = None
+    while waiter.is_alive():
+        waiter.join(poll_s)
+        if ended_at is None and not all(_alive(a) for a in actors):
+            ended_at = time.monotonic()
+        if ended_at is not None and waiter.is_alive() and time.monotonic() - ended_at > grace_s:
+            raise _ModelProcessEnded(
+                "a model process ended during the run; the others were left waiting for it"
+            )
+    if "error" in outcome:
+        raise outcome["error"]
 
 
 def _run_error(exc: BaseException, runtime) -> LavaRunError | LavaInterrupted:

@@ -84,10 +84,6 @@ class MujocoEnv(AbstractProcess):
         cfg = dataclasses.replace(
             cfg, auto_reset=False, **{k: v for k, v in overrides.items() if v is not None}
         )
-        if int(steps_per_control) < 1:
-            raise ValueError(f"steps_per_control must be >= 1, got {steps_per_control}")
-        if cfg.episode_length < 1:
-            raise ValueError(f"episode_length must be >= 1, got {cfg.episode_length}")
         super().__init__(
             seed=int(seed),
             steps_per_control=int(steps_per_control),
@@ -95,6 +91,11 @@ class MujocoEnv(AbstractProcess):
             record_path=None if record_path is None else str(record_path),
             name=name,
         )
+        # Checked after AbstractProcess.__init__: Lava's __del__ needs its attributes even for a refused process.
+        if int(steps_per_control) < 1:
+            raise ValueError(f"steps_per_control must be >= 1, got {steps_per_control}")
+        if cfg.episode_length < 1:
+            raise ValueError(f"episode_length must be >= 1, got {cfg.episode_length}")
         length = cfg.episode_length
         self.act_in = InPort(shape=(ACTION_DIM,))
         self.obs_out = OutPort(shape=(OBS_DIM,))

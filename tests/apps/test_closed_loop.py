@@ -1,0 +1,202 @@
+"""The Lava closed loop: bit-exact against the emulator closed loop, the loihi2 refusal, and failures that
+stop the runtime, name their cause, keep what was measured and leave no model process behind."""
+
+import dataclasses
+import multiprocessing as mp
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import psutil
+import pytest
+import torch
+
+from neuroflyer.apps.closed_loop import LavaRunError, fly_lava_episodes, run_graph
+from neuroflyer.apps.controllers import DEFAULT_NET
+from neuroflyer.apps.episodes import eval_env_config, fly_batch
+from neuroflyer.apps.run_configs import BackendUnavailable, lava_cpu_config, loihi2_available
+from neuroflyer.models.actor import make_actor
+from neuroflyer.netx.convert import convert_actor
+from neuroflyer.netx.emulator import Emulator
+from neuroflyer.netx.errors import NetxError
+
+
+@pytest.fixture(scope="module")
+def net_path(tmp_path_factory) -> Path:
+    """A converted random actor: the closed loop's arithmetic does not care whether the policy is trained."""
+    torch.manual_seed(0)
+    obs = np.random.default_rng(0).normal(size=(256, 12))
+    path = tmp_path_factory.mktemp("sdnn") / "actor.net"
+    convert_actor(make_actor(), obs, path)
+    return path
+
+
+class EmulatorController:
+    """The emulator behind fly_batch's controller interface, with K overridable for the pipelined mode."""
+
+    def __init__(self, path, steps_per_control=None):
+        self.emu = Emulator.from_file(path, batch=1)
+        if steps_per_control is not None:
+            self.emu.meta = dataclasses.replace(self.emu.meta, steps_per_control=steps_per_control)
+
+    def reset(self):
+        self.emu.reset()
+
+    def __call__(self, obs):
+        return self.emu.act(obs)
+
+
+def lava_children() -> list[psutil.Process]:
+    """Live descendants other than the stdlib's resource tracker (one per interpreter, started by the first
+    shared-memory use and meant to live until the interpreter exits)."""
+    out = []
+    for child in psutil.Process().children(recursive=True):
+        try:
+            if child.status() != psutil.STATUS_ZOMBIE and "resource_tracker" not in " ".join(child.cmdline()):
+                out.append(child)
+        except psutil.NoSuchProcess:
+            pass
+    return out
+
+
+@pytest.mark.parametrize(
+    ("task", "steps_per_control", "host_delta"),
+    [("undock", None, False), ("random", 1, True)],
+    ids=["undock-K4", "random-pipelined-host-delta"],
+)
+def test_matches_emulator_bit_for_bit(net_path, task, steps_per_control, host_delta):
+    cfg = dataclasses.replace(eval_env_config(task), episode_length=12)
+    lava = fly_lava_episodes(
+        "lava-cpu", net_path, cfg, [7], steps_per_control=steps_per_control, host_delta=host_delta
+    )[0]
+    ref = fly_batch(EmulatorController(net_path, steps_per_control), cfg, [7])[0]
+    assert lava.actions.shape == (12, 6)
+    assert np.array_equal(lava.actions, ref.actions), f"{np.abs(lava.actions - ref.actions).max()=}"
+    assert np.array_equal(lava.observations, ref.observations)
+    assert np.array_equal(lava.position_error_m, ref.position_error_m)
+    assert np.array_equal(lava.orientation_error_deg, ref.orientation_error_deg)
+    assert np.ptp(lava.actions) > 0.01, "a constant action would make the comparison vacuous"
+    k = steps_per_control or 4
+    assert lava.timing["lava_steps"] == 12 * k and lava.timing["ms_per_lava_step"] > 0
+    assert set(lava.counts) == {"saturated_observations", "saturated_actions", "output_overflows_24bit"}
+
+
+@pytest.mark.skipif(loihi2_available(), reason="lava-loihi is installed here")
+def test_loihi2_refused_before_anything_is_built(net_path, monkeypatch):
+    def no_network(*args, **kwargs):
+        raise AssertionError("a netx Network was built for a backend that cannot run")
+
+    monkeypatch.setattr("lava.lib.dl.netx.hdf5.Network", no_network)
+    with pytest.raises(BackendUnavailable, match="lava-loihi") as info:
+        fly_lava_episodes("loihi2", net_path, eval_env_config("undock"), [0])
+    assert "INRC" in str(info.value) and "--backend lava-cpu" in str(info.value)
+    with pytest.raises(ValueError, match="unknown Lava backend"):
+        fly_lava_episodes("loihi3", net_path, eval_env_config("undock"), [0])
+
+
+def test_bad_netx_file_rejected_before_lava(tmp_path):
+    bad = tmp_path / "notes.net"
+    bad.write_text("not a network")
+    before = mp.active_children()
+    with pytest.raises(NetxError, match="not an HDF5 file"):
+        fly_lava_episodes("lava-cpu", bad, eval_env_config("undock"), [0])
+    with pytest.raises(NetxError, match="does not exist"):
+        fly_lava_episodes("lava-cpu", tmp_path / "missing.net", eval_env_config("undock"), [0])
+    assert mp.active_children() == before
+
+
+def test_simulation_blow_up_stops_cleanly_and_keeps_the_partial_episode(net_path):
+    # Thrust a billion times too strong: MuJoCo diverges within the first control step.
+    cfg = dataclasses.replace(eval_env_config("undock", thrust_scale=1e9), episode_length=20)
+    start = time.perf_counter()
+    with pytest.raises(LavaRunError) as info:
+        fly_lava_episodes("lava-cpu", net_path, cfg, [0, 1])
+    err = info.value
+    assert err.cause_type == "EnvError" and "diverged" in err.cause_message, str(err)
+    assert "diverged" in str(err) and "seed 0" in str(err), "the message must name the original cause"
+    assert "EnvError" in err.child_traceback
+    assert err.partial is not None and len(err.partial.actions) == 1, "the step that diverged is recorded"
+    assert err.episodes == [err.partial]
+    assert lava_children() == [], "model processes outlived the failed run"
+    assert time.perf_counter() - start < 30, "cleanup must not wait out timeouts"
+
+
+def test_exception_in_an_adapter_is_surfaced(net_path):
+    from lava.proc.io import sink, source
+
+    from neuroflyer.processes.quantize.process import Quantize
+
+    obs = np.zeros((12, 6))
+    obs[4, 3] = np.nan
+    src = source.RingBuffer(data=obs)
+    quantize = Quantize(shape=(12,), input_gain=1.0)
+    out = sink.RingBuffer(shape=(12,), buffer=6)
+    src.s_out.connect(quantize.inp)
+    quantize.out.connect(out.a_in)
+    cfg = lava_cpu_config(
+        {source.RingBuffer: source.PySendModelFloat, sink.RingBuffer: sink.PyReceiveModelFixed}
+    )
+    with pytest.raises(LavaRunError, match="non-finite observation at Lava step 4") as info:
+        run_graph(src, cfg, 6, lambda: out.data.get())
+    assert info.value.cause_type == "ValueError"
+    assert lava_children() == []
+
+
+def test_ctrl_c_stops_the_run_and_keeps_the_flown_steps(net_path, tmp_path):
+    script = tmp_path / "fly.py"
+    script.write_text(
+        textwrap.dedent(
+            f"""
+            import dataclasses
+            from neuroflyer.apps.closed_loop import LavaInterrupted, fly_lava_episodes
+            from neuroflyer.apps.episodes import eval_env_config
+            cfg = dataclasses.replace(eval_env_config("undock"), episode_length=100000)
+            try:
+                fly_lava_episodes("lava-cpu", {str(net_path)!r}, cfg, [0])
+            except LavaInterrupted as exc:
+                print("INTERRUPTED", len(exc.partial.actions), exc, flush=True)
+            """
+        )
+    )
+    proc = subprocess.Popen(
+        [sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
+    parent = psutil.Process(proc.pid)
+    try:
+        deadline = time.time() + 60
+        while len(parent.children()) < 5 and time.time() < deadline:  # the model processes are forked
+            time.sleep(0.2)
+        time.sleep(1.0)  # let it fly some control steps
+        forked = [
+            c for c in parent.children(recursive=True) if "resource_tracker" not in " ".join(c.cmdline())
+        ]
+        assert len(forked) >= 5, "the Lava run did not start"
+        os.kill(proc.pid, signal.SIGINT)
+        output, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, output
+    line = next((ln for ln in output.splitlines() if ln.startswith("INTERRUPTED")), None)
+    assert line is not None, output
+    assert int(line.split()[1]) > 0, "no control step was kept"
+    assert "interrupted" in line
+    alive = [c for c in forked if c.is_running() and c.status() != psutil.STATUS_ZOMBIE]
+    assert alive == [], f"left behind: {alive}"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task", ["undock", "random"])
+def test_full_episode_bit_for_bit(net_path, task):
+    path = DEFAULT_NET if DEFAULT_NET.exists() else net_path
+    cfg = eval_env_config(task)
+    lava = fly_lava_episodes("lava-cpu", path, cfg, [3])[0]
+    ref = fly_batch(EmulatorController(path), cfg, [3])[0]
+    assert lava.actions.shape == (cfg.episode_length, 6)
+    assert np.array_equal(lava.actions, ref.actions), f"{np.abs(lava.actions - ref.actions).max()=}"
+    assert np.array_equal(lava.position_error_m, ref.position_error_m)

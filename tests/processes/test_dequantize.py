@@ -1,0 +1,50 @@
+"""The dequantize adapter against ``fixed_point.dequantize_action`` (CPU and Loihi 2 word formats)."""
+
+from types import SimpleNamespace
+
+import numpy as np
+from lava.magma.core.run_conditions import RunSteps
+from lava.proc.io import sink, source
+
+from neuroflyer.apps.run_configs import lava_cpu_config
+from neuroflyer.netx import fixed_point as fp
+from neuroflyer.processes.dequantize.process import Dequantize
+
+SCALE = np.array([2.0, 1.0, 0.5, 4.0, 1.5, 3.0])
+BIAS = np.array([0.1, -0.2, 0.0, 0.05, 0.3, -0.1])
+
+
+def test_dequantize_cpu_and_loihi_words():
+    steps = 8
+    y = np.random.default_rng(2).integers(-(1 << 19), 1 << 19, size=(steps, 6)).astype(np.int32)
+    y[5, 1] = (1 << 23) + 5  # beyond 24 bits: fine in the CPU's int32, wraps on Loihi 2
+    src = source.RingBuffer(data=y.T.copy())
+    cpu = Dequantize(shape=(6,), output_scale=SCALE, output_bias=BIAS)
+    chip = Dequantize(shape=(6,), output_scale=SCALE, output_bias=BIAS, sign_extend=True)
+    out_cpu = sink.RingBuffer(shape=(6,), buffer=steps)
+    out_chip = sink.RingBuffer(shape=(6,), buffer=steps)
+    src.s_out.connect(cpu.inp)
+    src.s_out.connect(chip.inp)
+    cpu.out.connect(out_cpu.a_in)
+    chip.out.connect(out_chip.a_in)
+    extra = {source.RingBuffer: source.PySendModelFixed, sink.RingBuffer: sink.PyReceiveModelFloat}
+    try:
+        src.run(condition=RunSteps(num_steps=steps), run_cfg=lava_cpu_config(extra))
+        got_cpu, got_chip = out_cpu.data.get().T, out_chip.data.get().T
+        counts = [int(cpu.saturated.get()[0]), int(cpu.overflow.get()[0]), int(chip.overflow.get()[0])]
+    finally:
+        src.stop()
+
+    meta = SimpleNamespace(output_scale=SCALE, output_bias=BIAS)
+    want_cpu = fp.dequantize_action(y, meta)
+    want_chip = fp.dequantize_action(fp.sign_extend_24(y), meta)
+    np.testing.assert_array_equal(got_cpu, want_cpu)
+    np.testing.assert_array_equal(got_chip, want_chip)
+    assert got_chip[5, 1] != got_cpu[5, 1], "the out-of-range word must wrap only in the Loihi 2 format"
+    n_clipped = int(np.count_nonzero(np.abs(want_cpu) >= 1.0))
+    assert counts == [
+        n_clipped,
+        1,
+        0,
+    ], f"{counts=} (saturated, overflow on CPU, overflow after sign extension)"
+    assert n_clipped > 0

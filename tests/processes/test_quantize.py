@@ -1,0 +1,54 @@
+"""The quantize adapter against ``fixed_point.quantize_observation`` and a numpy Delta encoder."""
+
+import numpy as np
+from lava.magma.core.run_conditions import RunSteps
+from lava.proc.io import sink, source
+
+from neuroflyer.apps.run_configs import lava_cpu_config
+from neuroflyer.netx import fixed_point as fp
+from neuroflyer.processes.quantize.process import Quantize
+
+GAIN = 3.0
+VTH = 6 << 12
+
+
+def test_quantize_and_delta_encode():
+    steps = 12
+    rng = np.random.default_rng(1)
+    # Mostly small, slowly changing inputs (so the Delta threshold matters), and some beyond the input limit.
+    obs = np.cumsum(rng.normal(scale=0.02, size=(steps, 12)), axis=0)
+    obs[3, 2], obs[7, 5] = 15.0, -40.0
+    src = source.RingBuffer(data=obs.T.copy())
+    plain = Quantize(shape=(12,), input_gain=GAIN)
+    delta = Quantize(shape=(12,), input_gain=GAIN, delta_encode=True, vth=VTH)
+    out_plain = sink.RingBuffer(shape=(12,), buffer=steps)
+    out_delta = sink.RingBuffer(shape=(12,), buffer=steps)
+    src.s_out.connect(plain.inp)
+    src.s_out.connect(delta.inp)
+    plain.out.connect(out_plain.a_in)
+    delta.out.connect(out_delta.a_in)
+    extra = {source.RingBuffer: source.PySendModelFloat, sink.RingBuffer: sink.PyReceiveModelFixed}
+    try:
+        src.run(condition=RunSteps(num_steps=steps), run_cfg=lava_cpu_config(extra))
+        got_plain, got_delta = out_plain.data.get().T, out_delta.data.get().T
+        saturated = int(plain.saturated.get()[0])
+    finally:
+        src.stop()
+
+    q, n_sat = fp.quantize_observation(obs, input_gain=GAIN)
+    assert np.array_equal(got_plain, q), f"{np.flatnonzero(got_plain != q)=}"
+    assert saturated == n_sat == 2, f"{saturated=} {n_sat=}"
+
+    # lava 0.10.0's PyDeltaModelFixed, written out.
+    act = np.zeros(12, np.int64)
+    residue = np.zeros(12, np.int64)
+    expected = []
+    for x in q.astype(np.int64):
+        a = x << 12
+        d = a - act + residue
+        s = np.where(np.abs(d) >= VTH, d, 0)
+        residue, act = d - s, a
+        expected.append(s >> 6)
+    expected = np.array(expected)
+    assert np.array_equal(got_delta, expected), f"{np.argwhere(got_delta != expected)=}"
+    assert (expected == 0).any() and (expected != 0).any(), "the threshold should both pass and hold changes"
