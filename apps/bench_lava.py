@@ -1,0 +1,75 @@
+"""``neuroflyer bench lava``: wall time per Lava time step of the closed-loop graph, next to the emulator's.
+
+The Lava figure is the whole four-process graph (environment with MuJoCo, quantize, the netx SDNN, dequantize)
+run for one episode on the CPU, compile and process start-up excluded. In the same run the emulator flies the
+same episode (``fly_batch``), and its time per Lava step is reported twice: the network alone, replaying the
+episode's quantized observations, and the whole emulator closed loop divided by its Lava steps. The actions of
+the two closed loops are compared as well; they must be identical.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+from pathlib import Path
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--net", type=Path, default=None, help="netx file (default: the shipped SDNN)")
+    parser.add_argument("--task", choices=("undock", "random"), default="undock")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--steps", type=int, default=200, help="control steps of the episode (default 200)")
+    parser.add_argument("--repeats", type=int, default=3, help="Lava episodes; the best is reported")
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from neuroflyer.apps.closed_loop import fly_lava_episodes, load_checked
+    from neuroflyer.apps.episodes import eval_env_config, fly_batch
+    from neuroflyer.netx import fixed_point as fp
+    from neuroflyer.netx.emulator import Emulator
+
+    path, meta = load_checked(args.net)
+    cfg = dataclasses.replace(eval_env_config(args.task), episode_length=args.steps)
+    k = meta.steps_per_control
+    lava = [fly_lava_episodes("lava-cpu", path, cfg, [args.seed])[0] for _ in range(max(args.repeats, 1))]
+    best = min(lava, key=lambda e: e.timing["ms_per_lava_step"])
+
+    emu = Emulator.from_file(path, batch=1)
+
+    class Controller:
+        def reset(self):
+            emu.reset()
+
+        def __call__(self, obs):
+            return emu.act(obs)
+
+    t0 = time.perf_counter()
+    ref = fly_batch(Controller(), cfg, [args.seed])[0]
+    emu_loop_ms = 1e3 * (time.perf_counter() - t0) / (k * args.steps)
+    x_int, _ = fp.quantize_observation(ref.observations, meta)
+    emu.reset()
+    t0 = time.perf_counter()
+    for x in x_int:
+        for _ in range(k):
+            emu.step(x[None])
+    emu_net_ms = 1e3 * (time.perf_counter() - t0) / (k * args.steps)
+
+    t = best.timing
+    same = all(np.array_equal(e.actions, ref.actions) for e in lava)
+    print(
+        f"{path.name}: {args.task} seed {args.seed}, {args.steps} control steps x K={k} = {t['lava_steps']} steps"
+    )
+    print(
+        f"lava-cpu graph (env + quantize + SDNN + dequantize): {t['ms_per_lava_step']:.3f} ms per Lava step "
+        f"(best of {len(lava)}: " + ", ".join(f"{e.timing['ms_per_lava_step']:.3f}" for e in lava) + "); "
+        f"compile {t['compile_s']:.2f} s, start-up {t['startup_s']:.2f} s"
+    )
+    print(
+        f"emulator, batch 1: {emu_net_ms:.4f} ms per Lava step (network only), {emu_loop_ms:.4f} ms per Lava "
+        f"step of its closed loop (with MuJoCo); Lava / emulator network: {t['ms_per_lava_step'] / emu_net_ms:.0f}x"
+    )
+    print(f"actions identical to the emulator closed loop: {'yes' if same else 'NO'}")
+    return 0 if same else 1
