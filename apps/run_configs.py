@@ -15,9 +15,8 @@ LAVA_BACKENDS = ("lava-cpu", "loihi2")
 LOIHI_MISSING = (
     "the loihi2 backend needs lava-loihi (Intel's Lava extension for Loihi 2: its compiler, the embedded I/O "
     "adapters lava.proc.embedded_io and the profilers lava.utils.loihi2_profiler), which is not installed here. "
-    "It is available to members of Intel's Neuromorphic Research Community (INRC, "
-    "https://intel-ncl.atlassian.net/wiki/spaces/INRC); install it into this environment on an INRC host with "
-    "access to a Loihi 2 system, or fly on the CPU with --backend lava-cpu."
+    "It is distributed to members of Intel's Neuromorphic Research Community (INRC); install it into this "
+    "environment on an INRC host with access to a Loihi 2 system, or fly on the CPU with --backend lava-cpu."
 )
 
 
