@@ -7,6 +7,7 @@ after another, so their ratios are comparable on a shared machine.
 from __future__ import annotations
 
 import argparse
+import itertools
 import tempfile
 import time
 from pathlib import Path
@@ -59,17 +60,23 @@ def run(args: argparse.Namespace) -> int:
             print(f"neuroflyer bench inference: {exc}")
             return 2
         emu1 = Emulator.from_file(path, batch=1)
-        obs = episode_observations(1, args.lava_steps + 20, seed=2)
-        x_seq, _ = fp.quantize_observation(obs, meta)
+        # Both backends see the same traffic as in flight: an observation walk, each held steps_per_control
+        # steps (a constant input would leave the SDNN silent and flatter the event-driven emulator).
+        k = meta.steps_per_control
+        obs = episode_observations(1, -(-(args.lava_steps + 20) // k), seed=2)
+        x_seq, _ = fp.quantize_observation(np.repeat(obs, k, axis=0), meta)
         lava = run_in_lava(path, x_seq, warmup_steps=20)
         lava_rate = 1.0 / lava.seconds_per_step
 
-        x1 = x_seq[:1]
-        emu_rate1 = _rate(lambda: emu1.step(x1), args.seconds)
+        rows = itertools.cycle([x_seq[i : i + 1] for i in range(len(x_seq))])
+        emu_rate1 = _rate(lambda: emu1.step(next(rows)), args.seconds)
         emu_b = Emulator.from_file(path, batch=args.batch)
-        xb = np.repeat(x_seq[:1], args.batch, axis=0)
-        emu_rate_b = _rate(lambda: emu_b.step(xb), args.seconds) * args.batch
+        # Robots at different points of the walk, so their messages differ.
+        offsets = np.arange(args.batch) * 7 % len(x_seq)
+        batches = itertools.cycle([x_seq[(offsets + t) % len(x_seq)] for t in range(len(x_seq))])
+        emu_rate_b = _rate(lambda: emu_b.step(next(batches)), args.seconds) * args.batch
 
+        obs = obs[: len(x_seq)]
         o1 = torch.as_tensor(obs[:1], dtype=torch.float32)
         ob = torch.as_tensor(np.repeat(obs[:1], args.batch, axis=0), dtype=torch.float32)
         with torch.no_grad():

@@ -34,6 +34,8 @@ from neuroflyer.netx.network import DELTA, SIGMA, SIGMA_DELTA, NetxNetwork, load
 
 MAX_FLOAT_FAN_IN = 1 << 13
 """Largest fan-in whose float64 matmul is provably exact (see the module docstring)."""
+SPARSE_MAX_BATCH = 8
+"""Up to this batch the Dense step multiplies only the rows that sent a message (the union over robots)."""
 COUNT_CHUNK = 32
 """Steps of nonzero-message masks kept before they are summed (one cheap numpy call per step)."""
 
@@ -131,6 +133,11 @@ class Emulator:
                 for k in range(len(self.dense)):
                     fused[self._den_rows[k], self._src_rows[k]] = self._weights[k]
                 self._fused = fused
+        # Few robots send few messages (a few per step): then gathering the weight rows of the neurons that sent
+        # beats any dense matmul, and a silent step needs none at all. Exact for the same reason as above.
+        self._sparse = self._fused is not None and self.batch <= SPARSE_MAX_BATCH
+        self._fused_t = np.ascontiguousarray(self._fused.T) if self._sparse else None
+        self._acc_t = np.zeros((b, n_den), np.float64)
 
         i32 = np.int32
         self._x = np.zeros((self.n_in, b), i32)
@@ -156,9 +163,15 @@ class Emulator:
         # Counting: each step writes its nonzero mask into the next slot; full chunks are summed at once.
         self._nonzero = np.zeros((COUNT_CHUNK, n_spk, b), bool)
         self._zeros = np.zeros((n_spk, b), i32)  # comparing with an array skips numpy's slow scalar path
-        # numpy scalars of the right type, for the same reason (a Python int costs ~1 us per call at batch 1).
-        self._state_exp = np.int32(fp.STATE_EXP)
-        self._in_shift = np.int32(fp.SPIKE_EXP + fp.STATE_EXP)
+        # Constants as full arrays of the operands' shape, for the same reason: broadcasting a scalar or a column
+        # costs numpy ~0.4 us per call, more than the arithmetic at small batch.
+        self._state_exp = np.full((n_spk, b), fp.STATE_EXP, i32)
+        self._in_shift = np.full((self.n_delta, b), fp.SPIKE_EXP + fp.STATE_EXP, i32)
+        self._vth = np.ascontiguousarray(np.broadcast_to(self._vth, (n_spk, b)))
+        if self._rshift is not None:
+            self._rshift = np.ascontiguousarray(np.broadcast_to(self._rshift, (n_den, b)))
+        if self._lshift is not None:
+            self._lshift = np.ascontiguousarray(np.broadcast_to(self._lshift, (n_den, b)))
         self._row_counts = np.zeros((n_spk, b), np.int64)
         self._x_counts = np.zeros((self.n_in, b), np.int64)
         self.reset()
@@ -244,14 +257,19 @@ class Emulator:
             self._r -= s
         if self.track_peaks:
             self._record_peaks()
+        sent = self._nonzero[self._slot]
+        if self.counting or self._sparse:
+            np.not_equal(s_out, self._zeros, out=sent)
         if self.counting:
-            np.not_equal(s_out, self._zeros, out=self._nonzero[self._slot])
             self._slot += 1
             if self._slot == COUNT_CHUNK:
                 self._flush_counts()
             if not self.has_delta:
                 self._x_counts += self._x != 0
-        self._dense_step()
+        if self._sparse:
+            self._sparse_dense_step(sent)
+        else:
+            self._dense_step()
         self._steps += 1
         return self._y.T.copy()
 
@@ -317,6 +335,23 @@ class Emulator:
         self._row_counts += self._nonzero[: self._slot].sum(axis=0)
         self._slot = 0
 
+    def _sparse_dense_step(self, sent: np.ndarray) -> None:
+        rows = (sent.reshape(-1) if self.batch == 1 else sent.any(axis=1)).nonzero()[0]
+        if rows.size == 0:
+            self._buf.fill(0)
+            return
+        values = self._s_out[rows].astype(np.float64)  # (k, B)
+        np.dot(values.T, self._fused_t[rows], out=self._acc_t)
+        np.copyto(self._acc_i, self._acc_t.T, casting="unsafe")
+        self._wrap_and_shift()
+
+    def _wrap_and_shift(self) -> None:
+        np.copyto(self._buf, self._acc_i, casting="unsafe")  # int64 -> int32 wraps like Lava's int32 dot
+        if self._lshift is not None:
+            np.left_shift(self._buf, self._lshift, out=self._buf)
+        if self._rshift is not None:
+            np.right_shift(self._buf, self._rshift, out=self._buf)
+
     def _dense_step(self) -> None:
         # Each Dense computes next step's buffer from this step's spikes (Lava sends a_buff before receiving).
         if self.has_delta or len(self.dense) > 1:
@@ -345,11 +380,7 @@ class Emulator:
                 if w.dtype == np.float64:
                     rows = self._den_rows[k]
                     np.copyto(self._acc_i[rows], self._acc_f[rows], casting="unsafe")
-        np.copyto(self._buf, self._acc_i, casting="unsafe")  # int64 -> int32 wraps like Lava's int32 dot
-        if self._lshift is not None:
-            np.left_shift(self._buf, self._lshift, out=self._buf)
-        if self._rshift is not None:
-            np.right_shift(self._buf, self._rshift, out=self._buf)
+        self._wrap_and_shift()
 
     def _record_peaks(self) -> None:
         start_spk, den, last = 0, 0, len(self.net.layers) - 1
