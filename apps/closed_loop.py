@@ -35,6 +35,7 @@ import numpy as np
 from neuroflyer.apps.episodes import Episode
 from neuroflyer.apps.run_configs import lava_cpu_config, loihi2_config, require_backend
 from neuroflyer.envs import EnvConfig
+from neuroflyer.errors import NeuroflyerError
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.metadata import SdnnMetadata, read_metadata
 from neuroflyer.netx.network import DELTA, load_network, require_shape
@@ -64,7 +65,7 @@ class _Measured:
         self.episodes = []
 
 
-class LavaRunError(_Measured, RuntimeError):
+class LavaRunError(_Measured, NeuroflyerError, RuntimeError):
     """A Lava run that failed in a model process (or in compiling or starting); names the original cause."""
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -30,6 +30,10 @@ class Episode:
     """(T, 6) the applied actions."""
     failed: bool = False
     """The episode terminated early (left the workspace or the simulation blew up)."""
+    timing: dict = field(default_factory=dict)
+    """Wall-clock figures of the run that flew it (Lava backends: compile, start-up, ms per Lava step)."""
+    counts: dict = field(default_factory=dict)
+    """Activity of the network that flew it (SDNN backends: messages, synaptic operations, saturation)."""
 
     @property
     def final_position_m(self) -> float:

@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
         from neuroflyer.apps.closed_loop import fly_lava_episodes
 
         episode = fly_lava_episodes(args.backend, args.policy, env_cfg, [args.seed])[0]
-        timing = getattr(episode, "timing", {})
+        timing = episode.timing
     wall = time.perf_counter() - t0
     steps = len(episode.position_error_m)
     print(

@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from neuroflyer.errors import NeuroflyerError
+
 LAVA_BACKENDS = ("lava-cpu", "loihi2")
 
 LOIHI_MISSING = (
@@ -20,7 +22,7 @@ LOIHI_MISSING = (
 )
 
 
-class BackendUnavailable(RuntimeError):
+class BackendUnavailable(NeuroflyerError, RuntimeError):
     """A backend that cannot run in this installation; the message says what to install."""
 
 

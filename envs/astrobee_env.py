@@ -30,12 +30,13 @@ from neuroflyer.envs.mdp.state import RobotState
 from neuroflyer.envs.randomization import Dynamics, apply_dynamics, sample_dynamics
 from neuroflyer.envs.robot import build_model
 from neuroflyer.envs.tasks import sample_goal
+from neuroflyer.errors import NeuroflyerError
 
 SUCCESS_POSITION_M = 0.02
 SUCCESS_ORIENTATION_DEG = 1.0
 
 
-class EnvError(ValueError):
+class EnvError(NeuroflyerError, ValueError):
     """An action or state the environment refuses (wrong shape, NaN or inf)."""
 
 

@@ -13,13 +13,15 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from neuroflyer.errors import NeuroflyerError
+
 OBS_DIM = 12
 ACTION_DIM = 6
 HIDDEN_DIMS = (64, 64)
 ACTIVATION = "relu"
 
 
-class CheckpointError(ValueError):
+class CheckpointError(NeuroflyerError, ValueError):
     """A policy checkpoint that is missing, unreadable or of the wrong architecture."""
 
 

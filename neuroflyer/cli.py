@@ -51,8 +51,13 @@ def _requested_command(argv: list[str] | None) -> str | None:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser(argv).parse_args(argv)
     module = importlib.import_module(COMMANDS[args.command][0])
+    from neuroflyer.errors import NeuroflyerError
+
     try:
         return int(module.run(args) or 0)
+    except NeuroflyerError as exc:
+        print(f"neuroflyer {args.command}: {exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("neuroflyer: interrupted", file=sys.stderr)
         return 130

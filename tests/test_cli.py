@@ -76,3 +76,12 @@ def test_no_bare_top_level_packages_are_importable_outside_the_repo(tmp_path):
         [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, check=True
     )
     assert out.stdout.strip() == "[]"
+
+
+def test_errors_print_a_message_and_exit_2(tmp_path, capsys):
+    assert main(["fly", "--backend", "torch", "--policy", str(tmp_path / "missing.pt")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    junk = tmp_path / "junk.net"
+    junk.write_text("not hdf5")
+    assert main(["fly", "--backend", "emulator", "--policy", str(junk)]) == 2
+    assert "junk.net" in capsys.readouterr().err
