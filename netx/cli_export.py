@@ -12,6 +12,8 @@ from neuroflyer.netx.errors import NetxError
 
 CALIBRATION_TASKS = ("undock", "random")
 """Tasks flown to record calibration observations."""
+CALIBRATION_SEED0 = 6000
+"""First calibration seed; evaluation uses 5000 and up, so calibration never sees an evaluation episode."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -65,7 +67,8 @@ def calibration_observations(actor, args: argparse.Namespace) -> np.ndarray:
         raise NetxError(
             f"cannot record calibration observations ({exc}); pass --calibration-obs FILE.npy instead"
         ) from exc
-    return record_observations(actor, tasks=CALIBRATION_TASKS, seeds=range(args.calibration_seeds))
+    seeds = range(CALIBRATION_SEED0, CALIBRATION_SEED0 + args.calibration_seeds)
+    return record_observations(actor, tasks=CALIBRATION_TASKS, seeds=seeds)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -195,7 +195,9 @@ def convert_actor(
     blocks = build_blocks(sw, sb, vth / fp.WEIGHT_SCALE, vth_in / fp.WEIGHT_SCALE)
     out_path = Path(out_path)
     export_blocks(blocks, out_path, meta)
-    meta.report = build_report(out_path, meta, weights, biases, scales, sw, sb, obs, cfg.corrected)
+    with torch.no_grad():  # the torch module itself is the reference, not our float64 copy of it
+        reference = actor(torch.as_tensor(obs, dtype=torch.float32)).double().numpy()
+    meta.report = build_report(out_path, meta, weights, biases, scales, sw, sb, obs, cfg.corrected, reference)
     with h5py.File(out_path, "r+") as h5:
         write_metadata(h5, meta)
     return Converted(path=out_path, meta=meta, scales=scales)
