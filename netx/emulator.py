@@ -13,6 +13,9 @@ How it stays exact and fast:
 * Each Dense sends the buffer it computed on the previous step, so at step t every neuron's input is already
   known when the step starts. All neuron populations are therefore updated together in one set of numpy
   calls on stacked (neurons, batch) arrays; the matmuls are one block matrix at small batch, else per layer.
+* At batch <= 8 the Dense step is event-driven like the chip: only the weight rows of neurons that sent a
+  message are gathered, and a step after a silent one with an unchanged input is skipped outright (every
+  state would come out unchanged). A test checks these paths against the dense ones and against Lava.
 * Matmuls run in float64 BLAS. That is exact: |weight| <= 2**8, |message| < 2**31 (int32) and fan-in
   <= 2**13 keep every partial sum an integer below 2**52 < 2**53, where float64 represents all integers. The
   float result is converted to int64 (exact) and then to int32, which wraps modulo 2**32 exactly as Lava's
@@ -133,10 +136,13 @@ class Emulator:
                 for k in range(len(self.dense)):
                     fused[self._den_rows[k], self._src_rows[k]] = self._weights[k]
                 self._fused = fused
-        # Few robots send few messages (a few per step): then gathering the weight rows of the neurons that sent
+        # Few robots send few messages (a few per step): gathering the weight rows of the neurons that sent
         # beats any dense matmul, and a silent step needs none at all. Exact for the same reason as above.
         self._sparse = self._fused is not None and self.batch <= SPARSE_MAX_BATCH
         self._fused_t = np.ascontiguousarray(self._fused.T) if self._sparse else None
+        # One robot sending one or two messages: add those weight rows in int32, whose wrapping sums are
+        # exactly Lava's int32 dot (modular sums do not depend on the order or width of partial sums).
+        self._fused_t32 = self._fused_t.astype(np.int32) if self._sparse and self.batch == 1 else None
         self._acc_t = np.zeros((b, n_den), np.float64)
 
         i32 = np.int32
@@ -159,12 +165,14 @@ class Emulator:
         self._acc_f = np.zeros((n_den, b), np.float64)
         self._acc_i = np.zeros((n_den, b), np.int64)
         self._y = self._sigma[self.n_sd :]
+        self._buf_flat, self._s_out_flat = self._buf.reshape(-1), self._s_out.reshape(-1)
+        self._tmp_den = np.zeros(n_den, i32)
         self._any_vth = bool(self._vth.any())
         # Counting: each step writes its nonzero mask into the next slot; full chunks are summed at once.
         self._nonzero = np.zeros((COUNT_CHUNK, n_spk, b), bool)
         self._zeros = np.zeros((n_spk, b), i32)  # comparing with an array skips numpy's slow scalar path
-        # Constants as full arrays of the operands' shape, for the same reason: broadcasting a scalar or a column
-        # costs numpy ~0.4 us per call, more than the arithmetic at small batch.
+        # Constants as full arrays of the operands' shape, for the same reason: broadcasting a scalar or a
+        # column costs numpy ~0.4 us per call, more than the arithmetic at small batch.
         self._state_exp = np.full((n_spk, b), fp.STATE_EXP, i32)
         self._in_shift = np.full((self.n_delta, b), fp.SPIKE_EXP + fp.STATE_EXP, i32)
         self._vth = np.ascontiguousarray(np.broadcast_to(self._vth, (n_spk, b)))
@@ -191,9 +199,10 @@ class Emulator:
         """Zero the network state, as a freshly built Lava network starts.
 
         Args:
-            rows: batch indices (or a boolean mask of length B) of the robots to reset, e.g. those whose episode
-                just ended; None resets all of them and the counts.
+            rows: batch indices (or a boolean mask of length B) of the robots to reset, e.g. those whose
+                episode just ended; None resets all of them and the counts.
         """
+        self._quiet, self._last_x = False, None
         if rows is not None:
             cols = np.asarray(rows)
             for arr in (self._act, self._r, self._sigma, self._buf):
@@ -229,7 +238,15 @@ class Emulator:
         Returns:
             (B, n_out) int32 output of the final Sigma at this step (a new array).
         """
-        x_t = np.asarray(x_int).T
+        x = np.asarray(x_int)
+        key = (x.dtype, x.shape, x.tobytes())
+        if self._quiet and key == self._last_x:
+            # Nothing was sent last step and the input is unchanged: every state would come out as it is, so
+            # the step is a no-op (typical while an observation is held). Lava does the same work regardless.
+            self._steps += 1
+            return self._y.T.copy()
+        self._last_x = key
+        x_t = x.T
         nd, nsd = self.n_delta, self.n_sd
         act, delta, s, s_out = self._act, self._delta, self._s, self._s_out
         # Neuron dynamics of every population at once; inputs are last step's Dense buffers.
@@ -337,8 +354,17 @@ class Emulator:
 
     def _sparse_dense_step(self, sent: np.ndarray) -> None:
         rows = (sent.reshape(-1) if self.batch == 1 else sent.any(axis=1)).nonzero()[0]
+        self._quiet = rows.size == 0 and self.has_delta
         if rows.size == 0:
             self._buf.fill(0)
+            return
+        if self._fused_t32 is not None and rows.size <= 2:
+            w, s_flat, buf = self._fused_t32, self._s_out_flat, self._buf_flat
+            np.multiply(w[rows[0]], s_flat[rows[0]], out=buf)
+            if rows.size == 2:
+                np.multiply(w[rows[1]], s_flat[rows[1]], out=self._tmp_den)
+                buf += self._tmp_den
+            self._shift()
             return
         values = self._s_out[rows].astype(np.float64)  # (k, B)
         np.dot(values.T, self._fused_t[rows], out=self._acc_t)
@@ -347,6 +373,9 @@ class Emulator:
 
     def _wrap_and_shift(self) -> None:
         np.copyto(self._buf, self._acc_i, casting="unsafe")  # int64 -> int32 wraps like Lava's int32 dot
+        self._shift()
+
+    def _shift(self) -> None:
         if self._lshift is not None:
             np.left_shift(self._buf, self._lshift, out=self._buf)
         if self._rshift is not None:

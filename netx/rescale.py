@@ -197,7 +197,7 @@ def choose_scales(
 def quantized_error(
     weights: list[np.ndarray], biases: list[np.ndarray], scales: Scales, obs: np.ndarray, target: np.ndarray
 ) -> float:
-    """Mean |action error| of the network with ``scales`` after slayer's 8-bit quantization, inputs on 1/64."""
+    """Mean |action error| with ``scales`` after slayer's 8-bit quantization, inputs on the 1/64 grid."""
     sw, sb = apply_scales(weights, biases, scales)
     qw = [_quantize_8bit(w) for w in sw]
     qb = [_quantize_8bit(b) for b in sb] + [np.zeros(sw[-1].shape[0])]

@@ -101,3 +101,16 @@ def test_reset_of_some_rows_restarts_only_those_robots(exported):
     continued = Emulator.from_file(exported.path).run(x[:, 0])[6:]
     np.testing.assert_array_equal(out[:, 1], fresh)
     np.testing.assert_array_equal(out[:, 0], continued)
+
+
+def test_event_driven_small_batch_equals_dense_large_batch(exported, calibration_obs):
+    """Batch 1 skips silent steps and gathers only sending rows; batch 16 does full matmuls: same integers."""
+    meta = exported.meta
+    x, _ = fp.quantize_observation(np.repeat(calibration_obs[:60], 6, axis=0), meta)
+    single = Emulator.from_file(exported.path)
+    wide = Emulator.from_file(exported.path, batch=16)
+    assert single._sparse and not wide._sparse
+    out_single = single.run(x)
+    out_wide = wide.run(np.repeat(x[:, None, :], 16, axis=1))
+    np.testing.assert_array_equal(out_wide[:, 5], out_single)
+    np.testing.assert_allclose(single.counts().messages, wide.counts().messages)

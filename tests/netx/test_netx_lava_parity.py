@@ -12,8 +12,10 @@ from neuroflyer.netx.synthetic import episode_observations
 
 @pytest.mark.parametrize("corrected", [True, False])
 def test_exported_actor_matches_lava_bit_for_bit(exported, corrected):
-    obs = episode_observations(1, 20, seed=11)
-    x, _ = fp.quantize_observation(np.repeat(obs, exported.meta.steps_per_control, axis=0), exported.meta)
+    # Observations held 8 steps: long enough for the network to fall silent, so the emulator's no-op and
+    # event-driven paths are exercised as well as the busy ones.
+    obs = episode_observations(1, 12, seed=11)
+    x, _ = fp.quantize_observation(np.repeat(obs, 8, axis=0), exported.meta)
     lava = run_in_lava(exported.path, x, corrected=corrected)
     emulated = Emulator.from_file(exported.path, corrected=corrected).run(x)
     assert np.abs(lava.outputs).max() > 0
