@@ -26,13 +26,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _rate(fn, seconds: float) -> float:
-    """Calls of ``fn`` per second, timed over about ``seconds`` after one warm-up call."""
-    fn()
-    n, start = 0, time.perf_counter()
-    while (elapsed := time.perf_counter() - start) < seconds or n < 3:
+def _rate(fn, seconds: float, chunk: int = 64) -> float:
+    """Calls of ``fn`` per second over about ``seconds``, after a warm-up; the clock is read every ``chunk``
+    calls so its own cost stays out of sub-10-microsecond timings."""
+    for _ in range(chunk):
         fn()
-        n += 1
+    n, start = 0, time.perf_counter()
+    while (elapsed := time.perf_counter() - start) < seconds or n < 3 * chunk:
+        for _ in range(chunk):
+            fn()
+        n += chunk
     return n / elapsed
 
 

@@ -139,11 +139,10 @@ class Emulator:
         # Few robots send few messages (a few per step): gathering the weight rows of the neurons that sent
         # beats any dense matmul, and a silent step needs none at all. Exact for the same reason as above.
         self._sparse = self._fused is not None and self.batch <= SPARSE_MAX_BATCH
-        self._fused_t = np.ascontiguousarray(self._fused.T) if self._sparse else None
-        # One robot sending one or two messages: add those weight rows in int32, whose wrapping sums are
-        # exactly Lava's int32 dot (modular sums do not depend on the order or width of partial sums).
-        self._fused_t32 = self._fused_t.astype(np.int32) if self._sparse and self.batch == 1 else None
-        self._acc_t = np.zeros((b, n_den), np.float64)
+        # In int32, as Lava computes it: numpy's int32 dot wraps the same way whichever rows take part, since
+        # modular sums do not depend on the order or width of the partial sums.
+        self._fused_t = np.ascontiguousarray(self._fused.T).astype(np.int32) if self._sparse else None
+        self._acc_t = np.zeros((b, n_den), np.int32)
 
         i32 = np.int32
         self._x = np.zeros((self.n_in, b), i32)
@@ -358,18 +357,20 @@ class Emulator:
         if rows.size == 0:
             self._buf.fill(0)
             return
-        if self._fused_t32 is not None and rows.size <= 2:
-            w, s_flat, buf = self._fused_t32, self._s_out_flat, self._buf_flat
-            np.multiply(w[rows[0]], s_flat[rows[0]], out=buf)
-            if rows.size == 2:
-                np.multiply(w[rows[1]], s_flat[rows[1]], out=self._tmp_den)
-                buf += self._tmp_den
-            self._shift()
-            return
-        values = self._s_out[rows].astype(np.float64)  # (k, B)
-        np.dot(values.T, self._fused_t[rows], out=self._acc_t)
-        np.copyto(self._acc_i, self._acc_t.T, casting="unsafe")
-        self._wrap_and_shift()
+        w = self._fused_t
+        if self.batch == 1:
+            s_flat, buf = self._s_out_flat, self._buf_flat
+            if rows.size <= 2:  # one or two weight rows: adding them beats a matmul call
+                np.multiply(w[rows[0]], s_flat[rows[0]], out=buf)
+                if rows.size == 2:
+                    np.multiply(w[rows[1]], s_flat[rows[1]], out=self._tmp_den)
+                    buf += self._tmp_den
+            else:
+                np.dot(s_flat[rows], w[rows], out=buf)
+        else:
+            np.dot(self._s_out[rows].T, w[rows], out=self._acc_t)
+            np.copyto(self._buf, self._acc_t.T)
+        self._shift()
 
     def _wrap_and_shift(self) -> None:
         np.copyto(self._buf, self._acc_i, casting="unsafe")  # int64 -> int32 wraps like Lava's int32 dot

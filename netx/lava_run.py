@@ -87,6 +87,7 @@ def run_in_lava(
         data = out.data.get()
     finally:
         net.stop()
+        net.net_config.f.close()  # netx never closes the file; left open, it cannot be rewritten in-process
     return LavaRun(
         outputs=np.asarray(data).T.astype(np.int32), seconds_per_step=elapsed / max(steps - warm, 1)
     )
