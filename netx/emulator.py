@@ -14,9 +14,10 @@ How it stays exact and fast:
   known when the step starts. All neuron populations are therefore updated together in one set of numpy
   calls on stacked (neurons, batch) arrays; the matmuls are one block matrix at small batch, else per layer.
 * At batch <= 8 the Dense step is event-driven like the chip: only the weight rows of neurons that sent a
-  message are gathered, and a step after a silent one with an unchanged input is skipped outright (every
-  state would come out unchanged). A test checks these paths against the dense ones and against Lava.
-* Matmuls run in float64 BLAS. That is exact: |weight| <= 2**8, |message| < 2**31 (int32) and fan-in
+  message are gathered and summed in int32 (Lava's own arithmetic), and a step after a silent one with an
+  unchanged input is skipped outright (every state would come out unchanged). A test checks these paths
+  against the dense ones and against Lava.
+* At larger batch the matmuls run in float64 BLAS. That is exact: |weight| <= 2**8, |message| < 2**31 (int32) and fan-in
   <= 2**13 keep every partial sum an integer below 2**52 < 2**53, where float64 represents all integers. The
   float result is converted to int64 (exact) and then to int32, which wraps modulo 2**32 exactly as Lava's
   int32 ``dot`` does (modular addition does not depend on the order of the sum). Wider layers fall back to
