@@ -50,7 +50,14 @@ def run(args: argparse.Namespace) -> int:
         f"{episode.rmse_orientation_deg:.2f} deg; {'success' if episode.success else 'no success'} "
         f"(2 cm and 1 deg)"
     )
-    print(f"{steps} control steps in {wall:.2f} s wall ({1e3 * wall / steps:.2f} ms per control step)")
+    print(
+        f"{steps} control steps in {wall:.2f} s wall, set-up included ({1e3 * wall / steps:.2f} ms per control step)"
+    )
+    if timing:
+        print(
+            f"Lava: {timing['ms_per_lava_step']:.3f} ms per Lava step x {timing['steps_per_control']} steps per "
+            f"control step; compile {timing['compile_s']:.2f} s, start-up {timing['startup_s']:.2f} s"
+        )
     if args.json:
         record = {
             "backend": args.backend,
