@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
         k = meta.steps_per_control
         obs = episode_observations(1, -(-(args.lava_steps + 20) // k), seed=2)
         x_seq, _ = fp.quantize_observation(np.repeat(obs, k, axis=0), meta)
-        lava = run_in_lava(path, x_seq, warmup_steps=20)
+        lava = run_in_lava(path, x_seq)
         lava_rate = 1.0 / lava.seconds_per_step
 
         rows = itertools.cycle([x_seq[i : i + 1] for i in range(len(x_seq))])

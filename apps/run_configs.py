@@ -1,4 +1,6 @@
-"""Lava run configurations for the closed loop: ``lava-cpu`` (fixed-point simulation) and ``loihi2`` (the chip).
+"""Lava backends of the closed loop: which can run here, and the ``loihi2`` run configuration (the chip).
+
+The ``lava-cpu`` configuration is ``neuroflyer.lava_runtime.sim_config``, shared with ``neuroflyer verify``.
 
 ``loihi2`` needs lava-loihi, Intel's extension for INRC members. Without it lava 0.10.0's ``Loihi2HwCfg()``
 fails deep inside with ``NameError: CLoihiProcessModel``, so the backend is refused here first, before any
@@ -39,21 +41,6 @@ def require_backend(backend: str) -> None:
         raise ValueError(f"unknown Lava backend {backend!r}; choose one of {', '.join(LAVA_BACKENDS)}")
     if backend == "loihi2" and not loihi2_available():
         raise BackendUnavailable(LOIHI_MISSING)
-
-
-def lava_cpu_config(extra: dict | None = None):
-    """``Loihi2SimCfg`` on the fixed-point CPU models, with the project's drift-corrected SigmaDelta.
-
-    Args:
-        extra: more ``{Process class: ProcessModel class}`` exceptions (tests map ring buffers here).
-    """
-    from lava.magma.core.run_configs import Loihi2SimCfg
-    from lava.proc.sdn.process import SigmaDelta
-
-    from neuroflyer.netx.lava_models import PySigmaDeltaModelFixedCorrected
-
-    exceptions = {SigmaDelta: PySigmaDeltaModelFixedCorrected, **(extra or {})}
-    return Loihi2SimCfg(select_tag="fixed_pt", exception_proc_model_map=exceptions)
 
 
 @dataclass

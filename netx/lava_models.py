@@ -1,6 +1,6 @@
 """Lava ProcessModels the project selects in place of lava 0.10.0's own.
 
-Select them through ``exception_proc_model_map`` (see ``neuroflyer.netx.lava_run.run_config``); they are kept
+Select them through ``exception_proc_model_map`` (see ``neuroflyer.lava_runtime.sim_config``); they are kept
 untagged-compatible by carrying the ``fixed_pt`` tag so ``Loihi2SimCfg(select_tag='fixed_pt')`` accepts them.
 """
 

@@ -8,7 +8,6 @@ first layer is a Dense is driven through ``net.inp`` with graded spikes.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,21 +23,7 @@ class LavaRun:
     outputs: np.ndarray
     """(T, n_out) int32 output of the final Sigma at each step."""
     seconds_per_step: float
-    """Wall time of the timed run per step (compilation and start-up excluded when warm-up > 0)."""
-
-
-def run_config(corrected: bool = True):
-    """``Loihi2SimCfg``: fixed-point CPU models, the corrected SigmaDelta, int32 ring buffers."""
-    from lava.magma.core.run_configs import Loihi2SimCfg
-    from lava.proc.io import sink, source
-    from lava.proc.sdn.process import SigmaDelta
-
-    exceptions = {source.RingBuffer: source.PySendModelFixed, sink.RingBuffer: sink.PyReceiveModelFixed}
-    if corrected:
-        from neuroflyer.netx.lava_models import PySigmaDeltaModelFixedCorrected
-
-        exceptions[SigmaDelta] = PySigmaDeltaModelFixedCorrected
-    return Loihi2SimCfg(select_tag="fixed_pt", exception_proc_model_map=exceptions)
+    """Wall time of the run per step (compiling and forking the model processes excluded)."""
 
 
 def run_in_lava(
@@ -46,7 +31,6 @@ def run_in_lava(
     x_int: np.ndarray,
     corrected: bool = True,
     input_message_bits: int = 16,
-    warmup_steps: int = 0,
 ) -> LavaRun:
     """Feed ``x_int`` (T, n_in) through the file's network in Lava and return every step's output.
 
@@ -56,15 +40,18 @@ def run_in_lava(
         x_int: integer inputs, one row per Lava step.
         corrected: use ``PySigmaDeltaModelFixedCorrected`` instead of lava 0.10.0's stock SigmaDelta model.
         input_message_bits: passed to ``netx.hdf5.Network`` (matters only when layer 0 is a Dense).
-        warmup_steps: steps run (and discarded from the timing, not from ``outputs``) before the timed part;
-            the first ``run`` call compiles and forks the model processes.
+
+    Raises:
+        NetxError: the file is unusable (before Lava starts).
+        LavaRunError: Lava failed; the runtime is stopped and no model process is left behind.
     """
     net_desc = load_network(
         path, input_message_bits=input_message_bits
     )  # raises NetxError before Lava starts
     from lava.lib.dl import netx
-    from lava.magma.core.run_conditions import RunSteps
     from lava.proc.io import sink, source
+
+    from neuroflyer.lava_runtime import run_graph, sim_config
 
     x_int = np.asarray(x_int)
     steps = x_int.shape[0]
@@ -77,17 +64,10 @@ def run_in_lava(
             src.s_out.connect(net.inp)
         out = sink.RingBuffer(shape=net.out.shape, buffer=steps)
         net.out.connect(out.a_in)
-        cfg = run_config(corrected)
-        warm = min(max(warmup_steps, 0), steps - 1)
-        if warm:
-            net.run(condition=RunSteps(num_steps=warm), run_cfg=cfg)
-        start = time.perf_counter()
-        net.run(condition=RunSteps(num_steps=steps - warm), run_cfg=cfg)
-        elapsed = time.perf_counter() - start
-        data = out.data.get()
+        cfg = sim_config(
+            corrected, {source.RingBuffer: source.PySendModelFixed, sink.RingBuffer: sink.PyReceiveModelFixed}
+        )
+        data, timing = run_graph(net, cfg, steps, out.data.get)
     finally:
-        net.stop()
         net.net_config.f.close()  # netx never closes the file; left open, it cannot be rewritten in-process
-    return LavaRun(
-        outputs=np.asarray(data).T.astype(np.int32), seconds_per_step=elapsed / max(steps - warm, 1)
-    )
+    return LavaRun(outputs=np.asarray(data).T.astype(np.int32), seconds_per_step=timing["run_s"] / steps)

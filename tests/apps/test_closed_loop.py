@@ -16,10 +16,11 @@ import psutil
 import pytest
 import torch
 
-from neuroflyer.apps.closed_loop import LavaRunError, fly_lava_episodes, run_graph
+from neuroflyer.apps.closed_loop import fly_lava_episodes
 from neuroflyer.apps.controllers import DEFAULT_NET
 from neuroflyer.apps.episodes import eval_env_config, fly_batch
-from neuroflyer.apps.run_configs import BackendUnavailable, lava_cpu_config, loihi2_available
+from neuroflyer.apps.run_configs import BackendUnavailable, loihi2_available
+from neuroflyer.lava_runtime import LavaRunError, run_graph, sim_config
 from neuroflyer.models.actor import make_actor
 from neuroflyer.netx.convert import convert_actor
 from neuroflyer.netx.emulator import Emulator
@@ -138,8 +139,8 @@ def test_exception_in_an_adapter_is_surfaced(net_path):
     out = sink.RingBuffer(shape=(12,), buffer=6)
     src.s_out.connect(quantize.inp)
     quantize.out.connect(out.a_in)
-    cfg = lava_cpu_config(
-        {source.RingBuffer: source.PySendModelFloat, sink.RingBuffer: sink.PyReceiveModelFixed}
+    cfg = sim_config(
+        extra={source.RingBuffer: source.PySendModelFloat, sink.RingBuffer: sink.PyReceiveModelFixed}
     )
     with pytest.raises(LavaRunError, match="non-finite observation at Lava step 4") as info:
         run_graph(src, cfg, 6, lambda: out.data.get())
@@ -153,7 +154,8 @@ def test_ctrl_c_stops_the_run_and_keeps_the_flown_steps(net_path, tmp_path):
         textwrap.dedent(
             f"""
             import dataclasses
-            from neuroflyer.apps.closed_loop import LavaInterrupted, fly_lava_episodes
+            from neuroflyer.apps.closed_loop import fly_lava_episodes
+            from neuroflyer.lava_runtime import LavaInterrupted
             from neuroflyer.apps.episodes import eval_env_config
             cfg = dataclasses.replace(eval_env_config("undock"), episode_length=100000)
             try:

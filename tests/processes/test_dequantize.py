@@ -6,7 +6,7 @@ import numpy as np
 from lava.magma.core.run_conditions import RunSteps
 from lava.proc.io import sink, source
 
-from neuroflyer.apps.run_configs import lava_cpu_config
+from neuroflyer.lava_runtime import sim_config
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.processes.dequantize.process import Dequantize
 
@@ -29,7 +29,7 @@ def test_dequantize_cpu_and_loihi_words():
     chip.out.connect(out_chip.a_in)
     extra = {source.RingBuffer: source.PySendModelFixed, sink.RingBuffer: sink.PyReceiveModelFloat}
     try:
-        src.run(condition=RunSteps(num_steps=steps), run_cfg=lava_cpu_config(extra))
+        src.run(condition=RunSteps(num_steps=steps), run_cfg=sim_config(extra=extra))
         got_cpu, got_chip = out_cpu.data.get().T, out_chip.data.get().T
         counts = [int(cpu.saturated.get()[0]), int(cpu.overflow.get()[0]), int(chip.overflow.get()[0])]
     finally:

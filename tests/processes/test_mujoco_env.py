@@ -8,8 +8,8 @@ import pytest
 from lava.magma.core.run_conditions import RunSteps
 from lava.proc.io import sink, source
 
-from neuroflyer.apps.run_configs import lava_cpu_config
 from neuroflyer.envs import AstrobeeEnv, EnvConfig
+from neuroflyer.lava_runtime import sim_config
 from neuroflyer.processes.mujoco_env.process import MujocoEnv
 
 
@@ -40,7 +40,7 @@ def test_model_steps_the_same_env():
     env.obs_out.connect(out.a_in)
     extra = {source.RingBuffer: source.PySendModelFloat, sink.RingBuffer: sink.PyReceiveModelFloat}
     try:
-        env.run(condition=RunSteps(num_steps=steps), run_cfg=lava_cpu_config(extra))
+        env.run(condition=RunSteps(num_steps=steps), run_cfg=sim_config(extra=extra))
         sent = out.data.get().T
         got = {
             name: getattr(env, name).get() for name in ("position_error_m", "actions", "observations", "qpos")

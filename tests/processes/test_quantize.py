@@ -4,7 +4,7 @@ import numpy as np
 from lava.magma.core.run_conditions import RunSteps
 from lava.proc.io import sink, source
 
-from neuroflyer.apps.run_configs import lava_cpu_config
+from neuroflyer.lava_runtime import sim_config
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.processes.quantize.process import Quantize
 
@@ -29,7 +29,7 @@ def test_quantize_and_delta_encode():
     delta.out.connect(out_delta.a_in)
     extra = {source.RingBuffer: source.PySendModelFloat, sink.RingBuffer: sink.PyReceiveModelFixed}
     try:
-        src.run(condition=RunSteps(num_steps=steps), run_cfg=lava_cpu_config(extra))
+        src.run(condition=RunSteps(num_steps=steps), run_cfg=sim_config(extra=extra))
         got_plain, got_delta = out_plain.data.get().T, out_delta.data.get().T
         saturated = int(plain.saturated.get()[0])
     finally:
