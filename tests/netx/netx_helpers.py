@@ -6,8 +6,14 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+import pytest
 
 PILOTNET = Path(__file__).resolve().parents[3] / "shared" / "peer" / "pilotnet_sdnn_dense.net"
+"""lava-dl's trained PilotNet dense layers, in the project's shared/ folder beside the repository (CI has it)."""
+
+needs_pilotnet = pytest.mark.skipif(
+    not PILOTNET.is_file(), reason=f"{PILOTNET} not found (the shared/ folder beside the repository)"
+)
 
 
 def write_sdnn(path: Path, sizes: list[int], weights: list[np.ndarray], biases=None, vth=(0, 0)) -> Path:

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 import torch
-from netx_helpers import PILOTNET, write_sdnn
+from netx_helpers import PILOTNET, needs_pilotnet, write_sdnn
 
 from neuroflyer.cli import main
 
@@ -26,6 +26,7 @@ def test_export_then_verify(tmp_path, actor, calibration_obs, capsys):
     assert "largest |emulator - Lava| difference: 0 integer units" in capsys.readouterr().out
 
 
+@needs_pilotnet
 def test_verify_pilotnet(capsys):
     assert main(["verify", str(PILOTNET), "--steps", "30", "--seed", "2"]) == 0
     assert "difference: 0 integer units" in capsys.readouterr().out

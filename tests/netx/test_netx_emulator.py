@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from netx_helpers import write_sdnn
+from netx_helpers import needs_pilotnet, write_sdnn
 
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.emulator import Emulator
@@ -83,6 +83,7 @@ def test_act_holds_the_observation_for_steps_per_control(exported, calibration_o
     assert emu.act(np.zeros((1, 12))).shape == (1, 6)
 
 
+@needs_pilotnet
 def test_act_needs_metadata():
     from netx_helpers import PILOTNET
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from netx_helpers import PILOTNET
+from netx_helpers import PILOTNET, needs_pilotnet
 
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.emulator import Emulator
@@ -30,6 +30,7 @@ def test_corrected_and_stock_models_differ(exported):
     assert np.any(stock != corrected)
 
 
+@needs_pilotnet
 def test_pilotnet_matches_lava_bit_for_bit():
     rng = np.random.default_rng(5)
     x = np.clip(np.cumsum(rng.integers(-24, 25, (50, 2560)), axis=0), -256, 254)

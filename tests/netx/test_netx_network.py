@@ -1,7 +1,7 @@
 import h5py
 import numpy as np
 import pytest
-from netx_helpers import PILOTNET, write_sdnn
+from netx_helpers import PILOTNET, needs_pilotnet, write_sdnn
 
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.network import (
@@ -32,6 +32,7 @@ def test_optimize_weight_bits_matches_netx():
         assert ours[1:] == (theirs[1], theirs[2]), w
 
 
+@needs_pilotnet
 def test_pilotnet_layers_are_read_as_netx_builds_them():
     net = load_network(PILOTNET)
     assert [layer.neuron for layer in net.layers] == [DELTA, SIGMA_DELTA, SIGMA_DELTA, SIGMA_DELTA, SIGMA]
