@@ -65,17 +65,13 @@ class EmulatorController:
         return self.emulator.act(obs)
 
 
-def default_path_for(backend: str) -> Path:
-    return DEFAULT_POLICY if backend in ("torch",) else DEFAULT_NET
-
-
 def make_controller(backend: str, path: str | Path | None, batch: int, env_cfg: EnvConfig) -> Controller:
     """A batched controller for ``batch`` robots. ``path`` is a checkpoint (torch) or a netx file (emulator)."""
     if backend == "pd":
         from neuroflyer.models.pd import PDController
 
         return PDController(env_cfg)
-    path = Path(path) if path is not None else default_path_for(backend)
+    path = Path(path) if path is not None else (DEFAULT_POLICY if backend == "torch" else DEFAULT_NET)
     if backend == "torch":
         return TorchController(path)
     if backend == "emulator":

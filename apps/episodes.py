@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from neuroflyer.envs import AstrobeeEnv, EnvConfig, TaskConfig
+from neuroflyer.envs import AstrobeeEnv, EnvConfig
 from neuroflyer.envs.astrobee_env import SUCCESS_ORIENTATION_DEG, SUCCESS_POSITION_M
 
 
@@ -77,7 +77,7 @@ def eval_env_config(task: str, base: EnvConfig | None = None, **scales: float) -
     base = base or EnvConfig()
     return dataclasses.replace(
         base,
-        task=dataclasses.replace(base.task, name=task) if base.task.name != task else base.task,
+        task=dataclasses.replace(base.task, name=task),
         randomization=dataclasses.replace(base.randomization, enabled=False),
         auto_reset=False,
         **{k: v for k, v in scales.items() if v is not None},
@@ -156,7 +156,3 @@ def metric_stats(episodes: Sequence[Episode]) -> dict:
     success = np.array([e.success for e in episodes], dtype=float)
     out["success_rate"] = {"mean": float(success.mean()), "sd": float(success.std())}
     return out
-
-
-def task_config(task: str) -> TaskConfig:
-    return TaskConfig(name=task)

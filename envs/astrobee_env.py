@@ -123,7 +123,7 @@ class AstrobeeEnv:
             self.goal_pos[i], self.goal_quat[i] = sample_goal(self.cfg.task, rng, self.difficulty)
             dyn = sample_dynamics(self.cfg, rng)
             if dyn != self.dynamics[i]:
-                apply_dynamics(self.models[i], self.nominal, dyn, self.body_id)
+                apply_dynamics(self.models[i], self.nominal, dyn, self.body_id, self._datas[0])
                 self.dynamics[i] = dyn
         self._state[env_ids] = 0.0
         self._state[env_ids, 4] = 1.0  # identity quaternion (qpos[3] is w)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from neuroflyer.envs.robot import RobotConfig
 
 TASKS = ("undock", "random")
@@ -45,9 +47,8 @@ class ObservationConfig:
     orientation_error: float = 0.5
     """Body-frame rotation-vector error scale, rad."""
 
-    def vector(self):
-        import numpy as np
-
+    def vector(self) -> np.ndarray:
+        """(12,) scale of each observation entry, in observation order."""
         return np.repeat([self.lin_vel, self.ang_vel, self.position_error, self.orientation_error], 3)
 
 

@@ -33,13 +33,16 @@ def sample_dynamics(cfg: EnvConfig, rng: np.random.Generator) -> Dynamics:
     return Dynamics(float(mass), tuple(float(i) for i in inertia), float(thrust))
 
 
-def apply_dynamics(model: mujoco.MjModel, nominal: mujoco.MjModel, dyn: Dynamics, body_id: int) -> None:
+def apply_dynamics(
+    model: mujoco.MjModel, nominal: mujoco.MjModel, dyn: Dynamics, body_id: int, scratch: mujoco.MjData
+) -> None:
     """Write ``dyn`` into ``model`` (a copy of ``nominal``).
 
     A free leaf body is a MuJoCo "simple body" whose mass matrix is precomputed at compile time, so edits of
-    ``body_mass``/``body_inertia`` only take effect after ``mj_setConst``.
+    ``body_mass``/``body_inertia`` only take effect after ``mj_setConst``. ``scratch`` is any MjData of the
+    model's sizes; ``mj_setConst`` only uses it as workspace.
     """
     model.body_mass[body_id] = nominal.body_mass[body_id] * dyn.mass
     model.body_inertia[body_id] = nominal.body_inertia[body_id] * np.asarray(dyn.inertia)
     model.actuator_gear[:] = nominal.actuator_gear * dyn.thrust
-    mujoco.mj_setConst(model, mujoco.MjData(model))
+    mujoco.mj_setConst(model, scratch)
