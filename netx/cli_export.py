@@ -48,7 +48,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         default=None,
         help=".npy (n, 12) observations instead of flying episodes",
     )
-    parser.add_argument("--calibration-seeds", type=int, default=20, help="episodes per task to record")
+    parser.add_argument(
+        "--calibration-seeds",
+        type=int,
+        default=100,
+        help="random-goal episodes to record (default 100: 20 left start-up peaks of unseen goals over the limits)",
+    )
     parser.add_argument(
         "--stock-sigma-delta", action="store_true", help="report with lava 0.10.0's SigmaDelta"
     )
