@@ -198,14 +198,17 @@ class AstrobeeEnv:
             self._rollout = None
 
 
-def episode_metrics(distance, angle, env_ids, failed) -> dict[str, np.ndarray]:
-    """Final errors and success of finished episodes (success: within 2 cm and 1 degree at the end)."""
+def episode_metrics(distance, angle, env_ids, diverged) -> dict[str, np.ndarray]:
+    """Final errors and success of finished episodes (success: within 2 cm and 1 degree at the end).
+
+    ``diverged`` marks episodes whose simulation blew up; their last state is not a pose worth scoring.
+    """
     angle_deg = np.degrees(angle)
-    success = (distance < SUCCESS_POSITION_M) & (angle_deg < SUCCESS_ORIENTATION_DEG) & ~failed
+    success = (distance < SUCCESS_POSITION_M) & (angle_deg < SUCCESS_ORIENTATION_DEG) & ~diverged
     return {
         "env_ids": env_ids,
         "final_position_m": distance,
         "final_orientation_deg": angle_deg,
         "success": success,
-        "failed": failed,
+        "diverged": diverged,
     }

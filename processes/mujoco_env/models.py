@@ -69,7 +69,7 @@ class PyMujocoEnvModel(PyLoihiProcessModel):
         if self.record is not None:
             self.record[n] = np.concatenate([[distance, angle], action, self.observations[n], self.failed])
         episode = result.info.get("episode")
-        if episode is not None and episode["failed"].any():
+        if episode is not None and episode["diverged"].any():
             raise EnvError(
                 f"the simulation diverged (non-finite state) at control step {n + 1} of seed {self.seed} "
                 f"(Lava step {self.time_step}); last action {np.array2string(action, precision=3)}"

@@ -107,7 +107,7 @@ def test_blown_up_state_terminates_flagged_and_finite():
     env._state[1, 8] = np.nan  # a NaN velocity, as a diverged simulation leaves it
     r = env.step(np.zeros((2, 6)))
     assert r.terminated.tolist() == [False, True]
-    assert r.info["episode"]["failed"].tolist() == [True]
+    assert r.info["episode"]["diverged"].tolist() == [True]
     assert np.isfinite(r.obs).all() and np.isfinite(r.reward).all()
 
 
