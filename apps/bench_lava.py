@@ -27,9 +27,9 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from neuroflyer.apps.closed_loop import fly_lava_episodes, load_checked
+    from neuroflyer.apps.controllers import EmulatorController
     from neuroflyer.apps.episodes import eval_env_config, fly_batch
     from neuroflyer.netx import fixed_point as fp
-    from neuroflyer.netx.emulator import Emulator
 
     path, meta = load_checked(args.net)
     cfg = dataclasses.replace(eval_env_config(args.task), episode_length=args.steps)
@@ -37,17 +37,10 @@ def run(args: argparse.Namespace) -> int:
     lava = [fly_lava_episodes("lava-cpu", path, cfg, [args.seed])[0] for _ in range(max(args.repeats, 1))]
     best = min(lava, key=lambda e: e.timing["ms_per_lava_step"])
 
-    emu = Emulator.from_file(path, batch=1)
-
-    class Controller:
-        def reset(self):
-            emu.reset()
-
-        def __call__(self, obs):
-            return emu.act(obs)
-
+    controller = EmulatorController(path)
+    emu = controller.emulator
     t0 = time.perf_counter()
-    ref = fly_batch(Controller(), cfg, [args.seed])[0]
+    ref = fly_batch(controller, cfg, [args.seed])[0]
     emu_loop_ms = 1e3 * (time.perf_counter() - t0) / (k * args.steps)
     x_int, _ = fp.quantize_observation(ref.observations, meta)
     emu.reset()

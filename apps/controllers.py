@@ -50,12 +50,19 @@ class TorchController:
 
 
 class EmulatorController:
-    """The SDNN in the bit-exact fixed-point emulator: what Lava and Loihi 2 compute, for many robots at once."""
+    """The SDNN in the bit-exact fixed-point emulator: what Lava and Loihi 2 compute, for many robots at once.
 
-    def __init__(self, net_path: str | Path, batch: int):
+    ``steps_per_control`` overrides the file's K (1 is the pipelined mode), as ``fly_lava_episodes`` allows.
+    """
+
+    def __init__(self, net_path: str | Path, batch: int = 1, steps_per_control: int | None = None):
+        import dataclasses
+
         from neuroflyer.netx.emulator import Emulator
 
         self.emulator = Emulator.from_file(net_path, batch=batch)
+        if steps_per_control is not None:
+            self.emulator.meta = dataclasses.replace(self.emulator.meta, steps_per_control=steps_per_control)
 
     def reset(self) -> None:
         """Zero the network state, as a freshly started Lava network is."""

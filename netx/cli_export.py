@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -77,30 +76,27 @@ def calibration_observations(actor, args: argparse.Namespace) -> np.ndarray:
 
 
 def run(args: argparse.Namespace) -> int:
-    from neuroflyer.models.actor import CheckpointError, load_policy
+    from neuroflyer.models.actor import load_policy
     from neuroflyer.netx.convert import ConversionConfig, convert_actor
     from neuroflyer.netx.report import format_report
     from neuroflyer.netx.rescale import ScaleLimits
 
-    try:
-        policy = load_policy(args.policy)
-        obs = calibration_observations(policy.actor, args)
-        config = ConversionConfig(
-            threshold=args.threshold,
-            input_threshold=args.input_threshold,
-            steps_per_control=args.steps_per_control,
-            input_gain=args.input_gain,
-            rescale=not args.no_rescale,
-            search_scales=not args.greedy_scales,
-            limits=ScaleLimits(state_target=args.state_target, message_target=args.message_target),
-            corrected=not args.stock_sigma_delta,
-        )
-        result = convert_actor(
-            policy.actor, obs, args.out, config, source_sha256=policy.sha256, source_path=str(policy.path)
-        )
-    except (NetxError, CheckpointError) as exc:
-        print(f"neuroflyer export: {exc}", file=sys.stderr)
-        return 2
+    # NetxError and CheckpointError are printed by the CLI as one line with exit status 2.
+    policy = load_policy(args.policy)
+    obs = calibration_observations(policy.actor, args)
+    config = ConversionConfig(
+        threshold=args.threshold,
+        input_threshold=args.input_threshold,
+        steps_per_control=args.steps_per_control,
+        input_gain=args.input_gain,
+        rescale=not args.no_rescale,
+        search_scales=not args.greedy_scales,
+        limits=ScaleLimits(state_target=args.state_target, message_target=args.message_target),
+        corrected=not args.stock_sigma_delta,
+    )
+    result = convert_actor(
+        policy.actor, obs, args.out, config, source_sha256=policy.sha256, source_path=str(policy.path)
+    )
     print(f"wrote {result.path} (from {policy.path}, sha256 {policy.sha256[:12]})")
     print(format_report(result.meta.report))
     return 0

@@ -5,7 +5,6 @@ the last integer.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -53,14 +52,11 @@ def run(args: argparse.Namespace) -> int:
     from neuroflyer.netx.lava_run import run_in_lava
 
     corrected = not args.stock_sigma_delta
-    try:
-        if args.steps < 1:
-            raise NetxError(f"--steps must be >= 1, got {args.steps}")
-        x, what = input_sequence(args.file, args.steps, args.seed)
-        emulated = Emulator.from_file(args.file, corrected=corrected).run(x)
-    except NetxError as exc:
-        print(f"neuroflyer verify: {exc}", file=sys.stderr)
-        return 2
+    # A NetxError here, before Lava starts, is printed by the CLI as one line with exit status 2.
+    if args.steps < 1:
+        raise NetxError(f"--steps must be >= 1, got {args.steps}")
+    x, what = input_sequence(args.file, args.steps, args.seed)
+    emulated = Emulator.from_file(args.file, corrected=corrected).run(x)
     lava = run_in_lava(args.file, x, corrected=corrected)
     diff = int(np.abs(emulated.astype(np.int64) - lava.outputs.astype(np.int64)).max())
     model = "corrected SigmaDelta" if corrected else "lava 0.10.0 SigmaDelta"

@@ -85,3 +85,5 @@ def test_errors_print_a_message_and_exit_2(tmp_path, capsys):
     junk.write_text("not hdf5")
     assert main(["fly", "--backend", "emulator", "--policy", str(junk)]) == 2
     assert "junk.net" in capsys.readouterr().err
+    assert main(["train", "--resume", str(tmp_path / "gone.pt"), "--out", str(tmp_path / "run")]) == 2
+    assert "gone.pt does not exist" in capsys.readouterr().err

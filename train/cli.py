@@ -21,15 +21,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from neuroflyer.models.actor import CheckpointError
     from neuroflyer.train.config import TrainConfig
     from neuroflyer.train.runner import read_checkpoint_config, train
 
-    try:
-        cfg = read_checkpoint_config(args.resume) if args.resume else TrainConfig()
-    except CheckpointError as exc:
-        print(f"neuroflyer train: {exc}")
-        return 2
+    # A CheckpointError (missing, corrupt or mismatching --resume) is printed by the CLI with exit status 2.
+    cfg = read_checkpoint_config(args.resume) if args.resume else TrainConfig()
     overrides = {
         k: v
         for k, v in {
@@ -50,9 +46,6 @@ def run(args: argparse.Namespace) -> int:
         cfg = dataclasses.replace(cfg, curriculum=dataclasses.replace(cfg.curriculum, enabled=False))
     try:
         last = train(cfg, args.out, resume=args.resume)
-    except CheckpointError as exc:
-        print(f"neuroflyer train: {exc}")
-        return 2
     except KeyboardInterrupt:
         return 130
     print(f"last checkpoint: {last}")

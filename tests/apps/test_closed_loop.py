@@ -17,13 +17,12 @@ import pytest
 import torch
 
 from neuroflyer.apps.closed_loop import fly_lava_episodes
-from neuroflyer.apps.controllers import DEFAULT_NET
+from neuroflyer.apps.controllers import DEFAULT_NET, EmulatorController
 from neuroflyer.apps.episodes import eval_env_config, fly_batch
 from neuroflyer.apps.run_configs import BackendUnavailable, loihi2_available
 from neuroflyer.lava_runtime import LavaRunError, run_graph, sim_config
 from neuroflyer.models.actor import make_actor
 from neuroflyer.netx.convert import convert_actor
-from neuroflyer.netx.emulator import Emulator
 from neuroflyer.netx.errors import NetxError
 
 
@@ -35,21 +34,6 @@ def net_path(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("sdnn") / "actor.net"
     convert_actor(make_actor(), obs, path)
     return path
-
-
-class EmulatorController:
-    """The emulator behind fly_batch's controller interface, with K overridable for the pipelined mode."""
-
-    def __init__(self, path, steps_per_control=None):
-        self.emu = Emulator.from_file(path, batch=1)
-        if steps_per_control is not None:
-            self.emu.meta = dataclasses.replace(self.emu.meta, steps_per_control=steps_per_control)
-
-    def reset(self):
-        self.emu.reset()
-
-    def __call__(self, obs):
-        return self.emu.act(obs)
 
 
 def lava_children() -> list[psutil.Process]:
@@ -75,7 +59,7 @@ def test_matches_emulator_bit_for_bit(net_path, task, steps_per_control, host_de
     lava = fly_lava_episodes(
         "lava-cpu", net_path, cfg, [7], steps_per_control=steps_per_control, host_delta=host_delta
     )[0]
-    ref = fly_batch(EmulatorController(net_path, steps_per_control), cfg, [7])[0]
+    ref = fly_batch(EmulatorController(net_path, steps_per_control=steps_per_control), cfg, [7])[0]
     assert lava.actions.shape == (12, 6)
     assert np.array_equal(lava.actions, ref.actions), f"{np.abs(lava.actions - ref.actions).max()=}"
     assert np.array_equal(lava.observations, ref.observations)
