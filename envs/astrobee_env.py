@@ -103,10 +103,12 @@ class AstrobeeEnv:
 
     def errors(self) -> tuple[np.ndarray, np.ndarray]:
         """(N,) distance to the goal in m and (N,) angle to the goal attitude in rad."""
-        s = self.robot_state()
-        distance = np.linalg.norm(s.goal_pos - s.pos, axis=-1)
-        angle = np.linalg.norm(observations.orientation_error_body(s), axis=-1)
-        return distance, angle
+        return _errors(self.robot_state())
+
+    def _substate(self, env_ids: np.ndarray) -> RobotState:
+        return RobotState.from_qpos_qvel(
+            self.qpos[env_ids], self.qvel[env_ids], self.goal_pos[env_ids], self.goal_quat[env_ids]
+        )
 
     # ------------------------------------------------------------------ episodes
     def reset(self, seeds: Sequence[int] | None = None) -> np.ndarray:
@@ -128,17 +130,16 @@ class AstrobeeEnv:
         self._state[env_ids] = 0.0
         self._state[env_ids, 4] = 1.0  # identity quaternion (qpos[3] is w)
         self.step_count[env_ids] = 0
-        d, a = self.errors()
-        self._prev_distance[env_ids] = d[env_ids]
-        self._prev_angle[env_ids] = a[env_ids]
+        self._prev_distance[env_ids], self._prev_angle[env_ids] = _errors(self._substate(env_ids))
 
     # ------------------------------------------------------------------ dynamics
     def step(self, action: np.ndarray) -> StepResult:
         action = self._check_action(action)
         blew_up = self._simulate(action)
         self.step_count += 1
+        # Views into the state arrays: after an auto-reset below they already hold the new episodes' start.
         state = self.robot_state()
-        distance, angle = self.errors()
+        distance, angle = _errors(state)
         blew_up |= terminations.non_finite(self.qpos, self.qvel)
         terms = rewards.reward_terms(
             self.cfg.reward,
@@ -162,7 +163,7 @@ class AstrobeeEnv:
             info["episode"] = episode_metrics(distance[ids], angle[ids], ids, blew_up[ids])
             if self.cfg.auto_reset:
                 self.reset_envs(ids)
-        obs = self.observe()
+        obs = observations.observation(state, self.cfg.observation)
         if blew_up.any() and not self.cfg.auto_reset:
             obs[blew_up] = 0.0
         return StepResult(obs, reward, terminated, truncated, info)
@@ -196,6 +197,12 @@ class AstrobeeEnv:
         if self._rollout is not None:
             self._rollout.close()
             self._rollout = None
+
+
+def _errors(s: RobotState) -> tuple[np.ndarray, np.ndarray]:
+    distance = np.linalg.norm(s.goal_pos - s.pos, axis=-1)
+    angle = np.linalg.norm(observations.orientation_error_body(s), axis=-1)
+    return distance, angle
 
 
 def episode_metrics(distance, angle, env_ids, diverged) -> dict[str, np.ndarray]:
