@@ -15,18 +15,22 @@ import numpy as np
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--num-envs", default="1024,4096", help="comma-separated robot counts")
     parser.add_argument("--steps", type=int, default=100, help="control steps per measurement")
-    parser.add_argument("--repeats", type=int, default=3, help="best of this many measurements")
+    parser.add_argument("--repeats", type=int, default=5, help="best of this many measurements")
 
 
-def _best_rate(fn, n_envs: int, steps: int, repeats: int) -> float:
-    fn()  # warm up thread pools and caches
-    best = np.inf
+def _best_rates(fns, n_envs: int, steps: int, repeats: int) -> list[float]:
+    """Best control steps/s of each function; their measurements alternate, so a slow spell of this shared
+    machine hits the baseline and the environment alike instead of skewing their ratio."""
+    for fn in fns:
+        fn()  # warm up thread pools and caches
+    best = [np.inf] * len(fns)
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            fn()
-        best = min(best, time.perf_counter() - t0)
-    return n_envs * steps / best
+        for i, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                fn()
+            best[i] = min(best[i], time.perf_counter() - t0)
+    return [n_envs * steps / b for b in best]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -53,8 +57,9 @@ def run(args: argparse.Namespace) -> int:
             state[:] = out[:, -1]
 
         action = np.zeros((n, 6))
-        raw_rate = _best_rate(raw, n, args.steps, args.repeats)
-        env_rate = _best_rate(lambda env=env, action=action: env.step(action), n, args.steps, args.repeats)
+        raw_rate, env_rate = _best_rates(
+            [raw, lambda env=env, action=action: env.step(action)], n, args.steps, args.repeats
+        )
         print(f"{n:7d} {raw_rate:14,.0f} {env_rate:14,.0f} {env_rate / raw_rate:6.2f}")
         env.close()
     return 0
