@@ -15,16 +15,10 @@ BENCHES = {
 
 def configure(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="bench", metavar="WHAT", required=True)
-    # As in the top-level CLI, only the chosen benchmark's module is imported.
-    from neuroflyer.cli import current_argv
-
-    argv = current_argv()
-    args = argv[argv.index("bench") + 1 :] if "bench" in argv else []
-    wanted = next((a for a in args if not a.startswith("-")), None)
+    # The benchmark modules import only argparse and numpy at the top, so registering them all stays cheap.
     for name, help_text in BENCHES.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
-        if name == wanted:
-            importlib.import_module(f"neuroflyer.apps.bench_{name}").configure(p)
+        importlib.import_module(f"neuroflyer.apps.bench_{name}").configure(p)
 
 
 def run(args: argparse.Namespace) -> int:

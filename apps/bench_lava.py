@@ -2,7 +2,7 @@
 
 The Lava figure is the whole four-process graph (environment with MuJoCo, quantize, the netx SDNN, dequantize)
 run for one episode on the CPU, compile and process start-up excluded. In the same run the emulator flies the
-same episode (``fly_batch``), and its time per Lava step is reported twice: the network alone, replaying the
+same episode (``fly``), and its time per Lava step is reported twice: the network alone, replaying the
 episode's quantized observations, and the whole emulator closed loop divided by its Lava steps. The actions of
 the two closed loops are compared as well; they must be identical.
 """
@@ -14,10 +14,12 @@ import dataclasses
 import time
 from pathlib import Path
 
+from neuroflyer.envs.config import TASKS
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--net", type=Path, default=None, help="netx file (default: the shipped SDNN)")
-    parser.add_argument("--task", choices=("undock", "random"), default="undock")
+    parser.add_argument("--task", choices=TASKS, default="undock")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--steps", type=int, default=200, help="control steps of the episode (default 200)")
     parser.add_argument("--repeats", type=int, default=3, help="Lava episodes; the best is reported")
@@ -28,7 +30,7 @@ def run(args: argparse.Namespace) -> int:
 
     from neuroflyer.apps.closed_loop import fly_lava_episodes, load_checked
     from neuroflyer.apps.controllers import EmulatorController
-    from neuroflyer.apps.episodes import eval_env_config, fly_batch
+    from neuroflyer.envs import eval_env_config, fly
     from neuroflyer.netx import fixed_point as fp
 
     path, meta = load_checked(args.net)
@@ -40,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
     controller = EmulatorController(path)
     emu = controller.emulator
     t0 = time.perf_counter()
-    ref = fly_batch(controller, cfg, [args.seed])[0]
+    ref = fly(controller, cfg, [args.seed])[0]
     emu_loop_ms = 1e3 * (time.perf_counter() - t0) / (k * args.steps)
     x_int, _ = fp.quantize_observation(ref.observations, meta)
     emu.reset()

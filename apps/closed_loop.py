@@ -24,15 +24,14 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
-from neuroflyer.apps.episodes import Episode
 from neuroflyer.apps.run_configs import loihi2_config, require_backend
 from neuroflyer.envs import EnvConfig
-from neuroflyer.lava_runtime import LavaInterrupted, LavaRunError, run_graph, sim_config
+from neuroflyer.envs.episode import Episode, new_record_file, read_record
+from neuroflyer.lava_runtime import LavaInterrupted, LavaRunError, run_graph
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.metadata import SdnnMetadata, read_metadata
 from neuroflyer.netx.network import DELTA, load_network, require_shape
+from neuroflyer.netx.run_config import sim_config
 
 
 @dataclass
@@ -66,8 +65,8 @@ class LavaGraph:
 
 def load_checked(net_path: str | Path | None) -> tuple[Path, SdnnMetadata]:
     """Validate a netx file for the closed loop before any Lava process exists (``NetxError`` if unusable)."""
-    from neuroflyer.apps.controllers import DEFAULT_NET
-    from neuroflyer.models.actor import ACTION_DIM, OBS_DIM
+    from neuroflyer.envs import ACTION_DIM, OBS_DIM
+    from neuroflyer.models.shipped import DEFAULT_NET
 
     path = Path(net_path) if net_path is not None else DEFAULT_NET
     net = load_network(path)
@@ -196,16 +195,9 @@ def fly_lava_episode(
     host_delta: bool | None = None,
 ) -> Episode:
     """One episode of ``fly_lava_episodes``."""
-    from neuroflyer.processes.mujoco_env.process import RECORD_COLUMNS
-
     with tempfile.TemporaryDirectory(prefix="neuroflyer-lava-") as tmp:
         record_path = str(Path(tmp) / "record.npy")
-        record = np.lib.format.open_memmap(
-            record_path, mode="w+", dtype=np.float64, shape=(env_cfg.episode_length, RECORD_COLUMNS)
-        )
-        record[:] = np.nan
-        record.flush()
-        del record
+        new_record_file(record_path, env_cfg.episode_length)
         graph = build_graph(
             net_path,
             env_cfg,
@@ -220,18 +212,22 @@ def fly_lava_episode(
             run_cfg, profilers = loihi2_config(graph.num_steps)
         else:
             run_cfg = sim_config()
+
+        def read() -> Episode:
+            return read_record(record_path, env_cfg.task.name, seed, env_cfg.control_dt)
+
         try:
-            episode, timing = run_graph(
-                graph.env, run_cfg, graph.num_steps, lambda: read_episode(graph, env_cfg.task.name, seed)
-            )
+            counts, timing = run_graph(graph.env, run_cfg, graph.num_steps, lambda: read_counts(graph))
         except (LavaRunError, LavaInterrupted) as exc:
-            exc.partial = read_record(record_path, env_cfg.task.name, seed)
-            done = 0 if exc.partial is None else len(exc.partial.position_error_m)
+            exc.partial = read()
+            done = 0 if exc.partial is None else len(exc.partial.steps)
             exc.args = (
                 f"Lava closed loop, {env_cfg.task.name} seed {seed}: stopped after {done} of "
                 f"{graph.episode_length} control steps: {exc.args[0]}",
             )
             raise
+        episode = read()
+    episode.counts = counts
     episode.timing = {
         **timing,
         "steps_per_control": graph.steps_per_control,
@@ -240,35 +236,10 @@ def fly_lava_episode(
     return episode
 
 
-def read_episode(graph: LavaGraph, task: str, seed: int) -> Episode:
-    """The episode from the environment process's Vars (the runtime must be paused, i.e. after a run)."""
-    env = graph.env
-    n = int(env.control_step.get()[0])
-    episode = Episode(
-        task,
-        seed,
-        np.asarray(env.position_error_m.get())[:n].copy(),
-        np.degrees(np.asarray(env.orientation_error_rad.get())[:n]),
-        np.asarray(env.observations.get())[:n].copy(),
-        np.asarray(env.actions.get())[:n].copy(),
-        bool(env.failed.get()[0]),
-    )
-    episode.counts = {
+def read_counts(graph: LavaGraph) -> dict:
+    """The host processes' counters (the runtime must be paused, i.e. after a run)."""
+    return {
         "saturated_observations": int(graph.quantize.saturated.get()[0]),
         "saturated_actions": int(graph.dequantize.saturated.get()[0]),
         "output_overflows_24bit": int(graph.dequantize.overflow.get()[0]),
     }
-    return episode
-
-
-def read_record(record_path: str, task: str, seed: int) -> Episode | None:
-    """The control steps the environment process recorded before a failure, as an Episode (None if none)."""
-    try:
-        rec = np.load(record_path)
-    except (OSError, ValueError):
-        return None
-    n = int(np.argmin(np.isfinite(rec[:, 0]))) if not np.isfinite(rec[:, 0]).all() else len(rec)
-    if n == 0:
-        return None
-    rec = rec[:n]
-    return Episode(task, seed, rec[:, 0], np.degrees(rec[:, 1]), rec[:, 8:20], rec[:, 2:8], bool(rec[-1, 20]))

@@ -1,55 +1,23 @@
-"""Batched controllers behind one interface: ``reset()``, then ``controller(obs (N, 12)) -> actions (N, 6)``.
+"""The batched backends as controllers for ``neuroflyer.envs.fly``: ``reset()``, then obs -> actions.
 
 ``pd`` and ``torch`` are stateless; ``emulator`` carries the SDNN's state from one control step to the next,
-as the network on Loihi 2 does. The Lava backends fly inside a process graph instead (``neuroflyer.apps.graph``).
+as the network on Loihi 2 does. The Lava backends fly inside a process graph instead
+(``neuroflyer.apps.closed_loop``).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Protocol
 
 import numpy as np
 
+from neuroflyer.apps.backends import BATCHED_BACKENDS
 from neuroflyer.envs import EnvConfig
-
-BATCHED_BACKENDS = ("pd", "torch", "emulator")
-LAVA_BACKENDS = ("lava-cpu", "loihi2")
-BACKENDS = BATCHED_BACKENDS + LAVA_BACKENDS
-
-DEFAULT_POLICY = Path(__file__).resolve().parent.parent / "models" / "policies" / "astrobee_ppo.pt"
-"""The shipped policy (``models/policies/``; its README gives the command and seed that made it)."""
-DEFAULT_NET = DEFAULT_POLICY.with_name("astrobee_sdnn.net")
-"""The shipped SDNN, exported from the shipped policy."""
+from neuroflyer.envs.episode import Controller
+from neuroflyer.models.shipped import DEFAULT_NET, DEFAULT_POLICY
 
 
-class Controller(Protocol):
-    def reset(self) -> None: ...
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray: ...
-
-
-class TorchController:
-    """The float ANN, exactly as trained (actions clipped to the actuator range)."""
-
-    def __init__(self, policy_path: str | Path):
-        import torch
-
-        from neuroflyer.models.actor import load_policy
-
-        self._torch = torch
-        self.policy = load_policy(policy_path)
-
-    def reset(self) -> None:
-        """Stateless."""
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        with self._torch.no_grad():
-            out = self.policy.actor(self._torch.as_tensor(obs, dtype=self._torch.float32))
-        return np.clip(out.numpy().astype(np.float64), -1.0, 1.0)
-
-
-class EmulatorController:
+class EmulatorController(Controller):
     """The SDNN in the bit-exact fixed-point emulator: what Lava and Loihi 2 compute, for many robots at once.
 
     ``steps_per_control`` overrides the file's K (1 is the pipelined mode), as ``fly_lava_episodes`` allows.
@@ -80,7 +48,9 @@ def make_controller(backend: str, path: str | Path | None, batch: int, env_cfg: 
         return PDController(env_cfg)
     path = Path(path) if path is not None else (DEFAULT_POLICY if backend == "torch" else DEFAULT_NET)
     if backend == "torch":
-        return TorchController(path)
+        from neuroflyer.models.actor import ActorController, load_policy
+
+        return ActorController(load_policy(path).actor)
     if backend == "emulator":
         return EmulatorController(path, batch)
     raise ValueError(f"backend {backend!r} is not batched; choose one of {', '.join(BATCHED_BACKENDS)}")

@@ -8,7 +8,8 @@ import sys
 import time
 from pathlib import Path
 
-from neuroflyer.apps.controllers import BACKENDS, BATCHED_BACKENDS
+from neuroflyer.apps.backends import BACKENDS, BATCHED_BACKENDS
+from neuroflyer.envs.config import TASKS
 
 
 def add_dynamics_args(parser: argparse.ArgumentParser) -> None:
@@ -23,7 +24,7 @@ def add_dynamics_args(parser: argparse.ArgumentParser) -> None:
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--backends", default="pd,torch", help=f"comma-separated, from {','.join(BACKENDS)}")
-    parser.add_argument("--tasks", default="undock,random", help="comma-separated, from undock,random")
+    parser.add_argument("--tasks", default="undock,random", help=f"comma-separated, from {','.join(TASKS)}")
     parser.add_argument("--seeds", type=int, default=10, help="episodes per (backend, task) (default 10)")
     parser.add_argument("--seed-offset", type=int, default=0, help="first episode seed (default 0)")
     parser.add_argument(
@@ -49,7 +50,7 @@ def evaluate(
 ) -> list[dict]:
     """One record per (backend, task) with the metric statistics and the per-episode summaries."""
     from neuroflyer.apps.controllers import make_controller
-    from neuroflyer.apps.episodes import eval_env_config, fly_batch, metric_stats
+    from neuroflyer.envs import eval_env_config, fly
 
     records = []
     for backend in backends:
@@ -59,7 +60,7 @@ def evaluate(
             if backend in BATCHED_BACKENDS:
                 path = policy if backend == "torch" else net
                 controller = make_controller(backend, path, len(seeds), env_cfg)
-                episodes = fly_batch(controller, env_cfg, seeds)
+                episodes = fly(controller, env_cfg, seeds)
             else:
                 from neuroflyer.apps.closed_loop import fly_lava_episodes
 
@@ -96,7 +97,7 @@ def _split(value: str, allowed: tuple[str, ...], what: str) -> list[str]:
 
 def run(args: argparse.Namespace) -> int:
     backends = _split(args.backends, BACKENDS, "backend")
-    tasks = _split(args.tasks, ("undock", "random"), "task")
+    tasks = _split(args.tasks, TASKS, "task")
     if args.seeds < 1:
         raise SystemExit("neuroflyer eval: --seeds must be at least 1")
     seeds = list(range(args.seed_offset, args.seed_offset + args.seeds))
@@ -111,3 +112,22 @@ def run(args: argparse.Namespace) -> int:
     out.write_text(json.dumps({"scales": scales, "results": records}, indent=2))
     print(f"wrote {out}", file=sys.stderr)
     return 0
+
+
+def metric_stats(episodes) -> dict:
+    """Mean, standard deviation and median of each pose metric over episodes, plus the success rate."""
+    import numpy as np
+
+    from neuroflyer.envs.episode import SCALAR_METRICS
+
+    out = {}
+    for key in SCALAR_METRICS:
+        values = np.array([getattr(e, key) for e in episodes])
+        out[key] = {
+            "mean": float(values.mean()),
+            "sd": float(values.std()),
+            "median": float(np.median(values)),
+        }
+    success = np.array([e.success for e in episodes], dtype=float)
+    out["success_rate"] = {"mean": float(success.mean()), "sd": float(success.std())}
+    return out

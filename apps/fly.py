@@ -7,8 +7,9 @@ import json
 import time
 from pathlib import Path
 
-from neuroflyer.apps.controllers import BACKENDS, BATCHED_BACKENDS
+from neuroflyer.apps.backends import BACKENDS, BATCHED_BACKENDS
 from neuroflyer.apps.evaluate import add_dynamics_args
+from neuroflyer.envs.config import TASKS
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -16,7 +17,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--policy", type=Path, default=None, help="torch checkpoint or netx file (default: the shipped one)"
     )
-    parser.add_argument("--task", choices=("undock", "random"), default="undock")
+    parser.add_argument("--task", choices=TASKS, default="undock")
     parser.add_argument("--seed", type=int, default=0, help="episode seed (fixes a random goal)")
     parser.add_argument("--json", type=Path, default=None, help="write the episode, per-step errors included")
     add_dynamics_args(parser)
@@ -24,7 +25,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from neuroflyer.apps.controllers import make_controller
-    from neuroflyer.apps.episodes import eval_env_config, fly_batch
+    from neuroflyer.envs import eval_env_config, fly
 
     env_cfg = eval_env_config(
         args.task,
@@ -35,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     if args.backend in BATCHED_BACKENDS:
         controller = make_controller(args.backend, args.policy, 1, env_cfg)
-        episode = fly_batch(controller, env_cfg, [args.seed])[0]
+        episode = fly(controller, env_cfg, [args.seed])[0]
         timing = {}
     else:
         from neuroflyer.apps.closed_loop import fly_lava_episodes

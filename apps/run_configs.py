@@ -1,6 +1,6 @@
 """Lava backends of the closed loop: which can run here, and the ``loihi2`` run configuration (the chip).
 
-The ``lava-cpu`` configuration is ``neuroflyer.lava_runtime.sim_config``, shared with ``neuroflyer verify``.
+The ``lava-cpu`` configuration is ``neuroflyer.netx.run_config.sim_config``, shared with ``neuroflyer verify``.
 
 ``loihi2`` needs lava-loihi, Intel's extension for INRC members. Without it lava 0.10.0's ``Loihi2HwCfg()``
 fails deep inside with ``NameError: CLoihiProcessModel``, so the backend is refused here first, before any
@@ -12,9 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from neuroflyer.apps.backends import LAVA_BACKENDS
 from neuroflyer.errors import NeuroflyerError
-
-LAVA_BACKENDS = ("lava-cpu", "loihi2")
 
 LOIHI_MISSING = (
     "the loihi2 backend needs lava-loihi (Intel's Lava extension for Loihi 2: its compiler, the embedded I/O "

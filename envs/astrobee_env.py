@@ -16,7 +16,6 @@ randomised masses, inertias and thrusts coexist in one batched rollout.
 from __future__ import annotations
 
 import copy
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -24,6 +23,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from neuroflyer.cpus import available_cpus
 from neuroflyer.envs.config import EnvConfig
 from neuroflyer.envs.mdp import observations, rewards, terminations
 from neuroflyer.envs.mdp.state import RobotState
@@ -31,9 +31,6 @@ from neuroflyer.envs.randomization import Dynamics, apply_dynamics, sample_dynam
 from neuroflyer.envs.robot import build_model
 from neuroflyer.envs.tasks import sample_goal
 from neuroflyer.errors import NeuroflyerError
-
-SUCCESS_POSITION_M = 0.02
-SUCCESS_ORIENTATION_DEG = 1.0
 
 
 class EnvError(NeuroflyerError, ValueError):
@@ -70,7 +67,7 @@ class AstrobeeEnv:
         self.nominal = build_model(self.cfg.robot)
         self.body_id = mujoco.mj_name2id(self.nominal, mujoco.mjtObj.mjOBJ_BODY, "astrobee")
         self.models = [copy.deepcopy(self.nominal) for _ in range(num_envs)]
-        nthread = nthread or min(os.cpu_count() or 1, max(1, num_envs // 64))
+        nthread = nthread or min(available_cpus(), max(1, num_envs // 64))
         self._datas = [mujoco.MjData(self.nominal) for _ in range(nthread)]
         self._rollout = rollout.Rollout(nthread=nthread) if nthread > 1 else None
         self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -156,7 +153,12 @@ class AstrobeeEnv:
         truncated = terminations.time_out(self.step_count, self.cfg.episode_length) & ~terminated
         reward = np.where(blew_up, 0.0, reward)  # never hand a NaN reward to the learner
         self._prev_distance, self._prev_angle = distance, angle
-        info = {"position_error_m": distance, "orientation_error_rad": angle, "reward_terms": terms}
+        info = {
+            "position_error_m": distance,
+            "orientation_error_rad": angle,
+            "diverged": blew_up,
+            "reward_terms": terms,
+        }
         done = terminated | truncated
         if done.any():
             ids = np.flatnonzero(done)
@@ -211,7 +213,7 @@ def episode_metrics(distance, angle, env_ids, diverged) -> dict[str, np.ndarray]
     ``diverged`` marks episodes whose simulation blew up; their last state is not a pose worth scoring.
     """
     angle_deg = np.degrees(angle)
-    success = (distance < SUCCESS_POSITION_M) & (angle_deg < SUCCESS_ORIENTATION_DEG) & ~diverged
+    success = terminations.at_goal(distance, angle_deg) & ~diverged
     return {
         "env_ids": env_ids,
         "final_position_m": distance,

@@ -18,6 +18,8 @@ INERTIA_KGM2 = (0.153427995, 0.14271405, 0.162302759)
 HALF_SIZE_M = 0.16
 MAX_FORCE_N = (0.849, 0.406, 0.486)
 MAX_TORQUE_NM = tuple(f / 10 for f in MAX_FORCE_N)
+ACTION_DIM = 6
+"""Actions: body-frame force (x, y, z) then torque, one site motor each."""
 
 
 @dataclass(frozen=True)

@@ -10,13 +10,13 @@ import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import torch
 from torch import nn
 
+from neuroflyer.envs import ACTION_DIM, OBS_DIM
 from neuroflyer.errors import NeuroflyerError
 
-OBS_DIM = 12
-ACTION_DIM = 6
 HIDDEN_DIMS = (64, 64)
 ACTIVATION = "relu"
 
@@ -101,3 +101,18 @@ def load_policy(path: str | Path) -> LoadedPolicy:
         fold_normalizer(actor, norm["_mean"].reshape(-1), (norm["_std"].reshape(-1) + eps))
     actor.eval()
     return LoadedPolicy(actor=actor, path=path, sha256=file_sha256(path), info=info)
+
+
+class ActorController:
+    """The float actor as a batched controller for ``neuroflyer.envs.fly``: actions clipped to [-1, 1]."""
+
+    def __init__(self, actor: nn.Module):
+        self.actor = actor
+
+    def reset(self) -> None:
+        """Stateless."""
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            out = self.actor(torch.as_tensor(obs, dtype=torch.float32))
+        return np.clip(out.numpy().astype(np.float64), -1.0, 1.0)

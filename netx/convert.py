@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from neuroflyer.models.actor import ACTION_DIM, OBS_DIM
+from neuroflyer.envs import ACTION_DIM, OBS_DIM
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.metadata import SdnnMetadata, write_metadata

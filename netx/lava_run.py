@@ -51,7 +51,8 @@ def run_in_lava(
     from lava.lib.dl import netx
     from lava.proc.io import sink, source
 
-    from neuroflyer.lava_runtime import run_graph, sim_config
+    from neuroflyer.lava_runtime import run_graph
+    from neuroflyer.netx.run_config import sim_config
 
     x_int = np.asarray(x_int)
     steps = x_int.shape[0]

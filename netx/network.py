@@ -265,7 +265,7 @@ def load_actor_network(path: str | Path):
     Raises:
         NetxError: missing, non-HDF5 or unsupported file, no neuroflyer metadata, or another shape.
     """
-    from neuroflyer.models.actor import ACTION_DIM, OBS_DIM
+    from neuroflyer.envs import ACTION_DIM, OBS_DIM
     from neuroflyer.netx.metadata import read_metadata
 
     net = load_network(path)

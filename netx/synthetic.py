@@ -11,7 +11,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from neuroflyer.models.actor import ACTION_DIM, OBS_DIM, make_actor
+from neuroflyer.envs import ACTION_DIM, OBS_DIM
+from neuroflyer.models.actor import make_actor
 
 
 def random_walk_observations(

@@ -1,4 +1,4 @@
-"""Running a Lava graph so that it always ends cleanly, and the CPU run configuration every Lava run here uses.
+"""Running a Lava graph so that it always ends cleanly.
 
 lava 0.10.0 stops cleanly only after a run that succeeded: a model process that raises leaves the others
 blocked, ``wait()`` never returns and ``stop()`` hangs. ``run_graph`` watches the model processes while it waits,
@@ -14,34 +14,11 @@ import threading
 import time
 from collections.abc import Callable
 from contextlib import contextmanager
-from typing import TYPE_CHECKING, TypeVar
+from typing import Any, TypeVar
 
 from neuroflyer.errors import NeuroflyerError
 
-if TYPE_CHECKING:
-    from neuroflyer.apps.episodes import Episode
-
 T = TypeVar("T")
-
-
-def sim_config(corrected: bool = True, extra: dict | None = None):
-    """``Loihi2SimCfg`` on the fixed-point CPU models, with the project's drift-corrected SigmaDelta.
-
-    Args:
-        corrected: select ``PySigmaDeltaModelFixedCorrected`` (lava PR #875, merged after 0.10.0) for
-            ``SigmaDelta``; False keeps lava 0.10.0's stock model.
-        extra: more ``{Process class: ProcessModel class}`` exceptions (ring buffers, injectors, ...).
-    """
-    from lava.magma.core.run_configs import Loihi2SimCfg
-    from lava.proc.sdn.process import SigmaDelta
-
-    exceptions = {}
-    if corrected:
-        from neuroflyer.netx.lava_models import PySigmaDeltaModelFixedCorrected
-
-        exceptions[SigmaDelta] = PySigmaDeltaModelFixedCorrected
-    exceptions.update(extra or {})
-    return Loihi2SimCfg(select_tag="fixed_pt", exception_proc_model_map=exceptions)
 
 
 STOP_TIMEOUT_S = 10.0
@@ -57,9 +34,9 @@ class _Measured:
     """Its message."""
     child_traceback: str = ""
     """The traceback text from the model process, where the failure happened in one."""
-    partial: Episode | None = None
-    """The control steps flown before the failure, as an Episode (None where none completed)."""
-    episodes: list[Episode] = []
+    partial: Any = None
+    """What the caller could recover of the interrupted work (closed loops: the episode flown so far)."""
+    episodes: list = []
     """The complete episodes of earlier seeds, then ``partial``."""
 
     def _set_cause(self, cause_type: str, cause_message: str, child_traceback: str = "") -> None:

@@ -2,7 +2,7 @@ import json
 import subprocess
 import sys
 
-from neuroflyer.cli import COMMANDS, main
+from neuroflyer.apps.cli import COMMANDS, main
 
 METRICS = (
     "final_position_m",

@@ -16,7 +16,8 @@ import numpy as np
 import torch
 from rsl_rl.runners import OnPolicyRunner
 
-from neuroflyer.models.actor import ACTIVATION, HIDDEN_DIMS, OBS_DIM, CheckpointError
+from neuroflyer.envs import OBS_DIM
+from neuroflyer.models.actor import ACTIVATION, HIDDEN_DIMS, CheckpointError
 from neuroflyer.train.config import TrainConfig
 from neuroflyer.train.vec_env import AstrobeeVecEnv
 

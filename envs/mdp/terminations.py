@@ -18,5 +18,16 @@ def non_finite(*arrays: np.ndarray) -> np.ndarray:
     return bad
 
 
+SUCCESS_POSITION_M = 0.02
+"""Success: the episode ends closer than this to the goal position, m."""
+SUCCESS_ORIENTATION_DEG = 1.0
+"""Success: and closer than this to the goal attitude, degrees."""
+
+
+def at_goal(distance_m, angle_deg):
+    """Within the success tolerance (2 cm and 1 degree); elementwise on arrays."""
+    return (np.asarray(distance_m) < SUCCESS_POSITION_M) & (np.asarray(angle_deg) < SUCCESS_ORIENTATION_DEG)
+
+
 def time_out(step: np.ndarray, episode_length: int) -> np.ndarray:
     return step >= episode_length

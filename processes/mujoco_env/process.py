@@ -1,4 +1,4 @@
-"""The Astrobee simulation as a Lava process: actions in, observations out, one episode recorded in Vars."""
+"""The Astrobee simulation as a Lava process: actions in, observations out, one episode recorded to a file."""
 
 from __future__ import annotations
 
@@ -9,28 +9,22 @@ from lava.magma.core.process.ports.ports import InPort, OutPort
 from lava.magma.core.process.process import AbstractProcess
 from lava.magma.core.process.variable import Var
 
-from neuroflyer.envs.config import EnvConfig
-
-OBS_DIM = 12
-ACTION_DIM = 6
-RECORD_COLUMNS = 2 + ACTION_DIM + OBS_DIM + 1
-"""Columns of one control step in the record file: errors (2), action, observation, failed flag."""
+from neuroflyer.envs import ACTION_DIM, OBS_DIM, EnvConfig
 
 
 class MujocoEnv(AbstractProcess):
     """One Astrobee flying one seeded episode, stepped by the SDNN's actions.
 
-    The model builds ``neuroflyer.envs.AstrobeeEnv(env_cfg, num_envs=1)``, the very class PPO trained on and
-    the emulator closed loop flies, and resets it with ``seeds=[seed]``.
+    The model flies the episode through ``neuroflyer.envs.EpisodeRecorder(env_cfg, [seed])``, the episode
+    contract every backend uses, over the very environment class PPO trained on.
 
     Timing, with K = ``steps_per_control`` and the Lava time step t = 1, 2, ...::
 
         obs_out.send(obs)                          # the held observation, every step
         y = act_in.recv()                          # the dequantized network output of this same step
         if t % K == 0 and control_step < episode_length:
-            record(obs, y)                         # the observation the action was computed from
-            obs = env.step(y)                      # sent from step t + 1 on
-            record(errors after the step)
+            obs = recorder.step(y)                 # records obs and y, steps MuJoCo; sent from step t + 1 on
+            record_file[control_step] = the step's row (errors, pose, goal, action, observation, flags)
             control_step += 1
 
     Outputs of the other K - 1 steps are received and dropped. The network's state is never reset, so the
@@ -39,7 +33,8 @@ class MujocoEnv(AbstractProcess):
 
     The episode goes on after a termination (leaving the workspace) exactly as the batched evaluation does,
     with ``failed`` set; once ``episode_length`` control steps are done the process holds its last observation
-    and ignores actions. A simulation that diverges raises ``EnvError`` in the model, which stops the run.
+    and ignores actions. A simulation that diverges raises ``SimulationDiverged`` in the model, which stops
+    the run; the rows written before it stay in the record file.
 
     Parameters
     ----------
@@ -53,9 +48,10 @@ class MujocoEnv(AbstractProcess):
     task, episode_length, mass_scale, inertia_scale, thrust_scale : optional
         Override the fields of ``env_cfg`` of the same names (``task`` sets ``env_cfg.task.name``).
     record_path : str, optional
-        A ``.npy`` file of shape (episode_length, RECORD_COLUMNS) made with ``numpy.lib.format.open_memmap``
-        that the model also writes each control step into (position error, orientation error, action,
-        observation, failed). Vars die with the runtime; this file is what survives a run that fails.
+        A ``.npy`` file of ``episode_length`` ``STEP_DTYPE`` rows made with
+        ``neuroflyer.envs.episode.new_record_file``, into which the model writes each control step's row. It
+        is how the episode leaves the process (``neuroflyer.envs.episode.read_record``): Vars die with the
+        runtime, the file also survives a run that fails.
     """
 
     def __init__(
@@ -96,7 +92,6 @@ class MujocoEnv(AbstractProcess):
             raise ValueError(f"steps_per_control must be >= 1, got {steps_per_control}")
         if cfg.episode_length < 1:
             raise ValueError(f"episode_length must be >= 1, got {cfg.episode_length}")
-        length = cfg.episode_length
         self.act_in = InPort(shape=(ACTION_DIM,))
         self.obs_out = OutPort(shape=(OBS_DIM,))
 
@@ -106,14 +101,6 @@ class MujocoEnv(AbstractProcess):
         """Pose: position (m) and attitude quaternion (w, x, y, z)."""
         self.goal_pos = Var(shape=(3,), init=0.0)
         self.goal_quat = Var(shape=(4,), init=np.array([1, 0, 0, 0], dtype=float))
-        self.position_error_m = Var(shape=(length,), init=0.0)
-        """Distance to the goal after each control step."""
-        self.orientation_error_rad = Var(shape=(length,), init=0.0)
-        """Angle to the goal attitude after each control step."""
-        self.actions = Var(shape=(length, ACTION_DIM), init=0.0)
-        """The action applied at each control step."""
-        self.observations = Var(shape=(length, OBS_DIM), init=0.0)
-        """The observation each applied action was computed from."""
         self.control_step = Var(shape=(1,), init=0)
         """Control steps applied so far."""
         self.lava_step = Var(shape=(1,), init=0)

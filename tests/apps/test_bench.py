@@ -2,7 +2,7 @@
 
 import re
 
-from neuroflyer.cli import main
+from neuroflyer.apps.cli import main
 
 
 def test_bench_env_reports_a_ratio_per_size(capsys):

@@ -18,12 +18,13 @@ import torch
 
 from neuroflyer.apps.closed_loop import fly_lava_episodes
 from neuroflyer.apps.controllers import DEFAULT_NET, EmulatorController
-from neuroflyer.apps.episodes import eval_env_config, fly_batch
 from neuroflyer.apps.run_configs import BackendUnavailable, loihi2_available
-from neuroflyer.lava_runtime import LavaRunError, run_graph, sim_config
+from neuroflyer.envs import eval_env_config, fly
+from neuroflyer.lava_runtime import LavaRunError, run_graph
 from neuroflyer.models.actor import make_actor
 from neuroflyer.netx.convert import convert_actor
 from neuroflyer.netx.errors import NetxError
+from neuroflyer.netx.run_config import sim_config
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +60,7 @@ def test_matches_emulator_bit_for_bit(net_path, task, steps_per_control, host_de
     lava = fly_lava_episodes(
         "lava-cpu", net_path, cfg, [7], steps_per_control=steps_per_control, host_delta=host_delta
     )[0]
-    ref = fly_batch(EmulatorController(net_path, steps_per_control=steps_per_control), cfg, [7])[0]
+    ref = fly(EmulatorController(net_path, steps_per_control=steps_per_control), cfg, [7])[0]
     assert lava.actions.shape == (12, 6)
     assert np.array_equal(lava.actions, ref.actions), f"{np.abs(lava.actions - ref.actions).max()=}"
     assert np.array_equal(lava.observations, ref.observations)
@@ -102,9 +103,9 @@ def test_simulation_blow_up_stops_cleanly_and_keeps_the_partial_episode(net_path
     with pytest.raises(LavaRunError) as info:
         fly_lava_episodes("lava-cpu", net_path, cfg, [0, 1])
     err = info.value
-    assert err.cause_type == "EnvError" and "diverged" in err.cause_message, str(err)
+    assert err.cause_type == "SimulationDiverged" and "diverged" in err.cause_message, str(err)
     assert "diverged" in str(err) and "seed 0" in str(err), "the message must name the original cause"
-    assert "EnvError" in err.child_traceback
+    assert "SimulationDiverged" in err.child_traceback
     assert err.partial is not None and len(err.partial.actions) == 1, "the step that diverged is recorded"
     assert err.episodes == [err.partial]
     assert lava_children() == [], "model processes outlived the failed run"
@@ -140,7 +141,7 @@ def test_ctrl_c_stops_the_run_and_keeps_the_flown_steps(net_path, tmp_path):
             import dataclasses
             from neuroflyer.apps.closed_loop import fly_lava_episodes
             from neuroflyer.lava_runtime import LavaInterrupted
-            from neuroflyer.apps.episodes import eval_env_config
+            from neuroflyer.envs import eval_env_config
             cfg = dataclasses.replace(eval_env_config("undock"), episode_length=100000)
             try:
                 fly_lava_episodes("lava-cpu", {str(net_path)!r}, cfg, [0])
@@ -182,7 +183,7 @@ def test_full_episode_bit_for_bit(net_path, task):
     path = DEFAULT_NET if DEFAULT_NET.exists() else net_path
     cfg = eval_env_config(task)
     lava = fly_lava_episodes("lava-cpu", path, cfg, [3])[0]
-    ref = fly_batch(EmulatorController(path), cfg, [3])[0]
+    ref = fly(EmulatorController(path), cfg, [3])[0]
     assert lava.actions.shape == (cfg.episode_length, 6)
     assert np.array_equal(lava.actions, ref.actions), f"{np.abs(lava.actions - ref.actions).max()=}"
     assert np.array_equal(lava.position_error_m, ref.position_error_m)

@@ -1,15 +1,15 @@
 import numpy as np
 
-from neuroflyer.apps.episodes import eval_env_config, fly_batch
+from neuroflyer.envs import eval_env_config, fly
 from neuroflyer.models.pd import PDController
 
 
 def test_pd_flies_the_undock_and_random_goals():
     cfg = eval_env_config("undock")
-    ep = fly_batch(PDController(cfg), cfg, [0])[0]
+    ep = fly(PDController(cfg), cfg, [0])[0]
     assert ep.final_position_m < 0.01 and ep.final_orientation_deg < 1.0
     cfg = eval_env_config("random")
-    eps = fly_batch(PDController(cfg), cfg, list(range(100)))
+    eps = fly(PDController(cfg), cfg, list(range(100)))
     assert np.median([e.final_position_m for e in eps]) < 0.02
     assert np.median([e.final_orientation_deg for e in eps]) < 2.0
 

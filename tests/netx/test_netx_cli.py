@@ -3,7 +3,7 @@ import pytest
 import torch
 from netx_helpers import PILOTNET, needs_pilotnet, write_sdnn
 
-from neuroflyer.cli import main
+from neuroflyer.apps.cli import main
 
 
 def _checkpoint(path, actor, activation="relu"):

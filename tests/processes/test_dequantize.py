@@ -6,8 +6,8 @@ import numpy as np
 from lava.magma.core.run_conditions import RunSteps
 from lava.proc.io import sink, source
 
-from neuroflyer.lava_runtime import sim_config
 from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.run_config import sim_config
 from neuroflyer.processes.dequantize.process import Dequantize
 
 SCALE = np.array([2.0, 1.0, 0.5, 4.0, 1.5, 3.0])

@@ -9,7 +9,8 @@ from lava.magma.core.run_conditions import RunSteps
 from lava.proc.io import sink, source
 
 from neuroflyer.envs import AstrobeeEnv, EnvConfig
-from neuroflyer.lava_runtime import sim_config
+from neuroflyer.envs.episode import new_record_file, read_record
+from neuroflyer.netx.run_config import sim_config
 from neuroflyer.processes.mujoco_env.process import MujocoEnv
 
 
@@ -17,11 +18,7 @@ def test_process_interface():
     env = MujocoEnv(seed=4, steps_per_control=3, task="random", episode_length=7, thrust_scale=0.9)
     cfg = env.proc_params["env_cfg"]
     assert env.act_in.shape == (6,) and env.obs_out.shape == (12,)
-    assert (
-        env.position_error_m.shape == (7,)
-        and env.actions.shape == (7, 6)
-        and env.observations.shape == (7, 12)
-    )
+    assert env.qpos.shape == (7,) and env.goal_quat.shape == (4,)
     assert (cfg.task.name, cfg.episode_length, cfg.thrust_scale) == ("random", 7, 0.9)
     assert cfg.auto_reset is False, "one recorded episode: the env must never reset itself"
     assert env.proc_params["seed"] == 4 and env.steps_per_control == 3
@@ -29,11 +26,13 @@ def test_process_interface():
         MujocoEnv(seed=0, steps_per_control=0)
 
 
-def test_model_steps_the_same_env():
+def test_model_steps_the_same_env(tmp_path):
     k, length, seed, steps = 2, 3, 11, 9  # 3 Lava steps past the end: the env must hold and ignore actions
     actions = np.random.default_rng(0).uniform(-1, 1, size=(steps, 6))
     cfg = dataclasses.replace(EnvConfig(), episode_length=length)
-    env = MujocoEnv(seed=seed, steps_per_control=k, env_cfg=cfg, task="random")
+    record = str(tmp_path / "record.npy")
+    new_record_file(record, length)
+    env = MujocoEnv(seed=seed, steps_per_control=k, env_cfg=cfg, task="random", record_path=record)
     src = source.RingBuffer(data=actions.T.copy())
     out = sink.RingBuffer(shape=(12,), buffer=steps)
     src.s_out.connect(env.act_in)
@@ -42,9 +41,7 @@ def test_model_steps_the_same_env():
     try:
         env.run(condition=RunSteps(num_steps=steps), run_cfg=sim_config(extra=extra))
         sent = out.data.get().T
-        got = {
-            name: getattr(env, name).get() for name in ("position_error_m", "actions", "observations", "qpos")
-        }
+        qpos = env.qpos.get()
         counters = [
             int(getattr(env, name).get()[0]) for name in ("control_step", "lava_step", "done", "failed")
         ]
@@ -66,9 +63,11 @@ def test_model_steps_the_same_env():
             obs = result.obs[0]
             errors.append(result.info["position_error_m"][0])
     np.testing.assert_array_equal(sent, np.array(expected_sent), err_msg="observations sent per Lava step")
-    np.testing.assert_array_equal(got["actions"], np.array(applied), err_msg="applied actions")
-    np.testing.assert_array_equal(got["observations"], np.array(held_obs))
-    np.testing.assert_array_equal(got["position_error_m"], np.array(errors))
-    np.testing.assert_array_equal(got["qpos"], ref.qpos[0])
+    got = read_record(record, "random", seed, cfg.control_dt)
+    np.testing.assert_array_equal(got.actions, np.array(applied), err_msg="applied actions")
+    np.testing.assert_array_equal(got.observations, np.array(held_obs))
+    np.testing.assert_array_equal(got.position_error_m, np.array(errors))
+    np.testing.assert_array_equal(qpos, ref.qpos[0])
+    np.testing.assert_array_equal(got.steps["qpos"][-1], ref.qpos[0])
     np.testing.assert_array_equal(goal, ref.goal_pos[0])
     assert counters == [length, steps, 1, 0], f"{counters=}"

@@ -4,8 +4,8 @@ import numpy as np
 from lava.magma.core.run_conditions import RunSteps
 from lava.proc.io import sink, source
 
-from neuroflyer.lava_runtime import sim_config
 from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.run_config import sim_config
 from neuroflyer.processes.quantize.process import Quantize
 
 GAIN = 3.0

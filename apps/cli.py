@@ -15,9 +15,9 @@ import sys
 COMMANDS: dict[str, tuple[str, str]] = {
     "fly": ("neuroflyer.apps.fly", "fly one episode with a backend and print its pose errors and timing"),
     "eval": ("neuroflyer.apps.evaluate", "evaluate backends over seeded episodes and write results.json"),
-    "train": ("neuroflyer.train.cli", "train the PPO actor-critic with rsl-rl"),
-    "export": ("neuroflyer.netx.cli_export", "convert a trained actor into a netx SDNN file"),
-    "verify": ("neuroflyer.netx.cli_verify", "check the fast emulator against netx in Lava, bit for bit"),
+    "train": ("neuroflyer.apps.train", "train the PPO actor-critic with rsl-rl"),
+    "export": ("neuroflyer.apps.export", "convert a trained actor into a netx SDNN file"),
+    "verify": ("neuroflyer.apps.verify", "check the fast emulator against netx in Lava, bit for bit"),
     "bench": ("neuroflyer.apps.bench", "benchmarks: env, train, inference, lava"),
 }
 
@@ -34,30 +34,26 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     return parser
 
 
-_argv: list[str] = []
-
-
-def current_argv() -> list[str]:
-    """The arguments being parsed, for subcommands that register their own lazily imported sub-subcommands."""
-    return _argv
-
-
 def _requested_command(argv: list[str] | None) -> str | None:
-    global _argv
-    _argv = list(sys.argv[1:] if argv is None else argv)
-    return next((a for a in _argv if not a.startswith("-")), None)
+    args = sys.argv[1:] if argv is None else argv
+    return next((a for a in args if not a.startswith("-")), None)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser(argv).parse_args(argv)
     module = importlib.import_module(COMMANDS[args.command][0])
     from neuroflyer.errors import NeuroflyerError
+    from neuroflyer.signals import Terminated, terminate_as_interrupt
 
     try:
-        return int(module.run(args) or 0)
+        with terminate_as_interrupt():
+            return int(module.run(args) or 0)
     except NeuroflyerError as exc:
         print(f"neuroflyer {args.command}: {exc}", file=sys.stderr)
         return 2
+    except Terminated as exc:
+        print(f"neuroflyer: stopped by {exc.name}", file=sys.stderr)
+        return 128 + exc.signum
     except KeyboardInterrupt:
         print("neuroflyer: interrupted", file=sys.stderr)
         return 130

@@ -9,11 +9,6 @@ import numpy as np
 
 from neuroflyer.netx.errors import NetxError
 
-CALIBRATION_TASKS = ("undock", "random")
-"""Tasks flown to record calibration observations."""
-CALIBRATION_SEED0 = 6000
-"""First calibration seed; evaluation uses 5000 and up, so calibration never sees an evaluation episode."""
-
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policy", required=True, type=Path, help="rsl-rl checkpoint written by `train`")
@@ -65,14 +60,9 @@ def calibration_observations(actor, args: argparse.Namespace) -> np.ndarray:
             return np.load(args.calibration_obs)
         except (OSError, ValueError) as exc:
             raise NetxError(f"cannot read calibration observations {args.calibration_obs}: {exc}") from exc
-    try:
-        from neuroflyer.apps.episodes import record_observations
-    except ImportError as exc:
-        raise NetxError(
-            f"cannot record calibration observations ({exc}); pass --calibration-obs FILE.npy instead"
-        ) from exc
-    seeds = range(CALIBRATION_SEED0, CALIBRATION_SEED0 + args.calibration_seeds)
-    return record_observations(actor, tasks=CALIBRATION_TASKS, seeds=seeds)
+    from neuroflyer.netx.calibration import CALIBRATION_SEED0, record_observations
+
+    return record_observations(actor, range(CALIBRATION_SEED0, CALIBRATION_SEED0 + args.calibration_seeds))
 
 
 def run(args: argparse.Namespace) -> int:
