@@ -2,7 +2,7 @@
 
 ::
 
-    MujocoEnv.obs_out -> Quantize.inp   Quantize.out -> net.in_layer.neuron.a_in      (lava-cpu)
+    MujocoEnv.obs_out -> Quantize.inp   Quantize.out -> the Input block's Delta neuron  (lava-cpu)
                                         Quantize.out -> PyToNxAdapter -> net.inp      (loihi2: host Delta)
     net.out -> Dequantize.inp  (loihi2: net.out -> NxToPyAdapter -> Dequantize.inp)
     Dequantize.out -> MujocoEnv.act_in
@@ -106,8 +106,7 @@ def build_graph(
     """
     require_backend(backend)
     path, meta = load_checked(net_path)
-    from lava.lib.dl import netx
-
+    from neuroflyer.compat import lava_dl
     from neuroflyer.processes.dequantize.process import Dequantize
     from neuroflyer.processes.mujoco_env.process import MujocoEnv
     from neuroflyer.processes.quantize.process import Quantize
@@ -127,7 +126,7 @@ def build_graph(
         sign_extend=on_chip,
     )
     # skip_layers=1 drops the Input block; netx then gives the first Dense 16-bit graded input messages.
-    net = netx.hdf5.Network(net_config=str(path), skip_layers=1 if host_delta else 0)
+    net = lava_dl.import_netx().hdf5.Network(net_config=str(path), skip_layers=1 if host_delta else 0)
     env.obs_out.connect(quantize.inp)
     adapters = []
     if on_chip:
@@ -141,7 +140,7 @@ def build_graph(
         from_chip.out.connect(dequantize.inp)
         adapters = [to_chip, from_chip]
     else:
-        quantize.out.connect(net.inp if host_delta else net.in_layer.neuron.a_in)
+        quantize.out.connect(net.inp if host_delta else lava_dl.delta_input(net))
         net.out.connect(dequantize.inp)
     dequantize.out.connect(env.act_in)
     return LavaGraph(env, quantize, net, dequantize, meta, k, adapters)

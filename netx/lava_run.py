@@ -48,19 +48,19 @@ def run_in_lava(
     net_desc = load_network(
         path, input_message_bits=input_message_bits
     )  # raises NetxError before Lava starts
-    from lava.lib.dl import netx
     from lava.proc.io import sink, source
 
+    from neuroflyer.compat import lava_dl
     from neuroflyer.lava_runtime import run_graph
     from neuroflyer.netx.run_config import sim_config
 
     x_int = np.asarray(x_int)
     steps = x_int.shape[0]
-    net = netx.hdf5.Network(net_config=str(path), input_message_bits=input_message_bits)
+    net = lava_dl.import_netx().hdf5.Network(net_config=str(path), input_message_bits=input_message_bits)
     try:
         src = source.RingBuffer(data=x_int.T.astype(np.int32))
         if net_desc.input_is_delta:
-            src.s_out.connect(net.in_layer.neuron.a_in)
+            src.s_out.connect(lava_dl.delta_input(net))
         else:
             src.s_out.connect(net.inp)
         out = sink.RingBuffer(shape=net.out.shape, buffer=steps)
@@ -70,5 +70,5 @@ def run_in_lava(
         )
         data, timing = run_graph(net, cfg, steps, out.data.get)
     finally:
-        net.net_config.f.close()  # netx never closes the file; left open, it cannot be rewritten in-process
+        lava_dl.close(net)
     return LavaRun(outputs=np.asarray(data).T.astype(np.int32), seconds_per_step=timing["run_s"] / steps)
