@@ -1,0 +1,102 @@
+"""The project's layering, checked from the source: every import statement counts, lazy ones inside functions
+and ``TYPE_CHECKING`` ones included.
+
+Rules (README, "Architecture"):
+- ``apps/`` wires everything; nothing outside it imports ``neuroflyer.apps``.
+- the core (``neuroflyer/``) imports no project folder.
+- ``envs/`` and ``models/`` import no Lava; ``train/`` imports no Lava and no Lava process.
+- the top-level folders form no import cycle.
+"""
+
+from __future__ import annotations
+
+import ast
+from collections import defaultdict
+from pathlib import Path
+
+FOLDERS = ("envs", "models", "train", "netx", "processes", "apps")
+"""Top-level project folders, installed as ``neuroflyer.<folder>``; ``neuroflyer/`` itself is the core."""
+CORE = "core"
+NO_LAVA = ("envs", "models", "train")
+
+
+def folder_of(module: str) -> str | None:
+    """The project folder a dotted module name belongs to (None for a third-party module)."""
+    parts = module.split(".")
+    if parts[0] != "neuroflyer":
+        return None
+    return parts[1] if len(parts) > 1 and parts[1] in FOLDERS else CORE
+
+
+def imports(root: Path) -> dict[str, list[tuple[str, str]]]:
+    """{folder: [(file, imported module), ...]} for every .py file of the project under ``root``."""
+    found: dict[str, list[tuple[str, str]]] = defaultdict(list)
+    for folder in (*FOLDERS, "neuroflyer"):
+        for path in sorted((root / folder).rglob("*.py")):
+            owner = CORE if folder == "neuroflyer" else folder
+            package = _package_of(path, root)
+            for module in _imported_modules(ast.parse(path.read_text(), str(path)), package):
+                found[owner].append((str(path.relative_to(root)), module))
+    return found
+
+
+def violations(root: Path) -> list[str]:
+    """Every broken rule, one line each (empty when the layering holds)."""
+    out = []
+    edges: dict[str, set[str]] = defaultdict(set)
+    for owner, pairs in imports(root).items():
+        for path, module in pairs:
+            target = folder_of(module)
+            if owner != "apps" and target == "apps":
+                out.append(f"{path}: imports {module}; nothing outside apps/ may import apps")
+            if owner == CORE and target not in (None, CORE):
+                out.append(f"{path}: imports {module}; the core imports no project folder")
+            if owner in NO_LAVA and (module == "lava" or module.startswith("lava.")):
+                out.append(f"{path}: imports {module}; {owner}/ imports no Lava")
+            if owner == "train" and target == "processes":
+                out.append(f"{path}: imports {module}; train/ imports no Lava process")
+            if target is not None and target != owner:
+                edges[owner].add(target)
+    out += [f"import cycle between folders: {' -> '.join(cycle)}" for cycle in _cycles(edges)]
+    return out
+
+
+def _package_of(path: Path, root: Path) -> str:
+    """The package a file's relative imports start from (its folder, as installed under ``neuroflyer``)."""
+    parts = list(path.relative_to(root).parent.parts)
+    return ".".join(["neuroflyer", *(parts[1:] if parts[0] == "neuroflyer" else parts)])
+
+
+def _imported_modules(tree: ast.AST, package: str) -> list[str]:
+    modules = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            modules += [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - (node.level - 1)]
+                prefix = ".".join(base + ([node.module] if node.module else []))
+            else:
+                prefix = node.module or ""
+            # `from neuroflyer import apps` imports the folder itself, so each name counts too.
+            modules += [prefix] + [f"{prefix}.{alias.name}" for alias in node.names if prefix == "neuroflyer"]
+    return modules
+
+
+def _cycles(edges: dict[str, set[str]]) -> list[list[str]]:
+    """One cycle per strongly connected group of folders (depth-first search from each folder)."""
+    cycles, seen = [], set()
+    for start in sorted(edges):
+        stack = [(start, [start])]
+        while stack:
+            node, path = stack.pop()
+            for nxt in sorted(edges.get(node, ())):
+                if nxt == start:
+                    key = frozenset(path)
+                    if key not in seen:
+                        seen.add(key)
+                        cycles.append([*path, start])
+                elif nxt not in path:
+                    stack.append((nxt, [*path, nxt]))
+    return cycles
