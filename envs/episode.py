@@ -309,7 +309,8 @@ def fly(
     """Fly one episode per seed, all robots at once, and return them.
 
     Raises:
-        SimulationDiverged: with ``episodes`` holding every robot's flight up to the divergence.
+        SimulationDiverged: with ``episodes`` holding every robot's flight up to the divergence. Any other
+            exception that stops the flight (Ctrl-C included) also carries ``episodes``.
     """
     recorder = EpisodeRecorder(env_cfg, seeds, steps)
     try:
@@ -317,6 +318,11 @@ def fly(
         while not recorder.done:
             recorder.step(controller(recorder.obs))
         return recorder.episodes()
+    except BaseException as exc:
+        # Whatever stops the flight (Ctrl-C included) hands on what was flown, as SimulationDiverged does.
+        if not getattr(exc, "episodes", None):
+            exc.episodes = recorder.episodes()
+        raise
     finally:
         recorder.close()
 
