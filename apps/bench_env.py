@@ -36,7 +36,7 @@ def _best_rates(fns, n_envs: int, steps: int, repeats: int) -> list[float]:
 def run(args: argparse.Namespace) -> int:
     from mujoco import rollout
 
-    from neuroflyer.envs import AstrobeeEnv, EnvConfig, RandomizationConfig
+    from neuroflyer.envs import ACTION_DIM, AstrobeeEnv, EnvConfig, RandomizationConfig
 
     print(
         f"{'robots':>7} {'raw rollout':>14} {'environment':>14} {'ratio':>6}   (control steps/s, best of "
@@ -56,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
             step_raw(env.models, env._datas, state, ctrl, **kw)
             state[:] = out[:, -1]
 
-        action = np.zeros((n, 6))
+        action = np.zeros((n, ACTION_DIM))
         raw_rate, env_rate = _best_rates(
             [raw, lambda env=env, action=action: env.step(action)], n, args.steps, args.repeats
         )

@@ -40,6 +40,13 @@ def _rate(fn, seconds: float, chunk: int = 64) -> float:
 
 
 def run(args: argparse.Namespace) -> int:
+    from neuroflyer.models.threads import torch_threads
+
+    with torch_threads(1):  # a robot's actor gets one core; keeps torch from fighting the other jobs
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     import torch
 
     from neuroflyer.netx import fixed_point as fp
@@ -50,7 +57,6 @@ def run(args: argparse.Namespace) -> int:
     from neuroflyer.netx.network import load_actor_network
     from neuroflyer.netx.synthetic import episode_observations, scaled_random_actor
 
-    torch.set_num_threads(1)  # a robot's actor gets one core; keeps torch from fighting the other jobs
     actor = scaled_random_actor(0)
     with tempfile.TemporaryDirectory() as tmp:
         path = args.net

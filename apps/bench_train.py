@@ -27,16 +27,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import dataclasses
 
-    import torch
-
-    from neuroflyer.envs import AstrobeeEnv
+    from neuroflyer.envs import ACTION_DIM, AstrobeeEnv
+    from neuroflyer.models.threads import torch_threads
     from neuroflyer.train.config import TrainConfig
     from neuroflyer.train.runner import AstrobeeRunner
     from neuroflyer.train.vec_env import AstrobeeVecEnv
 
     base = TrainConfig(num_envs=args.num_envs, iterations=args.iterations + 1, save_interval=10**9)
     env = AstrobeeEnv(base.env, num_envs=args.num_envs)
-    zeros = np.zeros((args.num_envs, 6))
+    zeros = np.zeros((args.num_envs, ACTION_DIM))
     env.step(zeros)
     t0 = time.perf_counter()
     for _ in range(base.num_steps_per_env):
@@ -47,7 +46,6 @@ def run(args: argparse.Namespace) -> int:
 
     for threads in (int(t) for t in args.torch_threads.split(",")):
         cfg = dataclasses.replace(base, torch_threads=threads)
-        torch.set_num_threads(threads)
         times: list[tuple[float, float]] = []
 
         class Timed(AstrobeeRunner):
@@ -55,7 +53,11 @@ def run(args: argparse.Namespace) -> int:
                 times.append((locs["collection_time"], locs["learn_time"]))
 
         # rsl-rl prints the networks and its git bookkeeping; only the measurements belong in the output.
-        with tempfile.TemporaryDirectory() as tmp, contextlib.redirect_stdout(io.StringIO()):
+        with (
+            torch_threads(threads),
+            tempfile.TemporaryDirectory() as tmp,
+            contextlib.redirect_stdout(io.StringIO()),
+        ):
             vec = AstrobeeVecEnv(cfg.env, cfg.num_envs, seed=cfg.seed, curriculum=cfg.curriculum)
             runner = Timed(vec, cfg, Path(tmp), "bench")
             runner.learn(cfg.iterations)

@@ -22,3 +22,11 @@ def test_bench_lava_checks_parity_with_the_emulator(capsys):
     assert main(["bench", "lava", "--steps", "10", "--repeats", "1"]) == 0
     out = capsys.readouterr().out
     assert "ms per Lava step" in out and "actions identical to the emulator closed loop: yes" in out
+
+
+def test_benches_leave_torch_threads_as_they_found_them(capsys):
+    import torch
+
+    before = torch.get_num_threads()
+    assert main(["bench", "train", "--num-envs", "32", "--iterations", "1", "--torch-threads", "1"]) == 0
+    assert torch.get_num_threads() == before
