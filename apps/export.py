@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
         rescale=not args.no_rescale,
         search_scales=not args.greedy_scales,
         limits=ScaleLimits(state_target=args.state_target, message_target=args.message_target),
-        corrected=not args.stock_sigma_delta,
+        sigma_delta="chip" if args.stock_sigma_delta else "corrected",
     )
     result = convert_actor(
         policy.actor, obs, args.out, config, source_sha256=policy.sha256, source_path=str(policy.path)

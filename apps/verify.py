@@ -51,15 +51,15 @@ def run(args: argparse.Namespace) -> int:
     from neuroflyer.netx.emulator import Emulator
     from neuroflyer.netx.lava_run import run_in_lava
 
-    corrected = not args.stock_sigma_delta
+    sigma_delta = "chip" if args.stock_sigma_delta else "corrected"
     # A NetxError here, before Lava starts, is printed by the CLI as one line with exit status 2.
     if args.steps < 1:
         raise NetxError(f"--steps must be >= 1, got {args.steps}")
     x, what = input_sequence(args.file, args.steps, args.seed)
-    emulated = Emulator.from_file(args.file, corrected=corrected).run(x)
-    lava = run_in_lava(args.file, x, corrected=corrected)
+    emulated = Emulator.from_file(args.file, sigma_delta=sigma_delta).run(x)
+    lava = run_in_lava(args.file, x, sigma_delta=sigma_delta)
     diff = int(np.abs(emulated.astype(np.int64) - lava.outputs.astype(np.int64)).max())
-    model = "corrected SigmaDelta" if corrected else "lava 0.10.0 SigmaDelta"
+    model = f"SigmaDelta model {sigma_delta}"
     print(f"{args.file}: {args.steps} steps, {what}; {model}")
     print(f"output range [{lava.outputs.min()}, {lava.outputs.max()}] (integer units)")
     print(f"largest |emulator - Lava| difference: {diff} integer units")

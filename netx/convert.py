@@ -20,7 +20,9 @@ from neuroflyer.envs import ACTION_DIM, OBS_DIM
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.metadata import SdnnMetadata, write_metadata
+from neuroflyer.netx.report import build_report
 from neuroflyer.netx.rescale import ScaleLimits, Scales, SdnnTarget, apply_scales, choose_scales
+from neuroflyer.netx.sigma_delta import DEFAULT_MODEL, check_model
 
 
 @dataclass
@@ -41,8 +43,21 @@ class ConversionConfig:
     """Pick the scales with the smallest quantized error within the limits (else the largest allowed)."""
     limits: ScaleLimits | None = None
     """Bounds for the rescaling (defaults: ``ScaleLimits()``)."""
-    corrected: bool = True
-    """Measure the report with the drift-corrected SigmaDelta model (what the project runs in Lava)."""
+    sigma_delta: str = DEFAULT_MODEL
+    """SigmaDelta model the scale search emulates and the report is measured with (``netx.sigma_delta``)."""
+
+    def check(self) -> None:
+        """Raise ``NetxError`` for an option no conversion can use (before any work starts)."""
+        threshold_mant(self.threshold, "threshold")
+        if self.input_threshold is not None:
+            threshold_mant(self.input_threshold, "input threshold")
+        if isinstance(self.steps_per_control, bool) or int(self.steps_per_control) != self.steps_per_control:
+            raise NetxError(f"steps_per_control must be an integer, got {self.steps_per_control}")
+        if self.steps_per_control < 1:
+            raise NetxError(f"steps_per_control must be >= 1, got {self.steps_per_control}")
+        if self.input_gain is not None and not (np.isfinite(self.input_gain) and self.input_gain > 0):
+            raise NetxError(f"input gain must be a positive number, got {self.input_gain}")
+        check_model(self.sigma_delta)
 
 
 def actor_parameters(actor: nn.Module) -> tuple[list[np.ndarray], list[np.ndarray]]:
@@ -63,19 +78,30 @@ def actor_parameters(actor: nn.Module) -> tuple[list[np.ndarray], list[np.ndarra
     return weights, biases
 
 
-def threshold_mant(threshold: float) -> int:
-    """vThMant slayer exports for a float threshold (floor to 1/64, as ``Neuron.v_th_mant``)."""
-    if threshold < 0:
-        raise NetxError(f"threshold {threshold} is negative")
-    return int(threshold * fp.WEIGHT_SCALE)
+def threshold_mant(threshold: float, what: str = "threshold") -> int:
+    """vThMant slayer exports for a float threshold (floor to 1/64, as ``Neuron.v_th_mant``).
+
+    Raises:
+        NetxError: not a number, negative, or too large for the 24-bit state (vThMant << 12 < 2**23).
+    """
+    if not np.isfinite(threshold) or threshold < 0:
+        raise NetxError(f"{what} must be a finite number >= 0, got {threshold}")
+    mant = int(threshold * fp.WEIGHT_SCALE)
+    if mant > fp.VTH_MANT_MAX:
+        raise NetxError(
+            f"{what} {threshold:g} needs vThMant {mant}, beyond the {fp.VTH_MANT_MAX} a 24-bit state holds "
+            f"(thresholds must be below {(fp.VTH_MANT_MAX + 1) / fp.WEIGHT_SCALE:g})"
+        )
+    return mant
 
 
 def build_blocks(
     weights: list[np.ndarray], biases: list[np.ndarray], threshold: float, input_threshold: float
 ) -> nn.ModuleList:
     """slayer blocks Input -> Dense -> Dense -> Output holding the (already rescaled) float parameters."""
-    from lava.lib.dl import slayer
+    from neuroflyer.compat import lava_dl
 
+    slayer = lava_dl.import_slayer()
     relu = torch.nn.functional.relu
     base = {"threshold": threshold, "activation": relu}
     hidden = {**base, "norm": slayer.neuron.norm.MeanOnlyBatchNorm}
@@ -111,12 +137,6 @@ def export_blocks(blocks: nn.ModuleList, path: str | Path, meta: SdnnMetadata) -
         write_metadata(h5, meta)
 
 
-def quantize_like_slayer(x: np.ndarray) -> np.ndarray:
-    """slayer's ``quantize_8bit(x, descale=True)``: round to even integers (x * 64), clamp to [-256, 254]."""
-    q = np.round(np.asarray(x) * fp.WEIGHT_SCALE / fp.WEIGHT_STEP) * fp.WEIGHT_STEP
-    return np.clip(q, fp.WEIGHT_MIN, fp.WEIGHT_MAX)
-
-
 @dataclass
 class Converted:
     """What ``convert_actor`` produced."""
@@ -142,11 +162,8 @@ def convert_actor(
     Raises:
         NetxError: wrong architecture, bad options, or (without rescaling) weights that would saturate.
     """
-    from neuroflyer.netx.report import build_report
-
     cfg = config or ConversionConfig()
-    if cfg.steps_per_control < 1:
-        raise NetxError(f"steps_per_control must be >= 1, got {cfg.steps_per_control}")
+    cfg.check()
     weights, biases = actor_parameters(actor)
     obs = np.asarray(observations, dtype=np.float64)
     if obs.ndim != 2 or obs.shape[1] != OBS_DIM or len(obs) < 2 or not np.isfinite(obs).all():
@@ -160,7 +177,7 @@ def convert_actor(
             threshold_mant(cfg.threshold),
             threshold_mant(input_threshold),
             cfg.steps_per_control,
-            cfg.corrected,
+            cfg.sigma_delta,
         )
         scales = choose_scales(weights, biases, obs, limits, cfg.input_gain, cfg.search_scales, target)
     else:
@@ -188,7 +205,7 @@ def convert_actor(
         input_threshold=vth_in / fp.WEIGHT_SCALE,
         steps_per_control=int(cfg.steps_per_control),
         obs_limit=fp.INPUT_INT_LIMIT / (fp.WEIGHT_SCALE * scales.input_gain),
-        corrected_sigma_delta=cfg.corrected,
+        sigma_delta_model=cfg.sigma_delta,
         source_sha256=source_sha256,
         source_path=str(source_path),
     )
@@ -197,7 +214,9 @@ def convert_actor(
     export_blocks(blocks, out_path, meta)
     with torch.no_grad():  # the torch module itself is the reference, not our float64 copy of it
         reference = actor(torch.as_tensor(obs, dtype=torch.float32)).double().numpy()
-    meta.report = build_report(out_path, meta, weights, biases, scales, sw, sb, obs, cfg.corrected, reference)
+    meta.report = build_report(
+        out_path, meta, weights, biases, scales, sw, sb, obs, cfg.sigma_delta, reference
+    )
     with h5py.File(out_path, "r+") as h5:
         write_metadata(h5, meta)
     return Converted(path=out_path, meta=meta, scales=scales)

@@ -1,7 +1,8 @@
-"""Fixed-point formats of the netx SDNN, and the host-side conversions in and out of them.
+"""Fixed-point formats of the netx SDNN, Loihi 2's widths, and the host-side conversions in and out of them.
 
-This is the only module that knows the exponents. The Lava quantize/dequantize processes, the emulator and the
-exporter all call these functions, so a float observation becomes the same integer everywhere.
+This is the only module that knows the exponents and the limits. The Lava quantize/dequantize processes, the
+emulator, the rescaling, the report and the exporter all use it, so a float observation becomes the same integer
+everywhere and slayer's 8-bit weight rounding is written once (``quantize_8bit``).
 
 Units (lava 0.10.0 ``proc/sdn``, with netx's defaults ``spike_exp = state_exp = 6`` and slayer's scale 64):
 
@@ -19,6 +20,7 @@ output of the final Sigma        y * 2**18                 24 bit signed (sign-e
 
 from __future__ import annotations
 
+import functools
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -38,6 +40,8 @@ OUTPUT_EXP = SPIKE_EXP + STATE_EXP + INPUT_EXP
 """The final Sigma's output carries y * 2**18."""
 MESSAGE_EXP = SPIKE_EXP + INPUT_EXP
 """Graded spikes carry x * 2**12."""
+STATE_SHIFT = SPIKE_EXP + STATE_EXP
+"""File integers (thresholds, biases, the Delta input) become state units by this left shift."""
 
 WEIGHT_MIN = -256
 """Smallest integer weight slayer's ``quantize_8bit`` (and netx's ``optimize_weight_bits``) allows."""
@@ -51,14 +55,53 @@ WEIGHT_LIMIT = WEIGHT_MAX / WEIGHT_SCALE
 MESSAGE_BITS = 16
 """Loihi 2 graded-spike payload width used by netx for SDNN layers."""
 STATE_BITS = 24
-"""Loihi 2 neuron state width (sigma, act, residue)."""
+"""Loihi 2 neuron state width (sigma, act, residue, vth)."""
+MESSAGE_INT_LIMIT = 1 << (MESSAGE_BITS - 1)
+"""A message fits 16 signed bits when -2**15 <= m < 2**15."""
+STATE_INT_LIMIT = 1 << (STATE_BITS - 1)
+"""A state fits 24 signed bits when -2**23 <= s < 2**23."""
 
-MESSAGE_LIMIT = (1 << (MESSAGE_BITS - 1)) / (1 << MESSAGE_EXP)
+MESSAGE_LIMIT = MESSAGE_INT_LIMIT / (1 << MESSAGE_EXP)
 """Largest float change a 16-bit message carries in one step: 2**15 / 2**12 = 8."""
-STATE_LIMIT = (1 << (STATE_BITS - 1)) / (1 << OUTPUT_EXP)
+STATE_LIMIT = STATE_INT_LIMIT / (1 << OUTPUT_EXP)
 """Largest float value a 24-bit state holds: 2**23 / 2**18 = 32."""
-INPUT_INT_LIMIT = (1 << (STATE_BITS - 1 - SPIKE_EXP - STATE_EXP)) - 1
+INPUT_INT_LIMIT = (STATE_INT_LIMIT >> STATE_SHIFT) - 1
 """Largest |a_in| whose Delta state (a_in << 12) stays inside 24 bits: 2047, i.e. |gain * x| < 32."""
+VTH_MANT_MAX = (STATE_INT_LIMIT - 1) >> STATE_SHIFT
+"""Largest vThMant whose threshold (vThMant << 12) fits the 24-bit state: 2047, a threshold just under 32."""
+
+
+def outside_bits(x: np.ndarray, bits: int) -> np.ndarray:
+    """Boolean mask of the entries of ``x`` that do not fit ``bits`` signed bits."""
+    x = np.asarray(x, dtype=np.int64)
+    limit = 1 << (bits - 1)
+    return (x < -limit) | (x >= limit)
+
+
+def weight_integers(x: np.ndarray) -> np.ndarray:
+    """Float weights or biases in file units as slayer rounds them, before its clamp: x * 64 to an even integer.
+
+    Values outside [WEIGHT_MIN, WEIGHT_MAX] here are the ones ``quantize_8bit`` clips.
+    """
+    return np.round(np.asarray(x, dtype=np.float64) * (WEIGHT_SCALE / WEIGHT_STEP)) * WEIGHT_STEP
+
+
+def quantize_8bit(x: np.ndarray, descale: bool = False) -> np.ndarray:
+    """slayer's 8-bit weight quantization (``slayer.neuron.base.Neuron.quantize_8bit``, the synapse pre-hook
+    of its sigma-delta blocks, with ``w_scale`` 64), in numpy.
+
+    Rounds to steps of 2/64 and clamps to [-256, 254] / 64. With ``descale`` the result is in file units (the
+    integers slayer's ``export_hdf5`` writes), else in float units. The one copy of this rounding in the
+    project; a test checks it against slayer's.
+    """
+    q = np.clip(weight_integers(x), WEIGHT_MIN, WEIGHT_MAX)
+    return q if descale else q / WEIGHT_SCALE
+
+
+def clip_fraction(x: np.ndarray) -> float:
+    """Fraction of the entries of ``x`` that ``quantize_8bit`` clips to the 8-bit range."""
+    q = weight_integers(x)
+    return float(np.mean((q > WEIGHT_MAX) | (q < WEIGHT_MIN))) if q.size else 0.0
 
 
 def quantize_observation(
@@ -83,24 +126,45 @@ def quantize_observation(
     return np.clip(scaled, -INPUT_INT_LIMIT, INPUT_INT_LIMIT).astype(np.int32), n_saturated
 
 
-def dequantize_action(y_int: np.ndarray, meta: SdnnMetadata) -> np.ndarray:
-    """Sigma output integers (y * 2**18) -> actions in [-1, 1].
-
-    The output layer was scaled per action by ``meta.output_scale`` during conversion and carries no bias
-    (netx's Sigma has none), so both are undone here on the host.
+def output_to_float(y_int: np.ndarray, chip_words: bool = False) -> np.ndarray:
+    """The final Sigma's output integers (y * 2**18) as float y.
 
     Args:
-        y_int: output integers, shape (..., n_out); on Loihi 2 sign-extend them first (``sign_extend_24``).
-        meta: the file's metadata (``output_scale``, ``output_bias``).
-
-    Returns:
-        float64 actions of y_int's shape, clipped to [-1, 1] as the environment expects.
+        y_int: output integers, shape (..., n_out).
+        chip_words: the integers are Loihi 2's output words (unsigned 24 bit): sign-extend them first. That is
+            lava-dl's ``netx.modules.Dequantize(exp, num_raw_bits=24)``, so it is lava-dl's code that runs.
     """
-    y = np.asarray(y_int, dtype=np.float64) / float(1 << OUTPUT_EXP)
+    if chip_words:
+        return chip_dequantizer()(np.asarray(y_int))
+    return np.asarray(y_int, dtype=np.float64) / float(1 << OUTPUT_EXP)
+
+
+@functools.cache
+def chip_dequantizer():
+    """lava-dl's ``netx.modules.Dequantize`` for Loihi 2's 24-bit output words (sign extension, then / 2**18).
+
+    One instance per process (each registers an ``atexit`` handler); it holds no state between calls.
+    """
+    from neuroflyer.compat import lava_dl
+
+    return lava_dl.import_netx().modules.Dequantize(exp=OUTPUT_EXP, num_raw_bits=STATE_BITS)
+
+
+def dequantize_action(y_int: np.ndarray, meta: SdnnMetadata) -> np.ndarray:
+    """Sigma output integers (y * 2**18) -> actions in [-1, 1] (``action_from_output`` of ``output_to_float``).
+
+    Args:
+        y_int: output integers, shape (..., n_out); Loihi 2's words go through ``output_to_float`` first.
+        meta: the file's metadata (``output_scale``, ``output_bias``).
+    """
+    return action_from_output(output_to_float(y_int), meta)
+
+
+def action_from_output(y: np.ndarray, meta: SdnnMetadata) -> np.ndarray:
+    """Float outputs y -> actions in [-1, 1].
+
+    The output layer was scaled per action by ``meta.output_scale`` during conversion and carries no bias
+    (netx's Sigma has none), so both are undone here on the host; the result is clipped to [-1, 1] as the
+    environment expects.
+    """
     return np.clip(y / meta.output_scale + meta.output_bias, -1.0, 1.0)
-
-
-def sign_extend_24(x: np.ndarray) -> np.ndarray:
-    """Reinterpret the low 24 bits of Loihi 2 output words as signed integers (chip outputs are unsigned)."""
-    x = np.asarray(x).astype(np.int64) & 0xFFFFFF
-    return ((x ^ 0x800000) - 0x800000).astype(np.int32)

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from neuroflyer.netx.network import load_network
+from neuroflyer.netx.sigma_delta import DEFAULT_MODEL
 
 
 @dataclass
@@ -29,7 +30,7 @@ class LavaRun:
 def run_in_lava(
     path: str | Path,
     x_int: np.ndarray,
-    corrected: bool = True,
+    sigma_delta: str = DEFAULT_MODEL,
     input_message_bits: int = 16,
 ) -> LavaRun:
     """Feed ``x_int`` (T, n_in) through the file's network in Lava and return every step's output.
@@ -38,7 +39,7 @@ def run_in_lava(
         path: netx file; checked with ``load_network`` first, so a bad file fails before any Lava process
             starts.
         x_int: integer inputs, one row per Lava step.
-        corrected: use ``PySigmaDeltaModelFixedCorrected`` instead of lava 0.10.0's stock SigmaDelta model.
+        sigma_delta: SigmaDelta model, ``chip`` or ``corrected`` (``neuroflyer.netx.sigma_delta``).
         input_message_bits: passed to ``netx.hdf5.Network`` (matters only when layer 0 is a Dense).
 
     Raises:
@@ -66,7 +67,8 @@ def run_in_lava(
         out = sink.RingBuffer(shape=net.out.shape, buffer=steps)
         net.out.connect(out.a_in)
         cfg = sim_config(
-            corrected, {source.RingBuffer: source.PySendModelFixed, sink.RingBuffer: sink.PyReceiveModelFixed}
+            sigma_delta,
+            {source.RingBuffer: source.PySendModelFixed, sink.RingBuffer: sink.PyReceiveModelFixed},
         )
         data, timing = run_graph(net, cfg, steps, out.data.get)
     finally:

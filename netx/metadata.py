@@ -7,7 +7,7 @@ plain netx network for lava-dl, and one file is all a user needs.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import MISSING, dataclass, field
 from pathlib import Path
 
 import h5py
@@ -15,6 +15,7 @@ import numpy as np
 
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.errors import NetxError
+from neuroflyer.netx.sigma_delta import CHIP, CORRECTED, DEFAULT_MODEL
 
 GROUP = "neuroflyer"
 """HDF5 group holding the metadata; netx ignores everything outside ``layer/``."""
@@ -50,8 +51,11 @@ class SdnnMetadata:
     """Exponent of graded spikes above the state units (netx ``spike_exp``)."""
     state_exp: int = fp.STATE_EXP
     """Exponent of neuron state (netx's hard-coded ``state_exp``)."""
-    corrected_sigma_delta: bool = True
-    """Whether the conversion report was measured with the drift-corrected SigmaDelta model."""
+    sigma_delta_model: str = DEFAULT_MODEL
+    """SigmaDelta model the scales were searched and the report measured with (``netx.sigma_delta``).
+
+    Files written before the choice existed carry ``corrected_sigma_delta`` instead; it is read as
+    ``corrected`` (True) or ``chip`` (False)."""
     source_sha256: str = ""
     """sha256 of the checkpoint the network was converted from."""
     source_path: str = ""
@@ -90,6 +94,8 @@ def read_metadata(path: str | Path) -> SdnnMetadata | None:
     if version != FORMAT_VERSION:
         raise NetxError(f"{path}: neuroflyer metadata version {version}, this code reads {FORMAT_VERSION}")
     kwargs = {}
+    if "sigma_delta_model" not in attrs and "corrected_sigma_delta" in attrs:
+        kwargs["sigma_delta_model"] = CORRECTED if bool(attrs["corrected_sigma_delta"]) else CHIP
     for name in SdnnMetadata.__dataclass_fields__:
         if name not in attrs:
             continue
@@ -103,6 +109,13 @@ def read_metadata(path: str | Path) -> SdnnMetadata | None:
         elif isinstance(value, np.generic):
             value = value.item()
         kwargs[name] = value
+    missing = [
+        name
+        for name, f in SdnnMetadata.__dataclass_fields__.items()
+        if name not in kwargs and f.default is MISSING and f.default_factory is MISSING
+    ]
+    if missing:
+        raise NetxError(f"{path}: neuroflyer metadata lacks {', '.join(missing)}")
     return SdnnMetadata(**kwargs)
 
 

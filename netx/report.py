@@ -20,7 +20,7 @@ EVAL_CHUNK = 1000
 """Observations per emulated robot in the open-loop evaluation (chunks run as one batch, each from reset)."""
 
 
-def open_loop_actions(path: Path, meta: SdnnMetadata, obs: np.ndarray, corrected: bool, thresholds=None):
+def open_loop_actions(path: Path, meta: SdnnMetadata, obs: np.ndarray, sigma_delta: str, thresholds=None):
     """Actions of the fixed-point network on ``obs`` held ``steps_per_control`` steps each, plus the emulator.
 
     Contiguous chunks of ``EVAL_CHUNK`` observations run as separate robots (state carries over within a
@@ -33,7 +33,7 @@ def open_loop_actions(path: Path, meta: SdnnMetadata, obs: np.ndarray, corrected
     n_chunks = max(1, len(obs) // EVAL_CHUNK)
     length = len(obs) // n_chunks
     seq = obs[: n_chunks * length].reshape(n_chunks, length, -1)
-    emu = Emulator(net, batch=n_chunks, corrected=corrected, meta=meta, track_peaks=True)
+    emu = Emulator(net, batch=n_chunks, sigma_delta=sigma_delta, meta=meta, track_peaks=True)
     actions = np.stack([emu.act(seq[:, t]) for t in range(length)], axis=1)
     return actions.reshape(n_chunks * length, -1), emu
 
@@ -47,12 +47,10 @@ def build_report(
     scaled_weights: list[np.ndarray],
     scaled_biases: list[np.ndarray],
     obs: np.ndarray,
-    corrected: bool,
+    sigma_delta: str,
     reference_actions: np.ndarray | None = None,
 ) -> dict:
     """Measure the exported file at ``path`` on the calibration observations ``obs``; JSON-ready dict."""
-    from neuroflyer.netx.convert import quantize_like_slayer
-
     if reference_actions is None:
         reference_actions = float_layers(weights, biases, obs)[-1] + biases[-1]
     rescale_error = float(
@@ -60,9 +58,9 @@ def build_report(
     )
     target = np.clip(reference_actions, -1.0, 1.0)
 
-    actions, emu = open_loop_actions(path, meta, obs, corrected)
+    actions, emu = open_loop_actions(path, meta, obs, sigma_delta)
     err = np.abs(actions - target[: len(actions)])
-    actions0, _ = open_loop_actions(path, meta, obs, corrected, thresholds=(0, 0))
+    actions0, _ = open_loop_actions(path, meta, obs, sigma_delta, thresholds=(0, 0))
     err0 = np.abs(actions0 - target[: len(actions0)])
     peaks, counts = emu.peaks(), emu.counts()
 
@@ -81,24 +79,23 @@ def build_report(
             entry.update(peak_message=float(peaks["message"][i]), message_limit=fp.MESSAGE_LIMIT)
         if i > 0:
             w = scaled_weights[i - 1]
-            q = np.round(w * fp.WEIGHT_SCALE / fp.WEIGHT_STEP) * fp.WEIGHT_STEP
-            clipped = float(np.mean((q > fp.WEIGHT_MAX) | (q < fp.WEIGHT_MIN)))
+            clipped = fp.clip_fraction(w)
             entry.update(
                 max_abs_weight=float(np.abs(w).max()),
-                weight_levels_used=float(np.abs(quantize_like_slayer(w)).max() / -fp.WEIGHT_MIN),
+                weight_levels_used=float(np.abs(fp.quantize_8bit(w, descale=True)).max() / -fp.WEIGHT_MIN),
                 weight_clip_fraction=clipped,
             )
             if clipped > CLIP_WARN_FRACTION:
                 warnings.append(f"{name}: {clipped:.1%} of weights clipped to the 8-bit range")
             if i - 1 < len(scaled_biases):
-                b = scaled_biases[i - 1]
-                qb = np.round(b * fp.WEIGHT_SCALE / fp.WEIGHT_STEP) * fp.WEIGHT_STEP
-                entry["bias_clip_fraction"] = float(np.mean((qb > fp.WEIGHT_MAX) | (qb < fp.WEIGHT_MIN)))
+                entry["bias_clip_fraction"] = fp.clip_fraction(scaled_biases[i - 1])
         if entry["peak_state"] >= fp.STATE_LIMIT:
-            warnings.append(f"{name}: state reached {entry['peak_state']:.2f}, beyond the 24-bit limit 32")
+            warnings.append(
+                f"{name}: state reached {entry['peak_state']:.2f}, beyond the 24-bit limit {fp.STATE_LIMIT:g}"
+            )
         if entry.get("peak_message", 0.0) >= fp.MESSAGE_LIMIT:
             warnings.append(
-                f"{name}: a message reached {entry['peak_message']:.2f}, beyond the 16-bit limit 8"
+                f"{name}: a message reached {entry['peak_message']:.2f}, beyond the 16-bit limit {fp.MESSAGE_LIMIT:g}"
             )
         layers.append(entry)
     if emu.saturated:
@@ -120,7 +117,7 @@ def build_report(
 
     return {
         "n_observations": int(len(obs)),
-        "sigma_delta_model": "corrected" if corrected else "lava-0.10.0",
+        "sigma_delta_model": sigma_delta,
         "input_gain": scales.input_gain,
         "layer_scales": list(scales.hidden),
         "output_scale": scales.output.tolist(),
@@ -130,6 +127,7 @@ def build_report(
             "threshold 0": stats(err0),
         },
         "synops_fraction": counts.synops_fraction,
+        "dense_macs": int(counts.dense_macs.sum()),
         "input_saturated": int(emu.saturated),
         "layers": layers,
         "warnings": warnings,
@@ -159,7 +157,9 @@ def format_report(report: dict) -> str:
             f"{e['name']:8s}  {w}  {e['peak_state']:7.2f} / {e['state_limit']:.0f}     {m}      "
             f"{e['messages_per_inference']:7.1f}  {e['synops_per_inference']:9.1f}"
         )
-    lines.append(f"synaptic ops: {report['synops_fraction']:.1%} of the dense network's 5,248 MACs")
+    macs = report.get("dense_macs")
+    of = f"the dense network's {macs:,} MACs" if macs else "the dense network's MACs"
+    lines.append(f"synaptic ops: {report['synops_fraction']:.1%} of {of}")
     lines.append("open-loop |action error| vs float actor (actions in [-1, 1]):")
     for name, s in report["open_loop_action_error"].items():
         lines.append(

@@ -26,7 +26,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.emulator import Emulator
 from neuroflyer.netx.errors import NetxError
+from neuroflyer.netx.metadata import SdnnMetadata
+from neuroflyer.netx.network import sdnn_from_arrays
+from neuroflyer.netx.sigma_delta import DEFAULT_MODEL
 
 
 @dataclass
@@ -96,8 +100,8 @@ class SdnnTarget:
     """Input layer vThMant."""
     steps_per_control: int = 4
     """Lava steps per observation."""
-    corrected: bool = True
-    """Which SigmaDelta model to emulate."""
+    sigma_delta: str = DEFAULT_MODEL
+    """Which SigmaDelta model to emulate (``netx.sigma_delta``)."""
 
 
 def choose_scales(
@@ -199,8 +203,8 @@ def quantized_error(
 ) -> float:
     """Mean |action error| with ``scales`` after slayer's 8-bit quantization, inputs on the 1/64 grid."""
     sw, sb = apply_scales(weights, biases, scales)
-    qw = [_quantize_8bit(w) for w in sw]
-    qb = [_quantize_8bit(b) for b in sb] + [np.zeros(sw[-1].shape[0])]
+    qw = [fp.quantize_8bit(w) for w in sw]
+    qb = [fp.quantize_8bit(b) for b in sb] + [np.zeros(sw[-1].shape[0])]
     u = np.rint(obs * scales.input_gain * fp.WEIGHT_SCALE) / fp.WEIGHT_SCALE
     y = float_layers(qw, qb, u)[-1] / scales.output + biases[-1]
     return float(np.abs(np.clip(y, -1.0, 1.0) - target).mean())
@@ -210,12 +214,8 @@ def emulated_error(
     weights: list[np.ndarray], biases: list[np.ndarray], scales: Scales, obs: np.ndarray, target: SdnnTarget
 ) -> float:
     """Mean |action error| of the SDNN with ``scales`` flown open loop (emulated) on calibration windows."""
-    from neuroflyer.netx.emulator import Emulator
-    from neuroflyer.netx.metadata import SdnnMetadata
-    from neuroflyer.netx.network import sdnn_from_arrays
-
     sw, sb = apply_scales(weights, biases, scales)
-    to_int = [np.rint(_quantize_8bit(a) * fp.WEIGHT_SCALE).astype(int) for a in (*sw, *sb)]
+    to_int = [fp.quantize_8bit(a, descale=True).astype(int) for a in (*sw, *sb)]
     net = sdnn_from_arrays(to_int[: len(sw)], to_int[len(sw) :], target.vth_mant, target.input_vth_mant)
     meta = SdnnMetadata(
         obs_dim=obs.shape[1],
@@ -234,16 +234,9 @@ def emulated_error(
     starts = np.linspace(0, len(obs) - length, robots).astype(int)
     windows = np.stack([obs[s : s + length] for s in starts], axis=1)  # (length, robots, n_in)
     truth = np.clip(float_layers(weights, biases, windows.reshape(-1, obs.shape[1]))[-1] + biases[-1], -1, 1)
-    emu = Emulator(net, batch=robots, corrected=target.corrected, meta=meta, counting=False)
+    emu = Emulator(net, batch=robots, sigma_delta=target.sigma_delta, meta=meta, counting=False)
     actions = np.stack([emu.act(o) for o in windows])
     return float(np.abs(actions.reshape(truth.shape) - truth).mean())
-
-
-def _quantize_8bit(x: np.ndarray) -> np.ndarray:
-    step = fp.WEIGHT_STEP / fp.WEIGHT_SCALE
-    return np.clip(
-        np.round(x / step) * step, fp.WEIGHT_MIN / fp.WEIGHT_SCALE, fp.WEIGHT_MAX / fp.WEIGHT_SCALE
-    )
 
 
 def apply_scales(

@@ -2,20 +2,22 @@
 
 from __future__ import annotations
 
+from neuroflyer.netx.sigma_delta import DEFAULT_MODEL, is_corrected
 
-def sim_config(corrected: bool = True, extra: dict | None = None):
-    """``Loihi2SimCfg`` on the fixed-point CPU models, with the project's drift-corrected SigmaDelta.
+
+def sim_config(sigma_delta: str = DEFAULT_MODEL, extra: dict | None = None):
+    """``Loihi2SimCfg`` on the fixed-point CPU models, with the SigmaDelta model chosen by name.
 
     Args:
-        corrected: select ``PySigmaDeltaModelFixedCorrected`` (lava PR #875, merged after 0.10.0) for
-            ``SigmaDelta``; False keeps lava 0.10.0's stock model.
+        sigma_delta: ``chip`` keeps lava 0.10.0's stock ``PySigmaDeltaModelFixed``; ``corrected`` selects
+            ``PySigmaDeltaModelFixedCorrected`` (lava PR #875, merged after 0.10.0) for ``SigmaDelta``.
         extra: more ``{Process class: ProcessModel class}`` exceptions (ring buffers, injectors, ...).
     """
     from lava.magma.core.run_configs import Loihi2SimCfg
     from lava.proc.sdn.process import SigmaDelta
 
     exceptions = {}
-    if corrected:
+    if is_corrected(sigma_delta):
         from neuroflyer.netx.lava_models import PySigmaDeltaModelFixedCorrected
 
         exceptions[SigmaDelta] = PySigmaDeltaModelFixedCorrected

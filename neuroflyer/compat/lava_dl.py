@@ -45,6 +45,14 @@ def import_netx():
     return netx
 
 
+def import_slayer():
+    """``lava.lib.dl.slayer`` (netx imports it, so it comes quietly and version-checked with ``import_netx``)."""
+    import_netx()
+    from lava.lib.dl import slayer
+
+    return slayer
+
+
 def _quiet(line: str) -> bool:
     return line.strip().startswith(QUIET_PREFIXES)
 

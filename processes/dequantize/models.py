@@ -15,8 +15,6 @@ from lava.magma.core.sync.protocols.loihi_protocol import LoihiProtocol
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.processes.dequantize.process import Dequantize
 
-STATE_LIMIT_INT = 1 << (fp.STATE_BITS - 1)
-
 
 @implements(proc=Dequantize, protocol=LoihiProtocol)
 @requires(CPU)
@@ -30,17 +28,15 @@ class PyDequantizeModel(PyLoihiProcessModel):
 
     def __init__(self, proc_params) -> None:
         super().__init__(proc_params)
-        # dequantize_action reads only these two fields of the file's metadata.
+        # action_from_output reads only these two fields of the file's metadata.
         self.meta = SimpleNamespace(
             output_scale=proc_params["output_scale"], output_bias=proc_params["output_bias"]
         )
-        self.sign_extend = proc_params["sign_extend"]
+        self.chip_words = proc_params["sign_extend"]
 
     def run_spk(self) -> None:
-        y = self.inp.recv()
-        if self.sign_extend:
-            y = fp.sign_extend_24(y)
-        self.overflow[0] += int(np.count_nonzero(np.abs(y.astype(np.int64)) >= STATE_LIMIT_INT))
-        action = fp.dequantize_action(y, self.meta)
+        y = fp.output_to_float(self.inp.recv(), chip_words=self.chip_words)
+        self.overflow[0] += int(np.count_nonzero((y < -fp.STATE_LIMIT) | (y >= fp.STATE_LIMIT)))
+        action = fp.action_from_output(y, self.meta)
         self.saturated[0] += int(np.count_nonzero(np.abs(action) >= 1.0))
         self.out.send(action)

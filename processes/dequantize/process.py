@@ -13,10 +13,11 @@ class Dequantize(AbstractProcess):
 
     Dynamics per Lava time step (``neuroflyer.netx.fixed_point.dequantize_action``)::
 
-        y = inp.recv()                              # int, y * 2**18
-        y = sign_extend_24(y)                       # only on Loihi 2, whose output words are unsigned 24 bit
-        overflow += count(|y| >= 2**23)             # would wrap on Loihi 2 (the CPU keeps int32)
-        a = y / 2**18 / output_scale + output_bias  # undo the conversion's per-action scale; add the bias
+        y = inp.recv() / 2**18                      # int, y * 2**18; on Loihi 2, whose output words are
+                                                    # unsigned 24 bit, sign-extended first: lava-dl's
+                                                    # netx.modules.Dequantize(18, num_raw_bits=24) does both
+        overflow += count(|y| >= 32)                # 2**23 / 2**18: would wrap on Loihi 2 (the CPU keeps int32)
+        a = y / output_scale + output_bias          # undo the conversion's per-action scale; add the bias
         saturated += count(|a| >= 1)                # clipped at the actuator limit, counted
         out.send(clip(a, -1, 1))
 
@@ -45,6 +46,11 @@ class Dequantize(AbstractProcess):
         bias = np.broadcast_to(np.asarray(output_bias, dtype=np.float64), shape).copy()
         if not (np.isfinite(scale).all() and np.isfinite(bias).all()) or (scale == 0).any():
             raise ValueError(f"output_scale {scale} / output_bias {bias} must be finite, the scale nonzero")
+        if sign_extend:
+            # lava-dl's decoder, imported here so the forked model process inherits it instead of importing it.
+            from neuroflyer.netx.fixed_point import chip_dequantizer
+
+            chip_dequantizer()
         super().__init__(
             shape=tuple(shape), output_scale=scale, output_bias=bias, sign_extend=bool(sign_extend), name=name
         )

@@ -71,8 +71,8 @@ def test_threshold_zero_sdnn_equals_the_quantized_float_network(exported, calibr
         b = [h5[f"layer/{i}/bias"][()] / 64 for i in (1, 2)] + [np.zeros(6)]
     u = np.round(calibration_obs * meta.input_gain * 64) / 64
     expected = np.clip(float_layers(w, b, u)[-1] / meta.output_scale + meta.output_bias, -1, 1)
-    corrected, _ = open_loop_actions(exported.path, meta, calibration_obs, True, thresholds=(0, 0))
-    stock, _ = open_loop_actions(exported.path, meta, calibration_obs, False, thresholds=(0, 0))
+    corrected, _ = open_loop_actions(exported.path, meta, calibration_obs, "corrected", thresholds=(0, 0))
+    stock, _ = open_loop_actions(exported.path, meta, calibration_obs, "chip", thresholds=(0, 0))
     assert np.abs(corrected - expected).max() < 0.02
     assert np.abs(stock - expected).max() > 5 * np.abs(corrected - expected).max()
 

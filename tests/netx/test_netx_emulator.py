@@ -40,7 +40,7 @@ def test_corrected_residue_form_equals_upstream_formulation(tmp_path):
     path = write_sdnn(
         tmp_path / "n.net", [3], [rng.integers(-40, 40, (4, 3)) * 2, np.eye(4)[:2] * 64], vth=(0, 2)
     )
-    emu = Emulator.from_file(path, corrected=True)
+    emu = Emulator.from_file(path, sigma_delta="corrected")
     w1 = emu.net.layers[1]
     sigma, sent = np.zeros(4, np.int64), np.zeros(4, np.int64)
     x = rng.integers(-200, 200, (40, 3))

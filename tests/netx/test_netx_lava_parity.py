@@ -10,14 +10,14 @@ from neuroflyer.netx.lava_run import run_in_lava
 from neuroflyer.netx.synthetic import episode_observations
 
 
-@pytest.mark.parametrize("corrected", [True, False])
-def test_exported_actor_matches_lava_bit_for_bit(exported, corrected):
+@pytest.mark.parametrize("sigma_delta", ["chip", "corrected"])
+def test_exported_actor_matches_lava_bit_for_bit(exported, sigma_delta):
     # Observations held 8 steps: long enough for the network to fall silent, so the emulator's no-op and
     # event-driven paths are exercised as well as the busy ones.
     obs = episode_observations(1, 12, seed=11)
     x, _ = fp.quantize_observation(np.repeat(obs, 8, axis=0), exported.meta)
-    lava = run_in_lava(exported.path, x, corrected=corrected)
-    emulated = Emulator.from_file(exported.path, corrected=corrected).run(x)
+    lava = run_in_lava(exported.path, x, sigma_delta=sigma_delta)
+    emulated = Emulator.from_file(exported.path, sigma_delta=sigma_delta).run(x)
     assert np.abs(lava.outputs).max() > 0
     np.testing.assert_array_equal(emulated, lava.outputs)
 
@@ -25,8 +25,8 @@ def test_exported_actor_matches_lava_bit_for_bit(exported, corrected):
 def test_corrected_and_stock_models_differ(exported):
     obs = episode_observations(1, 20, seed=11)
     x, _ = fp.quantize_observation(np.repeat(obs, 4, axis=0), exported.meta)
-    stock = Emulator.from_file(exported.path, corrected=False).run(x)
-    corrected = Emulator.from_file(exported.path, corrected=True).run(x)
+    stock = Emulator.from_file(exported.path, sigma_delta="chip").run(x)
+    corrected = Emulator.from_file(exported.path, sigma_delta="corrected").run(x)
     assert np.any(stock != corrected)
 
 

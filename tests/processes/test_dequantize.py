@@ -37,7 +37,7 @@ def test_dequantize_cpu_and_loihi_words():
 
     meta = SimpleNamespace(output_scale=SCALE, output_bias=BIAS)
     want_cpu = fp.dequantize_action(y, meta)
-    want_chip = fp.dequantize_action(fp.sign_extend_24(y), meta)
+    want_chip = fp.dequantize_action(((y.astype(np.int64) & 0xFFFFFF) ^ 0x800000) - 0x800000, meta)
     np.testing.assert_array_equal(got_cpu, want_cpu)
     np.testing.assert_array_equal(got_chip, want_chip)
     assert got_chip[5, 1] != got_cpu[5, 1], "the out-of-range word must wrap only in the Loihi 2 format"

@@ -1,0 +1,153 @@
+"""What the emulator counts: activity per layer (messages, synaptic operations against the dense MACs) and
+every value beyond Loihi 2's widths (messages beyond 16 bits, states beyond 24 bits), per robot.
+
+Limit checks cost three numpy calls per step on one stacked array of everything checked: a value fits ``n``
+signed bits exactly when ``(v + 2**(n-1)) >> n`` is 0 (an int32 sum that wraps lands outside as well). At
+large batch a min/max screen per block of rows comes first. Only a step where something does not fit pays
+for the per-row tally.
+
+What is checked, and why that is everything: the input (a Delta layer's ``a_in``, as a state: ``a_in << 12``
+must fit 24 bits; a Dense fed from outside, as 16-bit messages), every message sent, and every ``act`` and
+``sigma``. The residue needs no check: after a step it is either below the threshold (nothing sent; ``vth``
+itself fits 24 bits) or what a message left behind (0 for the chip model, < 2**6 for the corrected one).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from neuroflyer.netx.network import DELTA, SIGMA, NetxNetwork
+
+COUNT_CHUNK = 32
+"""Steps of nonzero-message masks kept before they are summed (one cheap numpy call per step)."""
+SCREEN_MIN_BATCH = 32
+"""Above this batch the limit check screens each step with min/max reductions first."""
+MESSAGES = "messages_16bit"
+STATES = "states_24bit"
+
+
+@dataclass
+class Counts:
+    """Activity per layer per inference (one Lava step of the whole network for one robot)."""
+
+    names: list[str]
+    """Layer labels, e.g. ``['input', 'dense1', 'dense2', 'output']``."""
+    messages: np.ndarray
+    """Mean number of nonzero graded spikes each layer's neurons sent per inference."""
+    synops: np.ndarray
+    """Mean synaptic operations per inference of each layer's Dense: nonzero input messages x fan-out."""
+    dense_macs: np.ndarray
+    """Multiply-accumulates a dense (ANN) evaluation of each layer's synapse needs per inference."""
+    inferences: int
+    """Robot-steps the means are over."""
+
+    @property
+    def synops_fraction(self) -> float:
+        """Total synaptic operations per inference relative to the dense network's MACs."""
+        return float(self.synops.sum() / max(self.dense_macs.sum(), 1))
+
+
+@dataclass
+class LimitViolations:
+    """Values beyond Loihi 2's widths since the last full reset, per layer and robot.
+
+    The emulator computes them as Lava's CPU models do (int32, nothing wraps at 16 or 24 bits), so the run
+    itself is what Lava computes; a nonzero count says Loihi 2 would have computed something else there.
+    """
+
+    names: list[str]
+    """Layer labels, as ``Counts.names``."""
+    messages: np.ndarray
+    """(layers, B) messages beyond 16 signed bits (for a Dense fed from outside, its input messages too)."""
+    states: np.ndarray
+    """(layers, B) state values (per neuron and step) beyond 24 signed bits, the input's a_in << 12 included."""
+
+    def total(self) -> np.ndarray:
+        """(B,) all violations of each robot."""
+        return self.messages.sum(axis=0) + self.states.sum(axis=0)
+
+    def robot(self, b: int, layers: slice | None = None) -> dict:
+        """Plain-data counts of robot ``b`` (for an Episode's ``counts``), over ``layers`` (default: all)."""
+        layers = slice(None) if layers is None else layers
+        names = self.names[layers]
+        msgs, states = self.messages[layers, b], self.states[layers, b]
+        return {
+            "limit_violations": int(msgs.sum() + states.sum()),
+            "limit_violations_by_layer": {
+                n: {MESSAGES: int(m), STATES: int(s)} for n, m, s in zip(names, msgs, states, strict=True)
+            },
+        }
+
+
+class LimitMonitor:
+    """Counts out-of-range values in one stacked int32 array made of blocks of rows of one width each.
+
+    Args:
+        blocks: ``(rows, bits)`` in order, covering the stacked array: rows whose values must fit ``bits``
+            signed bits (12 for a Delta layer's a_in, 16 for messages, 24 for states).
+        batch: robots (columns).
+        message_rows: the rows holding this step's messages (they do not carry over a no-op step).
+    """
+
+    def __init__(self, blocks: list[tuple[slice, int]], batch: int, message_rows: slice) -> None:
+        bits = np.concatenate([np.full(r.stop - r.start, n, np.int32) for r, n in blocks])
+        shape = (len(bits), batch)
+        self._blocks = [(r, -(1 << (n - 1)), (1 << (n - 1)) - 1) for r, n in blocks if r.stop > r.start]
+        self._offset = np.ascontiguousarray(np.broadcast_to((np.int32(1) << (bits - 1))[:, None], shape))
+        self._shift = np.ascontiguousarray(np.broadcast_to(bits[:, None], shape))
+        self._tmp = np.zeros(shape, np.int32)
+        self._message_rows = message_rows
+        # Few columns: the exact test is three cheap calls. Many: two reductions per block find the (rare) step
+        # with anything out of range far faster, and only that step pays for the exact test.
+        self._screen = batch > SCREEN_MIN_BATCH
+        self.counts = np.zeros(shape, np.int64)
+        """(rows, B) violations so far."""
+        self._last_states: np.ndarray | None = None
+
+    def check(self, stacked: np.ndarray) -> None:
+        """Count this step's out-of-range values of ``stacked`` (rows, B)."""
+        if self._screen and all(
+            lo <= stacked[r].min() and stacked[r].max() <= hi for r, lo, hi in self._blocks
+        ):
+            self._last_states = None
+            return
+        np.add(stacked, self._offset, out=self._tmp)
+        np.right_shift(self._tmp, self._shift, out=self._tmp)
+        if not np.count_nonzero(self._tmp):
+            self._last_states = None
+            return
+        bad = self._tmp != 0
+        self.counts += bad
+        bad[self._message_rows] = False
+        self._last_states = bad if bad.any() else None
+
+    def repeat_states(self) -> None:
+        """A step that changed no state (the emulator's no-op step): its states are counted again."""
+        if self._last_states is not None:
+            self.counts += self._last_states
+
+    def reset(self, cols=None) -> None:
+        """Zero the counts of robots ``cols`` (all when None)."""
+        if cols is None:
+            self.counts.fill(0)
+            self._last_states = None
+        else:
+            self.counts[:, cols] = 0
+            if self._last_states is not None:
+                self._last_states[:, cols] = False
+
+
+def layer_names(net: NetxNetwork) -> list[str]:
+    """``input``, ``dense1``, ... ``output``: the labels of every count."""
+    names, k = [], 0
+    for layer in net.layers:
+        if layer.neuron == DELTA:
+            names.append("input")
+        elif layer.neuron == SIGMA:
+            names.append("output")
+        else:
+            k += 1
+            names.append(f"dense{k}")
+    return names

@@ -1,0 +1,171 @@
+"""The Dense synapses of the emulator: every layer's weighted sum of last step's messages, exactly as Lava's
+``PyDenseModelBitAcc`` computes it, for B robots at once.
+
+Each Dense sends the buffer it computed on the previous step, so this step's messages only fill next step's
+buffer (``buf``). How that stays exact and fast:
+
+* At batch <= 8 the step is event-driven like the chip: only the weight rows of neurons that sent a message are
+  gathered and summed in int32 (Lava's own arithmetic); a step in which nothing was sent needs no work at all.
+* At larger batch the matmuls run in float64 BLAS. That is exact: |weight| <= 2**8, |message| < 2**31 (int32)
+  and fan-in <= 2**13 keep every partial sum an integer below 2**52 < 2**53, where float64 represents all
+  integers. The float result is converted to int64 (exact) and then to int32, which wraps modulo 2**32 exactly
+  as Lava's int32 ``dot`` does (modular addition does not depend on the order of the sum). Wider layers fall
+  back to int64 matmuls.
+* At small batch all layers are one block matrix (zeros elsewhere): one call beats several small ones.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from neuroflyer.netx.network import Layer
+
+MAX_FLOAT_FAN_IN = 1 << 13
+"""Largest fan-in whose float64 matmul is provably exact (see the module docstring)."""
+SPARSE_MAX_BATCH = 8
+"""Up to this batch the Dense step multiplies only the rows that sent a message (the union over robots)."""
+FUSED_MAX_BATCH = 64
+"""Up to this batch the layers' weights are multiplied as one block matrix."""
+
+
+class Synapses:
+    """The Dense layers of a network, reading the stacked messages of the spiking populations.
+
+    Args:
+        dense: the network's Dense layers in order (SigmaDelta layers, then the Sigma output).
+        n_delta: rows of the input Delta population (0 when layer 0 is a Dense fed from outside).
+        batch: robots.
+
+    Rows: the spiking populations' messages are stacked as [Delta | SigmaDelta layers] (``n_spk`` rows); the
+    buffer ``buf`` as [SigmaDelta layers | Sigma] (``n_den`` rows).
+    """
+
+    def __init__(self, dense: list[Layer], n_delta: int, batch: int) -> None:
+        self.dense, self.batch = dense, int(batch)
+        self.has_delta = n_delta > 0
+        n_sd = sum(d.n_out for d in dense[:-1])
+        n_spk, n_den, b = n_delta + n_sd, sum(d.n_out for d in dense), self.batch
+        rshift = np.concatenate([np.full(d.n_out, max(-d.weight_exp, 0), np.int32) for d in dense])
+        lshift = np.concatenate([np.full(d.n_out, max(d.weight_exp, 0), np.int32) for d in dense])
+        self._rshift = (
+            np.ascontiguousarray(np.broadcast_to(rshift[:, None], (n_den, b))) if rshift.any() else None
+        )
+        self._lshift = (
+            np.ascontiguousarray(np.broadcast_to(lshift[:, None], (n_den, b))) if lshift.any() else None
+        )
+
+        # Row ranges: each Dense's output rows and the spiking rows it reads (None: the external input).
+        self._den_rows, self._src_rows, self._weights = [], [], []
+        spk_start, den_start = n_delta, 0
+        for k, d in enumerate(dense):
+            self._den_rows.append(slice(den_start, den_start + d.n_out))
+            if k == 0:
+                self._src_rows.append(slice(0, n_delta) if self.has_delta else None)
+            else:
+                prev = dense[k - 1]
+                self._src_rows.append(slice(spk_start, spk_start + prev.n_out))
+                spk_start += prev.n_out
+            den_start += d.n_out
+            exact = d.n_in <= MAX_FLOAT_FAN_IN
+            self._weights.append(d.weight.astype(np.float64 if exact else np.int64))
+        self._float_ok = all(w.dtype == np.float64 for w in self._weights)
+
+        self._fused = None
+        if self.has_delta and self._float_ok and n_spk <= MAX_FLOAT_FAN_IN and b <= FUSED_MAX_BATCH:
+            if n_den * n_spk <= 4 * sum(d.n_in * d.n_out for d in dense):
+                fused = np.zeros((n_den, n_spk))
+                for k in range(len(dense)):
+                    fused[self._den_rows[k], self._src_rows[k]] = self._weights[k]
+                self._fused = fused
+        # Few robots send few messages (a few per step): gathering the weight rows of the neurons that sent
+        # beats any dense matmul, and a silent step needs none at all. Exact for the same reason as above.
+        self.sparse = self._fused is not None and b <= SPARSE_MAX_BATCH
+        # In int32, as Lava computes it: numpy's int32 dot wraps the same way whichever rows take part, since
+        # modular sums do not depend on the order or width of the partial sums.
+        self._fused_t = np.ascontiguousarray(self._fused.T).astype(np.int32) if self.sparse else None
+
+        i32 = np.int32
+        self.buf = np.zeros((n_den, b), i32)
+        """(n_den, B) what each Dense sends next step."""
+        self._acc_t = np.zeros((b, n_den), i32)
+        self._acc_f = np.zeros((n_den, b), np.float64)
+        self._acc_i = np.zeros((n_den, b), np.int64)
+        self._s_f = np.zeros((n_spk, b), np.float64)
+        self._x_f = np.zeros((dense[0].n_in, b), np.float64)
+        self._buf_flat = self.buf.reshape(-1)
+        self._tmp_den = np.zeros(n_den, i32)
+
+    def step(self, s_out: np.ndarray, x: np.ndarray, sent: np.ndarray | None) -> bool:
+        """Fill ``buf`` from this step's messages ``s_out`` (n_spk, B) and external input ``x`` (n_in, B).
+
+        ``sent`` is ``s_out != 0`` (needed on the event-driven path). Returns True when nothing was sent and
+        the network has an input Delta layer: then the next step is a no-op if its input is unchanged.
+        """
+        if self.sparse:
+            return self._sparse_step(s_out, sent)
+        self._dense_step(s_out, x)
+        return False
+
+    def reset(self, cols=None) -> None:
+        """Zero the buffers of robots ``cols`` (all when None)."""
+        if cols is None:
+            self.buf.fill(0)
+        else:
+            self.buf[:, cols] = 0
+
+    def _sparse_step(self, s_out: np.ndarray, sent: np.ndarray) -> bool:
+        rows = (sent.reshape(-1) if self.batch == 1 else sent.any(axis=1)).nonzero()[0]
+        if rows.size == 0:
+            self.buf.fill(0)
+            return self.has_delta
+        w = self._fused_t
+        if self.batch == 1:
+            s_flat, buf = s_out.reshape(-1), self._buf_flat
+            if rows.size <= 2:  # one or two weight rows: adding them beats a matmul call
+                np.multiply(w[rows[0]], s_flat[rows[0]], out=buf)
+                if rows.size == 2:
+                    np.multiply(w[rows[1]], s_flat[rows[1]], out=self._tmp_den)
+                    buf += self._tmp_den
+            else:
+                np.dot(s_flat[rows], w[rows], out=buf)
+        else:
+            np.dot(s_out[rows].T, w[rows], out=self._acc_t)
+            np.copyto(self.buf, self._acc_t.T)
+        self._shift()
+        return False
+
+    def _dense_step(self, s_out: np.ndarray, x: np.ndarray) -> None:
+        if self.has_delta or len(self.dense) > 1:
+            np.copyto(self._s_f, s_out)
+        if self._fused is not None:
+            np.dot(self._fused, self._s_f, out=self._acc_f)
+        else:
+            for k, d in enumerate(self.dense):
+                src_rows = self._src_rows[k]
+                if src_rows is None:
+                    np.copyto(self._x_f, x)
+                    src = self._x_f
+                else:
+                    src = self._s_f[src_rows]
+                if not d.graded_input:
+                    src = (src != 0).astype(np.float64)
+                rows = self._den_rows[k]
+                if self._weights[k].dtype == np.float64:
+                    np.matmul(self._weights[k], src, out=self._acc_f[rows])
+                else:
+                    self._acc_i[rows] = self._weights[k] @ src.astype(np.int64)
+        if self._float_ok:
+            np.copyto(self._acc_i, self._acc_f, casting="unsafe")
+        else:
+            for k, w in enumerate(self._weights):
+                if w.dtype == np.float64:
+                    rows = self._den_rows[k]
+                    np.copyto(self._acc_i[rows], self._acc_f[rows], casting="unsafe")
+        np.copyto(self.buf, self._acc_i, casting="unsafe")  # int64 -> int32 wraps like Lava's int32 dot
+        self._shift()
+
+    def _shift(self) -> None:
+        if self._lshift is not None:
+            np.left_shift(self.buf, self._lshift, out=self.buf)
+        if self._rshift is not None:
+            np.right_shift(self.buf, self._rshift, out=self.buf)
