@@ -49,8 +49,9 @@ def run(args: argparse.Namespace) -> int:
         times: list[tuple[float, float]] = []
 
         class Timed(AstrobeeRunner):
-            def log(self, locs, width=80, pad=35, times=times):
-                times.append((locs["collection_time"], locs["learn_time"]))
+            def iteration_finished(self, stats, times=times):
+                super().iteration_finished(stats)
+                times.append((stats.collection_time, stats.learn_time))
 
         # rsl-rl prints the networks and its git bookkeeping; only the measurements belong in the output.
         with (

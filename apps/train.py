@@ -21,10 +21,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from neuroflyer.train.checkpoint import read_checkpoint_config
     from neuroflyer.train.config import TrainConfig
-    from neuroflyer.train.runner import read_checkpoint_config, train
+    from neuroflyer.train.runner import train
 
-    # A CheckpointError (missing, corrupt or mismatching --resume) is printed by the CLI with exit status 2.
+    # Bad values, a bad --out and a missing, corrupt or mismatching --resume raise NeuroflyerErrors before any
+    # work starts; the CLI prints them as one line with exit status 2.
     cfg = read_checkpoint_config(args.resume) if args.resume else TrainConfig()
     overrides = {
         k: v
@@ -44,9 +46,8 @@ def run(args: argparse.Namespace) -> int:
         cfg = dataclasses.replace(cfg, env=env)
     if args.no_curriculum:
         cfg = dataclasses.replace(cfg, curriculum=dataclasses.replace(cfg.curriculum, enabled=False))
-    try:
-        last = train(cfg, args.out, resume=args.resume)
-    except KeyboardInterrupt:
-        return 130
+    # An interrupt (Ctrl-C, SIGTERM, SIGHUP) propagates once the last finished iteration is saved, so that the
+    # CLI exits with 130 or 128 + the signal's number.
+    last = train(cfg, args.out, resume=args.resume)
     print(f"last checkpoint: {last}")
     return 0

@@ -62,15 +62,43 @@ def fold_normalizer(actor: nn.Sequential, mean: torch.Tensor, std: torch.Tensor)
         first.weight.copy_(w)
 
 
-def load_policy(path: str | Path) -> LoadedPolicy:
-    """Load the actor from an rsl-rl checkpoint written by ``neuroflyer train``.
+def describe_actor(actor: nn.Module) -> dict:
+    """The architecture of an actor as it is, for the checkpoint's ``neuroflyer`` block: sizes and activation."""
+    linears = [m for m in actor.modules() if isinstance(m, nn.Linear)]
+    activations = sorted(
+        {_ACTIVATION_NAMES.get(type(m), type(m).__name__.lower()) for m in _activations(actor)}
+    )
+    return {
+        "activation": ",".join(activations) or "none",
+        "obs_dim": linears[0].in_features,
+        "hidden_dims": [m.out_features for m in linears[:-1]],
+        "action_dim": linears[-1].out_features,
+    }
 
-    Raises:
-        CheckpointError: the file is missing or not a torch checkpoint, or the network is not 12-64-64-6 ReLU.
-    """
+
+# rsl-rl's names for torch's activation modules (rsl_rl.utils.get_activation).
+_ACTIVATION_NAMES = {
+    nn.ELU: "elu",
+    nn.SELU: "selu",
+    nn.ReLU: "relu",
+    nn.CELU: "crelu",
+    nn.LeakyReLU: "lrelu",
+    nn.Tanh: "tanh",
+    nn.Sigmoid: "sigmoid",
+}
+
+
+def _activations(actor: nn.Module) -> list[nn.Module]:
+    children = list(actor.children()) if isinstance(actor, nn.Sequential) else []
+    return [m for m in children if not isinstance(m, nn.Linear | nn.Identity)]
+
+
+def read_checkpoint(path: str | Path) -> dict:
+    """The dict saved in an rsl-rl checkpoint file, or ``CheckpointError`` saying why it cannot be one."""
     path = Path(path)
     if not path.is_file():
-        raise CheckpointError(f"policy checkpoint {path} does not exist")
+        what = "is a directory, not a checkpoint file" if path.is_dir() else "does not exist"
+        raise CheckpointError(f"policy checkpoint {path} {what}")
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as exc:  # torch raises several unrelated types for corrupt files
@@ -79,10 +107,30 @@ def load_policy(path: str | Path) -> LoadedPolicy:
         ) from exc
     if not isinstance(ckpt, dict) or "model_state_dict" not in ckpt:
         raise CheckpointError(f"{path} is not an rsl-rl checkpoint (no 'model_state_dict')")
-    info = dict((ckpt.get("infos") or {}).get("neuroflyer", {}))
-    activation = info.get("activation", ACTIVATION)
-    if activation != ACTIVATION:
-        raise CheckpointError(f"{path}: actor activation is {activation!r}; the SDNN conversion needs 'relu'")
+    return ckpt
+
+
+def checked_actor_state(ckpt: dict, path: str | Path) -> tuple[dict, dict]:
+    """The actor's state dict and the ``neuroflyer`` block, once both say 12-64-64-6 ReLU.
+
+    The weights alone cannot tell ReLU from ELU (stock rsl-rl's default, with the same layers and keys), so the
+    activation must be written in the checkpoint: a checkpoint without the block is refused.
+    """
+    infos = ckpt.get("infos")
+    info = infos.get("neuroflyer") if isinstance(infos, dict) else None
+    if not isinstance(info, dict) or "activation" not in info:
+        raise CheckpointError(
+            f"{path} does not say which activation its actor uses (no 'neuroflyer' block, as in checkpoints "
+            f"not written by `neuroflyer train`; stock rsl-rl trains ELU); the SDNN conversion needs "
+            f"{ACTIVATION!r}"
+        )
+    config = info.get("config")
+    trained = config.get("policy", {}).get("activation") if isinstance(config, dict) else None
+    for activation in (info["activation"], trained):
+        if activation not in (None, ACTIVATION):
+            raise CheckpointError(
+                f"{path}: actor activation is {activation!r}; the SDNN conversion needs {ACTIVATION!r}"
+            )
     actor_state = {
         k[len("actor.") :]: v for k, v in ckpt["model_state_dict"].items() if k.startswith("actor.")
     }
@@ -93,6 +141,19 @@ def load_policy(path: str | Path) -> LoadedPolicy:
             f"{path}: actor is not {OBS_DIM}-{'-'.join(map(str, HIDDEN_DIMS))}-{ACTION_DIM} "
             f"(found layers {shapes}, expected {expected})"
         )
+    return actor_state, dict(info)
+
+
+def load_policy(path: str | Path) -> LoadedPolicy:
+    """Load the actor from an rsl-rl checkpoint written by ``neuroflyer train``.
+
+    Raises:
+        CheckpointError: the file is missing or not a torch checkpoint, or the network is not 12-64-64-6 ReLU
+        (including a checkpoint that does not record its activation).
+    """
+    path = Path(path)
+    ckpt = read_checkpoint(path)
+    actor_state, info = checked_actor_state(ckpt, path)
     actor = make_actor()
     actor.load_state_dict(actor_state)
     norm = ckpt.get("obs_norm_state_dict")

@@ -19,7 +19,12 @@ from neuroflyer.envs.config import (
     TaskConfig,
 )
 from neuroflyer.envs.robot import RobotConfig
+from neuroflyer.errors import NeuroflyerError
 from neuroflyer.models.actor import ACTIVATION, HIDDEN_DIMS
+
+
+class ConfigError(NeuroflyerError, ValueError):
+    """A training configuration that cannot run, or cannot be read back."""
 
 
 @dataclass
@@ -111,6 +116,20 @@ class TrainConfig:
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     """Goal-range curriculum."""
 
+    def validate(self) -> TrainConfig:
+        """Raise ``ConfigError`` for a run that cannot start or would save nothing useful; returns ``self``."""
+        for name, least in _AT_LEAST.items():
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < least:
+                raise ConfigError(f"{name} must be a whole number of at least {least}, got {value!r}")
+        actor = (self.policy.activation, tuple(self.policy.actor_hidden_dims))
+        if actor != (ACTIVATION, HIDDEN_DIMS):
+            raise ConfigError(
+                f"the actor must be {ACTIVATION} {list(HIDDEN_DIMS)} for the SDNN conversion, "
+                f"not {actor[0]} {list(actor[1])}"
+            )
+        return self
+
     def to_rsl_rl(self) -> dict:
         """A fresh dict each call: rsl-rl pops ``class_name`` out of it while it builds the runner."""
         return copy.deepcopy(
@@ -134,6 +153,16 @@ class TrainConfig:
         return _from_dict(cls, d)
 
 
+# Lower bounds of the top-level counts (0 robots crash MuJoCo; 0 iterations would save an untrained policy).
+_AT_LEAST = {
+    "seed": 0,
+    "num_envs": 1,
+    "iterations": 1,
+    "num_steps_per_env": 1,
+    "save_interval": 1,
+    "torch_threads": 1,
+}
+
 _NESTED = {
     "env": EnvConfig,
     "policy": PolicyConfig,
@@ -148,10 +177,12 @@ _NESTED = {
 
 
 def _from_dict(cls, d: dict):
+    if not isinstance(d, dict):
+        raise ConfigError(f"{cls.__name__}: expected a mapping of settings, got {d!r}")
     names = {f.name: f for f in dataclasses.fields(cls)}
     unknown = set(d) - set(names)
     if unknown:
-        raise ValueError(f"{cls.__name__}: unknown configuration keys {sorted(unknown)}")
+        raise ConfigError(f"{cls.__name__}: unknown configuration keys {sorted(unknown)}")
     kwargs = {}
     for key, value in d.items():
         if key in _NESTED and isinstance(value, dict):
@@ -159,4 +190,7 @@ def _from_dict(cls, d: dict):
         elif isinstance(value, list) and isinstance(names[key].default, tuple):
             value = tuple(value)
         kwargs[key] = value
-    return cls(**kwargs)
+    try:
+        return cls(**kwargs)
+    except TypeError as exc:  # a section given as a plain value, or a required field missing
+        raise ConfigError(f"{cls.__name__}: {exc}") from exc

@@ -32,10 +32,27 @@ class AstrobeeVecEnv(VecEnv):
         self.device = torch.device("cpu")
         self.curriculum = curriculum or CurriculumConfig(enabled=False)
         self._successes: deque[bool] = deque(maxlen=self.curriculum.window)
-        if self.curriculum.enabled and env_cfg.task.name == "random":
+        if self._curriculum_on:
             self.env.difficulty = self.curriculum.start
             self.env.reset()
         self._obs = torch.from_numpy(self.env.observe()).float()
+
+    @property
+    def _curriculum_on(self) -> bool:
+        return self.curriculum.enabled and self.cfg.task.name == "random"
+
+    def curriculum_state(self) -> dict:
+        """The curriculum's progress, saved with each checkpoint: the goal-range fraction and the success window."""
+        return {"difficulty": float(self.env.difficulty), "successes": [bool(s) for s in self._successes]}
+
+    def restore_curriculum(self, state: dict) -> None:
+        """Continue the curriculum where ``state`` left it; every robot starts a new episode at that difficulty."""
+        if not self._curriculum_on:
+            return
+        self.env.difficulty = float(state["difficulty"])
+        self._successes.clear()
+        self._successes.extend(bool(s) for s in state["successes"])
+        self.reset()
 
     # rsl-rl writes this to spread the robots' episode phases; it is the environment's own step counter.
     @property
@@ -78,7 +95,7 @@ class AstrobeeVecEnv(VecEnv):
         return log
 
     def _update_curriculum(self, successes: np.ndarray) -> None:
-        if not (self.curriculum.enabled and self.cfg.task.name == "random") or self.env.difficulty >= 1.0:
+        if not self._curriculum_on or self.env.difficulty >= 1.0:
             return
         self._successes.extend(successes.tolist())
         window_full = len(self._successes) == self._successes.maxlen

@@ -71,3 +71,17 @@ def test_ctrl_c_saves_a_checkpoint_before_it_stops(tmp_path, monkeypatch):
     saved = sorted(p.name for p in tmp_path.glob("model_*.pt"))
     assert saved == ["model_0.pt", "model_2.pt"], saved
     assert load_policy(tmp_path / "model_2.pt").info["iteration"] == 2
+
+
+def test_the_saved_block_describes_the_policy_actually_trained(tmp_path):
+    from neuroflyer.envs import EnvConfig
+    from neuroflyer.train.runner import AstrobeeRunner
+    from neuroflyer.train.vec_env import AstrobeeVecEnv
+
+    cfg = tiny(policy=PolicyConfig(activation="elu", actor_hidden_dims=[32]))
+    env = AstrobeeVecEnv(EnvConfig(), num_envs=2)
+    block = AstrobeeRunner(env, cfg, tmp_path, "test").block()
+    env.close()
+    assert (block["activation"], block["hidden_dims"]) == ("elu", [32])
+    with pytest.raises(ValueError, match="actor must be relu"):
+        train(cfg, tmp_path / "run", command="test")

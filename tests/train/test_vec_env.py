@@ -1,3 +1,4 @@
+import numpy as np
 import torch
 
 from neuroflyer.envs import EnvConfig
@@ -26,3 +27,15 @@ def test_curriculum_grows_goal_ranges_on_success():
     assert abs(env.env.difficulty - 0.4) < 1e-12
     env._update_curriculum(torch.zeros(4, dtype=torch.bool).numpy())
     assert abs(env.env.difficulty - 0.4) < 1e-12
+
+
+def test_curriculum_state_restores_difficulty_and_window():
+    cur = CurriculumConfig(start=0.3, step=0.1, promote_at=0.5, window=4)
+    env = AstrobeeVecEnv(EnvConfig(), num_envs=4, curriculum=cur)
+    state = {"difficulty": 0.7, "successes": [True, False, True]}
+    env.restore_curriculum(state)
+    assert env.curriculum_state() == state
+    # The goals are drawn again at the restored difficulty (0.5 m position range scaled by 0.7).
+    assert np.all(np.abs(env.env.goal_pos) <= 0.5 * 0.7 + 1e-12)
+    env._update_curriculum(np.array([True]))  # the window fills: 3 of 4 successes promote
+    assert abs(env.env.difficulty - 0.8) < 1e-12
