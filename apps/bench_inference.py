@@ -54,8 +54,8 @@ def _run(args: argparse.Namespace) -> int:
     from neuroflyer.netx.emulator import Emulator
     from neuroflyer.netx.errors import NetxError
     from neuroflyer.netx.lava_run import run_in_lava
-    from neuroflyer.netx.network import load_actor_network
     from neuroflyer.netx.synthetic import episode_observations, scaled_random_actor
+    from neuroflyer.netx.validate import load_actor
 
     actor = scaled_random_actor(0)
     with tempfile.TemporaryDirectory() as tmp:
@@ -64,7 +64,7 @@ def _run(args: argparse.Namespace) -> int:
             path = Path(tmp) / "bench.net"
             convert_actor(actor, episode_observations(4, 500, seed=1), path)
         try:
-            _, meta = load_actor_network(path)  # a converted actor, 12 -> 6, with metadata
+            _, meta = load_actor(path)  # a converted actor, 12 -> 6, with metadata
         except NetxError as exc:
             print(f"neuroflyer bench inference: {exc}")
             return 2

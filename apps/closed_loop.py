@@ -28,10 +28,10 @@ from neuroflyer.apps.run_configs import loihi2_config, require_backend
 from neuroflyer.envs import EnvConfig
 from neuroflyer.envs.episode import Episode, new_record_file, read_record
 from neuroflyer.lava_runtime import LavaInterrupted, LavaRunError, run_graph
-from neuroflyer.netx.errors import NetxError
-from neuroflyer.netx.metadata import SdnnMetadata, read_metadata
-from neuroflyer.netx.network import DELTA, load_network, require_shape
+from neuroflyer.netx.metadata import SdnnMetadata
+from neuroflyer.netx.network import load_network
 from neuroflyer.netx.run_config import sim_config
+from neuroflyer.netx.validate import load_actor
 
 
 @dataclass
@@ -64,22 +64,14 @@ class LavaGraph:
 
 
 def load_checked(net_path: str | Path | None) -> tuple[Path, SdnnMetadata]:
-    """Validate a netx file for the closed loop before any Lava process exists (``NetxError`` if unusable)."""
-    from neuroflyer.envs import ACTION_DIM, OBS_DIM
+    """Validate a netx file for the closed loop before any Lava process exists (``NetxError`` if unusable).
+
+    The check is ``neuroflyer.netx.validate.load_actor``, the one every backend and ``verify`` use.
+    """
     from neuroflyer.models.shipped import DEFAULT_NET
 
     path = Path(net_path) if net_path is not None else DEFAULT_NET
-    net = load_network(path)
-    require_shape(net, OBS_DIM, ACTION_DIM)
-    if net.layers[0].neuron != DELTA:
-        raise NetxError(f"{path}: layer 0 is not an SDNN Input (Delta) layer; the closed loop feeds its a_in")
-    meta = read_metadata(path)
-    if meta is None:
-        raise NetxError(
-            f"{path}: no neuroflyer metadata (input gain, output scale and bias); export the file with "
-            "`neuroflyer export`"
-        )
-    return path, meta
+    return path, load_actor(path)[1]
 
 
 def build_graph(

@@ -27,8 +27,10 @@ class EmulatorController(Controller):
         import dataclasses
 
         from neuroflyer.netx.emulator import Emulator
+        from neuroflyer.netx.validate import load_actor
 
-        self.emulator = Emulator.from_file(net_path, batch=batch)
+        net, meta = load_actor(net_path)  # the check every backend makes
+        self.emulator = Emulator(net, batch=batch, meta=meta)
         if steps_per_control is not None:
             self.emulator.meta = dataclasses.replace(self.emulator.meta, steps_per_control=steps_per_control)
 

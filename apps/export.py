@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 import numpy as np
@@ -65,15 +66,11 @@ def calibration_observations(actor, args: argparse.Namespace) -> np.ndarray:
     return record_observations(actor, range(CALIBRATION_SEED0, CALIBRATION_SEED0 + args.calibration_seeds))
 
 
-def run(args: argparse.Namespace) -> int:
-    from neuroflyer.models.actor import load_policy
-    from neuroflyer.netx.convert import ConversionConfig, convert_actor
-    from neuroflyer.netx.report import format_report
+def conversion_config(args: argparse.Namespace):
+    """The ``ConversionConfig`` the options ask for, checked (``NetxError`` for one no conversion can use)."""
+    from neuroflyer.netx.convert import ConversionConfig
     from neuroflyer.netx.rescale import ScaleLimits
 
-    # NetxError and CheckpointError are printed by the CLI as one line with exit status 2.
-    policy = load_policy(args.policy)
-    obs = calibration_observations(policy.actor, args)
     config = ConversionConfig(
         threshold=args.threshold,
         input_threshold=args.input_threshold,
@@ -84,9 +81,45 @@ def run(args: argparse.Namespace) -> int:
         limits=ScaleLimits(state_target=args.state_target, message_target=args.message_target),
         sigma_delta="chip" if args.stock_sigma_delta else "corrected",
     )
-    result = convert_actor(
-        policy.actor, obs, args.out, config, source_sha256=policy.sha256, source_path=str(policy.path)
-    )
-    print(f"wrote {result.path} (from {policy.path}, sha256 {policy.sha256[:12]})")
+    config.check()
+    return config
+
+
+def check_arguments(args: argparse.Namespace):
+    """Every option and path checked before the policy is loaded or a calibration episode flown."""
+    from neuroflyer.paths import check_input_file, check_output_file
+
+    config = conversion_config(args)
+    check_output_file(args.out, "--out")
+    check_input_file(args.policy, "--policy")
+    if args.calibration_obs is not None:
+        check_input_file(args.calibration_obs, "--calibration-obs")
+    elif args.calibration_seeds < 1:
+        raise NetxError(f"--calibration-seeds must be at least 1, got {args.calibration_seeds}")
+    return config
+
+
+def run(args: argparse.Namespace) -> int:
+    from neuroflyer.models.actor import load_policy
+    from neuroflyer.netx.convert import convert_actor
+    from neuroflyer.netx.report import format_report
+
+    # NetxError, OutputPathError and CheckpointError are printed by the CLI as one line with exit status 2.
+    config = check_arguments(args)
+    policy = load_policy(args.policy)
+    obs = calibration_observations(policy.actor, args)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    # Written beside the target and renamed at the end: a refused or interrupted conversion leaves no half file
+    # and never replaces a good one.
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
+    try:
+        result = convert_actor(
+            policy.actor, obs, tmp, config, source_sha256=policy.sha256, source_path=str(policy.path)
+        )
+        os.replace(tmp, out)
+    finally:
+        tmp.unlink(missing_ok=True)
+    print(f"wrote {out} (from {policy.path}, sha256 {policy.sha256[:12]})")
     print(format_report(result.meta.report))
     return 0

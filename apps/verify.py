@@ -25,12 +25,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def input_sequence(path: Path, steps: int, seed: int) -> tuple[np.ndarray, str]:
     """The integer inputs (steps, n_in) for ``path``, and a line saying what they are."""
     from neuroflyer.netx import fixed_point as fp
-    from neuroflyer.netx.metadata import read_metadata
-    from neuroflyer.netx.network import load_network
     from neuroflyer.netx.synthetic import episode_observations
+    from neuroflyer.netx.validate import load_any
 
-    net = load_network(path)
-    meta = read_metadata(path)
+    net, meta = load_any(path)  # the check every backend makes
     rng = np.random.default_rng(seed)
     if meta is not None:
         k = meta.steps_per_control

@@ -58,6 +58,11 @@ class ConversionConfig:
         if self.input_gain is not None and not (np.isfinite(self.input_gain) and self.input_gain > 0):
             raise NetxError(f"input gain must be a positive number, got {self.input_gain}")
         check_model(self.sigma_delta)
+        limits = self.limits or ScaleLimits()
+        if not (np.isfinite(limits.state_target) and 0 < limits.state_target <= fp.STATE_LIMIT):
+            raise NetxError(f"state target must be in (0, {fp.STATE_LIMIT:g}], got {limits.state_target}")
+        if not limits.message_target > 0:  # inf is allowed: it ignores the message width (simulation only)
+            raise NetxError(f"message target must be > 0, got {limits.message_target}")
 
 
 def actor_parameters(actor: nn.Module) -> tuple[list[np.ndarray], list[np.ndarray]]:
@@ -217,6 +222,19 @@ def convert_actor(
     meta.report = build_report(
         out_path, meta, weights, biases, scales, sw, sb, obs, cfg.sigma_delta, reference
     )
+    silent = silent_layers(meta.report)
+    if silent:
+        out_path.unlink(missing_ok=True)
+        raise NetxError(
+            f"threshold {meta.threshold:g} (input {meta.input_threshold:g}) silences {', '.join(silent)}: "
+            f"no message on the {len(obs)} calibration observations, so the network would never react to them; "
+            "lower the threshold"
+        )
     with h5py.File(out_path, "r+") as h5:
         write_metadata(h5, meta)
     return Converted(path=out_path, meta=meta, scales=scales)
+
+
+def silent_layers(report: dict) -> list[str]:
+    """Spiking layers that sent no message at all on the calibration data (``build_report``'s dict)."""
+    return [e["name"] for e in report["layers"] if e["name"] != "output" and e["messages_per_inference"] == 0]

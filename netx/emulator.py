@@ -30,8 +30,8 @@ from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.emulator_counts import COUNT_CHUNK, Counts, LimitMonitor, LimitViolations, layer_names
 from neuroflyer.netx.emulator_synapses import Synapses
 from neuroflyer.netx.errors import NetxError
-from neuroflyer.netx.metadata import SdnnMetadata, read_metadata
-from neuroflyer.netx.network import DELTA, SIGMA, SIGMA_DELTA, NetxNetwork, load_network, require_shape
+from neuroflyer.netx.metadata import SdnnMetadata
+from neuroflyer.netx.network import DELTA, SIGMA, SIGMA_DELTA, NetxNetwork
 from neuroflyer.netx.sigma_delta import DEFAULT_MODEL, check_model, is_corrected
 
 
@@ -121,13 +121,14 @@ class Emulator:
     def from_file(
         cls, path: str | Path, batch: int = 1, sigma_delta: str = DEFAULT_MODEL, **kwargs
     ) -> Emulator:
-        """Load a netx file (with or without the project's metadata) into an emulator; kwargs as the class.
+        """Load a netx file into an emulator; kwargs as the class.
 
-        A file with metadata must have the shape the metadata declares (it is what ``act`` feeds it).
+        A file with the project's metadata is checked first (``neuroflyer.netx.validate``), since ``act`` feeds
+        it; a plain netx file (such as lava-dl's PilotNet) is run as it is.
         """
-        net, meta = load_network(path), read_metadata(path)
-        if meta is not None:
-            require_shape(net, meta.obs_dim, meta.action_dim)
+        from neuroflyer.netx.validate import load_any
+
+        net, meta = load_any(path)
         return cls(net, batch, sigma_delta, meta, **kwargs)
 
     def reset(self, rows: np.ndarray | list[int] | None = None) -> None:

@@ -65,9 +65,11 @@ MESSAGE_LIMIT = MESSAGE_INT_LIMIT / (1 << MESSAGE_EXP)
 """Largest float change a 16-bit message carries in one step: 2**15 / 2**12 = 8."""
 STATE_LIMIT = STATE_INT_LIMIT / (1 << OUTPUT_EXP)
 """Largest float value a 24-bit state holds: 2**23 / 2**18 = 32."""
-INPUT_INT_LIMIT = (STATE_INT_LIMIT >> STATE_SHIFT) - 1
+SHIFTED_INT_MAX = (STATE_INT_LIMIT - 1) >> STATE_SHIFT
+"""Largest file integer (a_in, vThMant, bias) that still fits the 24-bit state once shifted by 12: 2047."""
+INPUT_INT_LIMIT = SHIFTED_INT_MAX
 """Largest |a_in| whose Delta state (a_in << 12) stays inside 24 bits: 2047, i.e. |gain * x| < 32."""
-VTH_MANT_MAX = (STATE_INT_LIMIT - 1) >> STATE_SHIFT
+VTH_MANT_MAX = SHIFTED_INT_MAX
 """Largest vThMant whose threshold (vThMant << 12) fits the 24-bit state: 2047, a threshold just under 32."""
 
 

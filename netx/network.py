@@ -81,32 +81,40 @@ class NetxNetwork:
         return NetxNetwork(layers=layers, path=self.path)
 
 
-def load_network(path: str | Path, input_message_bits: int = 16) -> NetxNetwork:
+def layer_types(path: str | Path) -> list[str]:
+    """The type of each layer of a netx file in order (``input``, ``conv``, ``flatten``, ``dense``, ...)."""
+    with open_netx(path) as h5:
+        group = _layer_group(h5, path)
+        return [_string(_get(group[str(i)], "type", f"{path}: layer {i}")[()]) for i in range(len(group))]
+
+
+def load_network(path: str | Path, input_message_bits: int = 16, first_layer: int = 0) -> NetxNetwork:
     """Read a netx SDNN file.
 
     Args:
         path: the ``.net`` file.
         input_message_bits: what ``netx.hdf5.Network`` is given for a first layer that is a Dense (graded
             input unless 0); an Input block overrides it with its own 16 bits, exactly as netx does.
+        first_layer: read the file's layers from this index on (a flatten there is skipped): the part of a
+            network the emulator models, e.g. the Dense layers after PilotNet's convolutions, fed with the
+            messages of the layer before.
 
     Raises:
-        NetxError: missing or non-HDF5 file, no ``layer`` group, or a layer the SDNN emulator does not model.
+        NetxError: missing or non-HDF5 file, no ``layer`` group, a layer the SDNN emulator does not model, a
+            Dense without weights, weights beyond slayer's 8 bits or not integers, a bias or threshold beyond
+            the 24-bit state.
     """
     with open_netx(path) as h5:
-        if "layer" not in h5:
-            raise NetxError(f"{path} is HDF5 but not a netx network (no 'layer' group)")
-        group = h5["layer"]
+        group = _layer_group(h5, path)
         layers: list[Layer] = []
         message_bits = input_message_bits
         n_prev: int | None = None
-        for i in range(len(group)):
-            if str(i) not in group:
-                raise NetxError(f"{path}: layers are not numbered 0..{len(group) - 1} (no layer/{i})")
+        for i in range(first_layer, len(group)):
             cfg = group[str(i)]
-            kind = _string(cfg["type"][()])
+            kind = _string(_get(cfg, "type", f"{path}: layer {i}")[()])
             where = f"{path}: layer {i} ({kind})"
             if kind == "input":
-                n = int(np.prod(cfg["shape"][()]))
+                n = int(np.prod(_get(cfg, "shape", where)[()]))
                 n_prev = n
                 if "neuron" in cfg:
                     neuron = _neuron(cfg["neuron"], where)
@@ -123,13 +131,24 @@ def load_network(path: str | Path, input_message_bits: int = 16) -> NetxNetwork:
                 if "neuron" not in cfg:
                     raise NetxError(f"{where}: a dense layer without an SDNN neuron is not supported")
                 neuron = _neuron(cfg["neuron"], where)
-                w_file = cfg["weight"][()].astype(int)  # NetDict truncates the stored floats the same way
-                n_out = int(np.prod(cfg["shape"][()]))
+                w_file = _integers(_get(cfg, "weight", where)[()], f"{where}: weights")
+                if w_file.size and (w_file.min() < fp.WEIGHT_MIN or w_file.max() > fp.WEIGHT_MAX):
+                    # netx and Lava's Dense would clip them, silently changing the network.
+                    raise NetxError(
+                        f"{where}: weights reach [{w_file.min()}, {w_file.max()}], beyond slayer's 8-bit range "
+                        f"[{fp.WEIGHT_MIN}, {fp.WEIGHT_MAX}]; netx would clip them"
+                    )
+                n_out = int(np.prod(_get(cfg, "shape", where)[()]))
                 if w_file.ndim == 1:
                     w_file = w_file.reshape(n_out, -1)
                 if w_file.shape[0] != n_out or (n_prev is not None and w_file.shape[1] != n_prev):
                     raise NetxError(f"{where}: weight shape {w_file.shape} does not fit {n_prev} -> {n_out}")
-                bias = cfg["bias"][()].astype(int) if "bias" in cfg else None
+                bias = _integers(cfg["bias"][()], f"{where}: biases") if "bias" in cfg else None
+                if bias is not None and bias.size and np.abs(bias).max() > fp.SHIFTED_INT_MAX:
+                    raise NetxError(
+                        f"{where}: a bias of {np.abs(bias).max()} (x64 units) does not fit the 24-bit state "
+                        f"once shifted by {fp.STATE_SHIFT} (largest {fp.SHIFTED_INT_MAX})"
+                    )
                 layer = dense_layer(w_file, bias, neuron, graded_input=message_bits > 0)
                 layers.append(layer)
                 message_bits = neuron["message_bits"]
@@ -236,6 +255,32 @@ def lava_dense_weights(w_file: np.ndarray) -> tuple[np.ndarray, int]:
     return np.ascontiguousarray(weight, dtype=np.int32), weight_exp
 
 
+def _layer_group(h5, path):
+    if "layer" not in h5:
+        raise NetxError(f"{path} is HDF5 but not a netx network (no 'layer' group)")
+    group = h5["layer"]
+    for i in range(len(group)):
+        if str(i) not in group:
+            raise NetxError(f"{path}: layers are not numbered 0..{len(group) - 1} (no layer/{i})")
+    return group
+
+
+def _get(cfg, name: str, where: str):
+    if name not in cfg:
+        raise NetxError(f"{where}: no {name!r} in the file")
+    return cfg[name]
+
+
+def _integers(values, what: str) -> np.ndarray:
+    values = np.asarray(values)
+    if not np.issubdtype(values.dtype, np.number) or not np.isfinite(values).all():
+        raise NetxError(f"{what} are not finite numbers")
+    ints = values.astype(np.int64)
+    if not np.array_equal(ints, values):
+        raise NetxError(f"{what} are not integers (netx would truncate them)")
+    return ints
+
+
 def _string(value) -> str:
     if isinstance(value, np.ndarray):
         value = value.reshape(-1)[0]
@@ -243,11 +288,16 @@ def _string(value) -> str:
 
 
 def _neuron(cfg, where: str) -> dict:
-    kind = _string(cfg["type"][()])
+    kind = _string(_get(cfg, "type", f"{where}: neuron")[()])
     if kind != "SDNN":
         raise NetxError(f"{where}: neuron type {kind!r} is not an SDNN neuron")
+    vth_mant = int(cfg["vThMant"][()]) if "vThMant" in cfg else 0
+    if not 0 <= vth_mant <= fp.VTH_MANT_MAX:
+        raise NetxError(
+            f"{where}: vThMant {vth_mant} outside [0, {fp.VTH_MANT_MAX}] (the threshold must fit the 24-bit state)"
+        )
     return {
-        "vth_mant": int(cfg["vThMant"][()]) if "vThMant" in cfg else 0,
+        "vth_mant": vth_mant,
         "sigma_output": "sigma_output" in cfg,
         "message_bits": int(cfg["messageBits"][()]) if "messageBits" in cfg else fp.MESSAGE_BITS,
     }
@@ -255,24 +305,3 @@ def _neuron(cfg, where: str) -> dict:
 
 def _threshold(neuron: dict) -> dict:
     return {"vth": neuron["vth_mant"] << (fp.SPIKE_EXP + fp.STATE_EXP), "vth_mant": neuron["vth_mant"]}
-
-
-def load_actor_network(path: str | Path):
-    """A converted actor's file: its network (checked to be OBS_DIM -> ACTION_DIM) and its metadata.
-
-    This is what the project's Lava graph and the emulator's ``act`` need; a plain netx file is refused.
-
-    Raises:
-        NetxError: missing, non-HDF5 or unsupported file, no neuroflyer metadata, or another shape.
-    """
-    from neuroflyer.envs import ACTION_DIM, OBS_DIM
-    from neuroflyer.netx.metadata import read_metadata
-
-    net = load_network(path)
-    require_shape(net, OBS_DIM, ACTION_DIM)
-    meta = read_metadata(path)
-    if meta is None:
-        raise NetxError(f"{path}: no neuroflyer metadata (not written by `neuroflyer export`)")
-    if not net.input_is_delta:
-        raise NetxError(f"{path}: layer 0 is not an Input (Delta) block; observations cannot be fed")
-    return net, meta

@@ -69,3 +69,50 @@ def test_bench_refuses_other_shape(tmp_path, capsys):
     bench_inference.configure(parser)
     assert bench_inference.run(parser.parse_args(["--net", str(path)])) == 2
     assert "expected 12 -> 6" in capsys.readouterr().out
+
+
+def _export(tmp_path, *extra):
+    return ["export", "--policy", str(tmp_path / "policy.pt"), "--out", str(tmp_path / "a.net"), *extra]
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--calibration-seeds", "0"], "--calibration-seeds must be at least 1, got 0"),
+        (["--threshold", "nan"], "threshold must be a finite number >= 0, got nan"),
+        (["--threshold", "inf"], "threshold must be a finite number >= 0, got inf"),
+        (["--threshold", "100"], "threshold 100 needs vThMant 6400, beyond the 2047 a 24-bit state holds"),
+        (["--input-threshold", "-1"], "input threshold must be a finite number >= 0, got -1"),
+        (["--steps-per-control", "0"], "steps_per_control must be >= 1, got 0"),
+        (["--input-gain", "nan"], "input gain must be a positive number, got nan"),
+        (["--state-target", "40"], "state target must be in (0, 32], got 40"),
+        (["--out", "DIR"], "is a directory; give a file name"),
+        (["--out", "FILE/x.net"], "is a file, not a directory"),
+    ],
+)
+def test_export_refuses_bad_options_before_any_work(tmp_path, actor, monkeypatch, capsys, extra, message):
+    _checkpoint(tmp_path / "policy.pt", actor)
+    (tmp_path / "DIR").mkdir()
+    (tmp_path / "FILE").write_text("")
+    extra = [str(tmp_path / e) if e in ("DIR", "FILE/x.net") else e for e in extra]
+
+    def no_calibration(*args, **kwargs):
+        raise AssertionError("calibration started before the options were checked")
+
+    monkeypatch.setattr("neuroflyer.netx.calibration.record_observations", no_calibration)
+    monkeypatch.setattr("neuroflyer.models.actor.load_policy", no_calibration)
+    assert main(_export(tmp_path, *extra)) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err, err
+    assert not (tmp_path / "a.net").exists()
+
+
+def test_export_refuses_a_threshold_that_silences_the_network(tmp_path, actor, calibration_obs, capsys):
+    np.save(tmp_path / "obs.npy", calibration_obs)
+    _checkpoint(tmp_path / "policy.pt", actor)
+    (tmp_path / "a.net").write_bytes(b"an older file")
+    rc = main(_export(tmp_path, "--calibration-obs", str(tmp_path / "obs.npy"), "--threshold", "30"))
+    err = capsys.readouterr().err
+    assert rc == 2 and "threshold 30" in err and "silences" in err and "dense1, dense2" in err, err
+    assert (tmp_path / "a.net").read_bytes() == b"an older file", "a refused export must not replace the file"
+    assert list(tmp_path.glob(".a.net*")) == [], "no temporary file left behind"

@@ -8,8 +8,8 @@ from neuroflyer.models.actor import make_actor
 from neuroflyer.netx.convert import ConversionConfig, actor_parameters, convert_actor
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.metadata import GROUP, read_metadata
-from neuroflyer.netx.network import load_actor_network
 from neuroflyer.netx.rescale import choose_scales, scaled_float_actions
+from neuroflyer.netx.validate import load_actor
 
 
 def test_export_round_trip_netx_loads_the_file(exported):
@@ -36,7 +36,7 @@ def test_export_round_trip_netx_loads_the_file(exported):
     assert meta.steps_per_control == 4 and meta.threshold == 6 / 64 and meta.input_threshold == 6 / 64
     np.testing.assert_allclose(meta.output_scale, exported.scales.output)
     assert meta.report["open_loop_action_error"] and meta.report["layers"][1]["name"] == "dense1"
-    net_desc, meta2 = load_actor_network(exported.path)
+    net_desc, meta2 = load_actor(exported.path)
     assert meta2.input_gain == meta.input_gain and net_desc.n_in == 12
 
 

@@ -1,0 +1,104 @@
+"""The one check of a netx file before anything runs it: the network, the project's metadata, the environment.
+
+Every backend (the emulator, ``lava-cpu``, ``loihi2``) and ``neuroflyer verify`` load files through here, so a
+file whose metadata describes another network, or another robot, is refused with one line naming the problem
+(``NetxError``, exit status 2 on the command line), before any Lava process exists.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.errors import NetxError
+from neuroflyer.netx.metadata import SdnnMetadata, read_metadata
+from neuroflyer.netx.network import DELTA, NetxNetwork, load_network, require_shape
+from neuroflyer.netx.sigma_delta import MODELS
+
+
+def check_metadata(net: NetxNetwork, meta: SdnnMetadata, path: str | Path) -> None:
+    """Raise ``NetxError`` unless ``meta`` describes ``net`` and the environment's observation and action.
+
+    Checked: the sizes (metadata, network and environment agree), the input gain, the output scale and bias
+    (one finite entry per action, scales nonzero), ``steps_per_control`` (an integer >= 1), thresholds, the
+    fixed-point exponents the code is written for, and the SigmaDelta model's name.
+    """
+    from neuroflyer.envs import ACTION_DIM, OBS_DIM
+
+    where = f"{path}: neuroflyer metadata"
+    for name, env_size, what in (("obs_dim", OBS_DIM, "observation"), ("action_dim", ACTION_DIM, "action")):
+        value = getattr(meta, name)
+        if not _is_int(value) or value != env_size:
+            raise NetxError(
+                f"{where} says {name}={value}, but the environment's {what} has {env_size} entries"
+            )
+    require_shape(net, meta.obs_dim, meta.action_dim)
+    if not (_is_number(meta.input_gain) and meta.input_gain > 0):
+        raise NetxError(f"{where}: input_gain must be a positive number, got {meta.input_gain}")
+    for name in ("output_scale", "output_bias"):
+        value = np.asarray(getattr(meta, name), dtype=np.float64)
+        if value.shape != (meta.action_dim,):
+            raise NetxError(f"{where}: {name} has shape {value.shape}, expected ({meta.action_dim},)")
+        if not np.isfinite(value).all():
+            raise NetxError(f"{where}: {name} is not finite: {value.tolist()}")
+    if (np.asarray(meta.output_scale) == 0).any():
+        raise NetxError(f"{where}: output_scale has a zero entry: {np.asarray(meta.output_scale).tolist()}")
+    if not _is_int(meta.steps_per_control) or meta.steps_per_control < 1:
+        raise NetxError(f"{where}: steps_per_control must be an integer >= 1, got {meta.steps_per_control}")
+    for name in ("threshold", "input_threshold", "obs_limit"):
+        value = getattr(meta, name)
+        if not (_is_number(value) and value >= 0):
+            raise NetxError(f"{where}: {name} must be a number >= 0, got {value}")
+    if not np.isfinite(np.asarray(meta.layer_scales, dtype=np.float64)).all():
+        raise NetxError(f"{where}: layer_scales are not finite: {list(meta.layer_scales)}")
+    if (meta.spike_exp, meta.state_exp) != (fp.SPIKE_EXP, fp.STATE_EXP):
+        raise NetxError(
+            f"{where}: spike_exp/state_exp {meta.spike_exp}/{meta.state_exp}; this code runs "
+            f"{fp.SPIKE_EXP}/{fp.STATE_EXP} (netx's)"
+        )
+    if meta.sigma_delta_model not in MODELS:
+        raise NetxError(f"{where}: unknown sigma_delta_model {meta.sigma_delta_model!r}")
+
+
+def load_any(path: str | Path) -> tuple[NetxNetwork, SdnnMetadata | None]:
+    """Any netx SDNN file the emulator models: its network, and its metadata (checked) where it has some."""
+    net = load_network(path)
+    meta = read_metadata(path)
+    if meta is not None:
+        check_metadata(net, meta, path)
+    return net, meta
+
+
+def load_actor(path: str | Path) -> tuple[NetxNetwork, SdnnMetadata]:
+    """A converted actor's file, checked for flying: the network, and its metadata (required).
+
+    Raises:
+        NetxError: missing, non-HDF5 or unsupported file, no neuroflyer metadata, metadata that does not fit
+            the network or the environment, or a first layer that is not the Input (Delta) block.
+    """
+    from neuroflyer.envs import ACTION_DIM, OBS_DIM
+
+    net, meta = load_any(path)
+    if meta is None:
+        require_shape(net, OBS_DIM, ACTION_DIM)  # the more telling complaint, where it applies
+        raise NetxError(
+            f"{path}: no neuroflyer metadata (input gain, output scale and bias); export the file with "
+            "`neuroflyer export`"
+        )
+    if net.layers[0].neuron != DELTA:
+        raise NetxError(f"{path}: layer 0 is not an SDNN Input (Delta) block; observations cannot be fed")
+    return net, meta
+
+
+def _is_int(value) -> bool:
+    return isinstance(value, int | np.integer) and not isinstance(value, bool)
+
+
+def _is_number(value) -> bool:
+    return (
+        isinstance(value, int | float | np.number)
+        and not isinstance(value, bool)
+        and bool(np.isfinite(value))
+    )
