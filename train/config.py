@@ -102,7 +102,8 @@ class TrainConfig:
     save_interval: int = 50
     """Write a checkpoint every this many iterations (and always at the end and on Ctrl-C)."""
     torch_threads: int = 2
-    """Torch intra-op threads (2 was about 25 % faster than 1 on this 2-core machine)."""
+    """Torch intra-op threads: on the idle 2-core machine ``neuroflyer bench train`` ran a PPO iteration about
+    17 % faster with 2 than with 1; when other jobs load the cores, 1 is faster (``--torch-threads 1``)."""
     init_at_random_ep_len: bool = True
     """Spread the robots' episode phases so that resets do not arrive in waves."""
     empirical_normalization: bool = False
