@@ -109,7 +109,11 @@ def build_graph(
     env = MujocoEnv(seed=seed, steps_per_control=k, env_cfg=env_cfg, record_path=record_path)
     input_vth = load_network(path).layers[0].vth
     quantize = Quantize(
-        shape=(meta.obs_dim,), input_gain=meta.input_gain, delta_encode=host_delta, vth=input_vth
+        shape=(meta.obs_dim,),
+        input_gain=meta.input_gain,
+        delta_encode=host_delta,
+        vth=input_vth,
+        ramp_steps=meta.startup_ramp_steps,
     )
     dequantize = Dequantize(
         shape=(meta.action_dim,),

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 from pathlib import Path
 
 import numpy as np
 
+from neuroflyer.apps.precision_args import add_precision_args, precision_kwargs
 from neuroflyer.netx.errors import NetxError
 
 
@@ -52,6 +54,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--stock-sigma-delta", action="store_true", help="report with lava 0.10.0's SigmaDelta"
     )
+    add_precision_args(parser)
 
 
 def calibration_observations(actor, args: argparse.Namespace) -> np.ndarray:
@@ -81,6 +84,7 @@ def conversion_config(args: argparse.Namespace):
         limits=ScaleLimits(state_target=args.state_target, message_target=args.message_target),
         sigma_delta="chip" if args.stock_sigma_delta else "corrected",
     )
+    config = dataclasses.replace(config, **precision_kwargs(args))  # the precision levers (issue 12)
     config.check()
     return config
 

@@ -8,6 +8,7 @@ bias and the per-action output scale are applied by the host (``fixed_point.dequ
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,10 +17,13 @@ import numpy as np
 import torch
 from torch import nn
 
-from neuroflyer.envs import ACTION_DIM, OBS_DIM
+from neuroflyer.envs import ACTION_DIM, OBS_DIM, EnvConfig
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.metadata import SdnnMetadata, write_metadata
+from neuroflyer.netx.network import load_network
+from neuroflyer.netx.neuron_scales import neuron_scales
+from neuroflyer.netx.output_trim import with_trim
 from neuroflyer.netx.report import build_report
 from neuroflyer.netx.rescale import ScaleLimits, Scales, SdnnTarget, apply_scales, choose_scales
 from neuroflyer.netx.sigma_delta import DEFAULT_MODEL, check_model
@@ -45,10 +49,43 @@ class ConversionConfig:
     """Bounds for the rescaling (defaults: ``ScaleLimits()``)."""
     sigma_delta: str = DEFAULT_MODEL
     """SigmaDelta model the scale search emulates and the report is measured with (``netx.sigma_delta``)."""
+    layer_thresholds: tuple[float, ...] | None = None
+    """Threshold of each hidden layer; None gives every hidden layer ``threshold``."""
+    ramp_steps: int = 0
+    """Start-up ramp length in Lava steps (``netx.startup_ramp``); 0: none."""
+    output_trim: bool = False
+    """Set the host's output bias so the SDNN's steady action at obs = 0 is the ANN's (``netx.output_trim``)."""
+    obs_limit: float | None = None
+    """Saturate |obs| here before the input gain, and calibrate on what the quantizer then feeds; the gain
+    becomes the one whose saturation point this is (unless ``input_gain`` is given). None: the gain is
+    calibrated on the raw observations."""
+    neuron_scales: bool = False
+    """One scale per hidden neuron, each as large as its own limits allow (``netx.neuron_scales``)."""
+
+    def hidden_thresholds(self, n_hidden: int = 2) -> tuple[float, ...]:
+        """The threshold of each hidden layer."""
+        if self.layer_thresholds is None:
+            return (self.threshold,) * n_hidden
+        return tuple(float(t) for t in self.layer_thresholds)
 
     def check(self) -> None:
         """Raise ``NetxError`` for an option no conversion can use (before any work starts)."""
         threshold_mant(self.threshold, "threshold")
+        if self.layer_thresholds is not None:
+            if len(self.layer_thresholds) != 2:
+                raise NetxError(
+                    f"layer thresholds need one per hidden layer (2), got {self.layer_thresholds}"
+                )
+            for t in self.layer_thresholds:
+                threshold_mant(t, "layer threshold")
+        if (
+            isinstance(self.ramp_steps, bool)
+            or int(self.ramp_steps) != self.ramp_steps
+            or self.ramp_steps < 0
+        ):
+            raise NetxError(f"ramp steps must be an integer >= 0, got {self.ramp_steps}")
+        if self.obs_limit is not None and not (np.isfinite(self.obs_limit) and self.obs_limit > 0):
+            raise NetxError(f"observation limit must be a positive number, got {self.obs_limit}")
         if self.input_threshold is not None:
             threshold_mant(self.input_threshold, "input threshold")
         if isinstance(self.steps_per_control, bool) or int(self.steps_per_control) != self.steps_per_control:
@@ -101,19 +138,26 @@ def threshold_mant(threshold: float, what: str = "threshold") -> int:
 
 
 def build_blocks(
-    weights: list[np.ndarray], biases: list[np.ndarray], threshold: float, input_threshold: float
+    weights: list[np.ndarray],
+    biases: list[np.ndarray],
+    threshold: float | tuple[float, ...],
+    input_threshold: float,
 ) -> nn.ModuleList:
-    """slayer blocks Input -> Dense -> Dense -> Output holding the (already rescaled) float parameters."""
+    """slayer blocks Input -> Dense -> Dense -> Output holding the (already rescaled) float parameters.
+
+    ``threshold`` is one for every hidden layer or one per hidden layer.
+    """
     from neuroflyer.compat import lava_dl
 
     slayer = lava_dl.import_slayer()
     relu = torch.nn.functional.relu
-    base = {"threshold": threshold, "activation": relu}
-    hidden = {**base, "norm": slayer.neuron.norm.MeanOnlyBatchNorm}
+    per_layer = np.broadcast_to(np.asarray(threshold, dtype=np.float64), (len(weights) - 1,))
+    base = {"threshold": float(per_layer[0]), "activation": relu}
     blocks = nn.ModuleList(
         [slayer.block.sigma_delta.Input({"threshold": input_threshold, "activation": relu})]
     )
-    for w, b in zip(weights[:-1], biases, strict=False):
+    for w, b, th in zip(weights[:-1], biases, per_layer, strict=False):
+        hidden = {"threshold": float(th), "activation": relu, "norm": slayer.neuron.norm.MeanOnlyBatchNorm}
         blk = slayer.block.sigma_delta.Dense(hidden, w.shape[1], w.shape[0])
         blk.synapse.weight.data[:] = torch.as_tensor(w, dtype=torch.float32).reshape(blk.synapse.weight.shape)
         blk.neuron.norm.running_mean = -torch.as_tensor(b, dtype=torch.float32)
@@ -176,15 +220,40 @@ def convert_actor(
             f"calibration observations must be a finite (n >= 2, {OBS_DIM}) array; got {obs.shape}"
         )
     limits = cfg.limits or ScaleLimits()
-    if cfg.rescale:
+    if cfg.ramp_steps:
+        limits = dataclasses.replace(limits, startup_messages=False)  # the ramp spreads the first step
+    hidden_th = cfg.hidden_thresholds(len(weights) - 1)
+    vths = [threshold_mant(t) for t in hidden_th]
+    input_gain, calib = cfg.input_gain, obs
+    if cfg.obs_limit is not None:
+        if input_gain is None:
+            input_gain = fp.INPUT_INT_LIMIT / (fp.WEIGHT_SCALE * cfg.obs_limit)
+        saturation = fp.INPUT_INT_LIMIT / (fp.WEIGHT_SCALE * input_gain)
+        calib = np.clip(obs, -saturation, saturation)  # what the quantizer feeds
+    if cfg.rescale and cfg.neuron_scales:
+        if input_gain is None:
+            input_gain = min(limits.max_input_gain, limits.state_target / np.abs(calib).max())
+        episode = EnvConfig().episode_length
+        scales = neuron_scales(
+            weights,
+            biases,
+            calib,
+            input_gain,
+            limits.state_target,
+            limits.message_target,
+            limits.weight,
+            episode_length=episode if len(calib) % episode == 0 else None,
+            startup_steps=max(int(cfg.ramp_steps), 1),
+        )
+    elif cfg.rescale:
         input_threshold = cfg.threshold if cfg.input_threshold is None else cfg.input_threshold
         target = SdnnTarget(
-            threshold_mant(cfg.threshold),
+            vths[0],
             threshold_mant(input_threshold),
             cfg.steps_per_control,
             cfg.sigma_delta,
         )
-        scales = choose_scales(weights, biases, obs, limits, cfg.input_gain, cfg.search_scales, target)
+        scales = choose_scales(weights, biases, calib, limits, input_gain, cfg.search_scales, target)
     else:
         gain = 1.0 if cfg.input_gain is None else float(cfg.input_gain)
         scales = Scales(gain, (1.0,) * (len(weights) - 1), np.ones(weights[-1].shape[0]))
@@ -198,27 +267,32 @@ def convert_actor(
                     "they would saturate. Convert with rescaling enabled."
                 )
     input_threshold = cfg.threshold if cfg.input_threshold is None else cfg.input_threshold
-    vth, vth_in = threshold_mant(cfg.threshold), threshold_mant(input_threshold)
+    vth_in = threshold_mant(input_threshold)
     meta = SdnnMetadata(
         obs_dim=OBS_DIM,
         action_dim=ACTION_DIM,
         input_gain=scales.input_gain,
         output_scale=scales.output,
         output_bias=biases[-1].copy(),
-        layer_scales=scales.hidden,
-        threshold=vth / fp.WEIGHT_SCALE,
+        layer_scales=tuple(float(np.median(s)) for s in scales.hidden),
+        threshold=vths[0] / fp.WEIGHT_SCALE,
         input_threshold=vth_in / fp.WEIGHT_SCALE,
         steps_per_control=int(cfg.steps_per_control),
+        startup_ramp_steps=int(cfg.ramp_steps),
+        hidden_thresholds=tuple(v / fp.WEIGHT_SCALE for v in vths),
         obs_limit=fp.INPUT_INT_LIMIT / (fp.WEIGHT_SCALE * scales.input_gain),
         sigma_delta_model=cfg.sigma_delta,
         source_sha256=source_sha256,
         source_path=str(source_path),
     )
-    blocks = build_blocks(sw, sb, vth / fp.WEIGHT_SCALE, vth_in / fp.WEIGHT_SCALE)
+    blocks = build_blocks(sw, sb, tuple(v / fp.WEIGHT_SCALE for v in vths), vth_in / fp.WEIGHT_SCALE)
     out_path = Path(out_path)
     export_blocks(blocks, out_path, meta)
     with torch.no_grad():  # the torch module itself is the reference, not our float64 copy of it
         reference = actor(torch.as_tensor(obs, dtype=torch.float32)).double().numpy()
+        if cfg.output_trim:
+            at_zero = actor(torch.zeros(1, OBS_DIM)).double().numpy()[0]
+            meta = with_trim(load_network(out_path), meta, at_zero, cfg.sigma_delta)
     meta.report = build_report(
         out_path, meta, weights, biases, scales, sw, sb, obs, cfg.sigma_delta, reference
     )

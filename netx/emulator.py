@@ -33,6 +33,7 @@ from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.metadata import SdnnMetadata
 from neuroflyer.netx.network import DELTA, SIGMA, SIGMA_DELTA, NetxNetwork
 from neuroflyer.netx.sigma_delta import DEFAULT_MODEL, check_model, is_corrected
+from neuroflyer.netx.startup_ramp import ramp_factor
 
 
 class Emulator:
@@ -145,6 +146,7 @@ class Emulator:
                 arr[:, cols] = 0
             self._syn.reset(cols)
             self._limits.reset(cols)
+            self._episode_steps[cols] = 0
             return
         for arr in (self._mon, self._r, self._row_counts, self._x_counts, self._nonzero):
             arr.fill(0)
@@ -152,6 +154,7 @@ class Emulator:
         self._limits.reset()
         self._slot = 0
         self._steps = 0
+        self._episode_steps = np.zeros(self.batch, np.int64)  # Lava steps since each robot's reset (ramp)
         self._peak_state = np.zeros(len(self.net.layers), np.int64)
         self._peak_message = np.zeros(len(self.net.layers), np.int64)
         self.saturated = 0
@@ -243,8 +246,14 @@ class Emulator:
             raise NetxError(f"{self.net.path}: no neuroflyer metadata, so observations cannot be quantized")
         x_int, n_sat = fp.quantize_observation(obs, self.meta)
         self.saturated += n_sat
+        ramp = int(getattr(self.meta, "startup_ramp_steps", 0))
         for _ in range(self.meta.steps_per_control):
-            y = self.step(x_int)
+            self._episode_steps += 1
+            x_step = x_int
+            if ramp and self._episode_steps.min() <= ramp:  # the start-up ramp (netx.startup_ramp)
+                f = ramp_factor(self._episode_steps, ramp)[:, None]
+                x_step, _ = fp.quantize_observation(np.asarray(obs) * f, self.meta)
+            y = self.step(x_step)
         return fp.dequantize_action(y, self.meta)
 
     def counts(self) -> Counts:

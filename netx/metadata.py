@@ -47,6 +47,15 @@ class SdnnMetadata:
     """Lava steps per control step; the observation is held for all of them and the last output is used."""
     obs_limit: float = 0.0
     """Largest |obs| that quantizes without saturating the input neuron."""
+    startup_ramp_steps: int = 0
+    """Start-up ramp: the host feeds obs * min(1, t / R) over the first R Lava steps of an episode
+    (``netx.startup_ramp``); 0 feeds the observation whole from the first step."""
+    hidden_thresholds: tuple[float, ...] = ()
+    """Each hidden layer's delta threshold as exported (vThMant / 64); empty in files written before
+    per-layer thresholds, where ``threshold`` applies to every hidden layer."""
+    chip_unverified: str = ""
+    """Comma-separated features of this file that no chip is known to run (e.g. ``cum_error``); empty when
+    everything in it is known to run on Loihi 2."""
     spike_exp: int = fp.SPIKE_EXP
     """Exponent of graded spikes above the state units (netx ``spike_exp``)."""
     state_exp: int = fp.STATE_EXP
@@ -104,7 +113,7 @@ def read_metadata(path: str | Path) -> SdnnMetadata | None:
             value = json.loads(value)
         elif name in ("output_scale", "output_bias"):
             value = np.asarray(value, dtype=np.float64)
-        elif name == "layer_scales":
+        elif name in ("layer_scales", "hidden_thresholds"):
             value = tuple(float(v) for v in np.atleast_1d(value))
         elif isinstance(value, np.generic):
             value = value.item()

@@ -16,8 +16,10 @@ from neuroflyer.netx.rescale import Scales, float_layers, scaled_float_actions
 
 CLIP_WARN_FRACTION = 0.01
 """Warn when a layer clips more than this fraction of its weights."""
-EVAL_CHUNK = 1000
-"""Observations per emulated robot in the open-loop evaluation (chunks run as one batch, each from reset)."""
+EVAL_CHUNK = 200
+"""Observations per emulated robot in the open-loop evaluation (chunks run as one batch, each from reset): one
+recorded calibration episode each (200 control steps), so no robot sees the jump from one episode's end to
+the next one's start, which no flight has (it showed as start-up messages far beyond 16 bits)."""
 
 
 def open_loop_actions(path: Path, meta: SdnnMetadata, obs: np.ndarray, sigma_delta: str, thresholds=None):
@@ -119,7 +121,7 @@ def build_report(
         "n_observations": int(len(obs)),
         "sigma_delta_model": sigma_delta,
         "input_gain": scales.input_gain,
-        "layer_scales": list(scales.hidden),
+        "layer_scales": [float(np.median(s)) for s in scales.hidden],  # per neuron: the median
         "output_scale": scales.output.tolist(),
         "rescale_float_error": rescale_error,
         "open_loop_action_error": {

@@ -60,7 +60,7 @@ class Scales:
     input_gain: float
     """c: the network sees c * obs."""
     hidden: tuple[float, ...]
-    """S_l of each hidden layer's activation."""
+    """S_l of each hidden layer's activation (or, from ``netx.neuron_scales``, an array per layer)."""
     output: np.ndarray
     """S3_j per action."""
 
@@ -245,11 +245,13 @@ def apply_scales(
     """Scaled weights and hidden biases (the output bias is left to the host, see ``Scales``)."""
     prev = scales.input_gain
     new_w, new_b = [], []
+    # A scale is one number per layer or one per neuron (``netx.neuron_scales``); rows scale by s, columns by
+    # the previous layer's 1 / s.
     for w, b, s in zip(weights[:-1], biases[:-1], scales.hidden, strict=False):
-        new_w.append(w * (s / prev))
+        new_w.append(w * (np.reshape(s, (-1, 1)) / np.reshape(prev, (1, -1))))
         new_b.append(b * s)
         prev = s
-    new_w.append(weights[-1] * (scales.output[:, None] / prev))
+    new_w.append(weights[-1] * (scales.output[:, None] / np.reshape(prev, (1, -1))))
     return new_w, new_b
 
 

@@ -11,6 +11,7 @@ from lava.magma.core.resources import CPU
 from lava.magma.core.sync.protocols.loihi_protocol import LoihiProtocol
 
 from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.startup_ramp import ramp_factor
 from neuroflyer.processes.quantize.process import Quantize
 
 
@@ -30,6 +31,7 @@ class PyQuantizeModel(PyLoihiProcessModel):
         self.gain = proc_params["input_gain"]
         self.delta_encode = proc_params["delta_encode"]
         self.vth = np.int32(proc_params["vth"])
+        self.ramp_steps = proc_params["ramp_steps"]
 
     def run_spk(self) -> None:
         x = self.inp.recv()
@@ -38,6 +40,8 @@ class PyQuantizeModel(PyLoihiProcessModel):
                 f"non-finite observation at Lava step {self.time_step}: entries "
                 f"{np.flatnonzero(~np.isfinite(x)).tolist()} of {np.array2string(x, precision=3)}"
             )
+        if self.ramp_steps and self.time_step <= self.ramp_steps:  # one episode per run: t counts from 1
+            x = x * ramp_factor(self.time_step, self.ramp_steps)
         q, n_sat = fp.quantize_observation(x, input_gain=self.gain)
         self.saturated[0] += n_sat
         if not self.delta_encode:

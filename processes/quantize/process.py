@@ -13,6 +13,7 @@ class Quantize(AbstractProcess):
     Dynamics per Lava time step (``neuroflyer.netx.fixed_point.quantize_observation``)::
 
         x = inp.recv()                              # float observation; non-finite values raise
+        x = x * min(1, t / ramp_steps)              # start-up ramp at Lava step t (1-based), if any
         q = round(input_gain * x * 2**6)            # the units of the Delta neuron's a_in
         saturated += count(|q| > INPUT_INT_LIMIT)   # counted, then
         q = clip(q, +-INPUT_INT_LIMIT)              # 2047 keeps (q << 12) inside Loihi 2's 24-bit state
@@ -40,6 +41,8 @@ class Quantize(AbstractProcess):
         Send Delta-encoded graded spikes instead of q.
     vth : int
         The Input block's threshold in state units (vThMant << 12); used with ``delta_encode``.
+    ramp_steps : int
+        Start-up ramp length in Lava steps (``neuroflyer.netx.startup_ramp``); 0: none.
     """
 
     def __init__(
@@ -49,6 +52,7 @@ class Quantize(AbstractProcess):
         input_gain: float,
         delta_encode: bool = False,
         vth: int = 0,
+        ramp_steps: int = 0,
         name: str | None = None,
     ) -> None:
         super().__init__(
@@ -56,6 +60,7 @@ class Quantize(AbstractProcess):
             input_gain=float(input_gain),
             delta_encode=bool(delta_encode),
             vth=int(vth),
+            ramp_steps=int(ramp_steps),
             name=name,
         )
         self.inp = InPort(shape=shape)

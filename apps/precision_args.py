@@ -1,0 +1,105 @@
+"""The precision levers of the ANN -> SDNN conversion as command-line options (``export``, ``finetune``, ``sweep``).
+
+Each default was chosen by flying the chip model closed loop on random goals used neither in calibration nor in
+evaluation (seeds 300000 and up; see ``models/policies/README.md`` for the figures). ``--plain`` gives the
+conversion as it was before the levers existed, the baseline of the frontier.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+DEFAULTS = {
+    "input_threshold": 0.0,
+    "ramp_steps": 16,
+    "output_trim": True,
+    "obs_limit": 2.0,
+    "neuron_scales": True,
+}
+"""The levers' defaults (the plain conversion: input threshold = hidden, no ramp, no trim, no saturation
+lever, one scale per layer)."""
+
+PLAIN = {
+    "input_threshold": None,
+    "ramp_steps": 0,
+    "output_trim": False,
+    "obs_limit": None,
+    "neuron_scales": False,
+}
+"""What ``--plain`` sets: the conversion before the levers (what ``export`` wrote before issue 12)."""
+
+
+def _thresholds(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from exc
+    if len(values) != 2:
+        raise argparse.ArgumentTypeError(f"expected one threshold per hidden layer (2), got {text!r}")
+    return values
+
+
+def _limit(text: str) -> float | None:
+    return None if text.lower() in ("none", "off", "0") else float(text)
+
+
+def add_precision_args(parser: argparse.ArgumentParser) -> None:
+    """The lever options (the hidden ``--threshold``, ``--input-threshold`` and ``--steps-per-control`` are
+    the exporter's own)."""
+    g = parser.add_argument_group("precision levers (defaults chosen by closed-loop measurement)")
+    g.add_argument(
+        "--layer-thresholds",
+        type=_thresholds,
+        default=None,
+        metavar="T1,T2",
+        help="threshold of each hidden layer (default: --threshold for both)",
+    )
+    g.add_argument(
+        "--ramp-steps",
+        type=int,
+        default=None,
+        help=f"start-up ramp over this many Lava steps, 0 for none (default {DEFAULTS['ramp_steps']})",
+    )
+    g.add_argument(
+        "--output-trim",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="trim the host's output bias to the ANN's action at the goal (default on)",
+    )
+    g.add_argument(
+        "--obs-limit",
+        type=_limit,
+        default=argparse.SUPPRESS,
+        help=f"saturate |obs| here before the input gain, which then rises to match; 'none' calibrates the "
+        f"gain on the raw observations (default {DEFAULTS['obs_limit']})",
+    )
+    g.add_argument(
+        "--neuron-scales",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="one scale per hidden neuron instead of one per layer (default on)",
+    )
+    g.add_argument(
+        "--plain",
+        action="store_true",
+        help="the conversion without the levers (input threshold = --threshold, no ramp, trim, saturation or "
+        "per-neuron scales), unless an option above says otherwise",
+    )
+
+
+def precision_kwargs(args: argparse.Namespace) -> dict:
+    """``ConversionConfig`` fields for the levers: each option given, else ``--plain``'s or the default."""
+    base = PLAIN if getattr(args, "plain", False) else DEFAULTS
+    given = {
+        "ramp_steps": getattr(args, "ramp_steps", None),
+        "output_trim": getattr(args, "output_trim", None),
+        "neuron_scales": getattr(args, "neuron_scales", None),
+    }
+    out = {k: (base[k] if v is None else v) for k, v in given.items()}
+    out["obs_limit"] = getattr(args, "obs_limit", base["obs_limit"])
+    if getattr(args, "input_threshold", None) is None:
+        out["input_threshold"] = base["input_threshold"]
+    else:
+        out["input_threshold"] = args.input_threshold
+    out["layer_thresholds"] = getattr(args, "layer_thresholds", None)
+    return out

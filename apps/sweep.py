@@ -1,0 +1,162 @@
+"""``neuroflyer sweep``: the precision/operations frontier, one point per hidden threshold (converted, and with
+``--finetune`` also fine-tuned), flown closed loop by the bit-exact emulator; writes ``DIR/frontier.json`` and
+``DIR/frontier.png`` (final error against synaptic operations), with the baselines beside them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+from neuroflyer.netx.errors import NetxError
+
+PAPER_SDNN = {"label": "paper's Loihi 2 SDNN", "median_final_cm": 40.2, "median_final_deg": 9.1}
+"""Stewart et al.'s SDNN on Loihi 2 (random goals); no operation count is published."""
+
+
+def _floats(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from exc
+    if not values:
+        raise argparse.ArgumentTypeError("expected at least one threshold")
+    return values
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    from neuroflyer.apps import export
+    from neuroflyer.apps.finetune import add_finetune_args
+
+    export.configure(parser)  # --policy, --out (here a directory) and the conversion options and levers
+    parser.add_argument(
+        "--thresholds",
+        type=_floats,
+        default=[0, 0.025, 0.05, 0.1, 0.2, 0.4],
+        help="hidden thresholds, one point each (default 0,0.025,0.05,0.1,0.2,0.4)",
+    )
+    parser.add_argument("--finetune", action="store_true", help="also fine-tune each point")
+    parser.add_argument("--seeds", type=int, default=200, help="random goals per point (default 200)")
+    parser.add_argument(
+        "--seed-offset", type=int, default=100000, help="first random-goal seed (default 100000, held out)"
+    )
+    parser.add_argument(
+        "--no-baseline", action="store_true", help="skip the plain-conversion baseline at threshold 0.1"
+    )
+    add_finetune_args(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    from neuroflyer.apps import export
+    from neuroflyer.apps.finetune import convert_and_finetune, finetune_config, model_of
+    from neuroflyer.apps.precision_args import PLAIN
+    from neuroflyer.models.actor import load_policy
+    from neuroflyer.netx.convert import convert_actor
+    from neuroflyer.netx.frontier import ann_episodes, evaluate_file, pose_metrics
+
+    out_dir = Path(args.out)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise NetxError(f"--out {out_dir} exists and is not a directory")
+    if args.seeds < 1:
+        raise NetxError(f"--seeds must be at least 1, got {args.seeds}")
+    args.out = out_dir / "check.net"  # export's checks want a file path; each point writes its own
+    base = export.check_arguments(args)
+    model = model_of(args, base)
+    base = dataclasses.replace(base, sigma_delta=model)
+    ft_cfg = finetune_config(args, model) if args.finetune else None
+    out_dir.mkdir(parents=True, exist_ok=True)
+    policy = load_policy(args.policy)
+    obs = export.calibration_observations(policy.actor, args)
+    seeds = list(range(args.seed_offset, args.seed_offset + args.seeds))
+    reference = ann_episodes(policy.actor, seeds)
+    ann = {task: pose_metrics(eps) for task, eps in reference.items()}
+    points = []
+
+    def add(label: str, path: Path, threshold: float, finetuned: bool, config) -> None:
+        t0 = time.perf_counter()
+        point = {"label": label, "file": str(path), "threshold": threshold, "finetuned": finetuned}
+        point["vth_mant"] = [int(t * 64) for t in config.hidden_thresholds()]
+        point.update(evaluate_file(path, seeds, model, reference))
+        points.append(point)
+        r, u = point["random"], point["undock"]
+        print(
+            f"{label:>22}: random {r['median_final_cm']:.3f} cm {r['median_final_deg']:.3f} deg "
+            f"ok {100 * r['success_rate']:.1f} %, undock {u['median_final_cm']:.3f} cm "
+            f"{u['median_final_deg']:.3f} deg, synops {100 * point['synops_fraction']:.1f} %, "
+            f"violations {point['limit_violations']} ({time.perf_counter() - t0:.0f} s)",
+            flush=True,
+        )
+
+    if not args.no_baseline:
+        plain = dataclasses.replace(base, threshold=0.1, layer_thresholds=None, **PLAIN)
+        path = out_dir / "plain_t0.1.net"
+        convert_actor(policy.actor, obs, path, plain, policy.sha256, str(policy.path))
+        add("plain conversion 0.1", path, 0.1, False, plain)
+    for t in args.thresholds:
+        config = dataclasses.replace(base, threshold=t, layer_thresholds=None)
+        config.check()
+        path = out_dir / f"sdnn_t{t:g}.net"
+        convert_actor(policy.actor, obs, path, config, policy.sha256, str(policy.path))
+        add(f"levers {t:g}", path, t, False, config)
+        if ft_cfg is not None:
+            ft_path = out_dir / f"sdnn_t{t:g}_finetuned.net"
+            convert_and_finetune(policy, obs, config, ft_cfg, ft_path, progress=lambda s: None)
+            add(f"levers + finetune {t:g}", ft_path, t, True, config)
+    result = {
+        "policy": str(policy.path),
+        "policy_sha256": policy.sha256,
+        "sigma_delta_model": model,
+        "seeds": [seeds[0], seeds[-1]],
+        "ann": ann,
+        "paper_sdnn": PAPER_SDNN,
+        "points": points,
+    }
+    (out_dir / "frontier.json").write_text(json.dumps(result, indent=2))
+    plot_frontier(result, out_dir / "frontier.png")
+    print(f"wrote {out_dir / 'frontier.json'} and {out_dir / 'frontier.png'}")
+    return 0
+
+
+def plot_frontier(result: dict, path: Path) -> None:
+    """Median final error (position and orientation) against synaptic operations, one marker per point."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    for ax, key, unit in ((axes[0], "median_final_cm", "cm"), (axes[1], "median_final_deg", "deg")):
+        for finetuned, marker, name in ((False, "o", "converted (levers)"), (True, "s", "fine-tuned")):
+            pts = [
+                p
+                for p in result["points"]
+                if p["finetuned"] == finetuned and not p["label"].startswith("plain")
+            ]
+            if pts:
+                ax.plot(
+                    [100 * p["synops_fraction"] for p in pts],
+                    [p["random"][key] for p in pts],
+                    marker,
+                    ls="-",
+                    label=name,
+                )
+                for p in pts:
+                    ax.annotate(
+                        f"{p['threshold']:g}", (100 * p["synops_fraction"], p["random"][key]), fontsize=7
+                    )
+        for p in result["points"]:
+            if p["label"].startswith("plain"):
+                ax.plot(100 * p["synops_fraction"], p["random"][key], "x", ms=9, label="plain conversion 0.1")
+        ax.axhline(result["ann"]["random"][key], color="k", lw=0.8, ls=":", label="ANN")
+        ax.axhline(result["paper_sdnn"][key], color="r", lw=0.8, ls="--", label="paper's SDNN")
+        ax.set_xlabel("synaptic ops per Lava step, % of the dense MACs")
+        ax.set_ylabel(f"median final error, {unit} (random goals)")
+        ax.set_yscale("log")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"{result['sigma_delta_model']} SigmaDelta, seeds {result['seeds'][0]}-{result['seeds'][1]}")
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

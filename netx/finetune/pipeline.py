@@ -1,0 +1,26 @@
+"""``neuroflyer finetune``'s work: a converted file in, a fine-tuned file out, with its history in the report."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+from neuroflyer.netx.finetune.netx_file import read_params, write_params
+from neuroflyer.netx.finetune.train import FinetuneConfig, finetune
+
+
+def finetune_file(
+    actor, src: str | Path, out: str | Path, cfg: FinetuneConfig | None = None, progress=print
+) -> dict:
+    """Fine-tune the converted file ``src`` against ``actor`` and write the result to ``out``.
+
+    The file keeps the source's metadata (gain, scales, ramp, provenance); its report gains a ``finetune``
+    block with the configuration and each round's validation figures. Returns that block.
+    """
+    cfg = cfg or FinetuneConfig()
+    params, meta = read_params(src)
+    result = finetune(actor, params, cfg, progress=progress)
+    block = {"config": dataclasses.asdict(cfg), "history": result.history}
+    report = {**meta.report, "finetune": block}
+    write_params(result.params, meta, out, report=report, sigma_delta_model=cfg.sigma_delta)
+    return block

@@ -1,0 +1,90 @@
+"""Closed-loop data for fine-tuning: episodes flown by the SDNN itself (the emulator flies), labelled by the ANN.
+
+This is DAgger: the network learns on the states its own flight visits, near the goal included, where the
+ANN's actions say what it should have done.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+
+from neuroflyer.envs import eval_env_config, fly
+from neuroflyer.envs.episode import Controller
+from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.emulator import Emulator
+from neuroflyer.netx.finetune.chip_model import ChipParams, ramp_factors
+from neuroflyer.netx.network import SIGMA_DELTA, NetxNetwork, sdnn_from_arrays
+from neuroflyer.netx.sigma_delta import CHIP
+
+
+def network_of(params: ChipParams) -> NetxNetwork:
+    """The network netx builds from a file holding ``params`` (without writing one)."""
+    ints = [np.rint(np.asarray(a) * fp.WEIGHT_SCALE).astype(int) for a in (*params.weights, *params.biases)]
+    n = len(params.weights)
+    net = sdnn_from_arrays(ints[:n], ints[n:], params.vth_mant[0], params.input_vth_mant)
+    hidden = [layer for layer in net.layers if layer.neuron == SIGMA_DELTA]
+    for layer, mant in zip(hidden, params.vth_mant, strict=True):
+        layer.vth, layer.vth_mant = int(mant) << (fp.SPIKE_EXP + fp.STATE_EXP), int(mant)
+    return net
+
+
+class ChipController(Controller):
+    """``params`` flown by the bit-exact emulator with the host's input schedule (ramp, saturation, K).
+
+    Args:
+        params: the network and host settings.
+        batch: robots.
+        sigma_delta: the SigmaDelta model (``neuroflyer.netx.sigma_delta``): ``chip`` or ``corrected``.
+        track_peaks: record the largest states and messages (for the limit check).
+    """
+
+    def __init__(self, params: ChipParams, batch: int, sigma_delta: str = CHIP, track_peaks: bool = False):
+        self.p = params
+        self.emulator = Emulator(
+            network_of(params), batch=batch, sigma_delta=sigma_delta, track_peaks=track_peaks
+        )
+        self._ramp = ramp_factors(max(params.ramp_steps, 1), params.ramp_steps)
+        self.saturated = 0
+
+    def reset(self) -> None:
+        self.emulator.reset()
+        self.t = 0
+        self.saturated = 0
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        for _ in range(self.p.steps_per_control):
+            f = self._ramp[self.t] if self.t < len(self._ramp) else 1.0
+            x, n_sat = fp.quantize_observation(np.asarray(obs) * f, input_gain=self.p.input_gain)
+            self.saturated += n_sat
+            y = self.emulator.step(x)
+            self.t += 1
+        a = np.asarray(y, dtype=np.float64) / float(1 << fp.OUTPUT_EXP) / self.p.output_scale
+        return np.clip(a + self.p.output_bias, -1.0, 1.0)
+
+
+def fly_sdnn(params: ChipParams, task: str, seeds: Sequence[int], sigma_delta: str = CHIP, track_peaks=False):
+    """Episodes of ``params`` flown by the emulator, and the controller (its counts and peaks)."""
+    ctl = ChipController(params, len(seeds), sigma_delta, track_peaks)
+    return fly(ctl, eval_env_config(task), seeds), ctl
+
+
+def fly_ann(actor, task: str, seeds: Sequence[int]):
+    """Episodes flown by the float actor."""
+    from neuroflyer.models.actor import ActorController
+
+    return fly(ActorController(actor), eval_env_config(task), seeds)
+
+
+def observation_batch(episodes) -> np.ndarray:
+    """(B, C, 12) observations of equally long episodes."""
+    return np.stack([e.observations for e in episodes])
+
+
+def ann_labels(actor, obs: np.ndarray) -> np.ndarray:
+    """The ANN's clipped actions on (..., 12) observations (what the SDNN is trained to reproduce)."""
+    with torch.no_grad():
+        a = actor(torch.as_tensor(obs, dtype=torch.float32)).double().numpy()
+    return np.clip(a, -1.0, 1.0)

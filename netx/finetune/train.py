@@ -1,0 +1,165 @@
+"""The DAgger loop: fly the SDNN, label its states with the ANN, train on the chip's arithmetic, repeat."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.finetune.chip_model import ChipParams, ChipSdnn, quantized_inputs
+from neuroflyer.netx.finetune.rollouts import ann_labels, fly_ann, fly_sdnn, observation_batch
+from neuroflyer.netx.sigma_delta import CHIP, is_corrected
+
+FINETUNE_SEED0 = 20000
+"""First fine-tuning episode seed: above calibration (6000+), below evaluation (100000+) and tuning (300000+)."""
+
+
+@dataclass
+class FinetuneConfig:
+    """Options of ``neuroflyer finetune``."""
+
+    rounds: int = 6
+    """DAgger rounds: each flies the current SDNN, adds its episodes to the data set and trains on all of it."""
+    episodes: int = 32
+    """Random-goal episodes flown per round (the undock is added to each round)."""
+    epochs: int = 4
+    """Passes over the aggregated data per round."""
+    batch: int = 16
+    """Episodes per gradient step."""
+    lr: float = 3e-4
+    """Adam learning rate of weights and biases (float units; one 8-bit step is 1/32)."""
+    threshold_lr: float = 0.0
+    """Adam learning rate of the per-layer thresholds (one chip step is 1/64); 0 (the default) keeps each
+    layer's threshold, so a file is fine-tuned at the threshold it was converted for."""
+    rate_penalty: float = 0.0
+    """Weight of the event-rate penalty: mean |graded spike| of the hidden layers (0: none)."""
+    tail_weight: float = 4.0
+    """Extra weight of the second half of each episode, where the robot holds at the goal."""
+    skip_steps: int = 5
+    """Control steps at the start of each episode left out of the loss (the start-up ramp and the Dense
+    delays make the SDNN's first actions differ from the ANN's by design)."""
+    episode_steps: int | None = None
+    """Control steps per episode flown (None: the environment's 200)."""
+    validation: int = 24
+    """Random-goal episodes (their own seeds) that pick the best round's parameters."""
+    state_target: float = 28.0
+    """Penalised above this |state| (24-bit limit 32)."""
+    message_target: float = 7.5
+    """Penalised above this |message| (16-bit limit 8)."""
+    sigma_delta: str = CHIP
+    """SigmaDelta model trained and flown on: ``chip`` (lava 0.10.0's stock model) or ``corrected``."""
+    seed0: int = FINETUNE_SEED0
+    """First episode seed of the fine-tuning data; validation uses the seeds after the last round's."""
+    torch_seed: int = 0
+    """Seed of the minibatch order."""
+
+
+@dataclass
+class FinetuneResult:
+    """What ``finetune`` returns."""
+
+    params: ChipParams
+    """The best parameters found (by validation)."""
+    history: list[dict] = field(default_factory=list)
+    """Per round: training loss, validation medians, thresholds, wall time."""
+
+
+def validation_score(episodes) -> tuple[float, dict]:
+    """Median final errors combined on the success scale (2 cm ~ 1 deg), and the figures."""
+    pos = np.array([e.final_position_m for e in episodes]) * 100
+    ang = np.array([e.final_orientation_deg for e in episodes])
+    fig = {
+        "median_cm": float(np.median(pos)),
+        "median_deg": float(np.median(ang)),
+        "success": float(np.mean([e.success for e in episodes])),
+    }
+    return fig["median_cm"] / 2 + fig["median_deg"], fig
+
+
+def finetune(actor, params: ChipParams, cfg: FinetuneConfig | None = None, progress=print) -> FinetuneResult:
+    """Fine-tune ``params`` (from ``read_params`` of an exported file) against ``actor``."""
+    cfg = cfg or FinetuneConfig()
+    torch.manual_seed(cfg.torch_seed)
+    model = ChipSdnn(params, corrected=is_corrected(cfg.sigma_delta), learn_thresholds=cfg.threshold_lr > 0)
+    groups = [{"params": [*model.weights, *model.biases, model.output_bias], "lr": cfg.lr}]
+    if cfg.threshold_lr > 0:
+        groups.append({"params": [model.thresholds], "lr": cfg.threshold_lr})
+    opt = torch.optim.Adam(groups)
+    val_seeds = range(
+        cfg.seed0 + cfg.rounds * cfg.episodes, cfg.seed0 + cfg.rounds * cfg.episodes + cfg.validation
+    )
+
+    def fly_data(p: ChipParams | None, seeds) -> np.ndarray:
+        eps = []
+        for task, s in (("random", list(seeds)), ("undock", [0])):
+            eps += fly_ann(actor, task, s) if p is None else fly_sdnn(p, task, s, cfg.sigma_delta)[0]
+        obs = observation_batch(eps)
+        return obs[:, : cfg.episode_steps] if cfg.episode_steps else obs
+
+    def validate(p: ChipParams):
+        eps, _ = fly_sdnn(p, "random", val_seeds, cfg.sigma_delta)
+        return validation_score(eps)
+
+    best_score, best_fig = validate(params)
+    best = params
+    history = [{"round": 0, **best_fig, "thresholds": list(params.vth_mant)}]
+    progress(f"finetune: start   val {best_fig['median_cm']:.3f} cm {best_fig['median_deg']:.3f} deg")
+    data = [fly_data(None, range(cfg.seed0, cfg.seed0 + cfg.episodes))]  # the expert's own states first
+    for r in range(1, cfg.rounds + 1):
+        t0 = time.perf_counter()
+        seeds = range(cfg.seed0 + (r - 1) * cfg.episodes, cfg.seed0 + r * cfg.episodes)
+        data.append(fly_data(model.exported(), seeds))
+        obs = np.concatenate(data)
+        x = torch.from_numpy(
+            quantized_inputs(obs, params.input_gain, params.steps_per_control, params.ramp_steps)
+        )
+        target = torch.from_numpy(ann_labels(actor, obs))
+        weights = torch.ones(obs.shape[1], dtype=torch.float64)
+        weights[obs.shape[1] // 2 :] += cfg.tail_weight
+        weights[: cfg.skip_steps] = 0.0
+        losses = []
+        for _ in range(cfg.epochs):
+            for idx in torch.randperm(len(obs)).split(cfg.batch):
+                out = model(x[idx])
+                loss = ((out["actions"] - target[idx]) ** 2).mean(dim=2) @ weights / weights.sum()
+                loss = loss.mean() + limit_penalty(out, cfg)
+                if cfg.rate_penalty > 0:
+                    loss = loss + cfg.rate_penalty * torch.stack([m.abs().mean() for m in out["msgs"]]).mean()
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
+                with torch.no_grad():
+                    model.thresholds.clamp_(min=0.0)
+                losses.append(float(loss))
+        p = model.exported()
+        score, fig = validate(p)
+        if score < best_score:
+            best_score, best = score, p
+        history.append(
+            {
+                "round": r,
+                "loss": float(np.mean(losses)),
+                **fig,
+                "thresholds": list(p.vth_mant),
+                "wall_s": time.perf_counter() - t0,
+            }
+        )
+        progress(
+            f"finetune: round {r} loss {np.mean(losses):.2e} val {fig['median_cm']:.3f} cm "
+            f"{fig['median_deg']:.3f} deg ok {100 * fig['success']:.0f} % vThMant {p.vth_mant} "
+            f"({time.perf_counter() - t0:.0f} s)"
+        )
+    return FinetuneResult(params=best, history=history)
+
+
+def limit_penalty(out: dict, cfg: FinetuneConfig) -> torch.Tensor:
+    """Squared excess of hidden states and messages over their targets (keeps Loihi 2's 24/16-bit limits)."""
+    pen = torch.zeros((), dtype=torch.float64)
+    for act, msg in zip(out["acts"], out["msgs"], strict=True):
+        pen = pen + torch.relu(act - cfg.state_target).pow(2).mean()
+        pen = pen + torch.relu(msg.abs() - cfg.message_target).pow(2).mean()
+    pen = pen + torch.relu(out["y"].abs() - cfg.state_target).pow(2).mean()
+    return pen * fp.WEIGHT_SCALE

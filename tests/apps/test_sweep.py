@@ -1,0 +1,61 @@
+"""``neuroflyer sweep``: one frontier point per threshold, written as frontier.json and frontier.png, whose
+operation counts grow as the threshold falls."""
+
+import json
+
+import numpy as np
+import pytest
+
+from neuroflyer.apps.cli import main
+from neuroflyer.models.shipped import DEFAULT_POLICY
+
+
+@pytest.fixture(scope="module")
+def calibration(tmp_path_factory):
+    from neuroflyer.models.actor import load_policy
+    from neuroflyer.netx.calibration import record_observations
+
+    path = tmp_path_factory.mktemp("sweep") / "obs.npy"
+    np.save(path, record_observations(load_policy(DEFAULT_POLICY).actor, range(6000, 6010)))
+    return path
+
+
+def test_operations_grow_as_the_threshold_falls(tmp_path, calibration, capsys):
+    out = tmp_path / "frontier"
+    args = [
+        "sweep",
+        "--policy",
+        str(DEFAULT_POLICY),
+        "--out",
+        str(out),
+        "--calibration-obs",
+        str(calibration),
+    ]
+    rc = main(
+        [*args, "--thresholds", "0.4,0.1,0", "--seeds", "3", "--seed-offset", "300000", "--no-baseline"]
+    )
+    assert rc == 0, capsys.readouterr().err
+    result = json.loads((out / "frontier.json").read_text())
+    assert (out / "frontier.png").stat().st_size > 0
+    points = result["points"]
+    assert [p["threshold"] for p in points] == [0.4, 0.1, 0.0]
+    ops = [p["synops_fraction"] for p in points]
+    assert ops[0] < ops[1] < ops[2]
+    assert all(p["dense_macs"] == 12 * 64 + 64 * 64 + 64 * 6 for p in points)
+    for p in points:
+        assert p["energy_nj_per_lava_step"] == pytest.approx(p["synops_per_lava_step"] * 22e-3)
+        assert set(p["random"]) >= {
+            "median_final_cm",
+            "median_final_deg",
+            "success_rate",
+            "rmse_ratio_position",
+        }
+        assert p["random"]["episodes"] == 3 and p["undock"]["episodes"] == 1
+    assert result["paper_sdnn"]["median_final_cm"] == 40.2
+
+
+def test_sweep_refuses_a_file_as_its_directory(tmp_path, capsys):
+    target = tmp_path / "file"
+    target.write_text("x")
+    assert main(["sweep", "--policy", str(DEFAULT_POLICY), "--out", str(target)]) == 2
+    assert "not a directory" in capsys.readouterr().err
