@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from neuroflyer.netx.sigma_delta import add_argument as add_sigma_delta_argument
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
@@ -24,6 +26,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--seconds", type=float, default=1.0, help="time spent per emulator/torch measurement"
     )
+    add_sigma_delta_argument(parser)
 
 
 def _rate(fn, seconds: float, chunk: int = 64) -> float:
@@ -50,7 +53,7 @@ def _run(args: argparse.Namespace) -> int:
     import torch
 
     from neuroflyer.netx import fixed_point as fp
-    from neuroflyer.netx.convert import convert_actor
+    from neuroflyer.netx.convert import ConversionConfig, convert_actor
     from neuroflyer.netx.emulator import Emulator
     from neuroflyer.netx.errors import NetxError
     from neuroflyer.netx.lava_run import run_in_lava
@@ -62,24 +65,29 @@ def _run(args: argparse.Namespace) -> int:
         path = args.net
         if path is None:
             path = Path(tmp) / "bench.net"
-            convert_actor(actor, episode_observations(4, 500, seed=1), path)
+            convert_actor(
+                actor,
+                episode_observations(4, 500, seed=1),
+                path,
+                ConversionConfig(sigma_delta=args.sigma_delta),
+            )
         try:
             _, meta = load_actor(path)  # a converted actor, 12 -> 6, with metadata
         except NetxError as exc:
             print(f"neuroflyer bench inference: {exc}")
             return 2
-        emu1 = Emulator.from_file(path, batch=1)
+        emu1 = Emulator.from_file(path, batch=1, sigma_delta=args.sigma_delta)
         # Both backends see the same traffic as in flight: an observation walk, each held steps_per_control
         # steps (a constant input would leave the SDNN silent and flatter the event-driven emulator).
         k = meta.steps_per_control
         obs = episode_observations(1, -(-(args.lava_steps + 20) // k), seed=2)
         x_seq, _ = fp.quantize_observation(np.repeat(obs, k, axis=0), meta)
-        lava = run_in_lava(path, x_seq)
+        lava = run_in_lava(path, x_seq, sigma_delta=args.sigma_delta)
         lava_rate = 1.0 / lava.seconds_per_step
 
         rows = itertools.cycle([x_seq[i : i + 1] for i in range(len(x_seq))])
         emu_rate1 = _rate(lambda: emu1.step(next(rows)), args.seconds)
-        emu_b = Emulator.from_file(path, batch=args.batch)
+        emu_b = Emulator.from_file(path, batch=args.batch, sigma_delta=args.sigma_delta)
         # Robots at different points of the walk, so their messages differ.
         offsets = np.arange(args.batch) * 7 % len(x_seq)
         batches = itertools.cycle([x_seq[(offsets + t) % len(x_seq)] for t in range(len(x_seq))])
@@ -93,6 +101,7 @@ def _run(args: argparse.Namespace) -> int:
             torch_rate_b = _rate(lambda: actor(ob), args.seconds) * args.batch
 
     print("inference = one Lava time step of the whole network for one robot (torch: one forward pass)")
+    print(f"SigmaDelta model: {args.sigma_delta}")
     print(f"{'backend':34s} {'inferences/s':>14s} {'us/inference':>13s} {'vs Lava':>9s}")
     rows = [
         ("Lava CPU fixed_pt, batch 1", lava_rate),

@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from neuroflyer.envs.config import TASKS
+from neuroflyer.netx.sigma_delta import add_argument as add_sigma_delta_argument
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -23,6 +24,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--steps", type=int, default=200, help="control steps of the episode (default 200)")
     parser.add_argument("--repeats", type=int, default=3, help="Lava episodes; the best is reported")
+    add_sigma_delta_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -36,10 +38,13 @@ def run(args: argparse.Namespace) -> int:
     path, meta = load_checked(args.net)
     cfg = dataclasses.replace(eval_env_config(args.task), episode_length=args.steps)
     k = meta.steps_per_control
-    lava = [fly_lava_episodes("lava-cpu", path, cfg, [args.seed])[0] for _ in range(max(args.repeats, 1))]
+    lava = [
+        fly_lava_episodes("lava-cpu", path, cfg, [args.seed], sigma_delta=args.sigma_delta)[0]
+        for _ in range(max(args.repeats, 1))
+    ]
     best = min(lava, key=lambda e: e.timing["ms_per_lava_step"])
 
-    controller = EmulatorController(path)
+    controller = EmulatorController(path, sigma_delta=args.sigma_delta)
     emu = controller.emulator
     t0 = time.perf_counter()
     ref = fly(controller, cfg, [args.seed])[0]
@@ -65,6 +70,10 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"emulator, batch 1: {emu_net_ms:.4f} ms per Lava step (network only), {emu_loop_ms:.4f} ms per Lava "
         f"step of its closed loop (with MuJoCo); Lava / emulator network: {t['ms_per_lava_step'] / emu_net_ms:.0f}x"
+    )
+    print(
+        f"SigmaDelta model {args.sigma_delta}; values beyond 16-bit messages / 24-bit states: "
+        f"{best.counts['limit_violations']} in Lava, {ref.counts['limit_violations']} in the emulator"
     )
     print(f"actions identical to the emulator closed loop: {'yes' if same else 'NO'}")
     return 0 if same else 1

@@ -28,9 +28,11 @@ from neuroflyer.apps.run_configs import loihi2_config, require_backend
 from neuroflyer.envs import EnvConfig
 from neuroflyer.envs.episode import Episode, new_record_file, read_record
 from neuroflyer.lava_runtime import LavaInterrupted, LavaRunError, run_graph
+from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.metadata import SdnnMetadata
 from neuroflyer.netx.network import load_network
 from neuroflyer.netx.run_config import sim_config
+from neuroflyer.netx.sigma_delta import CHIP, DEFAULT_MODEL, check_model
 from neuroflyer.netx.validate import load_actor
 
 
@@ -68,10 +70,15 @@ def load_checked(net_path: str | Path | None) -> tuple[Path, SdnnMetadata]:
 
     The check is ``neuroflyer.netx.validate.load_actor``, the one every backend and ``verify`` use.
     """
+    path = path_of(net_path)
+    return path, load_actor(path)[1]
+
+
+def path_of(net_path: str | Path | None) -> Path:
+    """The netx file a closed loop flies: ``net_path``, or the shipped SDNN."""
     from neuroflyer.models.shipped import DEFAULT_NET
 
-    path = Path(net_path) if net_path is not None else DEFAULT_NET
-    return path, load_actor(path)[1]
+    return Path(net_path) if net_path is not None else DEFAULT_NET
 
 
 def build_graph(
@@ -150,24 +157,38 @@ def fly_lava_episodes(
     progress: Callable[[str], None] | None = None,
     steps_per_control: int | None = None,
     host_delta: bool | None = None,
+    sigma_delta: str = DEFAULT_MODEL,
 ) -> list[Episode]:
     """Fly one episode per seed in Lava, ``env_cfg.episode_length`` control steps each, a fresh network each.
 
     Each episode is one ``run(RunSteps(K * episode_length))`` call. The returned episodes carry ``timing``
-    (compile, start-up and run seconds, wall ms per Lava step, profiler figures on Loihi 2) and ``counts``
-    (saturated observation and action entries, 24-bit overflows of the output).
+    (compile, start-up and run seconds, wall ms per Lava step, profiler figures on Loihi 2, the SigmaDelta
+    model) and ``counts``: saturated observation and action entries, 24-bit overflows of the output, input
+    messages the host Delta encoder saturated at 16 bits, ``sigma_delta_model``, and ``limit_violations`` (with
+    ``limit_violations_by_layer``): every message beyond 16 bits and state beyond 24 bits in the network,
+    counted by replaying the episode through the bit-exact emulator (``controllers.replay_counts``).
+
+    ``sigma_delta`` is the SigmaDelta model of the CPU run (``chip``, the default, or ``corrected``); Loihi 2
+    runs its own arithmetic, which ``chip`` reproduces, so ``loihi2`` refuses ``corrected``.
 
     Raises:
         ValueError / BackendUnavailable: unknown backend, or loihi2 without lava-loihi (before anything builds).
-        NetxError: the netx file is missing, not a netx SDNN of the actor's shape, or has no metadata.
+        NetxError: the netx file is unusable (``neuroflyer.netx.validate``), or an unknown SigmaDelta model.
         LavaRunError: a model process failed or the run was interrupted; ``.episodes`` holds what was flown.
     """
     require_backend(backend)
+    check_model(sigma_delta)
+    if backend == "loihi2" and sigma_delta != CHIP:
+        raise NetxError(
+            f"--sigma-delta {sigma_delta} is a CPU model; Loihi 2 runs its own arithmetic (which 'chip' reproduces)"
+        )
     path, _ = load_checked(net_path)
     episodes: list[Episode] = []
     for seed in seeds:
         try:
-            episode = fly_lava_episode(backend, path, env_cfg, int(seed), steps_per_control, host_delta)
+            episode = fly_lava_episode(
+                backend, path, env_cfg, int(seed), steps_per_control, host_delta, sigma_delta
+            )
         except (LavaRunError, LavaInterrupted) as exc:
             exc.episodes = [*episodes, *([exc.partial] if exc.partial is not None else [])]
             raise
@@ -188,6 +209,7 @@ def fly_lava_episode(
     seed: int,
     steps_per_control: int | None = None,
     host_delta: bool | None = None,
+    sigma_delta: str = DEFAULT_MODEL,
 ) -> Episode:
     """One episode of ``fly_lava_episodes``."""
     with tempfile.TemporaryDirectory(prefix="neuroflyer-lava-") as tmp:
@@ -206,7 +228,7 @@ def fly_lava_episode(
         if backend == "loihi2":
             run_cfg, profilers = loihi2_config(graph.num_steps)
         else:
-            run_cfg = sim_config()
+            run_cfg = sim_config(sigma_delta)
 
         def read() -> Episode:
             return read_record(record_path, env_cfg.task.name, seed, env_cfg.control_dt)
@@ -222,9 +244,13 @@ def fly_lava_episode(
             )
             raise
         episode = read()
-    episode.counts = counts
+    from neuroflyer.apps.controllers import replay_counts
+
+    replayed = replay_counts(path_of(net_path), episode.observations, graph.steps_per_control, sigma_delta)
+    episode.counts = {**counts, **replayed}
     episode.timing = {
         **timing,
+        "sigma_delta_model": sigma_delta,
         "steps_per_control": graph.steps_per_control,
         **(profilers.summary() if profilers is not None else {}),
     }
@@ -237,4 +263,5 @@ def read_counts(graph: LavaGraph) -> dict:
         "saturated_observations": int(graph.quantize.saturated.get()[0]),
         "saturated_actions": int(graph.dequantize.saturated.get()[0]),
         "output_overflows_24bit": int(graph.dequantize.overflow.get()[0]),
+        "input_messages_saturated_16bit": int(graph.quantize.messages_saturated.get()[0]),
     }

@@ -11,6 +11,7 @@ import numpy as np
 
 from neuroflyer.apps.precision_args import add_precision_args, precision_kwargs
 from neuroflyer.netx.errors import NetxError
+from neuroflyer.netx.sigma_delta import add_argument as add_sigma_delta_argument
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -51,9 +52,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
         default=100,
         help="random-goal episodes to record (default 100: 20 left start-up peaks of unseen goals over the limits)",
     )
-    parser.add_argument(
-        "--stock-sigma-delta", action="store_true", help="report with lava 0.10.0's SigmaDelta"
-    )
+    add_sigma_delta_argument(parser)  # the model the scale search emulates and the report is measured with
     add_precision_args(parser)
 
 
@@ -82,7 +81,7 @@ def conversion_config(args: argparse.Namespace):
         rescale=not args.no_rescale,
         search_scales=not args.greedy_scales,
         limits=ScaleLimits(state_target=args.state_target, message_target=args.message_target),
-        sigma_delta="chip" if args.stock_sigma_delta else "corrected",
+        sigma_delta=args.sigma_delta,
     )
     config = dataclasses.replace(config, **precision_kwargs(args))  # the precision levers (issue 12)
     config.check()

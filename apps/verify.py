@@ -1,5 +1,18 @@
-"""``neuroflyer verify``: one input sequence through the emulator and through netx in Lava; they must agree to
-the last integer.
+"""``neuroflyer verify``: the emulator against netx in Lava, and both against a peer's ground truth.
+
+Two modes:
+
+- ``neuroflyer verify FILE [--steps N --seed S]``: one generated input sequence through the emulator and
+  through netx in Lava; they must agree to the last integer.
+- ``neuroflyer verify FILE --input X.npy [--expect Y.npy] [--skip-layers 1]``: a peer's input, in lava-dl's
+  layout (the input's neuron shape, then time; it cycles if shorter than the run), run for as many steps as
+  ``Y.npy`` has (the output's shape, then time). ``--skip-layers 1`` drops the Input block and feeds the first
+  layer ``X`` as graded spikes, as lava-dl's Loihi 2 test does with ``act0.npy``. It prints the largest integer
+  difference in Lava and in the emulator. The emulator models Input, Dense, SigmaDelta and Sigma layers; on a
+  file with layers it does not model (PilotNet's convolutions) it runs the Dense layers after them, fed with
+  the messages Lava's last unmodelled layer sent, and says so.
+
+Exit status 0 when every difference is 0, 1 otherwise, 2 for an unusable file or input.
 """
 
 from __future__ import annotations
@@ -10,16 +23,24 @@ from pathlib import Path
 import numpy as np
 
 from neuroflyer.netx.errors import NetxError
+from neuroflyer.netx.sigma_delta import add_argument as add_sigma_delta_argument
 
 RANDOM_INPUT_LIMIT = 256
 """Random inputs of files without metadata stay in slayer's 8-bit input range [-256, 254] (x * 64)."""
+MODELLED = ("input", "dense", "flatten")
+"""File layer types the emulator models (a flatten is a reshape)."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("file", type=Path, help="netx SDNN file (.net)")
-    parser.add_argument("--steps", type=int, default=500, help="Lava time steps (default 500)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the input sequence")
-    parser.add_argument("--stock-sigma-delta", action="store_true", help="use lava 0.10.0's SigmaDelta model")
+    parser.add_argument("--steps", type=int, default=500, help="Lava time steps of a generated input (500)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the generated input sequence")
+    parser.add_argument("--input", type=Path, default=None, help="a peer's input .npy (shape..., time)")
+    parser.add_argument("--expect", type=Path, default=None, help="its expected output .npy (shape..., time)")
+    parser.add_argument(
+        "--skip-layers", type=int, default=0, help="netx layers to skip, as netx's skip_layers (with --input)"
+    )
+    add_sigma_delta_argument(parser)
 
 
 def input_sequence(path: Path, steps: int, seed: int) -> tuple[np.ndarray, str]:
@@ -46,19 +67,124 @@ def input_sequence(path: Path, steps: int, seed: int) -> tuple[np.ndarray, str]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from neuroflyer.paths import check_input_file
+
+    # A NetxError here, before Lava starts, is printed by the CLI as one line with exit status 2.
+    check_input_file(args.file, "netx file")
+    if args.input is None:
+        if args.expect is not None or args.skip_layers:
+            raise NetxError("--expect and --skip-layers need --input")
+        return _run_generated(args)
+    return _run_peer(args)
+
+
+def _run_generated(args: argparse.Namespace) -> int:
     from neuroflyer.netx.emulator import Emulator
     from neuroflyer.netx.lava_run import run_in_lava
 
-    sigma_delta = "chip" if args.stock_sigma_delta else "corrected"
-    # A NetxError here, before Lava starts, is printed by the CLI as one line with exit status 2.
     if args.steps < 1:
         raise NetxError(f"--steps must be >= 1, got {args.steps}")
     x, what = input_sequence(args.file, args.steps, args.seed)
-    emulated = Emulator.from_file(args.file, sigma_delta=sigma_delta).run(x)
-    lava = run_in_lava(args.file, x, sigma_delta=sigma_delta)
-    diff = int(np.abs(emulated.astype(np.int64) - lava.outputs.astype(np.int64)).max())
-    model = f"SigmaDelta model {sigma_delta}"
-    print(f"{args.file}: {args.steps} steps, {what}; {model}")
+    emulated = Emulator.from_file(args.file, sigma_delta=args.sigma_delta).run(x)
+    lava = run_in_lava(args.file, x, sigma_delta=args.sigma_delta)
+    diff = _largest(emulated, lava.outputs)
+    print(f"{args.file}: {args.steps} steps, {what}; SigmaDelta model {args.sigma_delta}")
     print(f"output range [{lava.outputs.min()}, {lava.outputs.max()}] (integer units)")
     print(f"largest |emulator - Lava| difference: {diff} integer units")
     return 0 if diff == 0 else 1
+
+
+def _run_peer(args: argparse.Namespace) -> int:
+    from neuroflyer.netx.lava_run import run_netx
+    from neuroflyer.netx.network import layer_types
+    from neuroflyer.paths import check_input_file
+
+    data = _load(check_input_file(args.input, "--input"), "--input")
+    expect = None if args.expect is None else _load(check_input_file(args.expect, "--expect"), "--expect")
+    if expect is not None and expect.ndim < 1:
+        raise NetxError("--expect must have a time axis (the output's shape, then time)")
+    steps = expect.shape[-1] if expect is not None else data.shape[-1]
+    types = layer_types(args.file)
+    if not 0 <= args.skip_layers < len(types):
+        raise NetxError(f"--skip-layers {args.skip_layers}: {args.file} has {len(types)} layers")
+    plan = _emulator_plan(types, args.skip_layers)
+    lava = run_netx(
+        args.file, data, steps, args.sigma_delta, skip_layers=args.skip_layers, probe_block=plan.probe_block
+    )
+    into = (
+        "the first layer, as graded spikes" if args.skip_layers or types[0] != "input" else "the Delta layer"
+    )
+    print(
+        f"{args.file}: {steps} steps of {args.input} {data.shape} into {into} "
+        f"(skip_layers={args.skip_layers}); SigmaDelta model {args.sigma_delta}"
+    )
+    diffs = []
+    if expect is not None:
+        if expect.shape[:-1] != lava.outputs.shape[:-1]:
+            raise NetxError(
+                f"--expect has shape {expect.shape}; the output is {lava.outputs.shape[:-1]} per step"
+            )
+        diffs.append(_largest(lava.outputs, expect))
+        print(f"Lava: largest |Lava - expected| difference: {diffs[-1]} integer units")
+    emulated = _emulate(args, plan, data, steps, lava)
+    diffs.append(_largest(emulated, lava.outputs))
+    print(f"emulator: {plan.what}; largest |emulator - Lava| difference: {diffs[-1]} integer units")
+    if expect is not None:
+        diffs.append(_largest(emulated, expect))
+        print(f"emulator: largest |emulator - expected| difference: {diffs[-1]} integer units")
+    return 0 if max(diffs) == 0 else 1
+
+
+class _Plan:
+    """Which part of the file the emulator runs, and on what."""
+
+    def __init__(self, first_layer: int, probe_block: int | None, what: str) -> None:
+        self.first_layer, self.probe_block, self.what = first_layer, probe_block, what
+
+
+def _emulator_plan(types: list[str], skip: int) -> _Plan:
+    unmodelled = [i for i, t in enumerate(types) if t not in MODELLED]
+    if not unmodelled:
+        return _Plan(
+            skip, None, "ran the whole network" if not skip else f"ran layers {skip}-{len(types) - 1}"
+        )
+    last = max(unmodelled)
+    first = next((i for i in range(last + 1, len(types)) if types[i] == "dense"), None)
+    if first is None:
+        raise NetxError(f"the emulator models no layer after layer {last} ({types[last]})")
+    # netx builds one block per layer from skip_layers on, except flatten and an Input without neuron.
+    blocks = [i for i in range(skip, first) if types[i] not in ("flatten",)]
+    kinds = ", ".join(sorted({types[i] for i in unmodelled}))
+    what = (
+        f"the file has {kinds} layers ({', '.join(map(str, unmodelled))}), which the emulator does not model; it "
+        f"ran layers {first}-{len(types) - 1} on the messages Lava's layer {last} sent"
+    )
+    return _Plan(first, len(blocks) - 1, what)
+
+
+def _emulate(args: argparse.Namespace, plan: _Plan, data: np.ndarray, steps: int, lava) -> np.ndarray:
+    """The emulator's outputs (*out_shape, T) over the part of the network ``plan`` names."""
+    from neuroflyer.netx.emulator import Emulator
+    from neuroflyer.netx.network import load_network
+
+    net = load_network(args.file, first_layer=plan.first_layer)
+    if plan.probe_block is None:
+        x = data.reshape(-1, data.shape[-1])  # inputs are flat here: the network has no convolutions
+        x = np.stack([x[:, t % x.shape[1]] for t in range(steps)])
+    else:
+        probe = lava.probe
+        # netx flattens a block's (x, y, f) output for the next Dense with transpose([2, 1, 0]).flatten().
+        x = np.stack([np.asarray(probe[..., t]).T.reshape(-1) for t in range(steps)])
+    out = Emulator(net, sigma_delta=args.sigma_delta, check_limits=False).run(x)  # (T, n_out)
+    return out.T.reshape(lava.outputs.shape)
+
+
+def _load(path: Path, what: str) -> np.ndarray:
+    try:
+        return np.load(path)
+    except (OSError, ValueError) as exc:
+        raise NetxError(f"{what} {path} is not a readable .npy array: {exc}") from exc
+
+
+def _largest(a: np.ndarray, b: np.ndarray) -> int:
+    return int(np.abs(np.asarray(a, np.int64) - np.asarray(b, np.int64)).max())

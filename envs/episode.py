@@ -17,6 +17,7 @@ positions, so a record file written by one process reads back the same in anothe
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -299,6 +300,11 @@ class Controller:
         """(N, OBS_DIM) observations -> (N, ACTION_DIM) actions."""
         raise NotImplementedError
 
+    def episode_counts(self) -> list[dict]:
+        """Per robot, what the controller counted since ``reset`` (``fly`` adds it to each Episode's ``counts``;
+        the SDNN backends report their limit violations and SigmaDelta model there). Default: nothing."""
+        return []
+
 
 def fly(
     controller: Controller | Callable[[np.ndarray], np.ndarray],
@@ -317,14 +323,23 @@ def fly(
         getattr(controller, "reset", lambda: None)()
         while not recorder.done:
             recorder.step(controller(recorder.obs))
-        return recorder.episodes()
+        return _with_counts(recorder.episodes(), controller)
     except BaseException as exc:
         # Whatever stops the flight (Ctrl-C included) hands on what was flown, as SimulationDiverged does.
         if not getattr(exc, "episodes", None):
             exc.episodes = recorder.episodes()
+            with contextlib.suppress(Exception):  # the counts are a bonus here; never mask the real error
+                _with_counts(exc.episodes, controller)
         raise
     finally:
         recorder.close()
+
+
+def _with_counts(episodes: list[Episode], controller) -> list[Episode]:
+    per_robot = getattr(controller, "episode_counts", list)()
+    for episode, counts in zip(episodes, per_robot, strict=False):
+        episode.counts.update(counts)
+    return episodes
 
 
 def read_record(path: str, task: str, seed: int, control_dt: float) -> Episode | None:

@@ -128,6 +128,35 @@ def quantize_observation(
     return np.clip(scaled, -INPUT_INT_LIMIT, INPUT_INT_LIMIT).astype(np.int32), n_saturated
 
 
+def delta_encode(
+    q: np.ndarray, act: np.ndarray, residue: np.ndarray, vth: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """The Input block's Delta neuron run on the host (lava 0.10.0's ``PyDeltaModelFixed``), with 16-bit messages.
+
+    ``a = q << 12``; ``delta = a - act + residue``; ``s = delta`` where ``|delta| >= vth``, else 0; the message
+    is ``s >> 6``. A message that does not fit 16 signed bits is saturated there, and what it could not carry
+    stays in the residue to be sent on later steps: the chip's 16-bit input port could not carry it, and
+    nothing is dropped. Without saturation this is exactly the stock model.
+
+    Args:
+        q: the quantized observation (``quantize_observation``).
+        act, residue: the encoder's state (int32, state units), as returned by the previous call.
+        vth: the threshold in state units (vThMant << 12).
+
+    Returns:
+        ``(message, act, residue, n_saturated)``: int32 messages (x * 2**12), the new state, and how many
+        messages were saturated.
+    """
+    a = np.left_shift(np.asarray(q, np.int64), STATE_SHIFT)
+    delta = a - act + residue
+    s = np.where(np.abs(delta) >= vth, delta, 0)
+    message = np.right_shift(s, STATE_EXP)
+    sent = np.clip(message, -MESSAGE_INT_LIMIT, MESSAGE_INT_LIMIT - 1)
+    n_saturated = int(np.count_nonzero(sent != message))
+    new_residue = delta - s + np.left_shift(message - sent, STATE_EXP)
+    return sent.astype(np.int32), a.astype(np.int32), new_residue.astype(np.int32), n_saturated
+
+
 def output_to_float(y_int: np.ndarray, chip_words: bool = False) -> np.ndarray:
     """The final Sigma's output integers (y * 2**18) as float y.
 

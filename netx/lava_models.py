@@ -1,7 +1,8 @@
 """Lava ProcessModels the project selects in place of lava 0.10.0's own.
 
-Select them through ``exception_proc_model_map`` (see ``neuroflyer.lava_runtime.sim_config``); they are kept
-untagged-compatible by carrying the ``fixed_pt`` tag so ``Loihi2SimCfg(select_tag='fixed_pt')`` accepts them.
+Select them through ``exception_proc_model_map`` (``neuroflyer.netx.run_config.sim_config`` does, for
+``--sigma-delta corrected``); they carry the ``fixed_pt`` tag so ``Loihi2SimCfg(select_tag='fixed_pt')`` accepts
+them. The default, ``chip``, keeps lava 0.10.0's stock models: what Loihi 2 computes.
 """
 
 from __future__ import annotations

@@ -3,7 +3,11 @@
 This is the reference the emulator is checked against, and what ``bench inference`` times. It drives the input
 the way the project's Lava graph does: straight into the Input block's Delta neuron (``a_in``, ints x * 2**6),
 because netx leaves the Input block's own ``inp`` port unconnected (lava_sdnn.md pitfall 1). A file whose
-first layer is a Dense is driven through ``net.inp`` with graded spikes.
+first layer is a Dense, or one run with ``skip_layers`` (as on the chip), is driven through ``net.inp`` with
+graded spikes.
+
+``run_netx`` takes any netx file netx can build (PilotNet's convolutions included) and arrays in lava-dl's own
+layout, the neuron shape then time, so a peer's test data goes in as its tests feed it.
 """
 
 from __future__ import annotations
@@ -13,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from neuroflyer.netx.network import load_network
+from neuroflyer.netx.errors import NetxError
+from neuroflyer.netx.network import has_delta_input, load_network
 from neuroflyer.netx.sigma_delta import DEFAULT_MODEL
 
 
@@ -25,6 +30,91 @@ class LavaRun:
     """(T, n_out) int32 output of the final Sigma at each step."""
     seconds_per_step: float
     """Wall time of the run per step (compiling and forking the model processes excluded)."""
+
+
+@dataclass
+class NetxRun:
+    """What ``run_netx`` recorded, in lava-dl's layout (neuron shape, then time)."""
+
+    outputs: np.ndarray
+    """(*net.out.shape, T) int32 output of the last layer at each step."""
+    probe: np.ndarray | None
+    """(*block.out.shape, T) messages the probed block sent at each step, if a block was probed."""
+    seconds_per_step: float
+    """Wall time of the run per step (compiling and forking the model processes excluded)."""
+
+
+def run_netx(
+    path: str | Path,
+    data: np.ndarray,
+    steps: int,
+    sigma_delta: str = DEFAULT_MODEL,
+    skip_layers: int = 0,
+    probe_block: int | None = None,
+    input_message_bits: int = 16,
+) -> NetxRun:
+    """Feed ``data`` (*net.inp.shape, T_in) into the netx network of ``path`` for ``steps`` steps.
+
+    The input cycles when ``T_in < steps``, as lava's ``RingBuffer`` does. Without ``skip_layers`` a file
+    whose layer 0 is an Input block takes ``data`` on its Delta neuron's ``a_in``; otherwise ``net.inp`` takes
+    graded spikes.
+
+    Args:
+        probe_block: also record the messages block ``net.layers[probe_block]`` sends (e.g. the block that
+            feeds the first Dense, to check the emulator on the Dense layers).
+
+    Raises:
+        NetxError: the file is unusable or ``data`` has another shape than the input (before Lava starts).
+        LavaRunError: Lava failed; the runtime is stopped and no model process is left behind.
+    """
+    in_graph_delta = skip_layers == 0 and has_delta_input(path)  # NetxError for an unusable file
+    from lava.proc.io import sink, source
+
+    from neuroflyer.compat import lava_dl
+    from neuroflyer.lava_runtime import run_graph
+    from neuroflyer.netx.run_config import sim_config
+
+    netx = lava_dl.import_netx()
+    try:
+        net = netx.hdf5.Network(
+            net_config=str(path), skip_layers=skip_layers, input_message_bits=input_message_bits
+        )
+    except (KeyError, ValueError, NotImplementedError, RuntimeError) as exc:
+        raise NetxError(f"{path}: netx cannot build this network: {type(exc).__name__}: {exc}") from exc
+    try:
+        port = lava_dl.delta_input(net) if in_graph_delta else net.inp
+        data = np.asarray(data)
+        if data.ndim < 2 or data.shape[:-1] != tuple(port.shape):
+            raise NetxError(
+                f"input of shape {data.shape}; {path} takes (*{tuple(port.shape)}, T) "
+                f"({'the Delta layer' if in_graph_delta else 'the first layer'}'s shape, then time)"
+            )
+        if not np.array_equal(data, np.rint(data)):
+            raise NetxError("the input holds non-integers; the fixed-point network takes integers")
+        src = source.RingBuffer(data=data.astype(np.int32))
+        src.s_out.connect(port)
+        out = sink.RingBuffer(shape=net.out.shape, buffer=steps)
+        net.out.connect(out.a_in)
+        probe = None
+        if probe_block is not None:
+            probe = sink.RingBuffer(shape=net.layers[probe_block].out.shape, buffer=steps)
+            net.layers[probe_block].out.connect(probe.a_in)
+        cfg = sim_config(
+            sigma_delta,
+            {source.RingBuffer: source.PySendModelFixed, sink.RingBuffer: sink.PyReceiveModelFixed},
+        )
+
+        def read():
+            return out.data.get(), None if probe is None else probe.data.get()
+
+        (outputs, probed), timing = run_graph(net, cfg, steps, read)
+    finally:
+        lava_dl.close(net)
+    return NetxRun(
+        outputs=np.asarray(outputs).astype(np.int32),
+        probe=None if probed is None else np.asarray(probed).astype(np.int32),
+        seconds_per_step=timing["run_s"] / steps,
+    )
 
 
 def run_in_lava(
@@ -46,31 +136,7 @@ def run_in_lava(
         NetxError: the file is unusable (before Lava starts).
         LavaRunError: Lava failed; the runtime is stopped and no model process is left behind.
     """
-    net_desc = load_network(
-        path, input_message_bits=input_message_bits
-    )  # raises NetxError before Lava starts
-    from lava.proc.io import sink, source
-
-    from neuroflyer.compat import lava_dl
-    from neuroflyer.lava_runtime import run_graph
-    from neuroflyer.netx.run_config import sim_config
-
+    load_network(path, input_message_bits=input_message_bits)  # raises NetxError before Lava starts
     x_int = np.asarray(x_int)
-    steps = x_int.shape[0]
-    net = lava_dl.import_netx().hdf5.Network(net_config=str(path), input_message_bits=input_message_bits)
-    try:
-        src = source.RingBuffer(data=x_int.T.astype(np.int32))
-        if net_desc.input_is_delta:
-            src.s_out.connect(lava_dl.delta_input(net))
-        else:
-            src.s_out.connect(net.inp)
-        out = sink.RingBuffer(shape=net.out.shape, buffer=steps)
-        net.out.connect(out.a_in)
-        cfg = sim_config(
-            sigma_delta,
-            {source.RingBuffer: source.PySendModelFixed, sink.RingBuffer: sink.PyReceiveModelFixed},
-        )
-        data, timing = run_graph(net, cfg, steps, out.data.get)
-    finally:
-        lava_dl.close(net)
-    return LavaRun(outputs=np.asarray(data).T.astype(np.int32), seconds_per_step=timing["run_s"] / steps)
+    run = run_netx(path, x_int.T, x_int.shape[0], sigma_delta, input_message_bits=input_message_bits)
+    return LavaRun(outputs=run.outputs.T, seconds_per_step=run.seconds_per_step)

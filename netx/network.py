@@ -88,6 +88,16 @@ def layer_types(path: str | Path) -> list[str]:
         return [_string(_get(group[str(i)], "type", f"{path}: layer {i}")[()]) for i in range(len(group))]
 
 
+def has_delta_input(path: str | Path) -> bool:
+    """Whether the file's layer 0 is an Input block with a (Delta) neuron, which netx builds as a layer."""
+    with open_netx(path) as h5:
+        group = _layer_group(h5, path)
+        if not len(group):
+            raise NetxError(f"{path}: no layers")
+        first = group["0"]
+        return _string(_get(first, "type", f"{path}: layer 0")[()]) == "input" and "neuron" in first
+
+
 def load_network(path: str | Path, input_message_bits: int = 16, first_layer: int = 0) -> NetxNetwork:
     """Read a netx SDNN file.
 

@@ -1,6 +1,6 @@
 """The one SigmaDelta choice: which fixed-point SigmaDelta arithmetic Lava and the emulator run.
 
-- ``chip``: lava 0.10.0's stock ``PySigmaDeltaModelFixed``. It sends ``delta >> state_exp`` and
+- ``chip`` (the default): lava 0.10.0's stock ``PySigmaDeltaModelFixed``. It sends ``delta >> state_exp`` and
   forgets the bits the shift cut. lava-dl's PilotNet ground truth (``output.npy``, which lava-dl's Loihi 2
   hardware test asserts the chip reproduces exactly) is reproduced exactly by this model and missed by the
   other, so as far as public evidence goes it is what Loihi 2 computes.
@@ -22,8 +22,8 @@ CHIP = "chip"
 CORRECTED = "corrected"
 MODELS = (CHIP, CORRECTED)
 """The SigmaDelta models one can choose."""
-DEFAULT_MODEL = CORRECTED
-"""What every command runs unless told otherwise."""
+DEFAULT_MODEL = CHIP
+"""What every command runs unless told otherwise: what Loihi 2 computes."""
 
 
 def check_model(name: str) -> str:

@@ -23,6 +23,7 @@ class PyQuantizeModel(PyLoihiProcessModel):
     inp: PyInPort = LavaPyType(PyInPort.VEC_DENSE, float)
     out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, np.int32, precision=24)
     saturated: np.ndarray = LavaPyType(np.ndarray, int)
+    messages_saturated: np.ndarray = LavaPyType(np.ndarray, int)
     act: np.ndarray = LavaPyType(np.ndarray, np.int32, precision=24)
     residue: np.ndarray = LavaPyType(np.ndarray, np.int32, precision=24)
 
@@ -47,9 +48,6 @@ class PyQuantizeModel(PyLoihiProcessModel):
         if not self.delta_encode:
             self.out.send(q)
             return
-        a = np.left_shift(q, fp.SPIKE_EXP + fp.STATE_EXP)
-        delta = a - self.act + self.residue
-        s = np.where(np.abs(delta) >= self.vth, delta, 0).astype(np.int32)
-        self.residue = (delta - s).astype(np.int32)
-        self.act = a
-        self.out.send(np.right_shift(s, fp.STATE_EXP))
+        message, self.act, self.residue, n_msg = fp.delta_encode(q, self.act, self.residue, self.vth)
+        self.messages_saturated[0] += n_msg
+        self.out.send(message)

@@ -20,14 +20,17 @@ class Quantize(AbstractProcess):
 
     With ``delta_encode`` (Loihi 2, where netx's Input block is skipped and the first Dense receives graded
     spikes from the host) the model then runs the Input block's Delta neuron itself, the arithmetic of lava
-    0.10.0's ``PyDeltaModelFixed`` (state_exp = spike_exp = 6)::
+    0.10.0's ``PyDeltaModelFixed`` (state_exp = spike_exp = 6), with Loihi 2's 16-bit messages
+    (``neuroflyer.netx.fixed_point.delta_encode``)::
 
         a       = q << 12
         delta   = a - act + residue
         s       = delta if |delta| >= vth else 0
-        residue = delta - s
+        m       = clip(s >> 6, -2**15, 2**15 - 1)   # a message beyond 16 bits is saturated and counted
+        messages_saturated += count(m != s >> 6)
+        residue = delta - (m << 6) - (s & 63)       # what m could not carry is sent later; stock otherwise
         act     = a
-        out.send(s >> 6)                            # graded spikes, x * 2**12
+        out.send(m)                                 # graded spikes, x * 2**12
 
     Otherwise ``out`` sends q, to be connected to ``net.in_layer.neuron.a_in``.
 
@@ -71,6 +74,8 @@ class Quantize(AbstractProcess):
         """Delta encoder: the last encoded value (state units)."""
         self.residue = Var(shape=shape, init=0)
         """Delta encoder: change not yet sent (state units)."""
+        self.messages_saturated = Var(shape=(1,), init=0)
+        """Delta encoder: messages beyond 16 bits, saturated there (the rest is kept in the residue)."""
 
     @property
     def shape(self) -> tuple[int, ...]:

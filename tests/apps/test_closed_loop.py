@@ -69,7 +69,11 @@ def test_matches_emulator_bit_for_bit(net_path, task, steps_per_control, host_de
     assert np.ptp(lava.actions) > 0.01, "a constant action would make the comparison vacuous"
     k = steps_per_control or 4
     assert lava.timing["lava_steps"] == 12 * k and lava.timing["ms_per_lava_step"] > 0
-    assert set(lava.counts) == {"saturated_observations", "saturated_actions", "output_overflows_24bit"}
+    assert {"saturated_observations", "saturated_actions", "output_overflows_24bit"} <= set(lava.counts)
+    # The SigmaDelta model and the limit counts are the same whoever flew it (the Lava run's are a replay).
+    for key in ("sigma_delta_model", "limit_violations", "limit_violations_by_layer"):
+        assert lava.counts[key] == ref.counts[key], key
+    assert lava.counts["sigma_delta_model"] == "chip" == lava.timing["sigma_delta_model"]
 
 
 @pytest.mark.skipif(loihi2_available(), reason="lava-loihi is installed here")

@@ -14,6 +14,13 @@ PILOTNET = Path(__file__).resolve().parents[3] / "shared" / "peer" / "pilotnet_s
 needs_pilotnet = pytest.mark.skipif(
     not PILOTNET.is_file(), reason=f"{PILOTNET} not found (the shared/ folder beside the repository)"
 )
+PILOTNET_GT = PILOTNET.parent / "lavadl_pilotnet_sdnn_gt"
+"""lava-dl's own PilotNet SDNN test data (network, input.npy, act0.npy, output.npy), in the shared/ folder."""
+
+needs_pilotnet_gt = pytest.mark.skipif(
+    not (PILOTNET_GT / "output.npy").is_file(),
+    reason=f"{PILOTNET_GT} not found (the shared/ folder beside the repository)",
+)
 
 
 def write_sdnn(path: Path, sizes: list[int], weights: list[np.ndarray], biases=None, vth=(0, 0)) -> Path:

@@ -32,6 +32,7 @@ def test_export_round_trip_netx_loads_the_file(exported):
     for w in weights:  # slayer's 8-bit format: even integers in [-256, 254]
         assert np.all(w % 2 == 0) and w.min() >= -256 and w.max() <= 254
     meta = read_metadata(exported.path)
+    assert meta.sigma_delta_model == "chip" == meta.report["sigma_delta_model"]  # the default, recorded
     assert meta.source_sha256 == "ab" * 32
     assert meta.steps_per_control == 4 and meta.threshold == 6 / 64 and meta.input_threshold == 6 / 64
     np.testing.assert_allclose(meta.output_scale, exported.scales.output)

@@ -115,3 +115,30 @@ def test_event_driven_small_batch_equals_dense_large_batch(exported, calibration
     out_wide = wide.run(np.repeat(x[:, None, :], 16, axis=1))
     np.testing.assert_array_equal(out_wide[:, 5], out_single)
     np.testing.assert_allclose(single.counts().messages, wide.counts().messages)
+
+
+@pytest.mark.parametrize("batch", [1, 40], ids=["event-driven", "screened-batch"])
+def test_limit_counters_fire_on_a_hand_built_case(tmp_path, batch):
+    """Input(1) -> Dense(1.0) -> Output(1.0), threshold 0: a_in 600 sends a 38,400 message (beyond 16 bits)
+    through both spiking layers; a_in 3000 is beyond the input's 12 bits and drives every state beyond 24 bits,
+    where it stays while the input is held (the emulator's no-op steps count it again)."""
+    path = write_sdnn(tmp_path / "one.net", [1], [np.array([[64.0]]), np.array([[64.0]])])
+    emu = Emulator.from_file(path, batch=batch)
+    x = np.array([600, 600, 600, 3000, 3000, 3000, 3000, 3000])
+    xb = np.zeros((len(x), batch, 1), np.int64)
+    xb[:, : batch - batch // 2, 0] = x[:, None]  # the other half of the robots stays far inside the limits
+    xb[:, batch - batch // 2 :, 0] = x[:, None] // 100
+    y = emu.run(xb)
+    assert y[-1, 0, 0] == 3000 << 12, "counted, never changed: the emulator computes what Lava's CPU does"
+    v = emu.limit_violations()
+    assert v.names == ["input", "dense1", "output"]
+    # input: messages at t1 and t4; a_in beyond 12 bits at t4..t8. dense1: messages at t2 and t5; sigma and
+    # act beyond 24 bits at t5..t8. output: sigma beyond 24 bits at t6..t8.
+    assert v.messages[:, 0].tolist() == [2, 2, 0]
+    assert v.states[:, 0].tolist() == [5, 8, 3]
+    assert v.total()[0] == 20 and (batch == 1 or v.total()[-1] == 0)
+    counts = v.robot(0)
+    assert counts["limit_violations"] == 20
+    assert counts["limit_violations_by_layer"]["dense1"] == {"messages_16bit": 2, "states_24bit": 8}
+    emu.reset(rows=[0])
+    assert emu.limit_violations().total()[0] == 0

@@ -38,3 +38,18 @@ def test_pilotnet_matches_lava_bit_for_bit():
     emulated = Emulator.from_file(PILOTNET).run(x)
     assert np.abs(lava.outputs).max() > 0
     np.testing.assert_array_equal(emulated, lava.outputs)
+
+
+def test_one_sigma_delta_choice_selects_the_lava_model():
+    from lava.proc.sdn.process import SigmaDelta
+
+    from neuroflyer.netx.errors import NetxError
+    from neuroflyer.netx.lava_models import PySigmaDeltaModelFixedCorrected
+    from neuroflyer.netx.run_config import sim_config
+    from neuroflyer.netx.sigma_delta import DEFAULT_MODEL
+
+    assert DEFAULT_MODEL == "chip"
+    assert SigmaDelta not in sim_config().exception_proc_model_map  # lava 0.10.0's stock model
+    assert sim_config("corrected").exception_proc_model_map[SigmaDelta] is PySigmaDeltaModelFixedCorrected
+    with pytest.raises(NetxError, match="unknown SigmaDelta model 'stock'"):
+        sim_config("stock")

@@ -32,6 +32,7 @@ def test_quantize_and_delta_encode():
         src.run(condition=RunSteps(num_steps=steps), run_cfg=sim_config(extra=extra))
         got_plain, got_delta = out_plain.data.get().T, out_delta.data.get().T
         saturated = int(plain.saturated.get()[0])
+        messages_saturated = [int(p.messages_saturated.get()[0]) for p in (plain, delta)]
     finally:
         src.stop()
 
@@ -39,16 +40,21 @@ def test_quantize_and_delta_encode():
     assert np.array_equal(got_plain, q), f"{np.flatnonzero(got_plain != q)=}"
     assert saturated == n_sat == 2, f"{saturated=} {n_sat=}"
 
-    # lava 0.10.0's PyDeltaModelFixed, written out.
+    # lava 0.10.0's PyDeltaModelFixed, written out, with messages saturated at 16 bits and the rest kept.
     act = np.zeros(12, np.int64)
     residue = np.zeros(12, np.int64)
-    expected = []
+    expected, n_clipped = [], 0
     for x in q.astype(np.int64):
         a = x << 12
         d = a - act + residue
         s = np.where(np.abs(d) >= VTH, d, 0)
-        residue, act = d - s, a
-        expected.append(s >> 6)
+        m = np.clip(s >> 6, -(1 << 15), (1 << 15) - 1)
+        n_clipped += int(np.count_nonzero(m != s >> 6))
+        residue, act = d - s + ((s >> 6) - m) * 64, a
+        expected.append(m)
     expected = np.array(expected)
     assert np.array_equal(got_delta, expected), f"{np.argwhere(got_delta != expected)=}"
     assert (expected == 0).any() and (expected != 0).any(), "the threshold should both pass and hold changes"
+    # The jumps to +-INPUT_INT_LIMIT need messages beyond 16 bits: saturated, counted, and sent on later steps.
+    assert messages_saturated == [0, n_clipped] and n_clipped >= 2, messages_saturated
+    assert got_delta.max() == (1 << 15) - 1 and got_delta.min() == -(1 << 15)
