@@ -14,7 +14,8 @@ import sys
 #: subcommand -> (module implementing it, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "fly": ("neuroflyer.apps.fly", "fly one episode with a backend and print its pose errors and timing"),
-    "eval": ("neuroflyer.apps.evaluate", "evaluate backends over seeded episodes and write results.json"),
+    "demo": ("neuroflyer.apps.demo", "fly the ANN and the SDNN in Lava on both tasks; print Tables I and II"),
+    "eval": ("neuroflyer.apps.evaluate", "evaluate backends over seeded episodes and write the report"),
     "train": ("neuroflyer.apps.train", "train the PPO actor-critic with rsl-rl"),
     "export": ("neuroflyer.apps.export", "convert a trained actor into a netx SDNN file"),
     "verify": ("neuroflyer.apps.verify", "check the fast emulator against netx in Lava, bit for bit"),

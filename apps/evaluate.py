@@ -1,15 +1,29 @@
-"""``neuroflyer eval``: fly every (backend, task) over the same seeds and write ``DIR/results.json``."""
+"""``neuroflyer eval``: fly every (backend, task) over the same seeds and write the paper's results section.
+
+``DIR`` receives ``results.json`` (every metric as mean, SD and median per backend and task),
+``trajectories.npz``, Tables I and II (Markdown and CSV, the paper's rows beside ours), the figures and
+``report.md`` (``neuroflyer.apps.report``). Episodes are appended to ``DIR/episodes.jsonl`` as they finish, so a
+run stopped by Ctrl-C, SIGTERM, a diverged simulation or a failed Lava run still writes the report of what
+finished, and ``--resume`` flies only the rest. Every input and output path is checked before anything flies.
+"""
 
 from __future__ import annotations
 
 import argparse
-import json
+import math
 import sys
-import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from neuroflyer.apps.backends import BACKENDS, BATCHED_BACKENDS
+from neuroflyer.apps.backends import BACKENDS, LAVA_BACKENDS, SDNN_BACKENDS
 from neuroflyer.envs.config import TASKS
+from neuroflyer.errors import NeuroflyerError
+
+DEFAULT_BACKENDS = "torch,emulator,lava-cpu"
+
+
+class EvalError(NeuroflyerError, ValueError):
+    """A bad argument of ``eval`` or ``demo``; found before anything flies."""
 
 
 def add_dynamics_args(parser: argparse.ArgumentParser) -> None:
@@ -22,8 +36,25 @@ def add_dynamics_args(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def dynamics_scales(args: argparse.Namespace) -> dict:
+    """The three scales of ``add_dynamics_args``; each must be a finite number above 0 (None: nominal)."""
+    scales = {
+        "mass_scale": args.mass_scale,
+        "inertia_scale": args.inertia_scale,
+        "thrust_scale": args.thrust_scale,
+    }
+    for name, value in scales.items():
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise EvalError(f"--{name.replace('_', '-')} must be a finite number above 0, not {value}")
+    return scales
+
+
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--backends", default="pd,torch", help=f"comma-separated, from {','.join(BACKENDS)}")
+    parser.add_argument(
+        "--backends",
+        default=DEFAULT_BACKENDS,
+        help=f"comma-separated, from {','.join(BACKENDS)} (default {DEFAULT_BACKENDS})",
+    )
     parser.add_argument("--tasks", default="undock,random", help=f"comma-separated, from {','.join(TASKS)}")
     parser.add_argument("--seeds", type=int, default=10, help="episodes per (backend, task) (default 10)")
     parser.add_argument("--seed-offset", type=int, default=0, help="first episode seed (default 0)")
@@ -33,101 +64,256 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--net", type=Path, default=None, help="netx file for SDNN backends (default: shipped)"
     )
+    parser.add_argument("--device", choices=("cpu", "cuda"), default="cpu", help="torch device of the ANN")
     parser.add_argument(
-        "--out", type=Path, default=Path("out/eval"), help="output directory (default out/eval)"
+        "--out", type=Path, default=Path("out/eval"), help="report directory (default out/eval)"
+    )
+    parser.add_argument("--overwrite", action="store_true", help="replace a report already in --out")
+    parser.add_argument("--resume", action="store_true", help="fly only the episodes --out does not hold yet")
+    parser.add_argument(
+        "--report-only", action="store_true", help="redraw the report in --out from its episodes; fly nothing"
+    )
+    parser.add_argument(
+        "--publish", type=Path, default=None, help="also copy tables, figures, results to DIR"
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--no-figures", action="store_true", help="tables, results.json and trajectories only"
     )
     add_dynamics_args(parser)
+    from neuroflyer.apps.conditions import add_condition_args, add_steps_per_control_arg
+
+    add_condition_args(parser, scales=False)
+    add_steps_per_control_arg(parser)
+    parser.add_argument(
+        "--stress",
+        action="store_true",
+        help="fly the stress suite instead (neuroflyer.apps.stress): --out/stress.json, stress.md",
+    )
+    loihi = parser.add_argument_group("loihi2 backend (needs lava-loihi)")
+    from neuroflyer.apps.report.loihi2 import CHIP_GENERATIONS, Loihi2Options
+
+    defaults = Loihi2Options()
+    loihi.add_argument(
+        "--loihi-gen", choices=CHIP_GENERATIONS, default=defaults.loihi_gen, help="chip generation"
+    )
+    loihi.add_argument("--partition", default=None, help="SLURM partition (e.g. kp, oheogulch)")
+    loihi.add_argument("--board", default=None, help="SLURM board name instead of a partition")
+    loihi.add_argument("--loihi-host", default=None, help="board host address over Ethernet (no SLURM)")
+    loihi.add_argument("--loihi-chips", type=int, default=None, help="chips on the board (default: 8 on kp)")
+    loihi.add_argument(
+        "--loihi-power-steps",
+        type=int,
+        default=defaults.power_steps,
+        help="Lava steps of each power pass (0: none)",
+    )
 
 
-def evaluate(
-    backends: list[str],
-    tasks: list[str],
-    seeds: list[int],
-    policy: Path | None = None,
-    net: Path | None = None,
-    scales: dict | None = None,
-    progress=print,
-) -> list[dict]:
-    """One record per (backend, task) with the metric statistics and the per-episode summaries."""
-    from neuroflyer.apps.controllers import make_controller
-    from neuroflyer.envs import eval_env_config, fly
+@dataclass
+class EvalPlan:
+    """A checked evaluation: everything ``execute`` needs, every path already proven usable."""
 
-    records = []
-    for backend in backends:
-        for task in tasks:
-            env_cfg = eval_env_config(task, **(scales or {}))
-            t0 = time.perf_counter()
-            if backend in BATCHED_BACKENDS:
-                path = policy if backend == "torch" else net
-                controller = make_controller(backend, path, len(seeds), env_cfg)
-                episodes = fly(controller, env_cfg, seeds)
-            else:
-                from neuroflyer.apps.closed_loop import fly_lava_episodes
+    backends: list[str]
+    tasks: list[str]
+    seeds: list[int]
+    out: Path
+    scales: dict = field(default_factory=dict)
+    policy: Path | None = None
+    net: Path | None = None
+    device: str = "cpu"
+    overwrite: bool = False
+    resume: bool = False
+    report_only: bool = False
+    publish: Path | None = None
+    progress: bool = True
+    figures: bool = True
+    loihi2: object = None
+    command: str = "eval"
+    steps_per_control: int | None = None
 
-                episodes = fly_lava_episodes(backend, net, env_cfg, seeds, progress=progress)
-            stats = metric_stats(episodes)
-            records.append(
-                {
-                    "backend": backend,
-                    "task": task,
-                    "num_episodes": len(episodes),
-                    "seeds": [int(s) for s in seeds],
-                    **stats,
-                    "wall_s": time.perf_counter() - t0,
-                    "episodes": [e.summary() for e in episodes],
-                }
-            )
-            progress(
-                f"{backend:>9} {task:>7}: final {100 * stats['final_position_m']['median']:.3f} cm "
-                f"{stats['final_orientation_deg']['median']:.3f} deg (median), "
-                f"success {100 * stats['success_rate']['mean']:.1f} %"
-            )
-    return records
+    def config(self) -> dict:
+        return {
+            "command": self.command,
+            "backends": self.backends,
+            "tasks": self.tasks,
+            "seeds": self.seeds,
+            "scales": self.scales,
+            "policy": str(self.policy) if self.policy else None,
+            "net": str(self.net) if self.net else None,
+            "device": self.device,
+            "loihi2": self.loihi2.as_dict() if "loihi2" in self.backends else None,
+        }
 
 
-def _split(value: str, allowed: tuple[str, ...], what: str) -> list[str]:
+def split(value: str, allowed: tuple[str, ...], what: str) -> list[str]:
     items = [v.strip() for v in value.split(",") if v.strip()]
     bad = [v for v in items if v not in allowed]
     if bad or not items:
-        raise SystemExit(
-            f"neuroflyer eval: unknown {what} {bad or value!r}; choose from {', '.join(allowed)}"
+        raise EvalError(f"unknown {what} {', '.join(bad) or repr(value)}; choose from {', '.join(allowed)}")
+    return list(dict.fromkeys(items))
+
+
+def plan_from_args(args: argparse.Namespace) -> EvalPlan:
+    from neuroflyer.apps.conditions import check_steps_per_control, conditions_from_args
+    from neuroflyer.apps.report.loihi2 import Loihi2Options
+
+    if args.seeds < 1:
+        raise EvalError(f"--seeds must be at least 1, not {args.seeds}")
+    if args.seed_offset < 0:
+        raise EvalError(f"--seed-offset must be 0 or more, not {args.seed_offset}")
+    if args.loihi_power_steps < 0 or (args.loihi_chips is not None and args.loihi_chips < 1):
+        raise EvalError("--loihi-power-steps must be 0 or more and --loihi-chips at least 1")
+    backends = split(args.backends, BACKENDS, "backend")
+    conditions = conditions_from_args(args)
+    k = check_steps_per_control(args.steps_per_control, backends, conditions.get("action_delay", 0))
+    return EvalPlan(
+        backends=backends,
+        steps_per_control=k,
+        tasks=split(args.tasks, TASKS, "task"),
+        seeds=list(range(args.seed_offset, args.seed_offset + args.seeds)),
+        out=args.out,
+        scales={**dynamics_scales(args), **conditions},
+        policy=args.policy,
+        net=args.net,
+        device=args.device,
+        overwrite=args.overwrite,
+        resume=args.resume,
+        report_only=args.report_only,
+        publish=args.publish,
+        progress=not args.no_progress,
+        figures=not args.no_figures,
+        loihi2=Loihi2Options(
+            loihi_gen=args.loihi_gen,
+            partition=args.partition,
+            board=args.board,
+            host=args.loihi_host,
+            num_chips=args.loihi_chips,
+            power_steps=args.loihi_power_steps,
+        ),
+    )
+
+
+def check(plan: EvalPlan) -> None:
+    """Refuse, before anything flies, what cannot run: backends, device, input files, output directories."""
+    from neuroflyer.apps.report.store import check_output_dir
+
+    if plan.overwrite and plan.resume:
+        raise EvalError("--overwrite and --resume contradict each other; pick one")
+    if not plan.report_only:
+        from neuroflyer.apps.run_configs import require_backend
+
+        for backend in plan.backends:
+            if backend in LAVA_BACKENDS:
+                require_backend(backend)
+        if plan.device == "cuda":
+            import torch
+
+            if not torch.cuda.is_available():
+                raise EvalError("--device cuda: torch sees no CUDA GPU here; use --device cpu")
+        if "torch" in plan.backends:
+            from neuroflyer.models.actor import load_policy
+            from neuroflyer.models.shipped import DEFAULT_POLICY
+
+            load_policy(plan.policy or DEFAULT_POLICY)
+        if any(b in SDNN_BACKENDS for b in plan.backends):
+            from neuroflyer.apps.closed_loop import load_checked
+
+            load_checked(plan.net)
+    plan.out = check_output_dir(plan.out, overwrite=plan.overwrite, resume=plan.resume or plan.report_only)
+    if plan.report_only and not (plan.out / "episodes.jsonl").is_file():
+        raise EvalError(f"--report-only: {plan.out} holds no episodes.jsonl to report from")
+    if plan.publish is not None:
+        plan.publish = check_output_dir(plan.publish, overwrite=True)
+    if plan.resume:
+        _check_resumable(plan)
+
+
+def _check_resumable(plan: EvalPlan) -> None:
+    from neuroflyer.apps.report.store import read_manifest
+
+    old = read_manifest(plan.out)
+    if old is None:
+        return
+    new = plan.config()
+    differ = [k for k in ("scales", "policy", "net", "device") if old.get(k) != new.get(k)]
+    if differ:
+        raise EvalError(f"--resume: {plan.out} was flown with other {', '.join(differ)}; use another --out")
+
+
+def execute(plan: EvalPlan) -> list[dict]:
+    """Fly what is missing, write the report (also after a stop, from what finished), return the results."""
+    from neuroflyer.apps.report.flights import FlightJob, FlightOptions, fly_jobs
+    from neuroflyer.apps.report.report import publish, write_report
+    from neuroflyer.apps.report.store import EpisodeLog, clear_report, episode_key, write_manifest
+    from neuroflyer.envs import eval_env_config
+
+    if plan.overwrite:
+        clear_report(plan.out)
+    log = EpisodeLog(plan.out)
+    config = plan.config()
+    if not plan.report_only:
+        if "loihi2" in plan.backends:
+            from neuroflyer.apps.report.loihi2 import apply_host
+
+            apply_host(plan.loihi2)
+        write_manifest(plan.out, config)
+        done = {episode_key(r) for r in log.read() if r["complete"]}
+        jobs = [
+            FlightJob(b, t, eval_env_config(t, **plan.scales), plan.seeds)
+            for b in plan.backends
+            for t in plan.tasks
+        ]
+        options = FlightOptions(
+            policy=plan.policy,
+            net=plan.net,
+            device=plan.device,
+            loihi2=plan.loihi2,
+            steps_per_control=plan.steps_per_control,
         )
-    return items
+        try:
+            fly_jobs(jobs, options, log, done, progress=plan.progress)
+        except BaseException:
+            records = log.read()
+            if records:
+                write_report(plan.out, records, config, figures_on=plan.figures)
+                n = sum(r["complete"] for r in records)
+                print(f"wrote the report of the {n} finished episode(s) to {plan.out}", file=sys.stderr)
+            raise
+    report = write_report(plan.out, log.read(), config, figures_on=plan.figures)
+    if plan.publish is not None:
+        publish(plan.out, plan.publish)
+    return report["results"]
+
+
+def print_summary(results: list[dict], out: Path) -> None:
+    for r in results:
+        fp, fo, sr = r["final_position_m"], r["final_orientation_deg"], r["success_rate"]
+        if fp is None:
+            continue
+        print(
+            f"{r['backend']:>9} {r['task']:>7}: final {100 * fp['median']:.3f} cm {fo['median']:.3f} deg (median), "
+            f"success {100 * sr['mean']:.1f} % of {r['num_episodes']}"
+        )
+    print(f"report: {out / 'report.md'}", file=sys.stderr)
 
 
 def run(args: argparse.Namespace) -> int:
-    backends = _split(args.backends, BACKENDS, "backend")
-    tasks = _split(args.tasks, TASKS, "task")
-    if args.seeds < 1:
-        raise SystemExit("neuroflyer eval: --seeds must be at least 1")
-    seeds = list(range(args.seed_offset, args.seed_offset + args.seeds))
-    scales = {
-        "mass_scale": args.mass_scale,
-        "inertia_scale": args.inertia_scale,
-        "thrust_scale": args.thrust_scale,
-    }
-    args.out.mkdir(parents=True, exist_ok=True)
-    records = evaluate(backends, tasks, seeds, args.policy, args.net, scales)
-    out = args.out / "results.json"
-    out.write_text(json.dumps({"scales": scales, "results": records}, indent=2))
-    print(f"wrote {out}", file=sys.stderr)
+    plan = plan_from_args(args)
+    if args.stress:
+        from neuroflyer.apps.stress import run_from_args
+
+        return run_from_args(args, plan.backends, plan.seeds, plan.tasks)
+    check(plan)
+    results = execute(plan)
+    print_summary(results, plan.out)
     return 0
 
 
 def metric_stats(episodes) -> dict:
-    """Mean, standard deviation and median of each pose metric over episodes, plus the success rate."""
-    import numpy as np
-
+    """Mean, SD and median of each pose metric over ``Episode`` objects, plus the success rate."""
+    from neuroflyer.apps.report.metrics import stats
     from neuroflyer.envs.episode import SCALAR_METRICS
 
-    out = {}
-    for key in SCALAR_METRICS:
-        values = np.array([getattr(e, key) for e in episodes])
-        out[key] = {
-            "mean": float(values.mean()),
-            "sd": float(values.std()),
-            "median": float(np.median(values)),
-        }
-    success = np.array([e.success for e in episodes], dtype=float)
-    out["success_rate"] = {"mean": float(success.mean()), "sd": float(success.std())}
+    out = {key: stats([getattr(e, key) for e in episodes]) for key in SCALAR_METRICS}
+    out["success_rate"] = stats([float(e.success) for e in episodes])
     return out

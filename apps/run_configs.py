@@ -50,39 +50,43 @@ class Loihi2Profilers:
     """``lava.utils.loihi2_profiler.Loihi2Power``: board power over the run."""
     execution_time: Any
     """``lava.utils.loihi2_profiler.Loihi2ExecutionTime``: chip time per step and per phase."""
+    num_chips: int = 1
+    """Chips on the board (their static power is measured together)."""
+    active_chips: int = 1
+    """Chips the network occupies."""
 
     def summary(self) -> dict:
-        """The profilers' headline figures (microseconds and watts, as lava-loihi reports them)."""
-        import numpy as np
+        """Intel's benchmark figures: power per rail with idle chips subtracted, energy and time per step."""
+        from neuroflyer.apps.report.loihi2 import power_figures
 
-        out = {}
-        for key, obj, attr in (
-            ("chip_us_per_step", self.execution_time, "avg_time_per_step"),
-            ("total_power_w", self.power, "total_power"),
-            ("static_power_w", self.power, "static_total_power"),
-        ):
-            value = getattr(obj, attr, None)
-            if value is not None:
-                out[key] = float(np.mean(value))
-        return out
+        return {"loihi2": power_figures(self.power, self.execution_time, self.num_chips, self.active_chips)}
 
 
 def loihi2_config(num_steps: int):
-    """``Loihi2HwCfg`` with lava-loihi's power and execution-time profilers switched on.
+    """``Loihi2HwCfg``, with lava-loihi's power and execution-time profilers unless this is a timing pass.
 
-    Written against lava-loihi's documented interface (the lava-dl netx hardware tests and PilotNet
-    benchmark), not run here: lava-loihi is not installable without INRC access.
+    The options (board, chips) and whether to profile come from ``neuroflyer.apps.report.loihi2``'s session
+    (default: profilers on). Written against lava-loihi's documented interface (the lava-dl netx hardware
+    tests and PilotNet benchmark), not run here: lava-loihi is not installable without INRC access.
 
     Returns:
-        ``(run_cfg, Loihi2Profilers)``.
+        ``(run_cfg, Loihi2Profilers or None)``.
     """
     require_backend("loihi2")
     from lava.magma.core.run_configs import Loihi2HwCfg
+
+    from neuroflyer.apps.report.loihi2 import current_session, execution_time_profiler
+
+    options, profile = current_session()
+    if not profile:
+        return Loihi2HwCfg(select_sub_proc_model=True), None
     from lava.utils import loihi2_profiler
 
     profilers = Loihi2Profilers(
         power=loihi2_profiler.Loihi2Power(num_steps=num_steps),
-        execution_time=loihi2_profiler.Loihi2ExecutionTime(buffer_size=num_steps),
+        execution_time=execution_time_profiler(num_steps),
+        num_chips=options.chips,
+        active_chips=options.active_chips,
     )
     # netx blocks are SubProcessModels over lava.proc processes that lava-loihi maps onto neurocores.
     cfg = Loihi2HwCfg(select_sub_proc_model=True, callback_fxs=[profilers.power, profilers.execution_time])
