@@ -141,6 +141,7 @@ class EvalPlan:
             "policy": str(self.policy) if self.policy else None,
             "net": str(self.net) if self.net else None,
             "device": self.device,
+            "steps_per_control": self.steps_per_control,
             "loihi2": self.loihi2.as_dict() if "loihi2" in self.backends else None,
         }
 
@@ -235,7 +236,9 @@ def _check_resumable(plan: EvalPlan) -> None:
     if old is None:
         return
     new = plan.config()
-    differ = [k for k in ("scales", "policy", "net", "device") if old.get(k) != new.get(k)]
+    differ = [
+        k for k in ("scales", "policy", "net", "device", "steps_per_control") if old.get(k) != new.get(k)
+    ]
     if differ:
         raise EvalError(f"--resume: {plan.out} was flown with other {', '.join(differ)}; use another --out")
 

@@ -64,6 +64,7 @@ def sdnn_activity(
         "synops_per_layer_per_lava_step": dict(zip(counts.names, map(float, counts.synops), strict=True)),
         "replay_actions_match": bool(np.array_equal(replayed, np.asarray(actions, dtype=np.float64))),
         "limit_violations": _limit_violations(em),
+        "sigma_delta_model": getattr(em, "sigma_delta", None),
     }
 
 

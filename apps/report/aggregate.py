@@ -70,6 +70,8 @@ def _result(key: tuple[str, str, str], records: list[dict]) -> dict:
         r["activity"].get("replay_actions_match") for r in done if "replay_actions_match" in r["activity"]
     ]
     out["activity_replay_matches"] = f"{sum(map(bool, replay))}/{len(replay)}" if replay else None
+    models = {r["activity"].get("sigma_delta_model") for r in done} - {None}
+    out["sigma_delta_model"] = ", ".join(sorted(models)) if models else None
     out["episodes"] = [{"seed": r["seed"], **r["summary"], **_perf_summary(r["perf"])} for r in done]
     return out
 

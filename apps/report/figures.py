@@ -176,12 +176,12 @@ def synops_figure(records: list[dict], path: Path, device: str = "cpu") -> Path 
         if dense:
             ax.axhline(dense, color="k", ls="--", lw=1, label=f"dense ANN: {dense:.0f} MACs per evaluation")
         ax.set_yscale("symlog", linthresh=10)
-        ax.set_ylim(bottom=0)
+        ax.set_ylim(bottom=0, top=(dense or 1e3) * 30)  # headroom above the dense line for the legend
         ax.set_title(task)
         ax.set_xlabel("time [s]")
         ax.set_ylabel("synaptic operations per Lava step")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=7, loc="upper right")
     fig.suptitle(
         "SDNN synaptic operations per Lava step (counted by the bit-exact emulator replay)", fontsize=11
     )

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import io
+import textwrap
 
 from neuroflyer.apps.report import paper
 
@@ -141,7 +142,7 @@ def markdown(results: list[dict], which: int, device: str = "cpu") -> str:
                 cells.append(mean_sd(*v))
         lines.append("| " + " | ".join(cells) + " |")
     note = TABLE1_NOTE.format(paper=paper.PAPER) if which == 1 else TABLE2_NOTE
-    return "\n".join([*lines, "", note, ""])
+    return "\n".join([*lines, "", textwrap.fill(note, width=110, break_on_hyphens=False), ""])
 
 
 def csv_text(results: list[dict], which: int, device: str = "cpu") -> str:
