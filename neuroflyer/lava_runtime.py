@@ -2,27 +2,33 @@
 
 lava 0.10.0 stops cleanly only after a run that succeeded: a model process that raises leaves the others
 blocked, ``wait()`` never returns and ``stop()`` hangs. ``run_graph`` watches the model processes while it waits,
-turns a child's exception into a ``LavaRunError`` naming the original cause, and makes sure no forked model
-process outlives it, whatever happened (Ctrl-C included).
+turns a child's exception into a ``LavaRunError`` naming the original cause, and makes sure none of the
+processes its runtime forked outlives it, whatever happened: a failure, Ctrl-C, SIGTERM or SIGHUP (through
+``neuroflyer.signals.terminate_as_interrupt``), or even SIGKILL of this process (the children are forked with
+a death signal). Lava's private runtime attributes are reached only through ``neuroflyer.compat.lava``.
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
-import signal
+import multiprocessing.connection
 import threading
 import time
 from collections.abc import Callable
-from contextlib import contextmanager
 from typing import Any, TypeVar
 
+from neuroflyer.compat import lava
 from neuroflyer.errors import NeuroflyerError
+from neuroflyer.signals import Terminated, children_die_with_parent, deferred
 
 T = TypeVar("T")
 
 
 STOP_TIMEOUT_S = 10.0
 """How long a healthy runtime gets to stop before its model processes are terminated."""
+
+END_TIMEOUT_S = 2.0
+"""How long terminated model processes get to exit before they are killed."""
 
 
 class _Measured:
@@ -52,11 +58,18 @@ class LavaInterrupted(_Measured, KeyboardInterrupt):
     """Ctrl-C during a Lava run; still a KeyboardInterrupt, so command lines exit as for any interrupt."""
 
 
+class LavaTerminated(LavaInterrupted, Terminated):
+    """SIGTERM or SIGHUP during a Lava run (under ``terminate_as_interrupt``); carries ``signum`` like
+    ``Terminated``, so a command line exits with 128 + signum."""
+
+
 def run_graph(root, run_cfg, num_steps: int, read: Callable[[], T]) -> tuple[T, dict]:
     """Compile, start and run the graph ``root`` belongs to for ``num_steps``, ``read`` it, and always clean up.
 
-    One ``run(RunSteps(num_steps))``. Whatever happens, the runtime is stopped and every model process forked
-    for it is gone when this returns or raises (``shutdown``).
+    One ``run(RunSteps(num_steps))``. Whatever happens, the runtime is stopped and every process it forked is
+    gone when this returns or raises (``shutdown``). A stop signal that arrives while the model processes are
+    being forked is raised as soon as they all exist, so it still ends the run. Call it from the thread that
+    stays until it returns (the children's death signal follows the thread that forked them).
 
     Args:
         root: any process of the graph.
@@ -69,19 +82,21 @@ def run_graph(root, run_cfg, num_steps: int, read: Callable[[], T]) -> tuple[T, 
         ``run_s``, ``lava_steps`` and ``ms_per_lava_step``.
 
     Raises:
+        UnsupportedVersion: lava-nc is not the version ``neuroflyer.compat.lava`` was written for.
         LavaRunError: a model process failed (its exception's type and message are in the error's message and
-            attributes, its traceback in ``child_traceback``), or compiling failed.
-        LavaInterrupted: Ctrl-C.
+            attributes, its traceback in ``child_traceback``), or compiling or starting failed.
+        LavaInterrupted: Ctrl-C; ``LavaTerminated`` (also a ``Terminated``) for SIGTERM or SIGHUP.
     """
     from lava.magma.core.run_conditions import RunSteps
 
-    before = set(mp.active_children())
+    lava.require()
     healthy = True
     try:
         t0 = time.perf_counter()
         executable = root.compile(run_cfg)
         t1 = time.perf_counter()
-        with _sigint_ignored_in_children():
+        # Held back while forking: interrupted there, lava could lose track of a child it has just forked.
+        with deferred(), children_die_with_parent():
             root.create_runtime(executable=executable)
         t2 = time.perf_counter()
         root.run(condition=RunSteps(num_steps=num_steps, blocking=False))
@@ -92,7 +107,9 @@ def run_graph(root, run_cfg, num_steps: int, read: Callable[[], T]) -> tuple[T, 
         healthy = False
         raise _run_error(exc, root.runtime) from exc
     finally:
-        shutdown(root, before, healthy)
+        # A signal during clean-up waits for it; after a failure the run is ending anyway.
+        with deferred(raise_after=healthy):
+            shutdown(root, healthy)
     timing = {
         "compile_s": t1 - t0,
         "startup_s": t2 - t1,
@@ -103,37 +120,55 @@ def run_graph(root, run_cfg, num_steps: int, read: Callable[[], T]) -> tuple[T, 
     return result, timing
 
 
-def shutdown(root, before: set, healthy: bool) -> None:
-    """Stop the runtime, then make sure no model process forked for it outlives this call.
+def shutdown(root, healthy: bool) -> None:
+    """Stop the runtime and make sure none of the processes it forked outlives this call.
 
-    A run that finished is stopped through Lava's ``stop()``. After a failure or a Ctrl-C that cannot work in
-    lava 0.10.0 (the runtime services have exited or are blocked, and an interrupted ``wait`` may still hold
-    their channel), so the remaining model processes are terminated and the message infrastructure (shared
-    memory) is shut down directly. lava 0.10.0 has no public call for that; the private attributes
-    used are those of ``lava.magma.runtime.runtime.Runtime``.
+    A run that finished is stopped through Lava's ``stop()``. After a failure or an interrupt that cannot
+    work in lava 0.10.0 (the runtime services have exited or are blocked, and an interrupted ``wait`` may
+    still hold their channel), so the runtime's own model processes are terminated (killed if they linger),
+    its shared memory is released, and it is marked stopped (its ``__del__`` would otherwise try ``stop()``
+    again and block). Processes this runtime did not fork are left alone. Nothing here raises: a clean-up
+    step that fails must not replace the error that ended the run.
+
+    Args:
+        root: any process of the graph.
+        healthy: the run finished; try Lava's own ``stop()`` first.
     """
     runtime = root.runtime
-    if runtime is not None:
-        stopped = healthy and _call_with_timeout(runtime.stop, STOP_TIMEOUT_S)
-        if not stopped:
-            infra = getattr(runtime, "_messaging_infrastructure", None)
-            for actor in getattr(infra, "actors", []):
-                if _alive(actor):
-                    actor.terminate()
-            _call_with_timeout(infra.stop, STOP_TIMEOUT_S)
-            watchdog = getattr(runtime, "_watchdog_manager", None)
-            if watchdog is not None:
-                _call_with_timeout(watchdog.stop, STOP_TIMEOUT_S)
-            # Process.__del__ calls stop() again; a runtime marked stopped only re-runs the idempotent shutdowns.
-            runtime._is_started = runtime._is_running = False
-    for child in set(mp.active_children()) - before:
-        child.join(timeout=1.0)
-        if child.is_alive():
-            child.terminate()
-            child.join(timeout=1.0)
-        if child.is_alive():
-            child.kill()
-            child.join(timeout=1.0)
+    if runtime is None:
+        return
+    if healthy and _call_with_timeout(runtime.stop, STOP_TIMEOUT_S):
+        return
+    _end(lava.model_processes(runtime), END_TIMEOUT_S)
+    _call_with_timeout(lambda: lava.release_shared_memory(runtime), STOP_TIMEOUT_S)
+    _call_with_timeout(lambda: lava.stop_watchdog(runtime), STOP_TIMEOUT_S)
+    lava.mark_stopped(runtime)
+
+
+def _end(processes: list, timeout: float) -> None:
+    """Terminate the live ``processes``, wait up to ``timeout`` for them, kill what is left and reap it."""
+    alive = [p for p in processes if _alive(p)]
+    for signal_them in ("terminate", "kill"):
+        for process in alive:
+            try:
+                getattr(process, signal_them)()
+            except (OSError, ValueError):  # it ended meanwhile
+                pass
+        _wait_for(alive, timeout)
+        alive = [p for p in alive if _alive(p)]
+        if not alive:
+            return
+
+
+def _wait_for(processes: list, timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    pending = [p for p in processes if _alive(p)]
+    while pending and time.monotonic() < deadline:
+        try:
+            mp.connection.wait([p.sentinel for p in pending], deadline - time.monotonic())
+        except (OSError, ValueError):
+            time.sleep(0.01)
+        pending = [p for p in pending if _alive(p)]
 
 
 class _ModelProcessEnded(RuntimeError):
@@ -158,7 +193,7 @@ def _wait(runtime, poll_s: float = 0.05, grace_s: float = 1.0) -> None:
 
     waiter = threading.Thread(target=target, name="lava-wait", daemon=True)
     waiter.start()
-    actors = runtime._messaging_infrastructure.actors
+    actors = lava.model_processes(runtime)
     ended_at = None
     while waiter.is_alive():
         waiter.join(poll_s)
@@ -174,7 +209,11 @@ def _wait(runtime, poll_s: float = 0.05, grace_s: float = 1.0) -> None:
 
 def _run_error(exc: BaseException, runtime) -> LavaRunError | LavaInterrupted:
     """Turn what this process saw into an error that names the original cause."""
-    child = _child_exception(runtime) if runtime is not None else None
+    child = lava.child_exception(runtime)
+    if isinstance(exc, Terminated):
+        err = LavaTerminated(exc.signum)
+        err._set_cause("Terminated", str(exc))
+        return err
     if isinstance(exc, KeyboardInterrupt):
         err = LavaInterrupted("interrupted (Ctrl-C)")
         err._set_cause("KeyboardInterrupt", "interrupted")
@@ -187,19 +226,6 @@ def _run_error(exc: BaseException, runtime) -> LavaRunError | LavaInterrupted:
     err = LavaRunError(f"{cause_type}: {cause_message}")
     err._set_cause(cause_type, cause_message, tb)
     return err
-
-
-def _child_exception(runtime) -> tuple[BaseException, str] | None:
-    """The first exception a model process reported (lava only logs it and raises a generic RuntimeError)."""
-    infra = getattr(runtime, "_messaging_infrastructure", None)
-    for actor in getattr(infra, "actors", []):
-        try:
-            reported = actor.exception
-        except (OSError, EOFError, ValueError):
-            continue
-        if reported:
-            return reported
-    return None
 
 
 def _alive(process: mp.Process) -> bool:
@@ -224,19 +250,3 @@ def _call_with_timeout(fn: Callable[[], object], timeout: float) -> bool:
     thread.start()
     thread.join(timeout)
     return bool(outcome and outcome[0])
-
-
-@contextmanager
-def _sigint_ignored_in_children():
-    """Fork the model processes with SIGINT ignored, so Ctrl-C reaches only this process, which stops them.
-
-    Otherwise a terminal's Ctrl-C kills every model process mid-step and the runtime can no longer be stopped.
-    """
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)

@@ -1,13 +1,9 @@
 """The Lava closed loop: bit-exact against the emulator closed loop, the loihi2 refusal, and failures that
-stop the runtime, name their cause, keep what was measured and leave no model process behind."""
+stop the runtime, name their cause, keep what was measured and leave no model process behind (the runner's
+own failures, Ctrl-C and stop signals: tests/test_lava_runtime.py)."""
 
 import dataclasses
 import multiprocessing as mp
-import os
-import signal
-import subprocess
-import sys
-import textwrap
 import time
 from pathlib import Path
 
@@ -20,11 +16,10 @@ from neuroflyer.apps.closed_loop import fly_lava_episodes
 from neuroflyer.apps.controllers import DEFAULT_NET, EmulatorController
 from neuroflyer.apps.run_configs import BackendUnavailable, loihi2_available
 from neuroflyer.envs import eval_env_config, fly
-from neuroflyer.lava_runtime import LavaRunError, run_graph
+from neuroflyer.lava_runtime import LavaRunError
 from neuroflyer.models.actor import make_actor
 from neuroflyer.netx.convert import convert_actor
 from neuroflyer.netx.errors import NetxError
-from neuroflyer.netx.run_config import sim_config
 
 
 @pytest.fixture(scope="module")
@@ -114,71 +109,6 @@ def test_simulation_blow_up_stops_cleanly_and_keeps_the_partial_episode(net_path
     assert err.episodes == [err.partial]
     assert lava_children() == [], "model processes outlived the failed run"
     assert time.perf_counter() - start < 30, "cleanup must not wait out timeouts"
-
-
-def test_exception_in_an_adapter_is_surfaced(net_path):
-    from lava.proc.io import sink, source
-
-    from neuroflyer.processes.quantize.process import Quantize
-
-    obs = np.zeros((12, 6))
-    obs[4, 3] = np.nan
-    src = source.RingBuffer(data=obs)
-    quantize = Quantize(shape=(12,), input_gain=1.0)
-    out = sink.RingBuffer(shape=(12,), buffer=6)
-    src.s_out.connect(quantize.inp)
-    quantize.out.connect(out.a_in)
-    cfg = sim_config(
-        extra={source.RingBuffer: source.PySendModelFloat, sink.RingBuffer: sink.PyReceiveModelFixed}
-    )
-    with pytest.raises(LavaRunError, match="non-finite observation at Lava step 4") as info:
-        run_graph(src, cfg, 6, lambda: out.data.get())
-    assert info.value.cause_type == "ValueError"
-    assert lava_children() == []
-
-
-def test_ctrl_c_stops_the_run_and_keeps_the_flown_steps(net_path, tmp_path):
-    script = tmp_path / "fly.py"
-    script.write_text(
-        textwrap.dedent(
-            f"""
-            import dataclasses
-            from neuroflyer.apps.closed_loop import fly_lava_episodes
-            from neuroflyer.lava_runtime import LavaInterrupted
-            from neuroflyer.envs import eval_env_config
-            cfg = dataclasses.replace(eval_env_config("undock"), episode_length=100000)
-            try:
-                fly_lava_episodes("lava-cpu", {str(net_path)!r}, cfg, [0])
-            except LavaInterrupted as exc:
-                print("INTERRUPTED", len(exc.partial.actions), exc, flush=True)
-            """
-        )
-    )
-    proc = subprocess.Popen(
-        [sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
-    )
-    parent = psutil.Process(proc.pid)
-    try:
-        deadline = time.time() + 60
-        while len(parent.children()) < 5 and time.time() < deadline:  # the model processes are forked
-            time.sleep(0.2)
-        time.sleep(1.0)  # let it fly some control steps
-        forked = [
-            c for c in parent.children(recursive=True) if "resource_tracker" not in " ".join(c.cmdline())
-        ]
-        assert len(forked) >= 5, "the Lava run did not start"
-        os.kill(proc.pid, signal.SIGINT)
-        output, _ = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 0, output
-    line = next((ln for ln in output.splitlines() if ln.startswith("INTERRUPTED")), None)
-    assert line is not None, output
-    assert int(line.split()[1]) > 0, "no control step was kept"
-    assert "interrupted" in line
-    alive = [c for c in forked if c.is_running() and c.status() != psutil.STATUS_ZOMBIE]
-    assert alive == [], f"left behind: {alive}"
 
 
 @pytest.mark.slow

@@ -1,0 +1,81 @@
+"""lava-nc 0.10.0's ``Runtime``: the parts the safe runner (``neuroflyer.lava_runtime``) needs that have no public call.
+
+lava 0.10.0 stops a runtime cleanly only after a run that succeeded; after a failure or an interrupt its
+``stop()`` hangs (the runtime services have exited or are blocked). Ending such a run by hand needs:
+
+- ``model_processes``: the OS processes the runtime forked, one ``SystemProcess`` (an ``mp.Process``) per model
+  process and per runtime service, kept in ``Runtime._messaging_infrastructure.actors``.
+- ``child_exception``: what a model process raised; lava only logs it and raises a generic ``RuntimeError``, but
+  ``SystemProcess.exception`` holds the original exception and its traceback text.
+- ``release_shared_memory``: ``MultiProcessing.stop()`` joins the actors, then shuts down the shared-memory
+  manager that owns every ``/dev/shm/psm_*`` segment of the run's channels; where it raises, the manager is
+  shut down directly, so the segments are unlinked whatever happened.
+- ``stop_watchdog``: the port watchdog's manager (``Runtime._watchdog_manager``; a no-op unless
+  ``use_watchdog`` is compiled in) owns processes of its own.
+- ``mark_stopped``: ``Runtime.__del__`` calls ``stop()`` again while ``_is_started`` is set, which would block
+  on the dead runtime services; a runtime ended by hand is marked stopped.
+
+Each function accepts a runtime whose start-up failed part way (no message infrastructure yet, say) and then
+does nothing. Nothing else in the project touches a private attribute of lava-nc.
+"""
+
+from __future__ import annotations
+
+from neuroflyer.compat import require_version
+
+WRITTEN_FOR = "0.10.0"
+
+
+def require() -> None:
+    """Raise ``UnsupportedVersion`` unless lava-nc 0.10.0 is installed (the attributes below are its)."""
+    require_version("lava-nc", WRITTEN_FOR, "neuroflyer's Lava runtime shim")
+
+
+def _infrastructure(runtime):
+    return getattr(runtime, "_messaging_infrastructure", None) if runtime is not None else None
+
+
+def model_processes(runtime) -> list:
+    """The ``mp.Process`` objects this runtime forked (empty before its message infrastructure exists)."""
+    infra = _infrastructure(runtime)
+    return list(infra.actors) if infra is not None else []
+
+
+def child_exception(runtime) -> tuple[BaseException, str] | None:
+    """``(exception, traceback text)`` of the first model process that reported one, else None."""
+    for actor in model_processes(runtime):
+        try:
+            reported = actor.exception
+        except (OSError, EOFError, ValueError):  # its pipe is closed or broken: nothing to read
+            continue
+        if reported:
+            return reported
+    return None
+
+
+def release_shared_memory(runtime) -> None:
+    """Join the (already ended) model processes and unlink the run's shared memory; may raise."""
+    infra = _infrastructure(runtime)
+    if infra is None:
+        return
+    try:
+        infra.stop()
+    finally:
+        # stop() shuts the manager down last, so anything it raised before left the segments linked.
+        # lava's SharedMemoryManager.shutdown is idempotent (it drops its manager once shut down).
+        if infra.smm is not None:
+            infra.smm.shutdown()
+
+
+def stop_watchdog(runtime) -> None:
+    """Stop the watchdog manager's processes, if the runtime got as far as starting them; may raise."""
+    watchdog = getattr(runtime, "_watchdog_manager", None) if runtime is not None else None
+    if watchdog is not None:
+        watchdog.stop()
+
+
+def mark_stopped(runtime) -> None:
+    """Mark a runtime that was ended by hand as stopped, so that its ``__del__`` does not try again."""
+    if runtime is not None:
+        runtime._is_started = False
+        runtime._is_running = False
