@@ -165,7 +165,7 @@ def _wait_for(processes: list, timeout: float) -> None:
     pending = [p for p in processes if _alive(p)]
     while pending and time.monotonic() < deadline:
         try:
-            mp.connection.wait([p.sentinel for p in pending], deadline - time.monotonic())
+            mp.connection.wait([p.sentinel for p in pending], max(0.0, deadline - time.monotonic()))
         except (OSError, ValueError):
             time.sleep(0.01)
         pending = [p for p in pending if _alive(p)]
