@@ -69,7 +69,7 @@ def finetune_config(args: argparse.Namespace, sigma_delta: str):
     return cfg
 
 
-def model_of(args: argparse.Namespace, config) -> str:
+def model_of(args: argparse.Namespace) -> str:
     """The SigmaDelta model to train and fly: the command's ``--sigma-delta`` where it has one, else the chip's."""
     return getattr(args, "sigma_delta", None) or "chip"
 
@@ -104,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
     from neuroflyer.models.actor import load_policy
 
     config = export.check_arguments(args)
-    model = model_of(args, config)
+    model = model_of(args)
     config = dataclasses.replace(config, sigma_delta=model)
     ft_cfg = finetune_config(args, model)
     policy = load_policy(args.policy)

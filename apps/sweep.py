@@ -64,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
         raise NetxError(f"--seeds must be at least 1, got {args.seeds}")
     args.out = out_dir / "check.net"  # export's checks want a file path; each point writes its own
     base = export.check_arguments(args)
-    model = model_of(args, base)
+    model = model_of(args)
     base = dataclasses.replace(base, sigma_delta=model)
     ft_cfg = finetune_config(args, model) if args.finetune else None
     out_dir.mkdir(parents=True, exist_ok=True)

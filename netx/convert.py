@@ -26,7 +26,7 @@ from neuroflyer.netx.neuron_scales import neuron_scales
 from neuroflyer.netx.output_trim import with_trim
 from neuroflyer.netx.report import build_report
 from neuroflyer.netx.rescale import ScaleLimits, Scales, SdnnTarget, apply_scales, choose_scales
-from neuroflyer.netx.sigma_delta import DEFAULT_MODEL, check_model
+from neuroflyer.netx.sigma_delta import CORRECTED, DEFAULT_MODEL, check_model
 
 
 @dataclass
@@ -282,6 +282,8 @@ def convert_actor(
         hidden_thresholds=tuple(v / fp.WEIGHT_SCALE for v in vths),
         obs_limit=fp.INPUT_INT_LIMIT / (fp.WEIGHT_SCALE * scales.input_gain),
         sigma_delta_model=cfg.sigma_delta,
+        # Scales searched and trimmed on a SigmaDelta model no chip is known to run (netx.sigma_delta).
+        chip_unverified="corrected_sigma_delta" if cfg.sigma_delta == CORRECTED else "",
         source_sha256=source_sha256,
         source_path=str(source_path),
     )

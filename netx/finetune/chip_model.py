@@ -26,6 +26,7 @@ import torch
 from torch import nn
 
 from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.startup_ramp import ramp_factor
 
 MSG = float(1 << fp.MESSAGE_EXP)
 """Graded spikes are multiples of 2**-12 in float units."""
@@ -71,16 +72,10 @@ def quantize_8bit(w: torch.Tensor) -> torch.Tensor:
     return quantize(w, step=step).clamp(fp.WEIGHT_MIN / fp.WEIGHT_SCALE, fp.WEIGHT_MAX / fp.WEIGHT_SCALE)
 
 
-def ramp_factors(n_steps: int, ramp_steps: int) -> np.ndarray:
-    """min(1, t / ramp_steps) for Lava steps t = 1..n_steps (all ones without a ramp)."""
-    t = np.arange(1, n_steps + 1, dtype=np.float64)
-    return np.ones(n_steps) if ramp_steps <= 0 else np.minimum(1.0, t / ramp_steps)
-
-
 def quantized_inputs(obs: np.ndarray, gain: float, k: int, ramp_steps: int) -> np.ndarray:
     """(B, C, 12) observations per control step -> (B, C*K, 12) input integers per Lava step (as floats)."""
     obs = np.repeat(np.asarray(obs, dtype=np.float64), k, axis=1)
-    obs = obs * ramp_factors(obs.shape[1], ramp_steps)[None, :, None]
+    obs = obs * ramp_factor(np.arange(1, obs.shape[1] + 1), ramp_steps)[None, :, None]  # netx.startup_ramp
     q = np.rint(obs * (gain * IN_LSB))
     return np.clip(q, -fp.INPUT_INT_LIMIT, fp.INPUT_INT_LIMIT)
 

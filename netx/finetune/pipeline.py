@@ -7,6 +7,7 @@ from pathlib import Path
 
 from neuroflyer.netx.finetune.netx_file import read_params, write_params
 from neuroflyer.netx.finetune.train import FinetuneConfig, finetune
+from neuroflyer.netx.sigma_delta import CORRECTED
 
 
 def finetune_file(
@@ -22,5 +23,10 @@ def finetune_file(
     result = finetune(actor, params, cfg, progress=progress)
     block = {"config": dataclasses.asdict(cfg), "history": result.history}
     report = {**meta.report, "finetune": block}
-    write_params(result.params, meta, out, report=report, sigma_delta_model=cfg.sigma_delta)
+    unverified = (
+        "corrected_sigma_delta" if cfg.sigma_delta == CORRECTED else ""
+    )  # trained on a CPU-only model
+    write_params(
+        result.params, meta, out, report=report, sigma_delta_model=cfg.sigma_delta, chip_unverified=unverified
+    )
     return block

@@ -15,7 +15,8 @@ from neuroflyer.envs import eval_env_config, fly
 from neuroflyer.envs.episode import Controller
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.emulator import Emulator
-from neuroflyer.netx.finetune.chip_model import ChipParams, ramp_factors
+from neuroflyer.netx.finetune.chip_model import ChipParams
+from neuroflyer.netx.metadata import SdnnMetadata
 from neuroflyer.netx.network import SIGMA_DELTA, NetxNetwork, sdnn_from_arrays
 from neuroflyer.netx.sigma_delta import CHIP
 
@@ -31,38 +32,45 @@ def network_of(params: ChipParams) -> NetxNetwork:
     return net
 
 
+def metadata_of(params: ChipParams) -> SdnnMetadata:
+    """The host side of ``params`` as a file's metadata (what ``Emulator.act`` feeds and decodes with)."""
+    n_out, n_in = params.weights[-1].shape[0], params.weights[0].shape[1]
+    return SdnnMetadata(
+        obs_dim=n_in,
+        action_dim=n_out,
+        input_gain=params.input_gain,
+        output_scale=np.asarray(params.output_scale, dtype=np.float64),
+        output_bias=np.asarray(params.output_bias, dtype=np.float64),
+        layer_scales=tuple(1.0 for _ in params.biases),  # informational only; the file's own are kept
+        threshold=params.vth_mant[0] / fp.WEIGHT_SCALE,
+        input_threshold=params.input_vth_mant / fp.WEIGHT_SCALE,
+        steps_per_control=int(params.steps_per_control),
+        startup_ramp_steps=int(params.ramp_steps),
+        hidden_thresholds=tuple(m / fp.WEIGHT_SCALE for m in params.vth_mant),
+    )
+
+
 class ChipController(Controller):
-    """``params`` flown by the bit-exact emulator with the host's input schedule (ramp, saturation, K).
+    """``params`` flown by the bit-exact emulator through ``Emulator.act`` (ramp, saturation, K), as a file
+    holding them flies.
 
     Args:
         params: the network and host settings.
         batch: robots.
         sigma_delta: the SigmaDelta model (``neuroflyer.netx.sigma_delta``): ``chip`` or ``corrected``.
-        track_peaks: record the largest states and messages (for the limit check).
+        track_peaks: record the largest states and messages.
     """
 
     def __init__(self, params: ChipParams, batch: int, sigma_delta: str = CHIP, track_peaks: bool = False):
-        self.p = params
         self.emulator = Emulator(
-            network_of(params), batch=batch, sigma_delta=sigma_delta, track_peaks=track_peaks
+            network_of(params), batch, sigma_delta, metadata_of(params), track_peaks=track_peaks
         )
-        self._ramp = ramp_factors(max(params.ramp_steps, 1), params.ramp_steps)
-        self.saturated = 0
 
     def reset(self) -> None:
         self.emulator.reset()
-        self.t = 0
-        self.saturated = 0
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        for _ in range(self.p.steps_per_control):
-            f = self._ramp[self.t] if self.t < len(self._ramp) else 1.0
-            x, n_sat = fp.quantize_observation(np.asarray(obs) * f, input_gain=self.p.input_gain)
-            self.saturated += n_sat
-            y = self.emulator.step(x)
-            self.t += 1
-        a = np.asarray(y, dtype=np.float64) / float(1 << fp.OUTPUT_EXP) / self.p.output_scale
-        return np.clip(a + self.p.output_bias, -1.0, 1.0)
+        return self.emulator.act(obs)
 
 
 def fly_sdnn(params: ChipParams, task: str, seeds: Sequence[int], sigma_delta: str = CHIP, track_peaks=False):

@@ -80,8 +80,18 @@ def validation_score(episodes) -> tuple[float, dict]:
 
 
 def finetune(actor, params: ChipParams, cfg: FinetuneConfig | None = None, progress=print) -> FinetuneResult:
-    """Fine-tune ``params`` (from ``read_params`` of an exported file) against ``actor``."""
-    cfg = cfg or FinetuneConfig()
+    """Fine-tune ``params`` (from ``read_params`` of an exported file) against ``actor``.
+
+    Runs torch on one thread: the result is then the same on any machine with the same torch build (a
+    different summation order can move a weight across a quantization step).
+    """
+    from neuroflyer.models.threads import torch_threads
+
+    with torch_threads(1):
+        return _finetune(actor, params, cfg or FinetuneConfig(), progress)
+
+
+def _finetune(actor, params: ChipParams, cfg: FinetuneConfig, progress) -> FinetuneResult:
     torch.manual_seed(cfg.torch_seed)
     model = ChipSdnn(params, corrected=is_corrected(cfg.sigma_delta), learn_thresholds=cfg.threshold_lr > 0)
     groups = [{"params": [*model.weights, *model.biases, model.output_bias], "lr": cfg.lr}]

@@ -1,0 +1,85 @@
+"""The export's precision levers on the synthetic actor: per-layer thresholds, the start-up ramp, the output-bias
+trim, saturation before the gain and per-neuron scales."""
+
+import numpy as np
+import pytest
+import torch
+
+from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.convert import ConversionConfig, actor_parameters, convert_actor
+from neuroflyer.netx.emulator import Emulator
+from neuroflyer.netx.errors import NetxError
+from neuroflyer.netx.neuron_scales import neuron_scales
+from neuroflyer.netx.rescale import scaled_float_actions
+from neuroflyer.netx.startup_ramp import ramp_factor
+
+LEVERS = ConversionConfig(
+    threshold=0.1,
+    layer_thresholds=(3 / 64, 5 / 64),
+    input_threshold=0.0,
+    ramp_steps=8,
+    output_trim=True,
+    obs_limit=2.0,
+    neuron_scales=True,
+    sigma_delta="chip",
+)
+
+
+@pytest.fixture(scope="module")
+def levered(tmp_path_factory, actor, calibration_obs):
+    path = tmp_path_factory.mktemp("levers") / "levers.net"
+    return convert_actor(actor, calibration_obs, path, LEVERS)
+
+
+def test_per_layer_thresholds_and_ramp_are_in_the_file(levered):
+    emu = Emulator.from_file(levered.path, sigma_delta="chip")
+    assert [layer.vth_mant for layer in emu.net.layers] == [0, 3, 5, 0]
+    assert levered.meta.hidden_thresholds == (3 / 64, 5 / 64)
+    assert levered.meta.startup_ramp_steps == 8 and levered.meta.chip_unverified == ""
+    assert levered.meta.input_gain == pytest.approx(fp.INPUT_INT_LIMIT / (fp.WEIGHT_SCALE * 2.0))
+
+
+def test_the_emulator_ramps_the_first_observation(levered):
+    ref = Emulator.from_file(levered.path, sigma_delta="chip")
+    obs = np.full((1, 12), 0.5)
+    k = levered.meta.steps_per_control
+    expected = []
+    for t in range(1, 3 * k + 1):  # the ramp (8 Lava steps) and a control step after it
+        x, _ = fp.quantize_observation(obs * ramp_factor(t, 8), levered.meta)
+        expected.append(ref.step(x))
+    emu = Emulator.from_file(levered.path, sigma_delta="chip")
+    actions = [emu.act(obs) for _ in range(3)]
+    for c in range(3):
+        np.testing.assert_array_equal(
+            actions[c], fp.dequantize_action(expected[(c + 1) * k - 1], levered.meta)
+        )
+    emu.reset(rows=[0])  # a robot restarted alone ramps again
+    np.testing.assert_array_equal(emu.act(obs), actions[0])
+
+
+def test_the_trim_makes_the_steady_action_at_the_goal_the_anns(levered, actor):
+    emu = Emulator.from_file(levered.path, sigma_delta="chip")
+    zero = np.zeros((1, 12))
+    for _ in range(60):
+        emu.act(zero)
+    y = fp.output_to_float(emu.step(fp.quantize_observation(zero, levered.meta)[0]))
+    sdnn = y / levered.meta.output_scale + levered.meta.output_bias
+    with torch.no_grad():
+        ann = actor(torch.zeros(1, 12)).double().numpy()
+    np.testing.assert_allclose(sdnn, ann, atol=1e-9)
+
+
+def test_neuron_scales_keep_the_function_and_the_limits(actor, calibration_obs):
+    w, b = actor_parameters(actor)
+    scales = neuron_scales(w, b, calibration_obs, 4.0, state_target=24.0)
+    assert all(s.shape == (64,) for s in scales.hidden) and np.ptp(scales.hidden[0]) > 0
+    float_actions = scaled_float_actions(w, b, scales, calibration_obs)
+    with torch.no_grad():
+        ann = actor(torch.as_tensor(calibration_obs, dtype=torch.float32)).double().numpy()
+    np.testing.assert_allclose(float_actions, ann, atol=1e-4)
+
+
+def test_bad_lever_values_are_refused():
+    for bad in ({"layer_thresholds": (0.1,)}, {"ramp_steps": -1}, {"obs_limit": 0.0}):
+        with pytest.raises(NetxError):
+            ConversionConfig(**bad).check()
