@@ -133,11 +133,21 @@ def probe(args, signum: int, tmp_path: Path, children: int, delay_s: float, sett
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+        _kill_leftovers(tag)
+
+
+def _kill_leftovers(tag: str) -> None:
+    """Kill what a failed run left, the resource tracker last: once the others are gone it unlinks the
+    segments they leaked and exits by itself; killed first, it would leak them for good."""
+    for last in (False, True):
+        if last:
+            psutil.wait_procs(tagged(tag), timeout=5)
         for leftover in tagged(tag):
-            try:
-                leftover.kill()
-            except psutil.NoSuchProcess:
-                pass
+            if last or "resource_tracker" not in " ".join(_cmdline(leftover)):
+                try:
+                    leftover.kill()
+                except psutil.NoSuchProcess:
+                    pass
 
 
 def _wait_for_forks(proc, parent, children: int, timeout: float = 120.0) -> list:
