@@ -73,8 +73,15 @@ def replay_counts(
     return controller.episode_counts()[0]
 
 
-def make_controller(backend: str, path: str | Path | None, batch: int, env_cfg: EnvConfig) -> Controller:
-    """A batched controller for ``batch`` robots. ``path`` is a checkpoint (torch) or a netx file (emulator)."""
+def make_controller(
+    backend: str,
+    path: str | Path | None,
+    batch: int,
+    env_cfg: EnvConfig,
+    steps_per_control: int | None = None,
+) -> Controller:
+    """A batched controller for ``batch`` robots. ``path`` is a checkpoint (torch) or a netx file (emulator);
+    ``steps_per_control`` overrides the emulator's K."""
     if backend == "pd":
         from neuroflyer.models.pd import PDController
 
@@ -85,5 +92,5 @@ def make_controller(backend: str, path: str | Path | None, batch: int, env_cfg: 
 
         return ActorController(load_policy(path).actor)
     if backend == "emulator":
-        return EmulatorController(path, batch)
+        return EmulatorController(path, batch, steps_per_control)
     raise ValueError(f"backend {backend!r} is not batched; choose one of {', '.join(BATCHED_BACKENDS)}")

@@ -166,7 +166,7 @@ def plan_from_args(args: argparse.Namespace) -> EvalPlan:
         raise EvalError("--loihi-power-steps must be 0 or more and --loihi-chips at least 1")
     backends = split(args.backends, BACKENDS, "backend")
     conditions = conditions_from_args(args)
-    k = check_steps_per_control(args.steps_per_control, backends, conditions.get("action_delay", 0))
+    k = check_steps_per_control(args.steps_per_control, backends, args.net, conditions)
     return EvalPlan(
         backends=backends,
         steps_per_control=k,

@@ -12,7 +12,12 @@ import time
 from pathlib import Path
 
 from neuroflyer.apps.backends import BACKENDS, BATCHED_BACKENDS
-from neuroflyer.apps.evaluate import add_dynamics_args
+from neuroflyer.apps.conditions import (
+    add_condition_args,
+    add_steps_per_control_arg,
+    check_steps_per_control,
+    conditions_from_args,
+)
 from neuroflyer.envs.config import TASKS
 
 
@@ -34,7 +39,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--task", choices=TASKS, default="undock")
     parser.add_argument("--seed", type=_seed, default=0, help="episode seed, >= 0 (fixes a random goal)")
     parser.add_argument("--json", type=Path, default=None, help="write the episode, per-step errors included")
-    add_dynamics_args(parser)
+    add_steps_per_control_arg(parser)
+    add_condition_args(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -48,11 +54,10 @@ def run(args: argparse.Namespace) -> int:
         check_input_file(args.policy, "--policy")
     if args.json is not None:
         check_output_file(args.json, "--json")
-    env_cfg = eval_env_config(
-        args.task,
-        mass_scale=args.mass_scale,
-        inertia_scale=args.inertia_scale,
-        thrust_scale=args.thrust_scale,
+    conditions = conditions_from_args(args)
+    env_cfg = eval_env_config(args.task, **conditions)
+    args.steps_per_control = check_steps_per_control(
+        args.steps_per_control, [args.backend], args.policy, conditions
     )
     t0 = time.perf_counter()
     try:
@@ -74,10 +79,12 @@ def _fly(args: argparse.Namespace, env_cfg):
         from neuroflyer.apps.controllers import make_controller
         from neuroflyer.envs import fly
 
-        return fly(make_controller(args.backend, args.policy, 1, env_cfg), env_cfg, [args.seed])[0]
+        controller = make_controller(args.backend, args.policy, 1, env_cfg, args.steps_per_control)
+        return fly(controller, env_cfg, [args.seed])[0]
     from neuroflyer.apps.closed_loop import fly_lava_episodes
 
-    return fly_lava_episodes(args.backend, args.policy, env_cfg, [args.seed])[0]
+    k = args.steps_per_control
+    return fly_lava_episodes(args.backend, args.policy, env_cfg, [args.seed], steps_per_control=k)[0]
 
 
 def _print(args: argparse.Namespace, episode, wall: float) -> None:

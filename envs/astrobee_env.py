@@ -10,7 +10,12 @@ truncated      ``episode_length`` control steps elapsed (not a failure)
 =============  =========================================================================================
 
 One control step holds the action for ``decimation`` physics steps. Every robot has its own MjModel so that
-randomised masses, inertias and thrusts coexist in one batched rollout.
+randomised masses, inertias, thrusts and centres of mass coexist in one batched rollout.
+
+Flight conditions (``EnvConfig``: action delay, actuator lag, sensor noise, centre-of-mass offset, initial
+velocities) are drawn per robot at each reset (``neuroflyer.envs.conditions``). The delay and lag sit between
+the action and the motors (``neuroflyer.envs.actuation``); the noise between the state and the observation.
+With all of them at zero the environment computes exactly what it did before they existed.
 """
 
 from __future__ import annotations
@@ -24,10 +29,13 @@ import numpy as np
 from mujoco import rollout
 
 from neuroflyer.cpus import available_cpus
+from neuroflyer.envs import conditions
+from neuroflyer.envs.actuation import ActuatorLine
+from neuroflyer.envs.conditions import Conditions, ObservationNoise
 from neuroflyer.envs.config import EnvConfig
 from neuroflyer.envs.mdp import observations, rewards, terminations
 from neuroflyer.envs.mdp.state import RobotState
-from neuroflyer.envs.randomization import Dynamics, apply_dynamics, sample_dynamics
+from neuroflyer.envs.randomization import Dynamics, apply_dynamics, movable_com, sample_dynamics
 from neuroflyer.envs.robot import build_model
 from neuroflyer.envs.tasks import sample_goal
 from neuroflyer.errors import NeuroflyerError
@@ -50,7 +58,9 @@ class StepResult:
     truncated: np.ndarray
     """(N,) bool: the episode ran out of time."""
     info: dict = field(default_factory=dict)
-    """Per-step errors, reward terms, and ``episode`` metrics of the robots whose episode just ended."""
+    """Per-step errors, reward terms, ``delayed_action`` (the command that acted, after the delay),
+    ``actuator_output`` (the lag's output at the end of the step), and ``episode`` metrics of the robots whose
+    episode just ended."""
 
 
 class AstrobeeEnv:
@@ -64,7 +74,7 @@ class AstrobeeEnv:
         self.rng = np.random.default_rng(seed)
         self.difficulty = 1.0
         """Scales random goals' ranges in (0, 1] for a training curriculum."""
-        self.nominal = build_model(self.cfg.robot)
+        self.nominal = build_model(self.cfg.robot, movable_com=movable_com(self.cfg))
         self.body_id = mujoco.mj_name2id(self.nominal, mujoco.mjtObj.mjOBJ_BODY, "astrobee")
         self.models = [copy.deepcopy(self.nominal) for _ in range(num_envs)]
         nthread = nthread or min(available_cpus(), max(1, num_envs // 64))
@@ -78,6 +88,16 @@ class AstrobeeEnv:
         self.goal_pos = np.zeros((num_envs, 3))
         self.goal_quat = np.tile([1.0, 0.0, 0.0, 0.0], (num_envs, 1))
         self.dynamics = [Dynamics()] * num_envs
+        self.conditions = [Conditions()] * num_envs
+        """Each robot's flight conditions for its current episode."""
+        # Without a delay or a lag the action goes straight to the motors, as it always did.
+        most = conditions.max_delay(self.cfg)
+        self._actuators = (
+            ActuatorLine(num_envs, self.nominal.nu, most, self.cfg.robot.physics_dt)
+            if most > 0 or conditions.may_lag(self.cfg)
+            else None
+        )
+        self._noise = ObservationNoise(num_envs, self.rng)
         self.step_count = np.zeros(num_envs, dtype=np.int64)
         self._prev_distance = np.zeros(num_envs)
         self._prev_angle = np.zeros(num_envs)
@@ -96,7 +116,8 @@ class AstrobeeEnv:
         return RobotState.from_qpos_qvel(self.qpos, self.qvel, self.goal_pos, self.goal_quat)
 
     def observe(self) -> np.ndarray:
-        return observations.observation(self.robot_state(), self.cfg.observation)
+        """The observation of the current step, sensor noise included (the same until the next step)."""
+        return observations.observation(self._noise.perturb(self.robot_state()), self.cfg.observation)
 
     def errors(self) -> tuple[np.ndarray, np.ndarray]:
         """(N,) distance to the goal in m and (N,) angle to the goal attitude in rad."""
@@ -116,18 +137,30 @@ class AstrobeeEnv:
     def reset_envs(self, env_ids: np.ndarray, seeds: Sequence[int] | None = None) -> None:
         if seeds is not None and len(seeds) != len(env_ids):
             raise EnvError(f"got {len(seeds)} seeds for {len(env_ids)} robots")
+        env_ids = np.asarray(env_ids)
+        velocity = np.zeros((len(env_ids), 6))
+        streams = []
         for k, i in enumerate(env_ids):
             rng = self.rng if seeds is None else np.random.default_rng(seeds[k])
-            # Goal first, then dynamics: a seed gives the same goal with randomisation on or off.
+            # Goal first, then dynamics, then conditions: a seed gives the same goal with any of them on or off.
             self.goal_pos[i], self.goal_quat[i] = sample_goal(self.cfg.task, rng, self.difficulty)
             dyn = sample_dynamics(self.cfg, rng)
             if dyn != self.dynamics[i]:
                 apply_dynamics(self.models[i], self.nominal, dyn, self.body_id, self._datas[0])
                 self.dynamics[i] = dyn
+            self.conditions[i] = conditions.sample_conditions(self.cfg, rng)
+            velocity[k] = conditions.initial_velocity(self.conditions[i], rng)
+            streams.append(None if seeds is None else rng)
         self._state[env_ids] = 0.0
         self._state[env_ids, 4] = 1.0  # identity quaternion (qpos[3] is w)
+        self._state[env_ids, 8:14] = velocity
         self.step_count[env_ids] = 0
         self._prev_distance[env_ids], self._prev_angle[env_ids] = _errors(self._substate(env_ids))
+        conds = [self.conditions[i] for i in env_ids]
+        if self._actuators is not None:
+            self._actuators.reset(env_ids, [c.action_delay for c in conds], [c.actuator_tau for c in conds])
+        self._noise.reset(env_ids, np.array([c.noise_std for c in conds]).reshape(-1, 4), streams)
+        self._noise.draw(env_ids)
 
     # ------------------------------------------------------------------ dynamics
     def step(self, action: np.ndarray) -> StepResult:
@@ -153,19 +186,25 @@ class AstrobeeEnv:
         truncated = terminations.time_out(self.step_count, self.cfg.episode_length) & ~terminated
         reward = np.where(blew_up, 0.0, reward)  # never hand a NaN reward to the learner
         self._prev_distance, self._prev_angle = distance, angle
+        line = self._actuators
         info = {
             "position_error_m": distance,
             "orientation_error_rad": angle,
             "diverged": blew_up,
             "reward_terms": terms,
+            "delayed_action": action if line is None else line.delayed.copy(),
+            "actuator_output": action if line is None else line.output.copy(),
         }
         done = terminated | truncated
+        reset = np.zeros(self.num_envs, dtype=bool)
         if done.any():
             ids = np.flatnonzero(done)
             info["episode"] = episode_metrics(distance[ids], angle[ids], ids, blew_up[ids])
             if self.cfg.auto_reset:
-                self.reset_envs(ids)
-        obs = observations.observation(state, self.cfg.observation)
+                self.reset_envs(ids)  # draws the new episodes' first noise
+                reset[ids] = True
+        self._noise.draw(np.flatnonzero(~reset))
+        obs = observations.observation(self._noise.perturb(state), self.cfg.observation)
         if blew_up.any() and not self.cfg.auto_reset:
             obs[blew_up] = 0.0
         return StepResult(obs, reward, terminated, truncated, info)
@@ -183,7 +222,10 @@ class AstrobeeEnv:
     def _simulate(self, action: np.ndarray) -> np.ndarray:
         """Advance one control step; returns which robots' simulation diverged during it."""
         start_time = self._state[:, 0].copy()
-        self._ctrl[:] = action[:, None, :]
+        if self._actuators is None:
+            self._ctrl[:] = action[:, None, :]
+        else:
+            self._actuators.controls(action, self._ctrl)
         kwargs = dict(skip_checks=True, nstep=self.cfg.decimation, state=self._state_out)
         if self._rollout is not None:
             self._rollout.rollout(self.models, self._datas, self._state, self._ctrl, **kwargs)

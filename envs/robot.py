@@ -1,6 +1,6 @@
 """Astrobee's physical parameters and its MJCF model.
 
-Sources (see ``shared/research/astrobee.md``): mass and inertia from ``nasa/astrobee``
+Sources (see ``shared/research/astrobee.md``): mass, inertia and centre-of-mass offset from ``nasa/astrobee``
 ``astrobee/config/worlds/iss.config`` (flight unit with 4 batteries, measured 2019-02-26); force limits at
 the 2800 RPM impeller speed from the Brief Guide to Astrobee, Table 1; torque limits are a tenth of those,
 as the guide (thrusters about 0.1 m from the centre of mass) and pyastrobee do.
@@ -18,6 +18,8 @@ INERTIA_KGM2 = (0.153427995, 0.14271405, 0.162302759)
 HALF_SIZE_M = 0.16
 MAX_FORCE_N = (0.849, 0.406, 0.486)
 MAX_TORQUE_NM = tuple(f / 10 for f in MAX_FORCE_N)
+ISS_COM_OFFSET_M = (0.003714, -0.000326, -0.002532)
+"""The flight unit's centre of mass relative to its body frame (``iss.config``, ``world_inertia_com``), m."""
 ACTION_DIM = 6
 """Actions: body-frame force (x, y, z) then torque, one site motor each."""
 
@@ -42,8 +44,12 @@ class RobotConfig:
         return np.array([*self.max_force, *self.max_torque])
 
 
-def mjcf(cfg: RobotConfig) -> str:
-    """The MJCF text: a free-floating cube, zero gravity, no contacts, six body-frame wrench motors."""
+def mjcf(cfg: RobotConfig, com_offset=(0.0, 0.0, 0.0)) -> str:
+    """The MJCF text: a free-floating cube, zero gravity, no contacts, six body-frame wrench motors.
+
+    ``com_offset`` places the centre of mass away from the geometric centre (body frame, m); the motors stay
+    on the site at the geometric centre, where the body frame is.
+    """
     axes = np.eye(6)
     motors = "\n".join(
         f'    <motor name="{name}" site="cm" ctrlrange="-1 1" ctrllimited="true" '
@@ -51,6 +57,7 @@ def mjcf(cfg: RobotConfig) -> str:
         for i, name in enumerate(("fx", "fy", "fz", "tx", "ty", "tz"))
     )
     ixx, iyy, izz = cfg.inertia
+    cx, cy, cz = com_offset
     return f"""<mujoco model="astrobee">
   <option timestep="{cfg.physics_dt}" gravity="0 0 0" integrator="Euler">
     <flag contact="disable"/>
@@ -58,9 +65,9 @@ def mjcf(cfg: RobotConfig) -> str:
   <worldbody>
     <body name="astrobee">
       <freejoint name="root"/>
-      <inertial pos="0 0 0" mass="{cfg.mass}" diaginertia="{ixx} {iyy} {izz}"/>
+      <inertial pos="{cx:.10g} {cy:.10g} {cz:.10g}" mass="{cfg.mass}" diaginertia="{ixx} {iyy} {izz}"/>
       <geom type="box" size="{HALF_SIZE_M} {HALF_SIZE_M} {HALF_SIZE_M}" rgba="0.85 0.85 0.8 1"/>
-      <!-- A site at the centre of mass: motor gears on it act along body axes, i.e. a body-frame wrench. -->
+      <!-- A site at the geometric centre: motor gears on it act along body axes, i.e. a body-frame wrench. -->
       <site name="cm" pos="0 0 0"/>
     </body>
   </worldbody>
@@ -71,5 +78,18 @@ def mjcf(cfg: RobotConfig) -> str:
 """
 
 
-def build_model(cfg: RobotConfig | None = None) -> mujoco.MjModel:
-    return mujoco.MjModel.from_xml_string(mjcf(cfg or RobotConfig()))
+def build_model(cfg: RobotConfig | None = None, movable_com: bool = False) -> mujoco.MjModel:
+    """The compiled robot, its centre of mass at the geometric centre.
+
+    ``movable_com`` compiles it so that ``body_ipos`` may be changed afterwards (followed by ``mj_setConst``).
+    With its centre of mass at the joint MuJoCo compiles the robot as a "simple body" with a diagonal mass
+    matrix and keeps using that shortcut whatever ``body_ipos`` later says (the dynamics come out wrong), so the
+    model is compiled with an offset, which makes the mass matrix general, and the offset is then removed.
+    """
+    cfg = cfg or RobotConfig()
+    if not movable_com:
+        return mujoco.MjModel.from_xml_string(mjcf(cfg))
+    model = mujoco.MjModel.from_xml_string(mjcf(cfg, com_offset=(1e-3, 1e-3, 1e-3)))
+    model.body_ipos[:] = 0.0
+    mujoco.mj_setConst(model, mujoco.MjData(model))
+    return model

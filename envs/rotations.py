@@ -58,3 +58,12 @@ def rotation_vector_error(q_cur: np.ndarray, q_goal: np.ndarray) -> np.ndarray:
 
 def normalize(q: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def quat_from_rotation_vector(r: np.ndarray) -> np.ndarray:
+    """exp(r): the unit quaternion of a rotation by |r| about r / |r| (identity for r = 0)."""
+    angle = np.linalg.norm(r, axis=-1, keepdims=True)
+    safe = angle > 1e-12
+    # sin(angle/2) / angle -> 1/2 as the angle -> 0.
+    scale = np.where(safe, np.sin(angle / 2.0) / np.where(safe, angle, 1.0), 0.5)
+    return np.concatenate([np.cos(angle / 2.0), r * scale], axis=-1)

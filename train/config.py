@@ -27,6 +27,29 @@ class ConfigError(NeuroflyerError, ValueError):
     """A training configuration that cannot run, or cannot be read back."""
 
 
+TRAINING_RANDOMIZATION = RandomizationConfig(
+    enabled=True,
+    thrust_range=(0.75, 1.25),
+    action_delay_range=(0, 2),
+    actuator_tau_range=(0.0, 0.15),
+    obs_noise_position_range=(0.0, 0.003),
+    obs_noise_attitude_deg_range=(0.0, 0.3),
+    com_offset=0.005,
+    init_lin_vel=0.05,
+    init_ang_vel=0.05,
+)
+"""What training randomises, per robot and episode: mass and inertia x U(0.8, 1.2), thrust x U(0.75, 1.25) (below
+Astrobee's 2500 RPM mode, 0.8), 0-2 control steps of action delay, an actuator lag up to 0.15 s (Astrobee's
+servos: 0.07 s), sensor noise up to 3 mm and 0.3 degrees, the centre of mass anywhere within 5 mm of the centre
+per axis (the flight unit's is within 3.7 mm), and initial velocities up to 0.05 m/s and 0.05 rad/s per axis.
+
+The noise stays below the stress suite's 5 mm and 0.5 degrees on purpose. Training tunes the policy averaged
+over the noise it sees; a ReLU network's noise-free output then has its zero (where the robot comes to rest)
+off the goal by an amount that grows with the noise's variance: up to 7.5 mm and 0.75 degrees the policy ended
+0.06 cm and 0.05 degrees from every goal at nominal conditions (issue 11 asks at most 0.05 cm and 0.02), while
+a policy trained without noise already holds 5 mm and 0.5 degrees at 100 %."""
+
+
 @dataclass
 class PolicyConfig:
     """rsl-rl ``ActorCritic`` arguments. The actor shape and activation are fixed by the SDNN conversion."""
@@ -108,8 +131,8 @@ class TrainConfig:
     """Spread the robots' episode phases so that resets do not arrive in waves."""
     empirical_normalization: bool = False
     """Off: the observation scales are fixed in the environment, which the SDNN conversion relies on."""
-    env: EnvConfig = field(default_factory=lambda: EnvConfig(randomization=RandomizationConfig(enabled=True)))
-    """Environment, with domain randomisation on."""
+    env: EnvConfig = field(default_factory=lambda: EnvConfig(randomization=TRAINING_RANDOMIZATION))
+    """Environment, with domain randomisation over dynamics and flight conditions on."""
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     """Actor-critic networks."""
     algorithm: AlgorithmConfig = field(default_factory=AlgorithmConfig)

@@ -53,4 +53,4 @@ def test_describe_actor_reads_the_network_itself():
 
 def test_the_shipped_policy_keeps_its_block():
     info = load_policy(DEFAULT_POLICY).info
-    assert (info["activation"], info["hidden_dims"], info["iteration"]) == ("relu", [64, 64], 399)
+    assert (info["activation"], info["hidden_dims"], info["iteration"]) == ("relu", [64, 64], 799)
