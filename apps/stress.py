@@ -95,14 +95,18 @@ class Case:
     """Issue 11's figure for the row: the least success rate over the undock and the random goals."""
 
 
+def combined_conditions() -> dict:
+    """The ``EnvConfig`` overrides of the six figure conditions at once."""
+    return {k: v for c in CONDITIONS if c.figure for k, v in c.strength.items()}
+
+
 def suite() -> list[Case]:
     """The named suite, in table order."""
     cases = [Case("nominal", "nominal", {}, 0.99)]
     for c in CONDITIONS:
         cases.append(Case(f"{c.key}_x1", c.titles[0], dict(c.strength), 0.99 if c.figure else None))
         cases.append(Case(f"{c.key}_x2", c.titles[1], dict(c.double)))
-    combined = {k: v for c in CONDITIONS if c.figure for k, v in c.strength.items()}
-    cases.append(Case("combined", "all six figure conditions at once", combined, 0.95))
+    cases.append(Case("combined", "all six figure conditions at once", combined_conditions(), 0.95))
     return cases
 
 

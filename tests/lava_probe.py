@@ -178,3 +178,16 @@ def _forked(parent) -> list:
     """Children running the parent's own command line (forks, as opposed to the exec'd resource tracker)."""
     own = _cmdline(parent)
     return [c for c in _children(parent) if own and _cmdline(c) == own]
+
+
+def live_children() -> list[psutil.Process]:
+    """Live descendants other than the stdlib's resource tracker (one per interpreter, started by the first
+    shared-memory use and meant to live until the interpreter exits)."""
+    out = []
+    for child in psutil.Process().children(recursive=True):
+        try:
+            if child.status() != psutil.STATUS_ZOMBIE and "resource_tracker" not in " ".join(child.cmdline()):
+                out.append(child)
+        except psutil.NoSuchProcess:
+            pass
+    return out

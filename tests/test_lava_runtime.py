@@ -15,7 +15,7 @@ import time
 import numpy as np
 import psutil
 import pytest
-from lava_probe import linked, probe, unowned
+from lava_probe import linked, live_children, probe, unowned
 
 from neuroflyer.compat import UnsupportedVersion
 from neuroflyer.lava_runtime import LavaInterrupted, LavaRunError, LavaTerminated, run_graph
@@ -39,19 +39,6 @@ def ring_graph(steps: int, data=None):
         },
     )
     return src, out, cfg
-
-
-def live_children() -> list[psutil.Process]:
-    """Live descendants other than the stdlib's resource tracker (one per interpreter, started by the first
-    shared-memory use and meant to live until the interpreter exits)."""
-    out = []
-    for child in psutil.Process().children(recursive=True):
-        try:
-            if child.status() != psutil.STATUS_ZOMBIE and "resource_tracker" not in " ".join(child.cmdline()):
-                out.append(child)
-        except psutil.NoSuchProcess:
-            pass
-    return out
 
 
 def test_the_shim_refuses_another_lava_version(monkeypatch):

@@ -8,9 +8,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-import psutil
 import pytest
 import torch
+from lava_probe import live_children
 
 from neuroflyer.apps.closed_loop import fly_lava_episodes
 from neuroflyer.apps.controllers import DEFAULT_NET, EmulatorController
@@ -30,19 +30,6 @@ def net_path(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("sdnn") / "actor.net"
     convert_actor(make_actor(), obs, path)
     return path
-
-
-def lava_children() -> list[psutil.Process]:
-    """Live descendants other than the stdlib's resource tracker (one per interpreter, started by the first
-    shared-memory use and meant to live until the interpreter exits)."""
-    out = []
-    for child in psutil.Process().children(recursive=True):
-        try:
-            if child.status() != psutil.STATUS_ZOMBIE and "resource_tracker" not in " ".join(child.cmdline()):
-                out.append(child)
-        except psutil.NoSuchProcess:
-            pass
-    return out
 
 
 @pytest.mark.parametrize(
@@ -107,7 +94,7 @@ def test_simulation_blow_up_stops_cleanly_and_keeps_the_partial_episode(net_path
     assert "SimulationDiverged" in err.child_traceback
     assert err.partial is not None and len(err.partial.actions) == 1, "the step that diverged is recorded"
     assert err.episodes == [err.partial]
-    assert lava_children() == [], "model processes outlived the failed run"
+    assert live_children() == [], "model processes outlived the failed run"
     assert time.perf_counter() - start < 30, "cleanup must not wait out timeouts"
 
 

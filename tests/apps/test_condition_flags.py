@@ -13,6 +13,7 @@ from neuroflyer.apps.conditions import (
     pipeline_delay,
     pipelined_success,
 )
+from neuroflyer.apps.stress import combined_conditions
 from neuroflyer.envs import EnvConfig, eval_env_config
 from neuroflyer.envs.actuation import ASTROBEE_ACTUATOR_TAU_S
 from neuroflyer.envs.robot import ISS_COM_OFFSET_M
@@ -141,18 +142,7 @@ def test_the_lava_environment_process_flies_every_condition_as_the_emulator_does
     from neuroflyer.apps.controllers import DEFAULT_NET, EmulatorController
     from neuroflyer.envs import fly
 
-    cfg = eval_env_config(
-        "random",
-        action_delay=2,
-        actuator_tau=0.1,
-        obs_noise_position=0.005,
-        obs_noise_attitude_deg=0.5,
-        com_offset=ISS_COM_OFFSET_M,
-        init_lin_vel=0.05,
-        init_ang_vel=0.05,
-        thrust_scale=0.8,
-        episode_length=30,
-    )
+    cfg = eval_env_config("random", **combined_conditions(), episode_length=30)
     lava = fly_lava_episodes("lava-cpu", DEFAULT_NET, cfg, [100003])[0]
     batched = fly(EmulatorController(DEFAULT_NET, 2), cfg, [100002, 100003])[1]
     np.testing.assert_array_equal(lava.actions, batched.actions)

@@ -7,6 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from neuroflyer.apps.stress import combined_conditions
 from neuroflyer.envs import AstrobeeEnv, EnvConfig, RandomizationConfig, eval_env_config
 from neuroflyer.envs.actuation import ASTROBEE_ACTUATOR_TAU_S
 from neuroflyer.envs.conditions import VELOCITY_NOISE_PER_S
@@ -216,18 +217,7 @@ def test_initial_velocities_stay_within_their_bounds_and_follow_the_seed():
 
 
 def test_an_episode_with_every_condition_flies_the_same_alone_as_in_a_batch():
-    cfg = eval_env_config(
-        "random",
-        action_delay=2,
-        actuator_tau=0.1,
-        obs_noise_position=0.005,
-        obs_noise_attitude_deg=0.5,
-        com_offset=ISS_COM_OFFSET_M,
-        init_lin_vel=0.05,
-        init_ang_vel=0.05,
-        thrust_scale=0.8,
-        episode_length=40,
-    )
+    cfg = eval_env_config("random", **combined_conditions(), episode_length=40)
     batch = fly(PDController(cfg), cfg, [100000, 100001, 100002])
     recorder = EpisodeRecorder(cfg, [100001])  # what the Lava environment process runs
     pd = PDController(cfg)
