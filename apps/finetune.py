@@ -41,6 +41,12 @@ def add_finetune_args(parser: argparse.ArgumentParser) -> None:
         help=f"weight of the event-rate penalty (default {d.rate_penalty:g}: none)",
     )
     g.add_argument(
+        "--tail-weight",
+        type=float,
+        default=d.tail_weight,
+        help=f"extra loss weight of each episode's second half, at the goal (default {d.tail_weight:g})",
+    )
+    g.add_argument(
         "--finetune-seed0",
         type=int,
         default=d.seed0,
@@ -58,14 +64,15 @@ def finetune_config(args: argparse.Namespace, sigma_delta: str):
         lr=args.lr,
         threshold_lr=args.threshold_lr,
         rate_penalty=args.rate_penalty,
+        tail_weight=args.tail_weight,
         seed0=args.finetune_seed0,
         sigma_delta=sigma_delta,
     )
     for name in ("rounds", "episodes", "epochs"):
         if getattr(cfg, name) < 1:
             raise NetxError(f"--{name} must be at least 1, got {getattr(cfg, name)}")
-    if cfg.lr <= 0 or cfg.threshold_lr < 0 or cfg.rate_penalty < 0:
-        raise NetxError("--lr must be > 0, --threshold-lr and --rate-penalty >= 0")
+    if cfg.lr <= 0 or cfg.threshold_lr < 0 or cfg.rate_penalty < 0 or cfg.tail_weight < 0:
+        raise NetxError("--lr must be > 0, --threshold-lr, --rate-penalty and --tail-weight >= 0")
     return cfg
 
 
@@ -111,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
     obs = export.calibration_observations(policy.actor, args)
     block = convert_and_finetune(policy, obs, config, ft_cfg, Path(args.out))
     last = block["history"][-1]
-    best = min(block["history"], key=lambda h: h["median_cm"] / 2 + h["median_deg"])
+    best = block["history"][block["kept_round"]]
     print(
         f"wrote {args.out} (from {policy.path}, sha256 {policy.sha256[:12]}; {model} SigmaDelta); "
         f"validation before {block['history'][0]['median_cm']:.3f} cm {block['history'][0]['median_deg']:.3f} deg, "

@@ -21,7 +21,7 @@ def finetune_file(
     cfg = cfg or FinetuneConfig()
     params, meta = read_params(src)
     result = finetune(actor, params, cfg, progress=progress)
-    block = {"config": dataclasses.asdict(cfg), "history": result.history}
+    block = {"config": dataclasses.asdict(cfg), "history": result.history, "kept_round": result.kept_round}
     report = {**meta.report, "finetune": block}
     unverified = (
         "corrected_sigma_delta" if cfg.sigma_delta == CORRECTED else ""

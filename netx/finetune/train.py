@@ -64,7 +64,9 @@ class FinetuneResult:
     params: ChipParams
     """The best parameters found (by validation)."""
     history: list[dict] = field(default_factory=list)
-    """Per round: training loss, validation medians, thresholds, wall time."""
+    """Per round: training loss, validation medians and limit violations, thresholds, wall time."""
+    kept_round: int = 0
+    """The round whose parameters ``params`` are (0: the conversion's, when no round did better)."""
 
 
 def validation_score(episodes) -> tuple[float, dict]:
@@ -110,11 +112,15 @@ def _finetune(actor, params: ChipParams, cfg: FinetuneConfig, progress) -> Finet
         return obs[:, : cfg.episode_steps] if cfg.episode_steps else obs
 
     def validate(p: ChipParams):
-        eps, _ = fly_sdnn(p, "random", val_seeds, cfg.sigma_delta)
-        return validation_score(eps)
+        eps, ctl = fly_sdnn(p, "random", val_seeds, cfg.sigma_delta)
+        score, fig = validation_score(eps)
+        fig["limit_violations"] = int(ctl.emulator.limit_violations().total().sum())
+        # Rounds are ranked by values beyond Loihi 2's 16/24-bit ranges first: a round that leaves them more
+        # often than the best so far is never kept, however precise.
+        return (fig["limit_violations"], score), fig
 
     best_score, best_fig = validate(params)
-    best = params
+    best, kept = params, 0
     history = [{"round": 0, **best_fig, "thresholds": list(params.vth_mant)}]
     progress(f"finetune: start   val {best_fig['median_cm']:.3f} cm {best_fig['median_deg']:.3f} deg")
     data = [fly_data(None, range(cfg.seed0, cfg.seed0 + cfg.episodes))]  # the expert's own states first
@@ -147,7 +153,7 @@ def _finetune(actor, params: ChipParams, cfg: FinetuneConfig, progress) -> Finet
         p = model.exported()
         score, fig = validate(p)
         if score < best_score:
-            best_score, best = score, p
+            best_score, best, kept = score, p, r
         history.append(
             {
                 "round": r,
@@ -160,9 +166,9 @@ def _finetune(actor, params: ChipParams, cfg: FinetuneConfig, progress) -> Finet
         progress(
             f"finetune: round {r} loss {np.mean(losses):.2e} val {fig['median_cm']:.3f} cm "
             f"{fig['median_deg']:.3f} deg ok {100 * fig['success']:.0f} % vThMant {p.vth_mant} "
-            f"({time.perf_counter() - t0:.0f} s)"
+            f"limit violations {fig['limit_violations']} ({time.perf_counter() - t0:.0f} s)"
         )
-    return FinetuneResult(params=best, history=history)
+    return FinetuneResult(params=best, history=history, kept_round=kept)
 
 
 def limit_penalty(out: dict, cfg: FinetuneConfig) -> torch.Tensor:

@@ -29,14 +29,14 @@ def actor():
 
 @pytest.fixture(scope="module")
 def coarse(actor):
-    """The shipped actor at threshold 0.1, per-neuron scales on 6 calibration episodes, an output bias off by
-    ``OFFSET``."""
+    """The shipped actor at threshold 0.1, per-neuron scales on 20 calibration episodes, an output bias off
+    by ``OFFSET``."""
     from neuroflyer.netx.calibration import record_observations
     from neuroflyer.netx.convert import actor_parameters
     from neuroflyer.netx.neuron_scales import neuron_scales
     from neuroflyer.netx.rescale import apply_scales
 
-    obs = record_observations(actor, range(6000, 6006))
+    obs = record_observations(actor, range(6000, 6020))
     w, b = actor_parameters(actor)
     scales = neuron_scales(w, b, obs, GAIN, episode_length=200, startup_steps=16)
     sw, sb = apply_scales(w, b, scales)
