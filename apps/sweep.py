@@ -56,6 +56,7 @@ def run(args: argparse.Namespace) -> int:
     from neuroflyer.models.actor import load_policy
     from neuroflyer.netx.convert import convert_actor
     from neuroflyer.netx.frontier import ann_episodes, evaluate_file, pose_metrics
+    from neuroflyer.netx.network import SIGMA_DELTA, load_network
 
     out_dir = Path(args.out)
     if out_dir.exists() and not out_dir.is_dir():
@@ -75,10 +76,13 @@ def run(args: argparse.Namespace) -> int:
     ann = {task: pose_metrics(eps) for task, eps in reference.items()}
     points = []
 
-    def add(label: str, path: Path, threshold: float, finetuned: bool, config) -> None:
+    def add(label: str, path: Path, threshold: float, finetuned: bool) -> None:
         t0 = time.perf_counter()
         point = {"label": label, "file": str(path), "threshold": threshold, "finetuned": finetuned}
-        point["vth_mant"] = [int(t * 64) for t in config.hidden_thresholds()]
+        # From the file: fine-tuning with --threshold-lr may have moved them.
+        point["vth_mant"] = [
+            layer.vth_mant for layer in load_network(path).layers if layer.neuron == SIGMA_DELTA
+        ]
         point.update(evaluate_file(path, seeds, model, reference))
         points.append(point)
         r, u = point["random"], point["undock"]
@@ -86,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
             f"{label:>22}: random {r['median_final_cm']:.3f} cm {r['median_final_deg']:.3f} deg "
             f"ok {100 * r['success_rate']:.1f} %, undock {u['median_final_cm']:.3f} cm "
             f"{u['median_final_deg']:.3f} deg, synops {100 * point['synops_fraction']:.1f} %, "
-            f"violations {point['limit_violations']} ({time.perf_counter() - t0:.0f} s)",
+            f"violations {point['limit_violations']}, vThMant {point['vth_mant']} ({time.perf_counter() - t0:.0f} s)",
             flush=True,
         )
 
@@ -94,17 +98,17 @@ def run(args: argparse.Namespace) -> int:
         plain = dataclasses.replace(base, threshold=0.1, layer_thresholds=None, **PLAIN)
         path = out_dir / "plain_t0.1.net"
         convert_actor(policy.actor, obs, path, plain, policy.sha256, str(policy.path))
-        add("plain conversion 0.1", path, 0.1, False, plain)
+        add("plain conversion 0.1", path, 0.1, False)
     for t in args.thresholds:
         config = dataclasses.replace(base, threshold=t, layer_thresholds=None)
         config.check()
         path = out_dir / f"sdnn_t{t:g}.net"
         convert_actor(policy.actor, obs, path, config, policy.sha256, str(policy.path))
-        add(f"levers {t:g}", path, t, False, config)
+        add(f"levers {t:g}", path, t, False)
         if ft_cfg is not None:
             ft_path = out_dir / f"sdnn_t{t:g}_finetuned.net"
             convert_and_finetune(policy, obs, config, ft_cfg, ft_path, progress=lambda s: None)
-            add(f"levers + finetune {t:g}", ft_path, t, True, config)
+            add(f"levers + finetune {t:g}", ft_path, t, True)
     result = {
         "policy": str(policy.path),
         "policy_sha256": policy.sha256,
