@@ -242,6 +242,17 @@ class Emulator:
         Returns:
             (B, action_dim) float actions in [-1, 1].
         """
+        for x_step in self.control_inputs(obs):
+            y = self.step(x_step)
+        return fp.dequantize_action(y, self.meta)
+
+    def control_inputs(self, obs: np.ndarray):
+        """The integer input of each Lava step of one control step, as the host feeds them (yields K arrays).
+
+        Quantizes ``obs`` (counting saturated entries) and applies the start-up ramp (``netx.startup_ramp``)
+        over the episode's first Lava steps; each yielded step advances the episode's Lava-step clock. ``act``
+        and anything replaying a flight step by step go through here, so they feed the network alike.
+        """
         if self.meta is None:
             raise NetxError(f"{self.net.path}: no neuroflyer metadata, so observations cannot be quantized")
         x_int, n_sat = fp.quantize_observation(obs, self.meta)
@@ -250,11 +261,10 @@ class Emulator:
         for _ in range(self.meta.steps_per_control):
             self._episode_steps += 1
             x_step = x_int
-            if ramp and self._episode_steps.min() <= ramp:  # the start-up ramp (netx.startup_ramp)
+            if ramp and self._episode_steps.min() <= ramp:
                 f = ramp_factor(self._episode_steps, ramp)[:, None]
                 x_step, _ = fp.quantize_observation(np.asarray(obs) * f, self.meta)
-            y = self.step(x_step)
-        return fp.dequantize_action(y, self.meta)
+            yield x_step
 
     def counts(self) -> Counts:
         """Messages and synaptic operations per layer per inference since the last full ``reset``.

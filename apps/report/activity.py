@@ -42,9 +42,8 @@ def sdnn_activity(
     replayed = np.zeros_like(np.asarray(actions, dtype=np.float64))
     prev_syn = prev_msg = 0.0
     for t, obs in enumerate(np.asarray(observations)):
-        x_int, _ = fp.quantize_observation(obs[None], em.meta)
-        for j in range(k):
-            y = em.step(x_int)
+        for j, x_step in enumerate(em.control_inputs(obs[None])):
+            y = em.step(x_step)
             if not per_step:
                 continue
             counts = em.counts()  # means since reset; totals are mean x inferences
