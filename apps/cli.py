@@ -19,7 +19,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "train": ("neuroflyer.apps.train", "train the PPO actor-critic with rsl-rl"),
     "export": ("neuroflyer.apps.export", "convert a trained actor into a netx SDNN file"),
     "verify": ("neuroflyer.apps.verify", "check the fast emulator against netx in Lava, bit for bit"),
-    "finetune": ("neuroflyer.apps.finetune", "convert an actor and fine-tune the SDNN on the chip's arithmetic"),
+    "finetune": (
+        "neuroflyer.apps.finetune",
+        "convert an actor and fine-tune the SDNN on the chip's arithmetic",
+    ),
     "sweep": ("neuroflyer.apps.sweep", "the precision/operations frontier over hidden thresholds"),
     "bench": ("neuroflyer.apps.bench", "benchmarks: env, train, inference, lava"),
 }

@@ -123,13 +123,15 @@ def test_steps_per_control_is_refused_where_it_cannot_fly_and_says_why():
 
 def test_a_pipelined_k_is_flown_first_and_refused_with_what_it_reached():
     seeds = range(100000, 100010)
-    success = pipelined_success(1, None, {}, seeds)  # the shipped SDNN, K = 1
-    assert success < 0.99
+    # The shipped SDNN holds the goals at K = 1 on the ideal robot, so K = 1 flies there...
+    assert check_steps_per_control(1, ["emulator"], seeds=seeds) == 1
+    # ...but not with two more control steps of delay on top of the pipeline's three.
+    assert pipelined_success(1, None, {"action_delay": 2}, seeds) < 0.99
     with pytest.raises(ConditionError) as err:
-        check_steps_per_control(1, ["emulator"], conditions={"action_delay": 1}, seeds=seeds)
+        check_steps_per_control(1, ["emulator"], conditions={"action_delay": 2}, seeds=seeds)
     message = str(err.value)
-    assert "3 control step(s) old (4 with --action-delay 1)" in message
-    assert f"{100 * pipelined_success(1, None, {'action_delay': 1}, seeds):.1f} %" in message
+    assert "3 control step(s) old (5 with --action-delay 2)" in message
+    assert f"{100 * pipelined_success(1, None, {'action_delay': 2}, seeds):.1f} %" in message
     assert "K >= 4" in message
 
 

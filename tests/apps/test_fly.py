@@ -35,7 +35,9 @@ def test_ctrl_c_writes_the_steps_flown(tmp_path, monkeypatch):
     out = tmp_path / "ep.json"
     assert main(["fly", "--backend", "pd", "--json", str(out)]) == 130
     record = json.loads(out.read_text())
-    assert record["partial"] and record["control_steps"] == 5 and record["error"].startswith("KeyboardInterrupt")
+    assert (
+        record["partial"] and record["control_steps"] == 5 and record["error"].startswith("KeyboardInterrupt")
+    )
 
 
 @pytest.mark.parametrize(
