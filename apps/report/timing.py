@@ -68,13 +68,18 @@ def timing_pass(
         perf = {"latency_ms_per_inference": 1e3 * elapsed / max(len(rows), 1)}
         if meter is not None and rows:
             reps = max(1, math.ceil(MIN_METER_WINDOW_S / max(elapsed, 1e-6)))
+            metered: list[float] = []
             m = measure(
                 meter,
-                lambda rows=rows, reps=reps: [_timed_pass(controller, rows) for _ in range(reps)],
+                lambda rows=rows, reps=reps, metered=metered: metered.extend(
+                    _timed_pass(controller, rows) for _ in range(reps)
+                ),
                 idle_w,
             )
             n = reps * len(rows)
+            # Latency from the same passes the energy was read over, so energy, latency and EDP describe one run.
             perf.update(
+                latency_ms_per_inference=1e3 * sum(metered) / n,
                 energy_source=f"measured:{meter.name}",
                 energy_j_per_inference=m.total_j / n,
                 dynamic_energy_j_per_inference=m.dynamic_j / n,
