@@ -25,8 +25,8 @@ class ConditionError(NeuroflyerError, ValueError):
     """A flight-condition flag that cannot be flown; the message names the flag and what it takes."""
 
 
-def add_condition_args(parser: argparse.ArgumentParser, scales: bool = True) -> None:
-    """The condition flags; ``scales=False`` leaves out mass, inertia and thrust (for a parser that has them)."""
+def add_condition_args(parser: argparse.ArgumentParser) -> None:
+    """The condition flags, the mass, inertia and thrust scales included."""
     g = parser.add_argument_group("flight conditions (default: the ideal robot)")
     g.add_argument(
         "--action-delay",
@@ -62,12 +62,9 @@ def add_condition_args(parser: argparse.ArgumentParser, scales: bool = True) -> 
         metavar="LIN,ANG",
         help="largest initial speed per axis, m/s and rad/s",
     )
-    if scales:
-        g.add_argument("--mass-scale", type=float, default=None, help="multiply the robot's mass")
-        g.add_argument("--inertia-scale", type=float, default=None, help="multiply its principal inertias")
-        g.add_argument(
-            "--thrust-scale", type=float, default=None, help="multiply its force and torque limits"
-        )
+    g.add_argument("--mass-scale", type=float, default=None, help="multiply the robot's mass")
+    g.add_argument("--inertia-scale", type=float, default=None, help="multiply its principal inertias")
+    g.add_argument("--thrust-scale", type=float, default=None, help="multiply its force and torque limits")
 
 
 def conditions_from_args(args: argparse.Namespace, episode_length: int | None = None) -> dict:

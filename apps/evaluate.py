@@ -10,7 +10,6 @@ finished, and ``--resume`` flies only the rest. Every input and output path is c
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,29 +23,6 @@ DEFAULT_BACKENDS = "torch,emulator,lava-cpu"
 
 class EvalError(NeuroflyerError, ValueError):
     """A bad argument of ``eval`` or ``demo``; found before anything flies."""
-
-
-def add_dynamics_args(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--mass-scale", type=float, default=None, help="multiply the robot's mass (robustness)"
-    )
-    parser.add_argument("--inertia-scale", type=float, default=None, help="multiply its principal inertias")
-    parser.add_argument(
-        "--thrust-scale", type=float, default=None, help="multiply its force and torque limits"
-    )
-
-
-def dynamics_scales(args: argparse.Namespace) -> dict:
-    """The three scales of ``add_dynamics_args``; each must be a finite number above 0 (None: nominal)."""
-    scales = {
-        "mass_scale": args.mass_scale,
-        "inertia_scale": args.inertia_scale,
-        "thrust_scale": args.thrust_scale,
-    }
-    for name, value in scales.items():
-        if value is not None and not (math.isfinite(value) and value > 0):
-            raise EvalError(f"--{name.replace('_', '-')} must be a finite number above 0, not {value}")
-    return scales
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -80,10 +56,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--no-figures", action="store_true", help="tables, results.json and trajectories only"
     )
-    add_dynamics_args(parser)
     from neuroflyer.apps.conditions import add_condition_args, add_steps_per_control_arg
 
-    add_condition_args(parser, scales=False)
+    add_condition_args(parser)
     add_steps_per_control_arg(parser)
     parser.add_argument(
         "--stress",
@@ -173,7 +148,7 @@ def plan_from_args(args: argparse.Namespace) -> EvalPlan:
         tasks=split(args.tasks, TASKS, "task"),
         seeds=list(range(args.seed_offset, args.seed_offset + args.seeds)),
         out=args.out,
-        scales={**dynamics_scales(args), **conditions},
+        scales=conditions,
         policy=args.policy,
         net=args.net,
         device=args.device,
