@@ -57,12 +57,11 @@ def run(args: argparse.Namespace) -> int:
     from neuroflyer.netx.convert import convert_actor
     from neuroflyer.netx.frontier import ann_episodes, evaluate_file, pose_metrics
     from neuroflyer.netx.network import SIGMA_DELTA, load_network
+    from neuroflyer.paths import check_output_dir
 
-    out_dir = Path(args.out)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise NetxError(f"--out {out_dir} exists and is not a directory")
     if args.seeds < 1:
         raise NetxError(f"--seeds must be at least 1, got {args.seeds}")
+    out_dir = check_output_dir(args.out, "--out")
     args.out = out_dir / "check.net"  # export's checks want a file path; each point writes its own
     base = export.check_arguments(args)
     model = model_of(args)

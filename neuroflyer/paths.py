@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import tempfile
 from pathlib import Path
 
 from neuroflyer.errors import NeuroflyerError
@@ -31,16 +32,24 @@ def check_output_file(path: str | Path, what: str = "output file") -> Path:
 
 
 def check_output_dir(path: str | Path, what: str = "output directory") -> Path:
-    """Raise ``OutputPathError`` unless ``path`` is, or can be made, a writable directory."""
-    path = Path(path)
-    if path.exists() and not path.is_dir():
-        raise OutputPathError(f"{what} {path} exists and is not a directory")
-    if path.is_dir():
-        if not os.access(path, os.W_OK | os.X_OK):
-            raise OutputPathError(f"{what} {path} is not writable")
-        return path
-    _check_parent(path, what)
-    return path
+    """Raise ``OutputPathError`` unless ``path`` is, or can be made, a directory this process can write into.
+
+    Creates nothing: writability is proven with a temporary file in the directory or, where it does not exist
+    yet, in its nearest existing ancestor (permission bits alone would pass a read-only file system, and root
+    passes every ``os.access`` check). Returns the path made absolute.
+    """
+    out = Path(os.path.abspath(path))
+    for parent in (out, *out.parents):
+        if parent.exists() and not parent.is_dir():
+            where = "is" if parent == out else f"lies under {parent}, which is"
+            raise OutputPathError(f"{what} {out} {where} a file, not a directory")
+    existing = next(p for p in (out, *out.parents) if p.exists())
+    try:
+        with tempfile.TemporaryFile(dir=existing):
+            pass
+    except OSError as exc:
+        raise OutputPathError(f"cannot write to {what} {out}: {exc.strerror or exc}") from exc
+    return out
 
 
 def _check_parent(path: Path, what: str) -> None:

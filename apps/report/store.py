@@ -16,12 +16,12 @@ import base64
 import json
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from neuroflyer.errors import NeuroflyerError
+from neuroflyer.paths import OutputPathError
+from neuroflyer.paths import check_output_dir as neuroflyer_check_output_dir
 
 MANIFEST = "run.json"
 EPISODES = "episodes.jsonl"
@@ -37,8 +37,8 @@ REPORT_FILES = (
 """Files every report writes (figures are listed in run.json as they are written)."""
 
 
-class OutputError(NeuroflyerError, OSError):
-    """An output path that cannot be used; found before anything flies."""
+OutputError = OutputPathError
+"""An output path that cannot be used; found before anything flies."""
 
 
 def check_output_dir(out: Path, overwrite: bool = False, resume: bool = False) -> Path:
@@ -48,15 +48,9 @@ def check_output_dir(out: Path, overwrite: bool = False, resume: bool = False) -
         OutputError: ``out`` or a parent is a file, it cannot be created or written, it already holds a report
             (without ``overwrite`` or ``resume``), or one of the report's files there is not a writable file.
     """
-    out = Path(os.path.abspath(out))
-    for path in (out, *out.parents):
-        if path.exists() and not path.is_dir():
-            where = "is" if path == out else f"lies under {path}, which is"
-            raise OutputError(f"output directory {out} {where} a file, not a directory")
+    out = neuroflyer_check_output_dir(out, "output directory")
     try:
         out.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=out):
-            pass
     except OSError as exc:
         raise OutputError(f"cannot write to output directory {out}: {exc.strerror or exc}") from exc
     ours = [name for name in (MANIFEST, EPISODES, *REPORT_FILES) if (out / name).exists()]
