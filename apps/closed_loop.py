@@ -118,6 +118,7 @@ def build_graph(
     quantize = Quantize(
         shape=(meta.obs_dim,),
         input_gain=meta.input_gain,
+        obs_limit=meta.obs_limit,
         delta_encode=host_delta,
         vth=input_vth,
         ramp_steps=meta.startup_ramp_steps,

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from neuroflyer.apps.precision_args import add_precision_args, precision_kwargs
+from neuroflyer.apps.precision_args import add_precision_args, precision_kwargs, with_levers
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.sigma_delta import add_argument as add_sigma_delta_argument
 
@@ -23,7 +23,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--steps-per-control", type=int, default=4, help="Lava steps per control step")
     parser.add_argument(
-        "--input-gain", type=float, default=None, help="fixed input gain (default: calibrated)"
+        "--input-gain",
+        type=float,
+        default=None,
+        help="fixed input gain (default: 24 with the default --obs-limit, that limit's own with another, "
+        "calibrated with --plain)",
     )
     parser.add_argument(
         "--no-rescale", action="store_true", help="export the weights unscaled (must fit 8 bit)"
@@ -32,7 +36,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--greedy-scales", action="store_true", help="largest scales the limits allow, without the search"
     )
     parser.add_argument(
-        "--state-target", type=float, default=24.0, help="largest calibrated state (24-bit limit 32)"
+        "--state-target",
+        type=float,
+        default=None,
+        help="largest calibrated state (24-bit limit 32; default 30, per neuron at 0.8 of it; --plain: 24)",
     )
     parser.add_argument(
         "--message-target",
@@ -49,8 +56,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--calibration-seeds",
         type=int,
-        default=100,
-        help="random-goal episodes to record (default 100: 20 left start-up peaks of unseen goals over the limits)",
+        default=400,
+        help="random-goal episodes to record (default 400: with 100 the states of unseen goals rose 1.26x "
+        "above the calibrated peak, with 400 1.15x)",
     )
     add_sigma_delta_argument(parser)  # the model the scale search emulates and the report is measured with
     add_precision_args(parser)
@@ -77,13 +85,12 @@ def conversion_config(args: argparse.Namespace):
         threshold=args.threshold,
         input_threshold=args.input_threshold,
         steps_per_control=args.steps_per_control,
-        input_gain=args.input_gain,
         rescale=not args.no_rescale,
         search_scales=not args.greedy_scales,
-        limits=ScaleLimits(state_target=args.state_target, message_target=args.message_target),
         sigma_delta=args.sigma_delta,
     )
-    config = dataclasses.replace(config, **precision_kwargs(args))  # the precision levers (issue 12)
+    config = dataclasses.replace(config, limits=ScaleLimits(message_target=args.message_target))
+    config = with_levers(config, precision_kwargs(args))  # the precision levers (issue 12)
     config.check()
     return config
 

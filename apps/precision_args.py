@@ -8,25 +8,44 @@ conversion as it was before the levers existed, the baseline of the frontier.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 DEFAULTS = {
     "input_threshold": 0.0,
-    "ramp_steps": 16,
+    "ramp_steps": 8,
     "output_trim": True,
-    "obs_limit": 2.0,
+    "obs_limit": 1.1,
+    "input_gain": 24.0,
     "neuron_scales": True,
+    "state_target": 30.0,
 }
 """The levers' defaults (the plain conversion: input threshold = hidden, no ramp, no trim, no saturation
-lever, one scale per layer)."""
+lever, one scale per layer, states to 24). The host saturates |obs| at 1.1, which bounds the hidden states,
+before a gain of 24, whose own 12-bit point is 1.33: 24 keeps the fastest change seen in flight (0.28 per
+control step, a roll rate) inside a 16-bit input message (24 x 0.28 = 6.7 < 8). Each hidden neuron's states
+may reach 0.8 x 30 on the calibration flights (the 24-bit limit is 32; unseen flights reached 1.15 x their
+calibrated peak)."""
 
 PLAIN = {
     "input_threshold": None,
     "ramp_steps": 0,
     "output_trim": False,
     "obs_limit": None,
+    "input_gain": None,
     "neuron_scales": False,
+    "state_target": 24.0,
 }
 """What ``--plain`` sets: the conversion before the levers (what ``export`` wrote before issue 12)."""
+
+
+def with_levers(config, levers: dict):
+    """``config`` (a ``ConversionConfig``) with ``levers`` (``DEFAULTS``, ``PLAIN`` or ``precision_kwargs``)
+    applied; the state target goes into its ``limits``."""
+    from neuroflyer.netx.rescale import ScaleLimits
+
+    levers = dict(levers)
+    limits = dataclasses.replace(config.limits or ScaleLimits(), state_target=levers.pop("state_target"))
+    return dataclasses.replace(config, limits=limits, **levers)
 
 
 def _thresholds(text: str) -> tuple[float, ...]:
@@ -97,9 +116,15 @@ def precision_kwargs(args: argparse.Namespace) -> dict:
     }
     out = {k: (base[k] if v is None else v) for k, v in given.items()}
     out["obs_limit"] = getattr(args, "obs_limit", base["obs_limit"])
+    given_gain = getattr(args, "input_gain", None)
+    # The default gain belongs to the default limit; a limit of one's own gets that limit's own gain.
+    default_gain = base["input_gain"] if out["obs_limit"] == base["obs_limit"] else None
+    out["input_gain"] = default_gain if given_gain is None else given_gain
     if getattr(args, "input_threshold", None) is None:
         out["input_threshold"] = base["input_threshold"]
     else:
         out["input_threshold"] = args.input_threshold
     out["layer_thresholds"] = getattr(args, "layer_thresholds", None)
+    given_target = getattr(args, "state_target", None)
+    out["state_target"] = base["state_target"] if given_target is None else given_target
     return out

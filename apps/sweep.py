@@ -52,7 +52,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from neuroflyer.apps import export
     from neuroflyer.apps.finetune import convert_and_finetune, finetune_config, model_of
-    from neuroflyer.apps.precision_args import PLAIN
+    from neuroflyer.apps.precision_args import PLAIN, with_levers
     from neuroflyer.models.actor import load_policy
     from neuroflyer.netx.convert import convert_actor
     from neuroflyer.netx.frontier import ann_episodes, evaluate_file, pose_metrics
@@ -94,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
         )
 
     if not args.no_baseline:
-        plain = dataclasses.replace(base, threshold=0.1, layer_thresholds=None, **PLAIN)
+        plain = with_levers(dataclasses.replace(base, threshold=0.1, layer_thresholds=None), PLAIN)
         path = out_dir / "plain_t0.1.net"
         convert_actor(policy.actor, obs, path, plain, policy.sha256, str(policy.path))
         add("plain conversion 0.1", path, 0.1, False)

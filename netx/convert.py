@@ -56,9 +56,10 @@ class ConversionConfig:
     output_trim: bool = False
     """Set the host's output bias so the SDNN's steady action at obs = 0 is the ANN's (``netx.output_trim``)."""
     obs_limit: float | None = None
-    """Saturate |obs| here before the input gain, and calibrate on what the quantizer then feeds; the gain
-    becomes the one whose saturation point this is (unless ``input_gain`` is given). None: the gain is
-    calibrated on the raw observations."""
+    """The host saturates |obs| here before the input gain, and the scales are calibrated on what the quantizer
+    then feeds. Without ``input_gain`` the gain becomes the one whose own 12-bit saturation point this is;
+    with it, a smaller gain keeps the input messages small while the limit still bounds the hidden states.
+    None: the gain is calibrated on the raw observations."""
     neuron_scales: bool = False
     """One scale per hidden neuron, each as large as its own limits allow (``netx.neuron_scales``)."""
 
@@ -224,12 +225,12 @@ def convert_actor(
         limits = dataclasses.replace(limits, startup_messages=False)  # the ramp spreads the first step
     hidden_th = cfg.hidden_thresholds(len(weights) - 1)
     vths = [threshold_mant(t) for t in hidden_th]
-    input_gain, calib = cfg.input_gain, obs
+    input_gain, calib, host_limit = cfg.input_gain, obs, 0.0
     if cfg.obs_limit is not None:
-        if input_gain is None:
+        if input_gain is None:  # the largest gain whose own saturation point is the limit
             input_gain = fp.INPUT_INT_LIMIT / (fp.WEIGHT_SCALE * cfg.obs_limit)
-        saturation = fp.INPUT_INT_LIMIT / (fp.WEIGHT_SCALE * input_gain)
-        calib = np.clip(obs, -saturation, saturation)  # what the quantizer feeds
+        host_limit = min(cfg.obs_limit, fp.saturation_point(input_gain))
+        calib = np.clip(obs, -host_limit, host_limit)  # what the quantizer feeds
     if cfg.rescale and cfg.neuron_scales:
         if input_gain is None:
             input_gain = min(limits.max_input_gain, limits.state_target / np.abs(calib).max())
@@ -280,7 +281,7 @@ def convert_actor(
         steps_per_control=int(cfg.steps_per_control),
         startup_ramp_steps=int(cfg.ramp_steps),
         hidden_thresholds=tuple(v / fp.WEIGHT_SCALE for v in vths),
-        obs_limit=fp.INPUT_INT_LIMIT / (fp.WEIGHT_SCALE * scales.input_gain),
+        obs_limit=min(host_limit or np.inf, fp.saturation_point(scales.input_gain)),
         sigma_delta_model=cfg.sigma_delta,
         # Scales searched and trimmed on a SigmaDelta model no chip is known to run (netx.sigma_delta).
         chip_unverified="corrected_sigma_delta" if cfg.sigma_delta == CORRECTED else "",

@@ -107,25 +107,43 @@ def clip_fraction(x: np.ndarray) -> float:
 
 
 def quantize_observation(
-    obs: np.ndarray, meta: SdnnMetadata | None = None, *, input_gain: float | None = None
+    obs: np.ndarray,
+    meta: SdnnMetadata | None = None,
+    *,
+    input_gain: float | None = None,
+    obs_limit: float | None = None,
 ) -> tuple[np.ndarray, int]:
     """Scaled float observations -> the integers fed into the input Delta neuron's ``a_in``.
 
-    Computes ``round(x * input_gain * 2**6)`` and saturates at ``INPUT_INT_LIMIT``, beyond which the Delta
-    neuron's 24-bit state (and Lava's int32 shift) would wrap.
+    Saturates |x| at ``obs_limit`` (the host's saturation, before the gain), then computes
+    ``round(x * input_gain * 2**6)`` and saturates at ``INPUT_INT_LIMIT``, beyond which the Delta neuron's 24-bit
+    state (and Lava's int32 shift) would wrap. A file whose ``obs_limit`` is that 12-bit point (every file
+    before the host's saturation had its own) quantizes exactly as before.
 
     Args:
         obs: float observations, shape (..., n_in), as the torch actor sees them.
-        meta: the file's metadata; supplies ``input_gain``.
+        meta: the file's metadata; supplies ``input_gain`` and ``obs_limit``.
         input_gain: overrides ``meta.input_gain`` (for files without metadata, or during conversion).
+        obs_limit: overrides ``meta.obs_limit``; 0 or None without metadata: only the 12-bit saturation.
 
     Returns:
         ``(x_int, n_saturated)``: int32 array of obs's shape, and how many entries were saturated.
     """
     gain = input_gain if input_gain is not None else (meta.input_gain if meta is not None else 1.0)
-    scaled = np.rint(np.asarray(obs, dtype=np.float64) * (gain * (1 << INPUT_EXP)))
-    n_saturated = int(np.count_nonzero(np.abs(scaled) > INPUT_INT_LIMIT))
+    limit = obs_limit if obs_limit is not None else (meta.obs_limit if meta is not None else 0.0)
+    x = np.asarray(obs, dtype=np.float64)
+    n_saturated = 0
+    if limit and limit < saturation_point(gain):
+        n_saturated = int(np.count_nonzero(np.abs(x) > limit))
+        x = np.clip(x, -limit, limit)
+    scaled = np.rint(x * (gain * (1 << INPUT_EXP)))
+    n_saturated += int(np.count_nonzero(np.abs(scaled) > INPUT_INT_LIMIT))
     return np.clip(scaled, -INPUT_INT_LIMIT, INPUT_INT_LIMIT).astype(np.int32), n_saturated
+
+
+def saturation_point(input_gain: float) -> float:
+    """Largest |obs| the input neuron takes at ``input_gain`` without saturating its 12-bit a_in: 2047 / (64 c)."""
+    return INPUT_INT_LIMIT / ((1 << INPUT_EXP) * input_gain)
 
 
 def delta_encode(

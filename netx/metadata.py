@@ -46,7 +46,9 @@ class SdnnMetadata:
     steps_per_control: int = 4
     """Lava steps per control step; the observation is held for all of them and the last output is used."""
     obs_limit: float = 0.0
-    """Largest |obs| that quantizes without saturating the input neuron."""
+    """The host saturates |obs| here before the input gain (``fixed_point.quantize_observation``); at most the
+    input neuron's own 12-bit point ``fixed_point.saturation_point(input_gain)``, which files written before
+    the host's saturation hold (0: that point)."""
     startup_ramp_steps: int = 0
     """Start-up ramp: the host feeds obs * min(1, t / R) over the first R Lava steps of an episode
     (``netx.startup_ramp``); 0 feeds the observation whole from the first step."""

@@ -56,6 +56,8 @@ class ChipParams:
     """K, Lava steps per control step."""
     ramp_steps: int = 0
     """Start-up ramp length in Lava steps (0: none)."""
+    obs_limit: float = 0.0
+    """The host's saturation of |obs| before the gain (0: only the input neuron's 12-bit point)."""
     extra: dict = field(default_factory=dict)
     """Anything else carried through unchanged (metadata fields)."""
 
@@ -72,12 +74,13 @@ def quantize_8bit(w: torch.Tensor) -> torch.Tensor:
     return quantize(w, step=step).clamp(fp.WEIGHT_MIN / fp.WEIGHT_SCALE, fp.WEIGHT_MAX / fp.WEIGHT_SCALE)
 
 
-def quantized_inputs(obs: np.ndarray, gain: float, k: int, ramp_steps: int) -> np.ndarray:
-    """(B, C, 12) observations per control step -> (B, C*K, 12) input integers per Lava step (as floats)."""
-    obs = np.repeat(np.asarray(obs, dtype=np.float64), k, axis=1)
-    obs = obs * ramp_factor(np.arange(1, obs.shape[1] + 1), ramp_steps)[None, :, None]  # netx.startup_ramp
-    q = np.rint(obs * (gain * IN_LSB))
-    return np.clip(q, -fp.INPUT_INT_LIMIT, fp.INPUT_INT_LIMIT)
+def quantized_inputs(obs: np.ndarray, p: ChipParams) -> np.ndarray:
+    """(B, C, 12) observations per control step -> (B, C*K, 12) input integers per Lava step (as floats), as
+    the host feeds them: ramped, saturated and quantized (``fixed_point.quantize_observation``)."""
+    obs = np.repeat(np.asarray(obs, dtype=np.float64), p.steps_per_control, axis=1)
+    obs = obs * ramp_factor(np.arange(1, obs.shape[1] + 1), p.ramp_steps)[None, :, None]  # netx.startup_ramp
+    q, _ = fp.quantize_observation(obs, input_gain=p.input_gain, obs_limit=p.obs_limit)
+    return q.astype(np.float64)
 
 
 class ChipSdnn(nn.Module):
@@ -123,6 +126,7 @@ class ChipSdnn(nn.Module):
                 output_bias=self.output_bias.detach().numpy().copy(),
                 steps_per_control=self.p.steps_per_control,
                 ramp_steps=self.p.ramp_steps,
+                obs_limit=self.p.obs_limit,
                 extra=dict(self.p.extra),
             )
 

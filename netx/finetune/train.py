@@ -21,7 +21,7 @@ FINETUNE_SEED0 = 20000
 class FinetuneConfig:
     """Options of ``neuroflyer finetune``."""
 
-    rounds: int = 6
+    rounds: int = 8
     """DAgger rounds: each flies the current SDNN, adds its episodes to the data set and trains on all of it."""
     episodes: int = 32
     """Random-goal episodes flown per round (the undock is added to each round)."""
@@ -36,7 +36,7 @@ class FinetuneConfig:
     layer's threshold, so a file is fine-tuned at the threshold it was converted for."""
     rate_penalty: float = 0.0
     """Weight of the event-rate penalty: mean |graded spike| of the hidden layers (0: none)."""
-    tail_weight: float = 4.0
+    tail_weight: float = 12.0
     """Extra weight of the second half of each episode, where the robot holds at the goal."""
     skip_steps: int = 5
     """Control steps at the start of each episode left out of the loss (the start-up ramp and the Dense
@@ -129,9 +129,7 @@ def _finetune(actor, params: ChipParams, cfg: FinetuneConfig, progress) -> Finet
         seeds = range(cfg.seed0 + (r - 1) * cfg.episodes, cfg.seed0 + r * cfg.episodes)
         data.append(fly_data(model.exported(), seeds))
         obs = np.concatenate(data)
-        x = torch.from_numpy(
-            quantized_inputs(obs, params.input_gain, params.steps_per_control, params.ramp_steps)
-        )
+        x = torch.from_numpy(quantized_inputs(obs, params))
         target = torch.from_numpy(ann_labels(actor, obs))
         weights = torch.ones(obs.shape[1], dtype=torch.float64)
         weights[obs.shape[1] // 2 :] += cfg.tail_weight

@@ -30,6 +30,7 @@ class PyQuantizeModel(PyLoihiProcessModel):
     def __init__(self, proc_params) -> None:
         super().__init__(proc_params)
         self.gain = proc_params["input_gain"]
+        self.obs_limit = proc_params.get("obs_limit", 0.0)
         self.delta_encode = proc_params["delta_encode"]
         self.vth = np.int32(proc_params["vth"])
         self.ramp_steps = proc_params["ramp_steps"]
@@ -43,7 +44,7 @@ class PyQuantizeModel(PyLoihiProcessModel):
             )
         if self.ramp_steps and self.time_step <= self.ramp_steps:  # one episode per run: t counts from 1
             x = x * ramp_factor(self.time_step, self.ramp_steps)
-        q, n_sat = fp.quantize_observation(x, input_gain=self.gain)
+        q, n_sat = fp.quantize_observation(x, input_gain=self.gain, obs_limit=self.obs_limit)
         self.saturated[0] += n_sat
         if not self.delta_encode:
             self.out.send(q)

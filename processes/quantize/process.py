@@ -14,6 +14,8 @@ class Quantize(AbstractProcess):
 
         x = inp.recv()                              # float observation; non-finite values raise
         x = x * min(1, t / ramp_steps)              # start-up ramp at Lava step t (1-based), if any
+        saturated += count(|x| > obs_limit)         # counted, then (where obs_limit > 0)
+        x = clip(x, +-obs_limit)                    # the host's saturation, before the gain
         q = round(input_gain * x * 2**6)            # the units of the Delta neuron's a_in
         saturated += count(|q| > INPUT_INT_LIMIT)   # counted, then
         q = clip(q, +-INPUT_INT_LIMIT)              # 2047 keeps (q << 12) inside Loihi 2's 24-bit state
@@ -40,6 +42,9 @@ class Quantize(AbstractProcess):
         Observation shape, (12,).
     input_gain : float
         The network sees input_gain * obs (the netx file's metadata).
+    obs_limit : float
+        The host saturates |obs| here before the gain (the netx file's metadata); 0: only at the input
+        neuron's 12-bit point.
     delta_encode : bool
         Send Delta-encoded graded spikes instead of q.
     vth : int
@@ -53,6 +58,7 @@ class Quantize(AbstractProcess):
         *,
         shape: tuple[int, ...] = (12,),
         input_gain: float,
+        obs_limit: float = 0.0,
         delta_encode: bool = False,
         vth: int = 0,
         ramp_steps: int = 0,
@@ -61,6 +67,7 @@ class Quantize(AbstractProcess):
         super().__init__(
             shape=tuple(shape),
             input_gain=float(input_gain),
+            obs_limit=float(obs_limit),
             delta_encode=bool(delta_encode),
             vth=int(vth),
             ramp_steps=int(ramp_steps),
@@ -69,7 +76,7 @@ class Quantize(AbstractProcess):
         self.inp = InPort(shape=shape)
         self.out = OutPort(shape=shape)
         self.saturated = Var(shape=(1,), init=0)
-        """Observation entries saturated at ``fixed_point.INPUT_INT_LIMIT`` so far."""
+        """Observation entries saturated (at ``obs_limit`` or ``fixed_point.INPUT_INT_LIMIT``) so far."""
         self.act = Var(shape=shape, init=0)
         """Delta encoder: the last encoded value (state units)."""
         self.residue = Var(shape=shape, init=0)

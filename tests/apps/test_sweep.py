@@ -31,13 +31,17 @@ def test_operations_grow_as_the_threshold_falls(tmp_path, calibration, capsys):
         "--calibration-obs",
         str(calibration),
     ]
-    rc = main(
-        [*args, "--thresholds", "0.4,0.1,0", "--seeds", "3", "--seed-offset", "300000", "--no-baseline"]
-    )
+    rc = main([*args, "--thresholds", "0.4,0.1,0", "--seeds", "3", "--seed-offset", "300000"])
     assert rc == 0, capsys.readouterr().err
     result = json.loads((out / "frontier.json").read_text())
     assert (out / "frontier.png").stat().st_size > 0
-    points = result["points"]
+    plain, *points = result["points"]
+    # The baseline is the conversion without the levers: no ramp, no host saturation, states to 24.
+    assert plain["label"] == "plain conversion 0.1" and plain["threshold"] == 0.1
+    from neuroflyer.netx.metadata import read_metadata
+
+    meta = read_metadata(plain["file"])
+    assert meta.startup_ramp_steps == 0 and meta.input_threshold == meta.threshold
     assert [p["threshold"] for p in points] == [0.4, 0.1, 0.0]
     ops = [p["synops_fraction"] for p in points]
     assert ops[0] < ops[1] < ops[2]

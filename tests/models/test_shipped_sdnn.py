@@ -8,9 +8,9 @@ from neuroflyer.apps.controllers import EmulatorController
 from neuroflyer.envs import eval_env_config, fly
 from neuroflyer.models.shipped import DEFAULT_NET
 
-UNDOCK_FINAL_POSITION_M = 0.00205
-"""models/policies/README.md: the shipped SDNN ends the undock 0.205 cm and 0.314 deg from the goal."""
-UNDOCK_FINAL_ORIENTATION_DEG = 0.314
+UNDOCK_FINAL_POSITION_M = 0.001241
+"""models/policies/README.md: the shipped SDNN ends the undock 0.124 cm and 0.193 deg from the goal."""
+UNDOCK_FINAL_ORIENTATION_DEG = 0.1926
 
 
 def test_shipped_sdnn_flies_the_undock_to_its_documented_figure_in_lava():

@@ -17,6 +17,8 @@ GAIN = fp.INPUT_INT_LIMIT / (fp.WEIGHT_SCALE * 2.0)
 """The input gain that saturates |obs| at 2 (the export's default)."""
 OFFSET = 0.03
 """Added to the host's output bias: a steady force at the goal that fine-tuning has to find and remove."""
+OBS_LIMIT = 1.0
+"""The host saturates |obs| here, half the input neuron's own point at ``GAIN``."""
 
 
 @pytest.fixture(scope="module")
@@ -30,13 +32,13 @@ def actor():
 @pytest.fixture(scope="module")
 def coarse(actor):
     """The shipped actor at threshold 0.1, per-neuron scales on 20 calibration episodes, an output bias off
-    by ``OFFSET``."""
+    by ``OFFSET``, and the host's saturation at ``OBS_LIMIT`` (below the input neuron's own point)."""
     from neuroflyer.netx.calibration import record_observations
     from neuroflyer.netx.convert import actor_parameters
     from neuroflyer.netx.neuron_scales import neuron_scales
     from neuroflyer.netx.rescale import apply_scales
 
-    obs = record_observations(actor, range(6000, 6020))
+    obs = np.clip(record_observations(actor, range(6000, 6020)), -OBS_LIMIT, OBS_LIMIT)
     w, b = actor_parameters(actor)
     scales = neuron_scales(w, b, obs, GAIN, episode_length=200, startup_steps=16)
     sw, sb = apply_scales(w, b, scales)
@@ -51,6 +53,7 @@ def coarse(actor):
         output_bias=b[-1] + OFFSET,
         steps_per_control=4,
         ramp_steps=16,
+        obs_limit=OBS_LIMIT,
     )
 
 
@@ -66,6 +69,7 @@ def _meta(p: ChipParams) -> SdnnMetadata:
         input_threshold=0.0,
         steps_per_control=p.steps_per_control,
         startup_ramp_steps=p.ramp_steps,
+        obs_limit=p.obs_limit,
         sigma_delta_model="chip",
     )
 
@@ -74,7 +78,7 @@ def test_torch_chip_model_flies_exactly_as_the_emulator(coarse):
     episodes, ctl = fly_sdnn(coarse, "random", [300001, 300002, 300003])
     obs = observation_batch(episodes)
     model = ChipSdnn(coarse)
-    out = model(torch.from_numpy(quantized_inputs(obs, GAIN, 4, 16)))
+    out = model(torch.from_numpy(quantized_inputs(obs, coarse)))
     flown = np.stack([e.actions for e in episodes])
     np.testing.assert_array_equal(out["actions"].detach().numpy(), flown)
     out["actions"].sum().backward()  # the straight-through graph reaches every trained parameter

@@ -79,6 +79,28 @@ def test_neuron_scales_keep_the_function_and_the_limits(actor, calibration_obs):
     np.testing.assert_allclose(float_actions, ann, atol=1e-4)
 
 
+def test_a_gain_below_the_limits_own_saturates_on_the_host(tmp_path, actor, calibration_obs):
+    import dataclasses
+
+    cfg = dataclasses.replace(LEVERS, obs_limit=1.0, input_gain=8.0, ramp_steps=0)
+    conv = convert_actor(actor, calibration_obs, tmp_path / "host.net", cfg)
+    assert conv.meta.input_gain == 8.0 and conv.meta.obs_limit == 1.0  # the gain's own point would be 4.0
+    emu = Emulator.from_file(conv.path, sigma_delta="chip")
+    far, at_limit = np.full((1, 12), 3.0), np.full((1, 12), 1.0)
+    np.testing.assert_array_equal(
+        emu.act(far), Emulator.from_file(conv.path, sigma_delta="chip").act(at_limit)
+    )
+    assert emu.saturated == 12
+    # The hidden scales were calibrated on what the host feeds: the same as on the observations clipped first.
+    clipped = convert_actor(
+        actor,
+        np.clip(calibration_obs, -1.0, 1.0),
+        tmp_path / "clipped.net",
+        dataclasses.replace(cfg, obs_limit=None),
+    )
+    np.testing.assert_array_equal(conv.meta.output_scale, clipped.meta.output_scale)
+
+
 def test_bad_lever_values_are_refused():
     for bad in ({"layer_thresholds": (0.1,)}, {"ramp_steps": -1}, {"obs_limit": 0.0}):
         with pytest.raises(NetxError):

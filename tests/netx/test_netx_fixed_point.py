@@ -27,6 +27,23 @@ def test_quantize_rounds_scales_and_saturates():
     assert (fp.INPUT_INT_LIMIT << 12) < (1 << 23) <= ((fp.INPUT_INT_LIMIT + 1) << 12)
 
 
+def test_the_hosts_saturation_clips_before_the_gain_and_old_files_quantize_as_before():
+    import dataclasses
+
+    obs = np.array([[0.3, -0.7], [1.2, -3.0], [50.0, -0.01]])
+    meta = dataclasses.replace(_meta(gain=2.0), obs_limit=1.0)
+    x, n_sat = fp.quantize_observation(obs, meta)
+    assert x.tolist() == [[38, -90], [128, -128], [128, -1]]  # round(clip(obs, +-1) * 128)
+    assert n_sat == 3
+    # A file that records the input neuron's own point (every file before the host's saturation) is unchanged.
+    own = dataclasses.replace(meta, obs_limit=fp.saturation_point(2.0))
+    for m in (own, _meta(gain=2.0)):
+        got = fp.quantize_observation(obs, m)
+        want = np.clip(np.rint(obs * 128), -fp.INPUT_INT_LIMIT, fp.INPUT_INT_LIMIT)
+        assert got[0].tolist() == want.tolist() and got[1] == 1
+    assert fp.saturation_point(2.0) * 2.0 * 64 == fp.INPUT_INT_LIMIT
+
+
 def test_dequantize_undoes_output_scale_and_adds_bias_then_clips():
     meta = _meta()
     y = np.array([[1 << 18, -(1 << 16)], [1 << 22, 0]])

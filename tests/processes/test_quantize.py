@@ -10,6 +10,8 @@ from neuroflyer.processes.quantize.process import Quantize
 
 GAIN = 3.0
 VTH = 6 << 12
+LIMIT = 1.5
+"""The host's saturation, below the input neuron's own point at ``GAIN`` (10.7)."""
 
 
 def test_quantize_and_delta_encode():
@@ -21,16 +23,18 @@ def test_quantize_and_delta_encode():
     src = source.RingBuffer(data=obs.T.copy())
     plain = Quantize(shape=(12,), input_gain=GAIN)
     delta = Quantize(shape=(12,), input_gain=GAIN, delta_encode=True, vth=VTH)
+    limited = Quantize(shape=(12,), input_gain=GAIN, obs_limit=LIMIT)
     out_plain = sink.RingBuffer(shape=(12,), buffer=steps)
     out_delta = sink.RingBuffer(shape=(12,), buffer=steps)
-    src.s_out.connect(plain.inp)
-    src.s_out.connect(delta.inp)
-    plain.out.connect(out_plain.a_in)
-    delta.out.connect(out_delta.a_in)
+    out_limited = sink.RingBuffer(shape=(12,), buffer=steps)
+    for proc, out in ((plain, out_plain), (delta, out_delta), (limited, out_limited)):
+        src.s_out.connect(proc.inp)
+        proc.out.connect(out.a_in)
     extra = {source.RingBuffer: source.PySendModelFloat, sink.RingBuffer: sink.PyReceiveModelFixed}
     try:
         src.run(condition=RunSteps(num_steps=steps), run_cfg=sim_config(extra=extra))
         got_plain, got_delta = out_plain.data.get().T, out_delta.data.get().T
+        got_limited, limited_saturated = out_limited.data.get().T, int(limited.saturated.get()[0])
         saturated = int(plain.saturated.get()[0])
         messages_saturated = [int(p.messages_saturated.get()[0]) for p in (plain, delta)]
     finally:
@@ -39,6 +43,10 @@ def test_quantize_and_delta_encode():
     q, n_sat = fp.quantize_observation(obs, input_gain=GAIN)
     assert np.array_equal(got_plain, q), f"{np.flatnonzero(got_plain != q)=}"
     assert saturated == n_sat == 2, f"{saturated=} {n_sat=}"
+    # The host's saturation: |obs| clipped at LIMIT before the gain, each clipped entry counted.
+    q_lim, n_lim = fp.quantize_observation(obs, input_gain=GAIN, obs_limit=LIMIT)
+    assert np.array_equal(got_limited, q_lim) and limited_saturated == n_lim
+    assert np.abs(q_lim).max() == round(LIMIT * GAIN * 64) and n_lim == int((np.abs(obs) > LIMIT).sum()) >= 2
 
     # lava 0.10.0's PyDeltaModelFixed, written out, with messages saturated at 16 bits and the rest kept.
     act = np.zeros(12, np.int64)
