@@ -17,14 +17,29 @@ PAPER_SDNN = {"label": "paper's Loihi 2 SDNN", "median_final_cm": 40.2, "median_
 """Stewart et al.'s SDNN on Loihi 2 (random goals); no operation count is published."""
 
 
-def _floats(text: str) -> list[float]:
+def _points(text: str) -> list[float | tuple[float, float]]:
+    """``0,0.1`` (one threshold for both hidden layers) or ``0:0.015625`` (one per hidden layer) per point."""
     try:
-        values = [float(v) for v in text.split(",") if v.strip()]
+        values = [
+            tuple(float(t) for t in v.split(":")) if ":" in v else float(v)
+            for v in text.split(",")
+            if v.strip()
+        ]
     except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from exc
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated numbers or T1:T2 pairs, got {text!r}"
+        ) from exc
     if not values:
         raise argparse.ArgumentTypeError("expected at least one threshold")
+    if any(isinstance(v, tuple) and len(v) != 2 for v in values):
+        raise argparse.ArgumentTypeError(
+            f"a T1:T2 point needs one threshold per hidden layer (2), got {text!r}"
+        )
     return values
+
+
+def _name(t: float | tuple[float, float]) -> str:
+    return ":".join(f"{v:g}" for v in t) if isinstance(t, tuple) else f"{t:g}"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -34,9 +49,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     export.configure(parser)  # --policy, --out (here a directory) and the conversion options and levers
     parser.add_argument(
         "--thresholds",
-        type=_floats,
+        type=_points,
         default=[0, 0.025, 0.05, 0.1, 0.2, 0.4],
-        help="hidden thresholds, one point each (default 0,0.025,0.05,0.1,0.2,0.4)",
+        help="hidden thresholds, one point each, T for both hidden layers or T1:T2 for each "
+        "(default 0,0.025,0.05,0.1,0.2,0.4)",
     )
     parser.add_argument("--finetune", action="store_true", help="also fine-tune each point")
     parser.add_argument("--seeds", type=int, default=200, help="random goals per point (default 200)")
@@ -99,15 +115,16 @@ def run(args: argparse.Namespace) -> int:
         convert_actor(policy.actor, obs, path, plain, policy.sha256, str(policy.path))
         add("plain conversion 0.1", path, 0.1, False)
     for t in args.thresholds:
-        config = dataclasses.replace(base, threshold=t, layer_thresholds=None)
+        layers = t if isinstance(t, tuple) else None
+        config = dataclasses.replace(base, threshold=layers[0] if layers else t, layer_thresholds=layers)
         config.check()
-        path = out_dir / f"sdnn_t{t:g}.net"
+        path = out_dir / f"sdnn_t{_name(t)}.net"
         convert_actor(policy.actor, obs, path, config, policy.sha256, str(policy.path))
-        add(f"levers {t:g}", path, t, False)
+        add(f"levers {_name(t)}", path, list(t) if layers else t, False)
         if ft_cfg is not None:
-            ft_path = out_dir / f"sdnn_t{t:g}_finetuned.net"
+            ft_path = out_dir / f"sdnn_t{_name(t)}_finetuned.net"
             convert_and_finetune(policy, obs, config, ft_cfg, ft_path, progress=lambda s: None)
-            add(f"levers + finetune {t:g}", ft_path, t, True)
+            add(f"levers + finetune {_name(t)}", ft_path, list(t) if layers else t, True)
     result = {
         "policy": str(policy.path),
         "policy_sha256": policy.sha256,
@@ -148,7 +165,9 @@ def plot_frontier(result: dict, path: Path) -> None:
                 )
                 for p in pts:
                     ax.annotate(
-                        f"{p['threshold']:g}", (100 * p["synops_fraction"], p["random"][key]), fontsize=7
+                        _name(tuple(p["threshold"]) if isinstance(p["threshold"], list) else p["threshold"]),
+                        (100 * p["synops_fraction"], p["random"][key]),
+                        fontsize=7,
                     )
         for p in result["points"]:
             if p["label"].startswith("plain"):

@@ -31,7 +31,7 @@ def test_operations_grow_as_the_threshold_falls(tmp_path, calibration, capsys):
         "--calibration-obs",
         str(calibration),
     ]
-    rc = main([*args, "--thresholds", "0.4,0.1,0", "--seeds", "3", "--seed-offset", "300000"])
+    rc = main([*args, "--thresholds", "0.4,0.1,0,0:0.1", "--seeds", "3", "--seed-offset", "300000"])
     assert rc == 0, capsys.readouterr().err
     result = json.loads((out / "frontier.json").read_text())
     assert (out / "frontier.png").stat().st_size > 0
@@ -42,9 +42,10 @@ def test_operations_grow_as_the_threshold_falls(tmp_path, calibration, capsys):
 
     meta = read_metadata(plain["file"])
     assert meta.startup_ramp_steps == 0 and meta.input_threshold == meta.threshold
-    assert [p["threshold"] for p in points] == [0.4, 0.1, 0.0]
+    assert [p["threshold"] for p in points] == [0.4, 0.1, 0.0, [0.0, 0.1]]
+    assert [p["vth_mant"] for p in points] == [[25, 25], [6, 6], [0, 0], [0, 6]]
     ops = [p["synops_fraction"] for p in points]
-    assert ops[0] < ops[1] < ops[2]
+    assert ops[0] < ops[1] < ops[2] and ops[1] < ops[3]  # one layer at 0 costs more than both at 0.1
     assert all(p["dense_macs"] == 12 * 64 + 64 * 64 + 64 * 6 for p in points)
     for p in points:
         assert p["energy_nj_per_lava_step"] == pytest.approx(p["synops_per_lava_step"] * 22e-3)
