@@ -119,6 +119,8 @@ def build_graph(
         shape=(meta.obs_dim,),
         input_gain=meta.input_gain,
         obs_limit=meta.obs_limit,
+        dither=meta.dither,
+        steps_per_control=k,
         delta_encode=host_delta,
         vth=input_vth,
         ramp_steps=meta.startup_ramp_steps,

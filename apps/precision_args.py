@@ -18,6 +18,7 @@ DEFAULTS = {
     "input_gain": 24.0,
     "neuron_scales": True,
     "state_target": 30.0,
+    "dither": None,
 }
 """The levers' defaults (the plain conversion: input threshold = hidden, no ramp, no trim, no saturation
 lever, one scale per layer, states to 24). The host saturates |obs| at 1.1, which bounds the hidden states,
@@ -34,6 +35,7 @@ PLAIN = {
     "input_gain": None,
     "neuron_scales": False,
     "state_target": 24.0,
+    "dither": 0.0,
 }
 """What ``--plain`` sets: the conversion before the levers (what ``export`` wrote before issue 12)."""
 
@@ -99,10 +101,18 @@ def add_precision_args(parser: argparse.ArgumentParser) -> None:
         help="one scale per hidden neuron instead of one per layer (default on)",
     )
     g.add_argument(
+        "--dither",
+        type=float,
+        default=None,
+        metavar="AMP",
+        help="the host's dither of the observation, +-AMP flipping every control step, 0 for none "
+        "(default 0.015 x the largest hidden threshold: 0.0015 at 0.1)",
+    )
+    g.add_argument(
         "--plain",
         action="store_true",
-        help="the conversion without the levers (input threshold = --threshold, no ramp, trim, saturation or "
-        "per-neuron scales), unless an option above says otherwise",
+        help="the conversion without the levers (input threshold = --threshold, no ramp, trim, saturation, "
+        "per-neuron scales or dither), unless an option above says otherwise",
     )
 
 
@@ -113,6 +123,7 @@ def precision_kwargs(args: argparse.Namespace) -> dict:
         "ramp_steps": getattr(args, "ramp_steps", None),
         "output_trim": getattr(args, "output_trim", None),
         "neuron_scales": getattr(args, "neuron_scales", None),
+        "dither": getattr(args, "dither", None),
     }
     out = {k: (base[k] if v is None else v) for k, v in given.items()}
     out["obs_limit"] = getattr(args, "obs_limit", base["obs_limit"])

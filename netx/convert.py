@@ -19,6 +19,7 @@ from torch import nn
 
 from neuroflyer.envs import ACTION_DIM, OBS_DIM, EnvConfig
 from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.dither import default_dither
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.metadata import SdnnMetadata, write_metadata
 from neuroflyer.netx.network import load_network
@@ -62,6 +63,9 @@ class ConversionConfig:
     None: the gain is calibrated on the raw observations."""
     neuron_scales: bool = False
     """One scale per hidden neuron, each as large as its own limits allow (``netx.neuron_scales``)."""
+    dither: float | None = 0.0
+    """Amplitude of the host's dither (``netx.dither``), in scaled observation units; 0: none; None:
+    ``netx.dither.default_dither`` of the hidden thresholds."""
 
     def hidden_thresholds(self, n_hidden: int = 2) -> tuple[float, ...]:
         """The threshold of each hidden layer."""
@@ -85,6 +89,8 @@ class ConversionConfig:
             or self.ramp_steps < 0
         ):
             raise NetxError(f"ramp steps must be an integer >= 0, got {self.ramp_steps}")
+        if self.dither is not None and not (np.isfinite(self.dither) and self.dither >= 0):
+            raise NetxError(f"dither must be a number >= 0, got {self.dither}")
         if self.obs_limit is not None and not (np.isfinite(self.obs_limit) and self.obs_limit > 0):
             raise NetxError(f"observation limit must be a positive number, got {self.obs_limit}")
         if self.input_threshold is not None:
@@ -280,6 +286,7 @@ def convert_actor(
         input_threshold=vth_in / fp.WEIGHT_SCALE,
         steps_per_control=int(cfg.steps_per_control),
         startup_ramp_steps=int(cfg.ramp_steps),
+        dither=float(default_dither(hidden_th) if cfg.dither is None else cfg.dither),
         hidden_thresholds=tuple(v / fp.WEIGHT_SCALE for v in vths),
         obs_limit=min(host_limit or np.inf, fp.saturation_point(scales.input_gain)),
         sigma_delta_model=cfg.sigma_delta,

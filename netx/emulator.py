@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.dither import dither_offset
 from neuroflyer.netx.emulator_counts import COUNT_CHUNK, Counts, LimitMonitor, LimitViolations, layer_names
 from neuroflyer.netx.emulator_synapses import Synapses
 from neuroflyer.netx.errors import NetxError
@@ -249,12 +250,16 @@ class Emulator:
     def control_inputs(self, obs: np.ndarray):
         """The integer input of each Lava step of one control step, as the host feeds them (yields K arrays).
 
-        Quantizes ``obs`` (counting saturated entries) and applies the start-up ramp (``netx.startup_ramp``)
-        over the episode's first Lava steps; each yielded step advances the episode's Lava-step clock. ``act``
-        and anything replaying a flight step by step go through here, so they feed the network alike.
+        Adds the host's dither (``netx.dither``), quantizes ``obs`` (counting saturated entries) and applies the
+        start-up ramp (``netx.startup_ramp``) over the episode's first Lava steps; each yielded step advances the
+        episode's Lava-step clock. ``act`` and anything replaying a flight step by step go through here, so they
+        feed the network alike.
         """
         if self.meta is None:
             raise NetxError(f"{self.net.path}: no neuroflyer metadata, so observations cannot be quantized")
+        if self.meta.dither:
+            control_step = self._episode_steps // self.meta.steps_per_control
+            obs = np.asarray(obs, dtype=np.float64) + dither_offset(control_step, self.meta.dither)
         x_int, n_sat = fp.quantize_observation(obs, self.meta)
         self.saturated += n_sat
         ramp = int(getattr(self.meta, "startup_ramp_steps", 0))

@@ -49,6 +49,8 @@ class SdnnMetadata:
     """The host saturates |obs| here before the input gain (``fixed_point.quantize_observation``); at most the
     input neuron's own 12-bit point ``fixed_point.saturation_point(input_gain)``, which files written before
     the host's saturation hold (0: that point)."""
+    dither: float = 0.0
+    """Amplitude of the host's dither (``netx.dither``), in scaled observation units; 0: none."""
     startup_ramp_steps: int = 0
     """Start-up ramp: the host feeds obs * min(1, t / R) over the first R Lava steps of an episode
     (``netx.startup_ramp``); 0 feeds the observation whole from the first step."""

@@ -18,21 +18,30 @@ from neuroflyer.netx.metadata import SdnnMetadata
 from neuroflyer.netx.network import NetxNetwork
 
 TRIM_CONTROL_STEPS = 50
-"""Control steps the network holds obs = 0 before its output is read (it is steady long before)."""
+"""Control steps the network holds obs = 0 before its output is read (it is steady long before); even, so the
+host's dither (``netx.dither``) has flipped back to its first sign. Under the dither the neurons near their
+thresholds keep sending, and the stock model's truncation of each message moves the output a little with every
+one, so there the trim holds at this point of the hold, and fine-tuning learns the output bias over whole
+episodes."""
 
 
 def trimmed_output_bias(
     net: NetxNetwork, meta: SdnnMetadata, ann_at_zero: np.ndarray, sigma_delta: str
 ) -> np.ndarray:
-    """The output bias that makes the SDNN's unclipped action at obs = 0 equal ``ann_at_zero``."""
+    """The output bias that makes the SDNN's unclipped action at obs = 0 equal ``ann_at_zero``: its output at
+    the last Lava step of a control step, averaged over the two signs of the dither (equal without one)."""
     from neuroflyer.netx.emulator import Emulator
 
     emu = Emulator(net, batch=1, sigma_delta=sigma_delta, meta=meta, counting=False)
     zero = np.zeros((1, meta.obs_dim))
     for _ in range(TRIM_CONTROL_STEPS):
         emu.act(zero)
-    y = fp.output_to_float(emu.step(fp.quantize_observation(zero, meta)[0]))[0]
-    return np.asarray(ann_at_zero, dtype=np.float64) - y / meta.output_scale
+    y = []
+    for _ in range(2):
+        for x in emu.control_inputs(zero):
+            out = emu.step(x)
+        y.append(fp.output_to_float(out)[0])
+    return np.asarray(ann_at_zero, dtype=np.float64) - np.mean(y, axis=0) / meta.output_scale
 
 
 def with_trim(

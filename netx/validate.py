@@ -47,7 +47,7 @@ def check_metadata(net: NetxNetwork, meta: SdnnMetadata, path: str | Path) -> No
         raise NetxError(f"{where}: output_scale has a zero entry: {np.asarray(meta.output_scale).tolist()}")
     if not _is_int(meta.steps_per_control) or meta.steps_per_control < 1:
         raise NetxError(f"{where}: steps_per_control must be an integer >= 1, got {meta.steps_per_control}")
-    for name in ("threshold", "input_threshold", "obs_limit"):
+    for name in ("threshold", "input_threshold", "obs_limit", "dither"):
         value = getattr(meta, name)
         if not (_is_number(value) and value >= 0):
             raise NetxError(f"{where}: {name} must be a number >= 0, got {value}")

@@ -26,6 +26,7 @@ import torch
 from torch import nn
 
 from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.dither import dither_offset
 from neuroflyer.netx.startup_ramp import ramp_factor
 
 MSG = float(1 << fp.MESSAGE_EXP)
@@ -58,6 +59,8 @@ class ChipParams:
     """Start-up ramp length in Lava steps (0: none)."""
     obs_limit: float = 0.0
     """The host's saturation of |obs| before the gain (0: only the input neuron's 12-bit point)."""
+    dither: float = 0.0
+    """Amplitude of the host's dither (``netx.dither``); 0: none."""
     extra: dict = field(default_factory=dict)
     """Anything else carried through unchanged (metadata fields)."""
 
@@ -76,8 +79,9 @@ def quantize_8bit(w: torch.Tensor) -> torch.Tensor:
 
 def quantized_inputs(obs: np.ndarray, p: ChipParams) -> np.ndarray:
     """(B, C, 12) observations per control step -> (B, C*K, 12) input integers per Lava step (as floats), as
-    the host feeds them: ramped, saturated and quantized (``fixed_point.quantize_observation``)."""
-    obs = np.repeat(np.asarray(obs, dtype=np.float64), p.steps_per_control, axis=1)
+    the host feeds them: dithered, ramped, saturated and quantized (``fixed_point.quantize_observation``)."""
+    obs = np.asarray(obs, dtype=np.float64) + dither_offset(np.arange(obs.shape[1]), p.dither)[None]
+    obs = np.repeat(obs, p.steps_per_control, axis=1)
     obs = obs * ramp_factor(np.arange(1, obs.shape[1] + 1), p.ramp_steps)[None, :, None]  # netx.startup_ramp
     q, _ = fp.quantize_observation(obs, input_gain=p.input_gain, obs_limit=p.obs_limit)
     return q.astype(np.float64)
@@ -127,6 +131,7 @@ class ChipSdnn(nn.Module):
                 steps_per_control=self.p.steps_per_control,
                 ramp_steps=self.p.ramp_steps,
                 obs_limit=self.p.obs_limit,
+                dither=self.p.dither,
                 extra=dict(self.p.extra),
             )
 

@@ -43,6 +43,7 @@ def read_params(path: str | Path) -> tuple[ChipParams, SdnnMetadata]:
         steps_per_control=int(meta.steps_per_control),
         ramp_steps=int(getattr(meta, "startup_ramp_steps", 0)),
         obs_limit=float(meta.obs_limit),
+        dither=float(meta.dither),
     )
     return params, meta
 

@@ -47,6 +47,7 @@ def metadata_of(params: ChipParams) -> SdnnMetadata:
         steps_per_control=int(params.steps_per_control),
         startup_ramp_steps=int(params.ramp_steps),
         obs_limit=float(params.obs_limit),
+        dither=float(params.dither),
         hidden_thresholds=tuple(m / fp.WEIGHT_SCALE for m in params.vth_mant),
     )
 

@@ -11,6 +11,7 @@ from lava.magma.core.resources import CPU
 from lava.magma.core.sync.protocols.loihi_protocol import LoihiProtocol
 
 from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.dither import dither_offset
 from neuroflyer.netx.startup_ramp import ramp_factor
 from neuroflyer.processes.quantize.process import Quantize
 
@@ -30,7 +31,9 @@ class PyQuantizeModel(PyLoihiProcessModel):
     def __init__(self, proc_params) -> None:
         super().__init__(proc_params)
         self.gain = proc_params["input_gain"]
-        self.obs_limit = proc_params.get("obs_limit", 0.0)
+        self.obs_limit = proc_params["obs_limit"]
+        self.dither = proc_params["dither"]
+        self.steps_per_control = proc_params["steps_per_control"]
         self.delta_encode = proc_params["delta_encode"]
         self.vth = np.int32(proc_params["vth"])
         self.ramp_steps = proc_params["ramp_steps"]
@@ -42,6 +45,8 @@ class PyQuantizeModel(PyLoihiProcessModel):
                 f"non-finite observation at Lava step {self.time_step}: entries "
                 f"{np.flatnonzero(~np.isfinite(x)).tolist()} of {np.array2string(x, precision=3)}"
             )
+        if self.dither:  # one episode per run: t counts from 1
+            x = x + dither_offset((self.time_step - 1) // self.steps_per_control, self.dither)
         if self.ramp_steps and self.time_step <= self.ramp_steps:  # one episode per run: t counts from 1
             x = x * ramp_factor(self.time_step, self.ramp_steps)
         q, n_sat = fp.quantize_observation(x, input_gain=self.gain, obs_limit=self.obs_limit)

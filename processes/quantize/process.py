@@ -13,6 +13,7 @@ class Quantize(AbstractProcess):
     Dynamics per Lava time step (``neuroflyer.netx.fixed_point.quantize_observation``)::
 
         x = inp.recv()                              # float observation; non-finite values raise
+        x = x + dither * (-1)**c * DITHER_SIGNS     # the host's dither at control step c = (t - 1) // K
         x = x * min(1, t / ramp_steps)              # start-up ramp at Lava step t (1-based), if any
         saturated += count(|x| > obs_limit)         # counted, then (where obs_limit > 0)
         x = clip(x, +-obs_limit)                    # the host's saturation, before the gain
@@ -42,6 +43,10 @@ class Quantize(AbstractProcess):
         Observation shape, (12,).
     input_gain : float
         The network sees input_gain * obs (the netx file's metadata).
+    dither : float
+        Amplitude of the host's dither (``neuroflyer.netx.dither``); 0: none.
+    steps_per_control : int
+        K, Lava steps per control step (the dither flips once per control step).
     obs_limit : float
         The host saturates |obs| here before the gain (the netx file's metadata); 0: only at the input
         neuron's 12-bit point.
@@ -59,6 +64,8 @@ class Quantize(AbstractProcess):
         shape: tuple[int, ...] = (12,),
         input_gain: float,
         obs_limit: float = 0.0,
+        dither: float = 0.0,
+        steps_per_control: int = 1,
         delta_encode: bool = False,
         vth: int = 0,
         ramp_steps: int = 0,
@@ -68,6 +75,8 @@ class Quantize(AbstractProcess):
             shape=tuple(shape),
             input_gain=float(input_gain),
             obs_limit=float(obs_limit),
+            dither=float(dither),
+            steps_per_control=int(steps_per_control),
             delta_encode=bool(delta_encode),
             vth=int(vth),
             ramp_steps=int(ramp_steps),

@@ -19,6 +19,8 @@ OFFSET = 0.03
 """Added to the host's output bias: a steady force at the goal that fine-tuning has to find and remove."""
 OBS_LIMIT = 1.0
 """The host saturates |obs| here, half the input neuron's own point at ``GAIN``."""
+DITHER = 0.002
+"""The host's dither, so the chip model is checked against the emulator with it."""
 
 
 @pytest.fixture(scope="module")
@@ -54,6 +56,7 @@ def coarse(actor):
         steps_per_control=4,
         ramp_steps=16,
         obs_limit=OBS_LIMIT,
+        dither=DITHER,
     )
 
 
@@ -70,6 +73,7 @@ def _meta(p: ChipParams) -> SdnnMetadata:
         steps_per_control=p.steps_per_control,
         startup_ramp_steps=p.ramp_steps,
         obs_limit=p.obs_limit,
+        dither=p.dither,
         sigma_delta_model="chip",
     )
 

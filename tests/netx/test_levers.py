@@ -10,6 +10,7 @@ from neuroflyer.netx.convert import ConversionConfig, actor_parameters, convert_
 from neuroflyer.netx.emulator import Emulator
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.neuron_scales import neuron_scales
+from neuroflyer.netx.output_trim import TRIM_CONTROL_STEPS
 from neuroflyer.netx.rescale import scaled_float_actions
 from neuroflyer.netx.startup_ramp import ramp_factor
 
@@ -64,6 +65,29 @@ def test_the_trim_makes_the_steady_action_at_the_goal_the_anns(levered, actor):
         emu.act(zero)
     y = fp.output_to_float(emu.step(fp.quantize_observation(zero, levered.meta)[0]))
     sdnn = y / levered.meta.output_scale + levered.meta.output_bias
+    with torch.no_grad():
+        ann = actor(torch.zeros(1, 12)).double().numpy()
+    np.testing.assert_allclose(sdnn, ann, atol=1e-9)
+
+
+def test_with_the_dither_the_trim_centres_the_two_phases_on_the_anns_action(tmp_path, actor, calibration_obs):
+    import dataclasses
+
+    conv = convert_actor(
+        actor, calibration_obs, tmp_path / "dither.net", dataclasses.replace(LEVERS, dither=0.01)
+    )
+    assert conv.meta.dither == 0.01
+    emu = Emulator.from_file(conv.path, sigma_delta="chip")
+    zero = np.zeros((1, 12))
+    for _ in range(TRIM_CONTROL_STEPS):
+        emu.act(zero)
+    phases = []
+    for _ in range(2):
+        inputs = list(emu.control_inputs(zero))
+        assert all(np.array_equal(x, inputs[0]) for x in inputs)  # held for the K steps of a control step
+        phases.append((inputs[0], fp.output_to_float([emu.step(x) for x in inputs][-1])))
+    assert not np.array_equal(phases[0][0], phases[1][0])  # the dither flipped
+    sdnn = np.mean([y for _, y in phases], axis=0) / conv.meta.output_scale + conv.meta.output_bias
     with torch.no_grad():
         ann = actor(torch.zeros(1, 12)).double().numpy()
     np.testing.assert_allclose(sdnn, ann, atol=1e-9)

@@ -111,8 +111,13 @@ def test_export_refuses_a_threshold_that_silences_the_network(tmp_path, actor, c
     np.save(tmp_path / "obs.npy", calibration_obs)
     _checkpoint(tmp_path / "policy.pt", actor)
     (tmp_path / "a.net").write_bytes(b"an older file")
-    rc = main(_export(tmp_path, "--calibration-obs", str(tmp_path / "obs.npy"), "--threshold", "30"))
+    args = [*_export(tmp_path, "--calibration-obs", str(tmp_path / "obs.npy"), "--threshold", "30")]
+    rc = main([*args, "--dither", "0"])
     err = capsys.readouterr().err
     assert rc == 2 and "threshold 30" in err and "silences" in err and "dense1, dense2" in err, err
+    # The default dither (0.015 x 30 here) keeps dense1 sending, but dense2 stays silent: still refused.
+    rc = main(args)
+    err = capsys.readouterr().err
+    assert rc == 2 and "silences dense2" in err, err
     assert (tmp_path / "a.net").read_bytes() == b"an older file", "a refused export must not replace the file"
     assert list(tmp_path.glob(".a.net*")) == [], "no temporary file left behind"

@@ -5,6 +5,7 @@ from lava.magma.core.run_conditions import RunSteps
 from lava.proc.io import sink, source
 
 from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.dither import dither_offset
 from neuroflyer.netx.run_config import sim_config
 from neuroflyer.processes.quantize.process import Quantize
 
@@ -12,6 +13,8 @@ GAIN = 3.0
 VTH = 6 << 12
 LIMIT = 1.5
 """The host's saturation, below the input neuron's own point at ``GAIN`` (10.7)."""
+DITHER = 0.05
+"""The host's dither, flipping every 2 Lava steps here (K = 2)."""
 
 
 def test_quantize_and_delta_encode():
@@ -24,10 +27,13 @@ def test_quantize_and_delta_encode():
     plain = Quantize(shape=(12,), input_gain=GAIN)
     delta = Quantize(shape=(12,), input_gain=GAIN, delta_encode=True, vth=VTH)
     limited = Quantize(shape=(12,), input_gain=GAIN, obs_limit=LIMIT)
+    dithered = Quantize(shape=(12,), input_gain=GAIN, dither=DITHER, steps_per_control=2)
     out_plain = sink.RingBuffer(shape=(12,), buffer=steps)
     out_delta = sink.RingBuffer(shape=(12,), buffer=steps)
     out_limited = sink.RingBuffer(shape=(12,), buffer=steps)
-    for proc, out in ((plain, out_plain), (delta, out_delta), (limited, out_limited)):
+    out_dithered = sink.RingBuffer(shape=(12,), buffer=steps)
+    pairs = ((plain, out_plain), (delta, out_delta), (limited, out_limited), (dithered, out_dithered))
+    for proc, out in pairs:
         src.s_out.connect(proc.inp)
         proc.out.connect(out.a_in)
     extra = {source.RingBuffer: source.PySendModelFloat, sink.RingBuffer: sink.PyReceiveModelFixed}
@@ -35,6 +41,7 @@ def test_quantize_and_delta_encode():
         src.run(condition=RunSteps(num_steps=steps), run_cfg=sim_config(extra=extra))
         got_plain, got_delta = out_plain.data.get().T, out_delta.data.get().T
         got_limited, limited_saturated = out_limited.data.get().T, int(limited.saturated.get()[0])
+        got_dithered = out_dithered.data.get().T
         saturated = int(plain.saturated.get()[0])
         messages_saturated = [int(p.messages_saturated.get()[0]) for p in (plain, delta)]
     finally:
@@ -47,6 +54,10 @@ def test_quantize_and_delta_encode():
     q_lim, n_lim = fp.quantize_observation(obs, input_gain=GAIN, obs_limit=LIMIT)
     assert np.array_equal(got_limited, q_lim) and limited_saturated == n_lim
     assert np.abs(q_lim).max() == round(LIMIT * GAIN * 64) and n_lim == int((np.abs(obs) > LIMIT).sum()) >= 2
+    # The host's dither: +-DITHER * DITHER_SIGNS, the sign flipping every control step of 2 Lava steps.
+    offsets = dither_offset(np.arange(steps) // 2, DITHER)
+    assert np.array_equal(got_dithered, fp.quantize_observation(obs + offsets, input_gain=GAIN)[0])
+    assert not np.array_equal(got_dithered, q)
 
     # lava 0.10.0's PyDeltaModelFixed, written out, with messages saturated at 16 bits and the rest kept.
     act = np.zeros(12, np.int64)

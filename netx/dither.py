@@ -1,0 +1,42 @@
+"""The host's dither: a small offset added to the observation whose sign flips every control step.
+
+At the paper's hidden threshold a SigmaDelta neuron holds back every change smaller than its threshold. Near the
+goal the observation changes by less than that, so the network's output stays where its last messages left it,
+and the closed loop ends in a small limit cycle (0.5-0.9 mm/s, 0.1 deg/s at the end of an episode) whose snapshot
+is the final error. A zero-mean offset of +-a that flips every control step keeps the neurons near their
+thresholds sending, so on average the output follows the observation: the classical dither of a quantizer, paid
+for in messages. The robot, a 9.6 kg mass, averages the alternating action away.
+
+The sign of each entry makes the dither of an axis's position (attitude) error and of its velocity (rate) push a
+PD-like policy's action (Kp e - Kd v) the same way, so a small amplitude suffices, and alternates over the x, y
+and z axes so it pushes no axis in common.
+
+Host-side arithmetic, like the start-up ramp (``netx.startup_ramp``): the chip runs the network it always runs.
+Every path that feeds a network adds it the same way, before the ramp and the saturation: ``Emulator.act``, the
+Lava ``Quantize`` process and the fine-tuning model, counting control steps from 0 at the episode's start.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+DITHER_PER_THRESHOLD = 0.015
+"""The default amplitude per unit of the largest hidden threshold: 0.0015 at the paper's 0.1, chosen by flying
+goals 300000-300299 (``models/policies/README.md``). The dead zone the dither works against is the threshold's,
+so the amplitude follows it; at 0.025 a fixed 0.0015 cost 8 points of synaptic operations and precision."""
+
+DITHER_SIGNS = np.outer([1.0, -1.0, -1.0, 1.0], [1.0, -1.0, 1.0]).ravel()
+"""Per observation entry (``envs.mdp.observations``: velocity, rate, position error, attitude error, x y z each):
+velocity against position error and rate against attitude error, axes alternating."""
+
+
+def default_dither(hidden_thresholds) -> float:
+    """``DITHER_PER_THRESHOLD`` times the largest hidden threshold (0 for a network without thresholds)."""
+    return DITHER_PER_THRESHOLD * max((float(t) for t in hidden_thresholds), default=0.0)
+
+
+def dither_offset(control_step: int | np.ndarray, amplitude: float) -> np.ndarray:
+    """The offset added to the scaled observation at 0-based control step(s) ``control_step``:
+    ``amplitude * (-1)**control_step * DITHER_SIGNS``, shape ``(..., 12)`` (zeros for amplitude 0)."""
+    flip = 1.0 - 2.0 * (np.asarray(control_step) % 2)
+    return float(amplitude) * np.asarray(flip, dtype=np.float64)[..., None] * DITHER_SIGNS
