@@ -25,7 +25,8 @@ lever, one scale per layer, states to 24). The host saturates |obs| at 1.1, whic
 before a gain of 24, whose own 12-bit point is 1.33: 24 keeps the fastest change seen in flight (0.28 per
 control step, a roll rate) inside a 16-bit input message (24 x 0.28 = 6.7 < 8). Each hidden neuron's states
 may reach 0.8 x 30 on the calibration flights (the 24-bit limit is 32; unseen flights reached 1.15 x their
-calibrated peak)."""
+calibrated peak). The dither (None: ``netx.dither.default_dither``, 0.0015 at threshold 0.1) follows the hidden
+threshold."""
 
 PLAIN = {
     "input_threshold": None,
