@@ -23,7 +23,8 @@ import numpy as np
 DITHER_PER_THRESHOLD = 0.015
 """The default amplitude per unit of the largest hidden threshold: 0.0015 at the paper's 0.1, chosen by flying
 goals 300000-300299 (``models/policies/README.md``). The dead zone the dither works against is the threshold's,
-so the amplitude follows it; at 0.025 a fixed 0.0015 cost 8 points of synaptic operations and precision."""
+so the amplitude follows it: at 0.025 a fixed 0.0015 cost 8 points of synaptic operations and moved the final
+errors from 0.014 cm / 0.020 deg to 0.021 cm / 0.036 deg, where 0.015 x 0.025 reached 0.009 cm / 0.016 deg."""
 
 DITHER_SIGNS = np.outer([1.0, -1.0, -1.0, 1.0], [1.0, -1.0, 1.0]).ravel()
 """Per observation entry (``envs.mdp.observations``: velocity, rate, position error, attitude error, x y z each):
