@@ -69,8 +69,10 @@ class AstrobeeEnv:
     def __init__(
         self, cfg: EnvConfig | None = None, num_envs: int = 1, seed: int = 0, nthread: int | None = None
     ):
+        if isinstance(num_envs, bool) or int(num_envs) != num_envs or num_envs < 1:
+            raise EnvError(f"num_envs must be an integer >= 1, got {num_envs!r}")  # 0 crashed inside MuJoCo
         self.cfg = cfg or EnvConfig()
-        self.num_envs = num_envs
+        self.num_envs = int(num_envs)
         self.rng = np.random.default_rng(seed)
         self.difficulty = 1.0
         """Scales random goals' ranges in (0, 1] for a training curriculum."""

@@ -154,3 +154,9 @@ def test_batched_and_single_robot_give_identical_trajectories():
         for a in actions:
             single.step(a[i : i + 1])
         np.testing.assert_array_equal(single._state[0], batched._state[i])
+
+
+def test_no_robots_is_refused_before_mujoco_sees_it():
+    for bad in (0, -3, 1.5, True):
+        with pytest.raises(EnvError, match="num_envs must be an integer >= 1"):
+            AstrobeeEnv(num_envs=bad)
