@@ -38,8 +38,9 @@ def _points(text: str) -> list[float | tuple[float, float]]:
     return values
 
 
-def _name(t: float | tuple[float, float]) -> str:
-    return ":".join(f"{v:g}" for v in t) if isinstance(t, tuple) else f"{t:g}"
+def _name(t: float | tuple[float, float] | list[float]) -> str:
+    """A point's threshold as written on the command line (a per-layer pair reads back from JSON as a list)."""
+    return ":".join(f"{v:g}" for v in t) if isinstance(t, tuple | list) else f"{t:g}"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -165,7 +166,7 @@ def plot_frontier(result: dict, path: Path) -> None:
                 )
                 for p in pts:
                     ax.annotate(
-                        _name(tuple(p["threshold"]) if isinstance(p["threshold"], list) else p["threshold"]),
+                        _name(p["threshold"]),
                         (100 * p["synops_fraction"], p["random"][key]),
                         fontsize=7,
                     )

@@ -243,9 +243,13 @@ class Emulator:
         Returns:
             (B, action_dim) float actions in [-1, 1].
         """
+        return fp.dequantize_action(self.control_output(obs), self.meta)
+
+    def control_output(self, obs: np.ndarray) -> np.ndarray:
+        """One control step's Lava steps (``control_inputs``); the output integers of the last, (B, n_out)."""
         for x_step in self.control_inputs(obs):
             y = self.step(x_step)
-        return fp.dequantize_action(y, self.meta)
+        return y
 
     def control_inputs(self, obs: np.ndarray):
         """The integer input of each Lava step of one control step, as the host feeds them (yields K arrays).

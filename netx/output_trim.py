@@ -36,11 +36,7 @@ def trimmed_output_bias(
     zero = np.zeros((1, meta.obs_dim))
     for _ in range(TRIM_CONTROL_STEPS):
         emu.act(zero)
-    y = []
-    for _ in range(2):
-        for x in emu.control_inputs(zero):
-            out = emu.step(x)
-        y.append(fp.output_to_float(out)[0])
+    y = [fp.output_to_float(emu.control_output(zero))[0] for _ in range(2)]
     return np.asarray(ann_at_zero, dtype=np.float64) - np.mean(y, axis=0) / meta.output_scale
 
 
