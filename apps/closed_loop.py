@@ -33,6 +33,7 @@ from neuroflyer.netx.metadata import SdnnMetadata
 from neuroflyer.netx.network import load_network
 from neuroflyer.netx.run_config import sim_config
 from neuroflyer.netx.sigma_delta import CHIP, DEFAULT_MODEL, check_model
+from neuroflyer.netx.startup_ramp import preroll_steps
 from neuroflyer.netx.validate import load_actor
 
 
@@ -54,6 +55,8 @@ class LavaGraph:
     """K, Lava steps per control step."""
     adapters: list = field(default_factory=list)
     """Embedded I/O adapters between host and chip (loihi2 only)."""
+    preroll_steps: int = 0
+    """Lava steps before the first control step (``netx.startup_ramp``)."""
 
     @property
     def episode_length(self) -> int:
@@ -62,7 +65,7 @@ class LavaGraph:
     @property
     def num_steps(self) -> int:
         """Lava steps of the whole episode."""
-        return self.steps_per_control * self.episode_length
+        return self.preroll_steps + self.steps_per_control * self.episode_length
 
 
 def load_checked(net_path: str | Path | None) -> tuple[Path, SdnnMetadata]:
@@ -113,7 +116,10 @@ def build_graph(
     k = int(steps_per_control or meta.steps_per_control)
     on_chip = backend == "loihi2"
     host_delta = on_chip if host_delta is None else bool(host_delta)
-    env = MujocoEnv(seed=seed, steps_per_control=k, env_cfg=env_cfg, record_path=record_path)
+    preroll = preroll_steps(meta.startup_ramp_steps, meta.startup_preroll)
+    env = MujocoEnv(
+        seed=seed, steps_per_control=k, env_cfg=env_cfg, record_path=record_path, preroll_steps=preroll
+    )
     input_vth = load_network(path).layers[0].vth
     quantize = Quantize(
         shape=(meta.obs_dim,),
@@ -124,6 +130,7 @@ def build_graph(
         delta_encode=host_delta,
         vth=input_vth,
         ramp_steps=meta.startup_ramp_steps,
+        preroll_steps=preroll,
     )
     dequantize = Dequantize(
         shape=(meta.action_dim,),
@@ -149,7 +156,7 @@ def build_graph(
         quantize.out.connect(net.inp if host_delta else lava_dl.delta_input(net))
         net.out.connect(dequantize.inp)
     dequantize.out.connect(env.act_in)
-    return LavaGraph(env, quantize, net, dequantize, meta, k, adapters)
+    return LavaGraph(env, quantize, net, dequantize, meta, k, adapters, preroll)
 
 
 def fly_lava_episodes(

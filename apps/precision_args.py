@@ -13,6 +13,7 @@ import dataclasses
 DEFAULTS = {
     "input_threshold": 0.0,
     "ramp_steps": 8,
+    "preroll": True,
     "output_trim": True,
     "obs_limit": 1.1,
     "input_gain": 24.0,
@@ -25,12 +26,13 @@ lever, one scale per layer, states to 24). The host saturates |obs| at 1.1, whic
 before a gain of 24, whose own 12-bit point is 1.33: 24 keeps the fastest change seen in flight (0.28 per
 control step, a roll rate) inside a 16-bit input message (24 x 0.28 = 6.7 < 8). Each hidden neuron's states
 may reach 0.8 x 30 on the calibration flights (the 24-bit limit is 32; unseen flights reached 1.15 x their
-calibrated peak). The dither (None: ``netx.dither.default_dither``, 0.0015 at threshold 0.1) follows the hidden
+calibrated peak). The dither (None: ``netx.dither.default_dither``, 0.0035 at threshold 0.1) follows the hidden
 threshold."""
 
 PLAIN = {
     "input_threshold": None,
     "ramp_steps": 0,
+    "preroll": False,
     "output_trim": False,
     "obs_limit": None,
     "input_gain": None,
@@ -83,6 +85,13 @@ def add_precision_args(parser: argparse.ArgumentParser) -> None:
         help=f"start-up ramp over this many Lava steps, 0 for none (default {DEFAULTS['ramp_steps']})",
     )
     g.add_argument(
+        "--preroll",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="feed the ramp before the first control step, so the first action answers the whole first "
+        "observation (default on)",
+    )
+    g.add_argument(
         "--output-trim",
         action=argparse.BooleanOptionalAction,
         default=None,
@@ -106,8 +115,8 @@ def add_precision_args(parser: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         metavar="AMP",
-        help="the host's dither of the observation, +-AMP flipping every control step, 0 for none "
-        "(default 0.015 x the largest hidden threshold: 0.0015 at 0.1)",
+        help="the host's dither of the observation's rotation entries, +-AMP flipping every control step, 0 "
+        "for none (default 0.035 x the largest hidden threshold: 0.0035 at 0.1)",
     )
     g.add_argument(
         "--plain",
@@ -122,6 +131,7 @@ def precision_kwargs(args: argparse.Namespace) -> dict:
     base = PLAIN if getattr(args, "plain", False) else DEFAULTS
     given = {
         "ramp_steps": getattr(args, "ramp_steps", None),
+        "preroll": getattr(args, "preroll", None),
         "output_trim": getattr(args, "output_trim", None),
         "neuron_scales": getattr(args, "neuron_scales", None),
         "dither": getattr(args, "dither", None),

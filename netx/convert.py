@@ -54,6 +54,8 @@ class ConversionConfig:
     """Threshold of each hidden layer; None gives every hidden layer ``threshold``."""
     ramp_steps: int = 0
     """Start-up ramp length in Lava steps (``netx.startup_ramp``); 0: none."""
+    preroll: bool = False
+    """Feed the ramp before the episode's first control step (``netx.startup_ramp``), not inside it."""
     output_trim: bool = False
     """Set the host's output bias so the SDNN's steady action at obs = 0 is the ANN's (``netx.output_trim``)."""
     obs_limit: float | None = None
@@ -286,6 +288,7 @@ def convert_actor(
         input_threshold=vth_in / fp.WEIGHT_SCALE,
         steps_per_control=int(cfg.steps_per_control),
         startup_ramp_steps=int(cfg.ramp_steps),
+        startup_preroll=bool(cfg.preroll and cfg.ramp_steps),
         dither=float(default_dither(hidden_th) if cfg.dither is None else cfg.dither),
         hidden_thresholds=tuple(v / fp.WEIGHT_SCALE for v in vths),
         obs_limit=min(host_limit or np.inf, fp.saturation_point(scales.input_gain)),

@@ -1,34 +1,40 @@
-"""The host's dither: a small offset added to the observation whose sign flips every control step.
+"""The host's dither: a small offset added to the observation's rotation entries whose sign flips every control step.
 
 At the paper's hidden threshold a SigmaDelta neuron holds back every change smaller than its threshold. Near the
 goal the observation changes by less than that, so the network's output stays where its last messages left it,
 and the closed loop ends in a small limit cycle (0.5-0.9 mm/s, 0.1 deg/s at the end of an episode) whose snapshot
 is the final error. A zero-mean offset of +-a that flips every control step keeps the neurons near their
 thresholds sending, so on average the output follows the observation: the classical dither of a quantizer, paid
-for in messages. The robot, a 9.6 kg mass, averages the alternating action away.
+for in messages. The robot averages the alternating action away.
 
-The sign of each entry makes the dither of an axis's position (attitude) error and of its velocity (rate) push a
-PD-like policy's action (Kp e - Kd v) the same way, so a small amplitude suffices, and alternates over the x, y
-and z axes so it pushes no axis in common.
+Only the rate and attitude-error entries are dithered: attitude is what the limit cycle leaves farthest from
+the goal, and dithering the velocity and position entries as well paid synaptic operations for little. On goals
+300000-300199 (the pre-rolled conversion at threshold 0.1): all twelve entries at +-0.0015, 0.079 cm / 0.091 deg
+at 7.2 % of the dense MACs; the six rotation entries at +-0.0035, 0.065 cm / 0.080 deg at 9.5 %; those and the
+translation entries at +-0.0004, 0.068 cm / 0.076 deg at 10.2 %.
+
+The sign of each entry makes the dither of an axis's attitude error and of its rate push a PD-like policy's
+torque (Kp e - Kd w) the same way, so a small amplitude suffices, and alternates over the x, y and z axes so it
+pushes no axis in common.
 
 Host-side arithmetic, like the start-up ramp (``netx.startup_ramp``): the chip runs the network it always runs.
-Every path that feeds a network adds it the same way, before the ramp and the saturation: ``Emulator.act``, the
-Lava ``Quantize`` process and the fine-tuning model, counting control steps from 0 at the episode's start.
+Every path that feeds a network adds it the same way, before the saturation and the ramp: ``Emulator.act``, the
+Lava ``Quantize`` process and the fine-tuning model, counting control steps from 0 at the episode's first.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-DITHER_PER_THRESHOLD = 0.015
-"""The default amplitude per unit of the largest hidden threshold: 0.0015 at the paper's 0.1, chosen by flying
-goals 300000-300299 (``models/policies/README.md``). The dead zone the dither works against is the threshold's,
-so the amplitude follows it: at 0.025 a fixed 0.0015 cost 8 points of synaptic operations and moved the final
-errors from 0.014 cm / 0.020 deg to 0.021 cm / 0.036 deg, where 0.015 x 0.025 reached 0.009 cm / 0.016 deg."""
+DITHER_PER_THRESHOLD = 0.035
+"""The default amplitude per unit of the largest hidden threshold: 0.0035 at the paper's 0.1, chosen by flying
+goals 300000-300199 (``models/policies/README.md``). The dead zone the dither works against is the threshold's,
+so the amplitude follows it: at 0.025 a fixed amplitude of the 0.1 point's cost 8 points of synaptic operations
+and moved the final errors from 0.014 cm / 0.020 deg to 0.021 cm / 0.036 deg (the earlier twelve-entry dither)."""
 
-DITHER_SIGNS = np.outer([1.0, -1.0, -1.0, 1.0], [1.0, -1.0, 1.0]).ravel()
+DITHER_SIGNS = np.outer([0.0, -1.0, 0.0, 1.0], [1.0, -1.0, 1.0]).ravel()
 """Per observation entry (``envs.mdp.observations``: velocity, rate, position error, attitude error, x y z each):
-velocity against position error and rate against attitude error, axes alternating."""
+rate against attitude error, axes alternating; velocity and position error undithered."""
 
 
 def default_dither(hidden_thresholds) -> float:

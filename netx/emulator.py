@@ -34,7 +34,7 @@ from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.metadata import SdnnMetadata
 from neuroflyer.netx.network import DELTA, SIGMA, SIGMA_DELTA, NetxNetwork
 from neuroflyer.netx.sigma_delta import DEFAULT_MODEL, check_model, is_corrected
-from neuroflyer.netx.startup_ramp import ramp_factor
+from neuroflyer.netx.startup_ramp import control_step_of, preroll_steps, ramp_factor
 
 
 class Emulator:
@@ -252,7 +252,8 @@ class Emulator:
         return y
 
     def control_inputs(self, obs: np.ndarray):
-        """The integer input of each Lava step of one control step, as the host feeds them (yields K arrays).
+        """The integer input of each Lava step of one control step, as the host feeds them: K arrays, and the
+        pre-roll's R more before them at an episode's first control step (``netx.startup_ramp``).
 
         Adds the host's dither (``netx.dither``), quantizes ``obs`` (counting saturated entries) and applies the
         start-up ramp (``netx.startup_ramp``) over the episode's first Lava steps; each yielded step advances the
@@ -261,18 +262,27 @@ class Emulator:
         """
         if self.meta is None:
             raise NetxError(f"{self.net.path}: no neuroflyer metadata, so observations cannot be quantized")
+        k = self.meta.steps_per_control
+        ramp = int(getattr(self.meta, "startup_ramp_steps", 0))
+        pre = preroll_steps(ramp, getattr(self.meta, "startup_preroll", False))
         if self.meta.dither:
-            control_step = self._episode_steps // self.meta.steps_per_control
+            control_step = control_step_of(self._episode_steps + 1, k, pre)
             obs = np.asarray(obs, dtype=np.float64) + dither_offset(control_step, self.meta.dither)
         x_int, n_sat = fp.quantize_observation(obs, self.meta)
         self.saturated += n_sat
-        ramp = int(getattr(self.meta, "startup_ramp_steps", 0))
-        for _ in range(self.meta.steps_per_control):
+        steps = k
+        if pre and self._episode_steps.min() == 0:
+            if self._episode_steps.max():
+                raise NetxError(
+                    f"{self.net.path}: a pre-rolled start-up ramp needs every robot reset together"
+                )
+            steps += pre
+        for _ in range(steps):
             self._episode_steps += 1
             x_step = x_int
             if ramp and self._episode_steps.min() <= ramp:
                 f = ramp_factor(self._episode_steps, ramp)[:, None]
-                x_step, _ = fp.quantize_observation(np.asarray(obs) * f, self.meta)
+                x_step, _ = fp.quantize_observation(obs, self.meta, ramp=f)
             yield x_step
 
     def counts(self) -> Counts:

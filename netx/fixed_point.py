@@ -112,19 +112,23 @@ def quantize_observation(
     *,
     input_gain: float | None = None,
     obs_limit: float | None = None,
+    ramp: float | np.ndarray = 1.0,
 ) -> tuple[np.ndarray, int]:
     """Scaled float observations -> the integers fed into the input Delta neuron's ``a_in``.
 
-    Saturates |x| at ``obs_limit`` (the host's saturation, before the gain), then computes
-    ``round(x * input_gain * 2**6)`` and saturates at ``INPUT_INT_LIMIT``, beyond which the Delta neuron's 24-bit
-    state (and Lava's int32 shift) would wrap. A file whose ``obs_limit`` is that 12-bit point (every file
-    before the host's saturation had its own) quantizes exactly as before.
+    Saturates |x| at ``obs_limit`` (the host's saturation, before the gain), scales by ``ramp`` (the start-up
+    ramp's factor, ``netx.startup_ramp``), then computes ``round(x * input_gain * 2**6)`` and saturates at
+    ``INPUT_INT_LIMIT``, beyond which the Delta neuron's 24-bit state (and Lava's int32 shift) would wrap. The
+    ramp follows the host's saturation so that each start-up step carries at most ``obs_limit / R``: ramped
+    first, a large observation would reach the limit in the ramp's first steps. A file whose ``obs_limit`` is
+    that 12-bit point (every file before the host's saturation had its own) quantizes exactly as before.
 
     Args:
         obs: float observations, shape (..., n_in), as the torch actor sees them.
         meta: the file's metadata; supplies ``input_gain`` and ``obs_limit``.
         input_gain: overrides ``meta.input_gain`` (for files without metadata, or during conversion).
         obs_limit: overrides ``meta.obs_limit``; 0 or None without metadata: only the 12-bit saturation.
+        ramp: the start-up ramp's factor, broadcast against ``obs`` (1 after the ramp).
 
     Returns:
         ``(x_int, n_saturated)``: int32 array of obs's shape, and how many entries were saturated.
@@ -136,7 +140,7 @@ def quantize_observation(
     if limit and limit < saturation_point(gain):
         n_saturated = int(np.count_nonzero(np.abs(x) > limit))
         x = np.clip(x, -limit, limit)
-    scaled = np.rint(x * (gain * (1 << INPUT_EXP)))
+    scaled = np.rint(x * ramp * (gain * (1 << INPUT_EXP)))
     n_saturated += int(np.count_nonzero(np.abs(scaled) > INPUT_INT_LIMIT))
     return np.clip(scaled, -INPUT_INT_LIMIT, INPUT_INT_LIMIT).astype(np.int32), n_saturated
 

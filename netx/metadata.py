@@ -54,6 +54,9 @@ class SdnnMetadata:
     startup_ramp_steps: int = 0
     """Start-up ramp: the host feeds obs * min(1, t / R) over the first R Lava steps of an episode
     (``netx.startup_ramp``); 0 feeds the observation whole from the first step."""
+    startup_preroll: bool = False
+    """The ramp's steps come before the first control step (``netx.startup_ramp.preroll_steps``), whose action
+    is then read after R + K Lava steps; False (every file before it): the ramp runs inside the episode."""
     hidden_thresholds: tuple[float, ...] = ()
     """Each hidden layer's delta threshold as exported (vThMant / 64); empty in files written before
     per-layer thresholds, where ``threshold`` applies to every hidden layer."""

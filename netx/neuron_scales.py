@@ -54,9 +54,10 @@ def neuron_scales(
             push more of them past it (0.8 kept 200 unseen goals of the shipped policy inside 24 bits).
     """
     pre = float_layers(weights, biases, obs)
+    startup = _startup_changes(weights, biases, obs, episode_length, startup_steps)
     prev = np.full(weights[0].shape[1], float(input_gain))
     hidden = []
-    for w, b, z in zip(weights[:-1], biases, pre[:-1], strict=False):
+    for li, (w, b, z) in enumerate(zip(weights[:-1], biases, pre[:-1], strict=False)):
         h = np.maximum(z, 0.0)
         state = np.maximum(np.abs(z - b).max(axis=0), h.max(axis=0))
         bounds = [
@@ -65,7 +66,8 @@ def neuron_scales(
             _bound((np.abs(w) / prev[None, :]).max(axis=1), weight_limit),
         ]
         if np.isfinite(message_target):
-            change = np.maximum(_step_change(h, episode_length), h.max(axis=0) / max(startup_steps, 1))
+            first = h.max(axis=0) / max(startup_steps, 1) if startup is None else startup[li]
+            change = np.maximum(_step_change(h, episode_length), first)
             bounds.append(_bound(change, message_target))
         s = np.minimum.reduce(bounds)
         s[~np.isfinite(s)] = 1.0  # a neuron that never fires and has no weights: any scale works
@@ -77,6 +79,24 @@ def neuron_scales(
     )
     out[~np.isfinite(out)] = 1.0
     return Scales(float(input_gain), tuple(hidden), out)
+
+
+def _startup_changes(weights, biases, obs, episode_length, startup_steps) -> list[np.ndarray] | None:
+    """Per hidden layer, the largest change of one start-up step: the ramp's k-th step carries
+    h(k x0 / R) - h((k - 1) x0 / R) from the zero state, with x0 an episode's first observation.
+
+    A hidden neuron receives its whole bias at the first step, so a bound of h.max / R alone can be too loose.
+    None where the episodes are not known (the bound falls back to h.max / R)."""
+    if episode_length is None or len(obs) % episode_length:
+        return None
+    r = max(int(startup_steps), 1)
+    x0 = obs[::episode_length]
+    ramped = (x0[None] * (np.arange(1, r + 1) / r)[:, None, None]).reshape(-1, obs.shape[1])
+    out = []
+    for z in float_layers(weights, biases, ramped)[:-1]:
+        h = np.maximum(z, 0.0).reshape(r, len(x0), -1)
+        out.append(np.abs(np.diff(h, axis=0, prepend=0.0)).max(axis=(0, 1)))
+    return out
 
 
 def _step_change(h: np.ndarray, episode_length: int | None) -> np.ndarray:

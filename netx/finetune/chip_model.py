@@ -27,7 +27,7 @@ from torch import nn
 
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.dither import dither_offset
-from neuroflyer.netx.startup_ramp import ramp_factor
+from neuroflyer.netx.startup_ramp import preroll_steps, ramp_factor
 
 MSG = float(1 << fp.MESSAGE_EXP)
 """Graded spikes are multiples of 2**-12 in float units."""
@@ -57,6 +57,8 @@ class ChipParams:
     """K, Lava steps per control step."""
     ramp_steps: int = 0
     """Start-up ramp length in Lava steps (0: none)."""
+    preroll: bool = False
+    """The ramp comes before the first control step (``netx.startup_ramp.preroll_steps``)."""
     obs_limit: float = 0.0
     """The host's saturation of |obs| before the gain (0: only the input neuron's 12-bit point)."""
     dither: float = 0.0
@@ -77,13 +79,20 @@ def quantize_8bit(w: torch.Tensor) -> torch.Tensor:
     return quantize(w, step=step).clamp(fp.WEIGHT_MIN / fp.WEIGHT_SCALE, fp.WEIGHT_MAX / fp.WEIGHT_SCALE)
 
 
+def dithered(obs: np.ndarray, p: ChipParams) -> np.ndarray:
+    """(B, C, 12) observations per control step with the host's dither added (``netx.dither``)."""
+    return np.asarray(obs, dtype=np.float64) + dither_offset(np.arange(obs.shape[1]), p.dither)[None]
+
+
 def quantized_inputs(obs: np.ndarray, p: ChipParams) -> np.ndarray:
-    """(B, C, 12) observations per control step -> (B, C*K, 12) input integers per Lava step (as floats), as
-    the host feeds them: dithered, ramped, saturated and quantized (``fixed_point.quantize_observation``)."""
-    obs = np.asarray(obs, dtype=np.float64) + dither_offset(np.arange(obs.shape[1]), p.dither)[None]
-    obs = np.repeat(obs, p.steps_per_control, axis=1)
-    obs = obs * ramp_factor(np.arange(1, obs.shape[1] + 1), p.ramp_steps)[None, :, None]  # netx.startup_ramp
-    q, _ = fp.quantize_observation(obs, input_gain=p.input_gain, obs_limit=p.obs_limit)
+    """(B, C, 12) observations per control step -> (B, P + C*K, 12) input integers per Lava step (as floats),
+    as the host feeds them: the pre-roll's P steps first (``netx.startup_ramp``), dithered, saturated, ramped
+    and quantized (``fixed_point.quantize_observation``)."""
+    obs = np.repeat(dithered(obs, p), p.steps_per_control, axis=1)
+    pre = preroll_steps(p.ramp_steps, p.preroll)
+    obs = np.concatenate([np.repeat(obs[:, :1], pre, axis=1), obs], axis=1)
+    ramp = ramp_factor(np.arange(1, obs.shape[1] + 1), p.ramp_steps)[None, :, None]  # netx.startup_ramp
+    q, _ = fp.quantize_observation(obs, input_gain=p.input_gain, obs_limit=p.obs_limit, ramp=ramp)
     return q.astype(np.float64)
 
 
@@ -130,6 +139,7 @@ class ChipSdnn(nn.Module):
                 output_bias=self.output_bias.detach().numpy().copy(),
                 steps_per_control=self.p.steps_per_control,
                 ramp_steps=self.p.ramp_steps,
+                preroll=self.p.preroll,
                 obs_limit=self.p.obs_limit,
                 dither=self.p.dither,
                 extra=dict(self.p.extra),
@@ -210,7 +220,7 @@ class ChipSdnn(nn.Module):
         y = _delayed(recon) @ ws[-1].T
         y = _ste(y, ys_x)  # equal up to float rounding; the exact value keeps the forward bit-exact
         k = self.p.steps_per_control
-        y_ctrl = y[:, k - 1 :: k]
+        y_ctrl = y[:, preroll_steps(self.p.ramp_steps, self.p.preroll) + k - 1 :: k]
         actions = torch.clamp(y_ctrl / self.output_scale + self.output_bias, -1.0, 1.0)
         return {"y": y, "actions": actions, "acts": acts, "msgs": msgs}
 

@@ -42,6 +42,7 @@ def read_params(path: str | Path) -> tuple[ChipParams, SdnnMetadata]:
         output_bias=np.asarray(meta.output_bias, dtype=np.float64),
         steps_per_control=int(meta.steps_per_control),
         ramp_steps=int(getattr(meta, "startup_ramp_steps", 0)),
+        preroll=bool(getattr(meta, "startup_preroll", False)),
         obs_limit=float(meta.obs_limit),
         dither=float(meta.dither),
     )

@@ -46,6 +46,7 @@ def metadata_of(params: ChipParams) -> SdnnMetadata:
         input_threshold=params.input_vth_mant / fp.WEIGHT_SCALE,
         steps_per_control=int(params.steps_per_control),
         startup_ramp_steps=int(params.ramp_steps),
+        startup_preroll=bool(params.preroll),
         obs_limit=float(params.obs_limit),
         dither=float(params.dither),
         hidden_thresholds=tuple(m / fp.WEIGHT_SCALE for m in params.vth_mant),

@@ -9,7 +9,7 @@ import numpy as np
 import torch
 
 from neuroflyer.netx import fixed_point as fp
-from neuroflyer.netx.finetune.chip_model import ChipParams, ChipSdnn, quantized_inputs
+from neuroflyer.netx.finetune.chip_model import ChipParams, ChipSdnn, dithered, quantized_inputs
 from neuroflyer.netx.finetune.rollouts import ann_labels, fly_ann, fly_sdnn, observation_batch
 from neuroflyer.netx.sigma_delta import CHIP, is_corrected
 
@@ -43,6 +43,9 @@ class FinetuneConfig:
     delays make the SDNN's first actions differ from the ANN's by design)."""
     episode_steps: int | None = None
     """Control steps per episode flown (None: the environment's 200)."""
+    max_rmse_ratio: float = 1.02
+    """Trajectory RMSE over the ANN's (position and orientation, on the validation flights) beyond which a round
+    is ranked after every round within it (inf: not checked)."""
     validation: int = 24
     """Random-goal episodes (their own seeds) that pick the best round's parameters."""
     state_target: float = 28.0
@@ -81,6 +84,14 @@ def validation_score(episodes) -> tuple[float, dict]:
     return fig["median_cm"] / 2 + fig["median_deg"], fig
 
 
+def rmse_ratio(episodes, ann_episodes) -> tuple[float, float]:
+    """Mean trajectory RMSE over the ANN's on the same goals: (position, orientation)."""
+    return tuple(
+        float(np.mean([getattr(e, k) for e in episodes]) / np.mean([getattr(e, k) for e in ann_episodes]))
+        for k in ("rmse_position_m", "rmse_orientation_deg")
+    )
+
+
 def finetune(actor, params: ChipParams, cfg: FinetuneConfig | None = None, progress=print) -> FinetuneResult:
     """Fine-tune ``params`` (from ``read_params`` of an exported file) against ``actor``.
 
@@ -111,18 +122,27 @@ def _finetune(actor, params: ChipParams, cfg: FinetuneConfig, progress) -> Finet
         obs = observation_batch(eps)
         return obs[:, : cfg.episode_steps] if cfg.episode_steps else obs
 
+    ann_val = fly_ann(actor, "random", val_seeds)
+
     def validate(p: ChipParams):
         eps, ctl = fly_sdnn(p, "random", val_seeds, cfg.sigma_delta)
         score, fig = validation_score(eps)
         fig["limit_violations"] = int(ctl.emulator.limit_violations().total().sum())
+        fig["rmse_ratio"] = rmse_ratio(eps, ann_val)
         # Rounds are ranked by values beyond Loihi 2's 16/24-bit ranges first: a round that leaves them more
-        # often than the best so far is never kept, however precise.
-        return (fig["limit_violations"], score), fig
+        # often than the best so far is never kept, however precise. Then by whether they fly the ANN's
+        # trajectories: training for the hold at the goal can cost the manoeuvre (from the third round on, the
+        # orientation RMSE rose from 1.003 to 1.022-1.034 times the ANN's on the validation flights).
+        off_track = max(fig["rmse_ratio"]) > cfg.max_rmse_ratio
+        return (fig["limit_violations"], off_track, score), fig
 
     best_score, best_fig = validate(params)
     best, kept = params, 0
     history = [{"round": 0, **best_fig, "thresholds": list(params.vth_mant)}]
-    progress(f"finetune: start   val {best_fig['median_cm']:.3f} cm {best_fig['median_deg']:.3f} deg")
+    progress(
+        f"finetune: start   val {best_fig['median_cm']:.3f} cm {best_fig['median_deg']:.3f} deg "
+        f"RMSE x{max(best_fig['rmse_ratio']):.3f}"
+    )
     data = [fly_data(None, range(cfg.seed0, cfg.seed0 + cfg.episodes))]  # the expert's own states first
     for r in range(1, cfg.rounds + 1):
         t0 = time.perf_counter()
@@ -130,7 +150,9 @@ def _finetune(actor, params: ChipParams, cfg: FinetuneConfig, progress) -> Finet
         data.append(fly_data(model.exported(), seeds))
         obs = np.concatenate(data)
         x = torch.from_numpy(quantized_inputs(obs, params))
-        target = torch.from_numpy(ann_labels(actor, obs))
+        # The ANN answers the dithered observation the SDNN sees: labels of the bare one would train the
+        # SDNN to ignore the dither, and the dither is what keeps it following small errors.
+        target = torch.from_numpy(ann_labels(actor, dithered(obs, params)))
         weights = torch.ones(obs.shape[1], dtype=torch.float64)
         weights[obs.shape[1] // 2 :] += cfg.tail_weight
         weights[: cfg.skip_steps] = 0.0
@@ -164,7 +186,8 @@ def _finetune(actor, params: ChipParams, cfg: FinetuneConfig, progress) -> Finet
         progress(
             f"finetune: round {r} loss {np.mean(losses):.2e} val {fig['median_cm']:.3f} cm "
             f"{fig['median_deg']:.3f} deg ok {100 * fig['success']:.0f} % vThMant {p.vth_mant} "
-            f"limit violations {fig['limit_violations']} ({time.perf_counter() - t0:.0f} s)"
+            f"limit violations {fig['limit_violations']} RMSE x{max(fig['rmse_ratio']):.3f} "
+            f"({time.perf_counter() - t0:.0f} s)"
         )
     return FinetuneResult(params=best, history=history, kept_round=kept)
 

@@ -34,6 +34,7 @@ class PyMujocoEnvModel(PyLoihiProcessModel):
         super().__init__(proc_params)
         # Built here, in the forked model process: MuJoCo objects never cross a process boundary.
         self.k = proc_params["steps_per_control"]
+        self.preroll = proc_params["preroll_steps"]
         self.recorder = EpisodeRecorder(proc_params["env_cfg"], [proc_params["seed"]])
         path = proc_params["record_path"]
         self.record = None if path is None else np.load(path, mmap_mode="r+")
@@ -45,7 +46,8 @@ class PyMujocoEnvModel(PyLoihiProcessModel):
             # Vars are assigned after __init__, so the reset's pose and goal are published here.
             self._publish()
         self.lava_step[0] = self.time_step
-        if self.time_step % self.k or self.recorder.done:
+        t = self.time_step - self.preroll
+        if t <= 0 or t % self.k or self.recorder.done:
             return
         n = self.recorder.t
         try:

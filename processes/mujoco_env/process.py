@@ -18,11 +18,11 @@ class MujocoEnv(AbstractProcess):
     The model flies the episode through ``neuroflyer.envs.EpisodeRecorder(env_cfg, [seed])``, the episode
     contract every backend uses, over the very environment class PPO trained on.
 
-    Timing, with K = ``steps_per_control`` and the Lava time step t = 1, 2, ...::
+    Timing, with K = ``steps_per_control``, P = ``preroll_steps`` and the Lava time step t = 1, 2, ...::
 
         obs_out.send(obs)                          # the held observation, every step
         y = act_in.recv()                          # the dequantized network output of this same step
-        if t % K == 0 and control_step < episode_length:
+        if t > P and (t - P) % K == 0 and control_step < episode_length:
             obs = recorder.step(y)                 # records obs and y, steps MuJoCo; sent from step t + 1 on
             record_file[control_step] = the step's row (errors, pose, goal, action, observation, flags)
             control_step += 1
@@ -47,6 +47,9 @@ class MujocoEnv(AbstractProcess):
         records a single episode and reads its final state.
     task, episode_length, mass_scale, inertia_scale, thrust_scale : optional
         Override the fields of ``env_cfg`` of the same names (``task`` sets ``env_cfg.task.name``).
+    preroll_steps : int
+        Lava steps before the first control step's K (the start-up ramp's, pre-rolled:
+        ``neuroflyer.netx.startup_ramp``), in which the robot waits at rest; 0: none.
     record_path : str, optional
         A ``.npy`` file of ``episode_length`` ``STEP_DTYPE`` rows made with
         ``neuroflyer.envs.episode.new_record_file``, into which the model writes each control step's row. It
@@ -66,6 +69,7 @@ class MujocoEnv(AbstractProcess):
         inertia_scale: float | None = None,
         thrust_scale: float | None = None,
         record_path: str | None = None,
+        preroll_steps: int = 0,
         name: str | None = None,
     ) -> None:
         cfg = env_cfg or EnvConfig()
@@ -85,6 +89,7 @@ class MujocoEnv(AbstractProcess):
             steps_per_control=int(steps_per_control),
             env_cfg=cfg,
             record_path=None if record_path is None else str(record_path),
+            preroll_steps=int(preroll_steps),
             name=name,
         )
         # Checked after AbstractProcess.__init__: Lava's __del__ needs its attributes even for a refused process.

@@ -12,7 +12,7 @@ from lava.magma.core.sync.protocols.loihi_protocol import LoihiProtocol
 
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.dither import dither_offset
-from neuroflyer.netx.startup_ramp import ramp_factor
+from neuroflyer.netx.startup_ramp import control_step_of, ramp_factor
 from neuroflyer.processes.quantize.process import Quantize
 
 
@@ -37,6 +37,7 @@ class PyQuantizeModel(PyLoihiProcessModel):
         self.delta_encode = proc_params["delta_encode"]
         self.vth = np.int32(proc_params["vth"])
         self.ramp_steps = proc_params["ramp_steps"]
+        self.preroll = proc_params["preroll_steps"]
 
     def run_spk(self) -> None:
         x = self.inp.recv()
@@ -46,10 +47,10 @@ class PyQuantizeModel(PyLoihiProcessModel):
                 f"{np.flatnonzero(~np.isfinite(x)).tolist()} of {np.array2string(x, precision=3)}"
             )
         if self.dither:  # one episode per run: t counts from 1
-            x = x + dither_offset((self.time_step - 1) // self.steps_per_control, self.dither)
-        if self.ramp_steps and self.time_step <= self.ramp_steps:  # one episode per run: t counts from 1
-            x = x * ramp_factor(self.time_step, self.ramp_steps)
-        q, n_sat = fp.quantize_observation(x, input_gain=self.gain, obs_limit=self.obs_limit)
+            c = control_step_of(self.time_step, self.steps_per_control, self.preroll)
+            x = x + dither_offset(c, self.dither)
+        ramp = ramp_factor(self.time_step, self.ramp_steps)  # one episode per run: t counts from 1
+        q, n_sat = fp.quantize_observation(x, input_gain=self.gain, obs_limit=self.obs_limit, ramp=ramp)
         self.saturated[0] += n_sat
         if not self.delta_encode:
             self.out.send(q)

@@ -13,10 +13,10 @@ class Quantize(AbstractProcess):
     Dynamics per Lava time step (``neuroflyer.netx.fixed_point.quantize_observation``)::
 
         x = inp.recv()                              # float observation; non-finite values raise
-        x = x + dither * (-1)**c * DITHER_SIGNS     # the host's dither at control step c = (t - 1) // K
-        x = x * min(1, t / ramp_steps)              # start-up ramp at Lava step t (1-based), if any
+        x = x + dither * (-1)**c * DITHER_SIGNS     # the host's dither at control step c = max(t - 1 - P, 0) // K
         saturated += count(|x| > obs_limit)         # counted, then (where obs_limit > 0)
         x = clip(x, +-obs_limit)                    # the host's saturation, before the gain
+        x = x * min(1, t / ramp_steps)              # start-up ramp at Lava step t (1-based), if any
         q = round(input_gain * x * 2**6)            # the units of the Delta neuron's a_in
         saturated += count(|q| > INPUT_INT_LIMIT)   # counted, then
         q = clip(q, +-INPUT_INT_LIMIT)              # 2047 keeps (q << 12) inside Loihi 2's 24-bit state
@@ -56,6 +56,8 @@ class Quantize(AbstractProcess):
         The Input block's threshold in state units (vThMant << 12); used with ``delta_encode``.
     ramp_steps : int
         Start-up ramp length in Lava steps (``neuroflyer.netx.startup_ramp``); 0: none.
+    preroll_steps : int
+        P, Lava steps before the first control step (the ramp's, pre-rolled); they belong to control step 0.
     """
 
     def __init__(
@@ -69,6 +71,7 @@ class Quantize(AbstractProcess):
         delta_encode: bool = False,
         vth: int = 0,
         ramp_steps: int = 0,
+        preroll_steps: int = 0,
         name: str | None = None,
     ) -> None:
         super().__init__(
@@ -80,6 +83,7 @@ class Quantize(AbstractProcess):
             delta_encode=bool(delta_encode),
             vth=int(vth),
             ramp_steps=int(ramp_steps),
+            preroll_steps=int(preroll_steps),
             name=name,
         )
         self.inp = InPort(shape=shape)

@@ -18,7 +18,7 @@ from neuroflyer.apps.run_configs import BackendUnavailable, loihi2_available
 from neuroflyer.envs import eval_env_config, fly
 from neuroflyer.lava_runtime import LavaRunError
 from neuroflyer.models.actor import make_actor
-from neuroflyer.netx.convert import convert_actor
+from neuroflyer.netx.convert import ConversionConfig, convert_actor
 from neuroflyer.netx.errors import NetxError
 
 
@@ -30,6 +30,28 @@ def net_path(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("sdnn") / "actor.net"
     convert_actor(make_actor(), obs, path)
     return path
+
+
+@pytest.fixture(scope="module")
+def prerolled_path(tmp_path_factory) -> Path:
+    """The same actor with the host's levers that shape its input and timing: saturation, dither, a pre-rolled
+    start-up ramp."""
+    torch.manual_seed(0)
+    obs = np.random.default_rng(0).normal(size=(256, 12))
+    path = tmp_path_factory.mktemp("sdnn") / "prerolled.net"
+    cfg = ConversionConfig(ramp_steps=3, preroll=True, dither=0.01, obs_limit=1.5, neuron_scales=True)
+    convert_actor(make_actor(), obs, path, cfg)
+    return path
+
+
+def test_a_prerolled_file_matches_the_emulator_bit_for_bit(prerolled_path):
+    cfg = dataclasses.replace(eval_env_config("random"), episode_length=6)
+    lava = fly_lava_episodes("lava-cpu", prerolled_path, cfg, [3])[0]
+    ref = fly(EmulatorController(prerolled_path), cfg, [3])[0]
+    assert np.array_equal(lava.actions, ref.actions), f"{np.abs(lava.actions - ref.actions).max()=}"
+    assert np.array_equal(lava.observations, ref.observations)
+    assert np.ptp(lava.actions) > 0.01, "a constant action would make the comparison vacuous"
+    assert lava.timing["lava_steps"] == 3 + 6 * 4  # the pre-roll, then K = 4 per control step
 
 
 @pytest.mark.parametrize(

@@ -1,6 +1,6 @@
 """The shipped SDNN (models/policies/astrobee_sdnn.net) flies the undock in Lava to the figure its README
-documents, with the chip's SigmaDelta arithmetic and the host's saturation, ramp and dither, and the emulator
-flies it the same to the last bit."""
+documents, with the chip's SigmaDelta arithmetic and the host's saturation, pre-rolled ramp and dither, and the
+emulator flies it the same to the last bit."""
 
 import numpy as np
 
@@ -9,9 +9,9 @@ from neuroflyer.apps.controllers import EmulatorController
 from neuroflyer.envs import eval_env_config, fly
 from neuroflyer.models.shipped import DEFAULT_NET
 
-UNDOCK_FINAL_POSITION_M = 0.000330
-"""models/policies/README.md: the shipped SDNN ends the undock 0.033 cm and 0.106 deg from the goal."""
-UNDOCK_FINAL_ORIENTATION_DEG = 0.1060
+UNDOCK_FINAL_POSITION_M = 0.000867
+"""models/policies/README.md: the shipped SDNN ends the undock 0.087 cm and 0.050 deg from the goal."""
+UNDOCK_FINAL_ORIENTATION_DEG = 0.0497
 
 
 def test_shipped_sdnn_flies_the_undock_to_its_documented_figure_in_lava():

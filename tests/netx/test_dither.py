@@ -1,6 +1,8 @@
-"""The host's dither: zero mean over two control steps, and signs that make a PD-like action swing, not cancel."""
+"""The host's dither: zero mean over two control steps, on the rotation entries only, with signs that make a
+PD-like torque swing, not cancel."""
 
 import numpy as np
+import pytest
 
 from neuroflyer.envs import OBS_DIM
 from neuroflyer.netx.dither import DITHER_SIGNS, dither_offset
@@ -15,17 +17,17 @@ def test_dither_flips_every_control_step_and_has_zero_mean():
     assert not dither_offset(np.arange(3), 0.0).any()
 
 
-def test_position_and_velocity_dithers_push_a_pd_action_the_same_way():
+def test_attitude_and_rate_dithers_push_a_pd_torque_the_same_way_and_translation_is_left_alone():
     vel, rate, pos, att = DITHER_SIGNS.reshape(4, 3)
-    # a = Kp e - Kd v per axis: e and v of opposite signs add up.
-    np.testing.assert_array_equal(pos, -vel)
+    # torque = Kp e - Kd w per axis: e and w of opposite signs add up.
     np.testing.assert_array_equal(att, -rate)
-    assert set(np.abs(DITHER_SIGNS)) == {1.0} and abs(vel.sum()) == 1  # axes alternate
+    assert set(np.abs(att)) == {1.0} and abs(att.sum()) == 1  # axes alternate
+    assert not vel.any() and not pos.any()
 
 
 def test_the_default_amplitude_follows_the_largest_hidden_threshold():
     from neuroflyer.netx.dither import default_dither
 
-    assert default_dither((0.1, 0.1)) == 0.0015
-    assert default_dither((0.0, 0.025)) == default_dither((0.025, 0.025)) == 0.015 * 0.025
+    assert default_dither((0.1, 0.1)) == pytest.approx(0.0035)
+    assert default_dither((0.0, 0.025)) == default_dither((0.025, 0.025)) == 0.035 * 0.025
     assert default_dither((0.0, 0.0)) == 0.0

@@ -1,12 +1,15 @@
 """Fine-tuning on the chip's arithmetic: the torch model is the emulator bit for bit, fine-tuning lowers the
 closed-loop error of a coarse SDNN of the shipped policy, and its file runs in netx exactly as emulated."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
 
 from neuroflyer.envs import OBS_DIM
 from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.dither import dither_offset
 from neuroflyer.netx.finetune.chip_model import ChipParams, ChipSdnn, quantized_inputs
 from neuroflyer.netx.finetune.netx_file import read_params, write_params
 from neuroflyer.netx.finetune.rollouts import ChipController, fly_sdnn, observation_batch
@@ -72,13 +75,16 @@ def _meta(p: ChipParams) -> SdnnMetadata:
         input_threshold=0.0,
         steps_per_control=p.steps_per_control,
         startup_ramp_steps=p.ramp_steps,
+        startup_preroll=p.preroll,
         obs_limit=p.obs_limit,
         dither=p.dither,
         sigma_delta_model="chip",
     )
 
 
-def test_torch_chip_model_flies_exactly_as_the_emulator(coarse):
+@pytest.mark.parametrize("preroll", [False, True], ids=["ramp-in-episode", "pre-rolled"])
+def test_torch_chip_model_flies_exactly_as_the_emulator(coarse, preroll):
+    coarse = dataclasses.replace(coarse, preroll=preroll)
     episodes, ctl = fly_sdnn(coarse, "random", [300001, 300002, 300003])
     obs = observation_batch(episodes)
     model = ChipSdnn(coarse)
@@ -139,3 +145,19 @@ def test_thresholds_learn_on_the_chip_grid(actor, coarse):
     res = finetune(actor, coarse, cfg, progress=lambda s: None)
     last = res.history[-1]["thresholds"]
     assert all(isinstance(m, int) for m in last) and last != [6, 6]
+
+
+def test_the_ann_labels_the_dithered_observation_the_sdnn_is_fed(actor, coarse, monkeypatch):
+    import neuroflyer.netx.finetune.train as train
+
+    fed, labelled = [], []
+    quantize, label = train.quantized_inputs, train.ann_labels
+    monkeypatch.setattr(train, "quantized_inputs", lambda obs, p: fed.append(obs) or quantize(obs, p))
+    monkeypatch.setattr(train, "ann_labels", lambda a, obs: labelled.append(obs) or label(a, obs))
+    cfg = FinetuneConfig(rounds=1, episodes=1, epochs=1, batch=1, validation=1, seed0=20000)
+    finetune(actor, coarse, cfg, progress=lambda s: None)
+    offsets = labelled[0] - fed[0]
+    assert coarse.dither > 0 and np.abs(offsets).max() == pytest.approx(coarse.dither)
+    np.testing.assert_allclose(
+        offsets, np.broadcast_to(dither_offset(np.arange(fed[0].shape[1]), DITHER), fed[0].shape)
+    )

@@ -7,6 +7,7 @@ import torch
 
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.convert import ConversionConfig, actor_parameters, convert_actor
+from neuroflyer.netx.dither import dither_offset
 from neuroflyer.netx.emulator import Emulator
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.neuron_scales import neuron_scales
@@ -56,6 +57,29 @@ def test_the_emulator_ramps_the_first_observation(levered):
         )
     emu.reset(rows=[0])  # a robot restarted alone ramps again
     np.testing.assert_array_equal(emu.act(obs), actions[0])
+
+
+def test_a_prerolled_ramp_comes_before_the_first_control_step(tmp_path, actor, calibration_obs):
+    import dataclasses
+
+    net = convert_actor(
+        actor, calibration_obs, tmp_path / "pre.net", dataclasses.replace(LEVERS, preroll=True)
+    )
+    assert net.meta.startup_preroll and net.meta.startup_ramp_steps == 8
+    k, obs = net.meta.steps_per_control, np.full((2, 12), 0.5)
+    ref = Emulator.from_file(net.path, batch=2, sigma_delta="chip")
+    offsets = [dither_offset(0, net.meta.dither)] * (8 + k) + [dither_offset(1, net.meta.dither)] * k
+    outputs = [
+        ref.step(fp.quantize_observation(obs + d, net.meta, ramp=ramp_factor(t, 8))[0])
+        for t, d in enumerate(offsets, start=1)
+    ]
+    emu = Emulator.from_file(net.path, batch=2, sigma_delta="chip")
+    first, second = emu.act(obs), emu.act(obs)  # 8 + K Lava steps, then K
+    np.testing.assert_array_equal(first, fp.dequantize_action(outputs[8 + k - 1], net.meta))
+    np.testing.assert_array_equal(second, fp.dequantize_action(outputs[8 + 2 * k - 1], net.meta))
+    emu.reset(rows=[0])  # one robot cannot pre-roll while the other flies on
+    with pytest.raises(NetxError, match="pre-rolled"):
+        emu.act(obs)
 
 
 def test_the_trim_makes_the_steady_action_at_the_goal_the_anns(levered, actor):

@@ -115,8 +115,8 @@ def test_export_refuses_a_threshold_that_silences_the_network(tmp_path, actor, c
     rc = main([*args, "--dither", "0"])
     err = capsys.readouterr().err
     assert rc == 2 and "threshold 30" in err and "silences" in err and "dense1, dense2" in err, err
-    # The default dither (0.015 x 30 here) keeps dense1 sending, but dense2 stays silent: still refused.
-    rc = main(args)
+    # A dither of 0.6 keeps dense1 sending, but dense2 stays silent: still refused.
+    rc = main([*args, "--dither", "0.6"])
     err = capsys.readouterr().err
     assert rc == 2 and "silences dense2" in err, err
     assert (tmp_path / "a.net").read_bytes() == b"an older file", "a refused export must not replace the file"

@@ -26,13 +26,17 @@ def test_process_interface():
         MujocoEnv(seed=0, steps_per_control=0)
 
 
-def test_model_steps_the_same_env(tmp_path):
-    k, length, seed, steps = 2, 3, 11, 9  # 3 Lava steps past the end: the env must hold and ignore actions
+@pytest.mark.parametrize("preroll", [0, 2])
+def test_model_steps_the_same_env(tmp_path, preroll):
+    k, length, seed = 2, 3, 11
+    steps = preroll + 9  # 3 Lava steps past the end: the env must hold and ignore actions
     actions = np.random.default_rng(0).uniform(-1, 1, size=(steps, 6))
     cfg = dataclasses.replace(EnvConfig(), episode_length=length)
     record = str(tmp_path / "record.npy")
     new_record_file(record, length)
-    env = MujocoEnv(seed=seed, steps_per_control=k, env_cfg=cfg, task="random", record_path=record)
+    env = MujocoEnv(
+        seed=seed, steps_per_control=k, env_cfg=cfg, task="random", record_path=record, preroll_steps=preroll
+    )
     src = source.RingBuffer(data=actions.T.copy())
     out = sink.RingBuffer(shape=(12,), buffer=steps)
     src.s_out.connect(env.act_in)
@@ -56,7 +60,7 @@ def test_model_steps_the_same_env(tmp_path):
     expected_sent, applied, held_obs, errors = [], [], [], []
     for t in range(1, steps + 1):
         expected_sent.append(obs)
-        if t % k == 0 and len(applied) < length:
+        if t > preroll and (t - preroll) % k == 0 and len(applied) < length:
             held_obs.append(obs)
             applied.append(actions[t - 1])
             result = ref.step(actions[t - 1][None])

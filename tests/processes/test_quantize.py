@@ -77,3 +77,34 @@ def test_quantize_and_delta_encode():
     # The jumps to +-INPUT_INT_LIMIT need messages beyond 16 bits: saturated, counted, and sent on later steps.
     assert messages_saturated == [0, n_clipped] and n_clipped >= 2, messages_saturated
     assert got_delta.max() == (1 << 15) - 1 and got_delta.min() == -(1 << 15)
+
+
+def test_the_ramp_follows_the_saturation_and_the_pre_roll_is_control_step_0():
+    k, ramp, pre, steps = 2, 4, 4, 10
+    obs = np.tile(np.linspace(-3.0, 3.0, 12), (steps, 1))  # beyond LIMIT at both ends
+    src = source.RingBuffer(data=obs.T.copy())
+    proc = Quantize(
+        shape=(12,),
+        input_gain=GAIN,
+        obs_limit=LIMIT,
+        dither=DITHER,
+        steps_per_control=k,
+        ramp_steps=ramp,
+        preroll_steps=pre,
+    )
+    out = sink.RingBuffer(shape=(12,), buffer=steps)
+    src.s_out.connect(proc.inp)
+    proc.out.connect(out.a_in)
+    extra = {source.RingBuffer: source.PySendModelFloat, sink.RingBuffer: sink.PyReceiveModelFixed}
+    try:
+        src.run(condition=RunSteps(num_steps=steps), run_cfg=sim_config(extra=extra))
+        got = out.data.get().T
+    finally:
+        src.stop()
+    t = np.arange(1, steps + 1)
+    control = np.maximum(t - 1 - pre, 0) // k  # the pre-roll's steps belong to control step 0
+    f = np.minimum(1.0, t / ramp)[:, None]
+    x = np.clip(obs + dither_offset(control, DITHER), -LIMIT, LIMIT) * f
+    np.testing.assert_array_equal(got, np.rint(x * GAIN * 64))
+    # The first step carries a quarter of the saturated observation, not of the raw one.
+    assert np.abs(got[0]).max() == round(LIMIT * GAIN * 64 / ramp)
