@@ -116,7 +116,7 @@ def add_precision_args(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="AMP",
         help="the host's dither of the observation's rotation entries, +-AMP flipping every control step, 0 "
-        "for none (default 0.035 x the largest hidden threshold: 0.0035 at 0.1)",
+        "for none (default 0.0035 at vThMant 6, in proportion to the largest hidden vThMant)",
     )
     g.add_argument(
         "--plain",

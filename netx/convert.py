@@ -67,7 +67,7 @@ class ConversionConfig:
     """One scale per hidden neuron, each as large as its own limits allow (``netx.neuron_scales``)."""
     dither: float | None = 0.0
     """Amplitude of the host's dither (``netx.dither``), in scaled observation units; 0: none; None:
-    ``netx.dither.default_dither`` of the hidden thresholds."""
+    ``netx.dither.default_dither`` of the hidden thresholds' mantissas."""
 
     def hidden_thresholds(self, n_hidden: int = 2) -> tuple[float, ...]:
         """The threshold of each hidden layer."""
@@ -289,7 +289,7 @@ def convert_actor(
         steps_per_control=int(cfg.steps_per_control),
         startup_ramp_steps=int(cfg.ramp_steps),
         startup_preroll=bool(cfg.preroll and cfg.ramp_steps),
-        dither=float(default_dither(hidden_th) if cfg.dither is None else cfg.dither),
+        dither=float(default_dither(vths) if cfg.dither is None else cfg.dither),
         hidden_thresholds=tuple(v / fp.WEIGHT_SCALE for v in vths),
         obs_limit=min(host_limit or np.inf, fp.saturation_point(scales.input_gain)),
         sigma_delta_model=cfg.sigma_delta,

@@ -26,20 +26,30 @@ from __future__ import annotations
 
 import numpy as np
 
-DITHER_PER_THRESHOLD = 0.035
-"""The default amplitude per unit of the largest hidden threshold: 0.0035 at the paper's 0.1, chosen by flying
-goals 300000-300199 (``models/policies/README.md``). The dead zone the dither works against is the threshold's,
-so the amplitude follows it: at 0.025 a fixed amplitude of the 0.1 point's cost 8 points of synaptic operations
-and moved the final errors from 0.014 cm / 0.020 deg to 0.021 cm / 0.036 deg (the earlier twelve-entry dither)."""
+DITHER_AT_PAPER_THRESHOLD = 0.0035
+"""The default amplitude at the paper's threshold, vThMant 6, chosen by flying goals 300000-300199
+(``models/policies/README.md``)."""
+
+PAPER_VTH_MANT = 6
+"""The paper's hidden threshold as the file holds it: vThMant 6, 6/64."""
 
 DITHER_SIGNS = np.outer([0.0, -1.0, 0.0, 1.0], [1.0, -1.0, 1.0]).ravel()
 """Per observation entry (``envs.mdp.observations``: velocity, rate, position error, attitude error, x y z each):
 rate against attitude error, axes alternating; velocity and position error undithered."""
 
 
-def default_dither(hidden_thresholds) -> float:
-    """``DITHER_PER_THRESHOLD`` times the largest hidden threshold (0 for a network without thresholds)."""
-    return DITHER_PER_THRESHOLD * max((float(t) for t in hidden_thresholds), default=0.0)
+def default_dither(vth_mants) -> float:
+    """The default amplitude for hidden thresholds of mantissas ``vth_mants`` (vThMant, in 1/64): in proportion
+    to the largest, ``DITHER_AT_PAPER_THRESHOLD`` at vThMant 6, and 0 for a network without thresholds.
+
+    The dead zone the dither works against is the threshold the chip runs, so the amplitude follows the file's
+    mantissa, not the threshold asked for. On goals 300000-300199 the best amplitudes were near it at vThMant 3
+    (+-0.00175: 0.031 cm / 0.041 deg) and 12 (+-0.007: 0.175 cm / 0.231 deg against 0.211 cm / 0.192 deg at twice
+    it), and at vThMant 1 between none and +-0.0005 (0.012-0.013 cm, 0.017-0.019 deg); +-0.000875 there, the
+    amplitude in proportion to the threshold asked for (0.025), cost 4-5 points of synaptic operations for 0.015 cm
+    and 0.021 deg."""
+    top = max((int(m) for m in vth_mants), default=0)
+    return DITHER_AT_PAPER_THRESHOLD * top / PAPER_VTH_MANT
 
 
 def dither_offset(control_step: int | np.ndarray, amplitude: float) -> np.ndarray:

@@ -8,8 +8,8 @@ most constrained neuron; per neuron, each is held to its own:
 
 - its state: |sigma_j| and act_j within ``state_target`` (24-bit limit 32) on the calibration observations;
 - its bias and its incoming weights within the 8-bit range (+-3.97 after the previous scales);
-- its per-step change within ``message_target`` (16-bit limit 8): the start-up step from the zero state, which
-  the start-up ramp divides by its length, and the changes between consecutive control steps of one
+- its per-step change within ``message_target`` (16-bit limit 8): each step of the start-up ramp from the zero
+  state (the first carries the whole bias), and the changes between consecutive control steps of one
   episode (never those across the episode boundaries of the recording).
 
 The output layer is scaled per action (its state bound and weight bound), as in ``rescale``; all of it is

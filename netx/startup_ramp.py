@@ -5,14 +5,15 @@ A network starts from the zero state, so without it the first observation arrive
 hidden layer. That one step, not the flight, bounds the input gain and the layer scales. Spread over R steps,
 each start-up message is 1/R of it, and the scales are bounded by the 24-bit states only. The ramp scales the
 observation after the host's saturation ``sat`` (``fixed_point.quantize_observation``), so the first message is
-at most ``obs_limit * input_gain / R`` however large the observation. It is host-side
-arithmetic (the quantizer's), so the chip runs the network it always runs.
+at most ``obs_limit * input_gain / R`` however large the observation. It is host-side arithmetic (the
+quantizer's), so the chip runs the network it always runs.
 
 Pre-rolled (``SdnnMetadata.startup_preroll``), the R ramp steps come before the episode's first control step:
 the host feeds the first observation over R extra Lava steps, and that control step's action is read after
-R + K steps, so the first action already answers the whole first observation, as the ANN's does. In the episode
-(after the ramp) the first action answered part of it (0.45 of the ANN's at R = 8, K = 4), which alone cost
-2-3 % of orientation RMSE. The robot waits for those R steps at rest, before its first action.
+R + K steps, so the first action already answers the whole first observation, as the ANN's does. With the ramp
+inside the episode the first action answered only part of it (0.45 of the ANN's at R = 8, K = 4), which alone cost
+2-3 points of orientation RMSE against the ANN's. The robot waits for those R steps at rest, before its first
+action.
 
 Every path that feeds a network applies it the same way: ``Emulator.act``, the Lava ``Quantize`` and
 ``MujocoEnv`` processes and the fine-tuning model, each counting Lava steps from 1 at the episode's start.

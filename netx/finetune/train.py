@@ -39,8 +39,9 @@ class FinetuneConfig:
     tail_weight: float = 12.0
     """Extra weight of the second half of each episode, where the robot holds at the goal."""
     skip_steps: int = 5
-    """Control steps at the start of each episode left out of the loss (the start-up ramp and the Dense
-    delays make the SDNN's first actions differ from the ANN's by design)."""
+    """Control steps at the start of each episode left out of the loss (a ramp inside the episode and the
+    Dense delays make the SDNN's first actions differ from the ANN's by design; pre-rolled, the first actions
+    are the whole observation's, but 1 fine-tuned the shipped conversion no closer on goals 300000-300099)."""
     episode_steps: int | None = None
     """Control steps per episode flown (None: the environment's 200)."""
     max_rmse_ratio: float = 1.02

@@ -25,9 +25,9 @@ def test_attitude_and_rate_dithers_push_a_pd_torque_the_same_way_and_translation
     assert not vel.any() and not pos.any()
 
 
-def test_the_default_amplitude_follows_the_largest_hidden_threshold():
+def test_the_default_amplitude_follows_the_largest_hidden_thresholds_mantissa():
     from neuroflyer.netx.dither import default_dither
 
-    assert default_dither((0.1, 0.1)) == pytest.approx(0.0035)
-    assert default_dither((0.0, 0.025)) == default_dither((0.025, 0.025)) == 0.035 * 0.025
-    assert default_dither((0.0, 0.0)) == 0.0
+    assert default_dither((6, 6)) == pytest.approx(0.0035)
+    assert default_dither((0, 1)) == default_dither((1, 1)) == pytest.approx(0.0035 / 6)
+    assert default_dither((0, 0)) == default_dither(()) == 0.0

@@ -153,3 +153,27 @@ def test_bad_lever_values_are_refused():
     for bad in ({"layer_thresholds": (0.1,)}, {"ramp_steps": -1}, {"obs_limit": 0.0}):
         with pytest.raises(NetxError):
             ConversionConfig(**bad).check()
+
+
+def test_neuron_scales_bound_every_step_of_the_start_up_ramp(actor, calibration_obs):
+    """Each ramp step carries h(k x0 / R) - h((k - 1) x0 / R), the first one the whole bias: a bound of
+    h.max / R alone (what is left without the episodes) lets the first step through too large."""
+    from neuroflyer.netx.rescale import apply_scales, float_layers
+
+    w, b = actor_parameters(actor)
+    ramp, gain, target, episode = 4, 4.0, 1.0, 300
+    x0 = calibration_obs[::episode] * gain
+
+    def largest_start_up_change(scales):
+        sw, sb = apply_scales(w, b, scales)
+        prev, worst = [0.0, 0.0], 0.0
+        for k in range(1, ramp + 1):
+            hs = [np.maximum(z, 0.0) for z in float_layers(sw, [*sb, np.zeros(6)], x0 * k / ramp)[:-1]]
+            worst = max(worst, *(np.abs(h - p).max() for h, p in zip(hs, prev, strict=True)))
+            prev = hs
+        return worst
+
+    kw = dict(state_target=1e9, message_target=target, startup_steps=ramp)
+    exact = neuron_scales(w, b, calibration_obs, gain, episode_length=episode, **kw)
+    assert largest_start_up_change(exact) <= target * (1 + 1e-9)
+    assert largest_start_up_change(neuron_scales(w, b, calibration_obs, gain, **kw)) > target
