@@ -1,4 +1,4 @@
-"""The host's dither: a small offset added to the observation's rotation entries whose sign flips every control step.
+"""The host's dither: a small offset on the observation's rotation entries whose sign flips every control step.
 
 At the paper's hidden threshold a SigmaDelta neuron holds back every change smaller than its threshold. Near the
 goal the observation changes by less than that, so the network's output stays where its last messages left it,

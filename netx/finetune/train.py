@@ -133,7 +133,7 @@ def _finetune(actor, params: ChipParams, cfg: FinetuneConfig, progress) -> Finet
         # Rounds are ranked by values beyond Loihi 2's 16/24-bit ranges first: a round that leaves them more
         # often than the best so far is never kept, however precise. Then by whether they fly the ANN's
         # trajectories: training for the hold at the goal can cost the manoeuvre (from the third round on, the
-        # orientation RMSE rose from 1.003 to 1.022-1.034 times the ANN's on the validation flights).
+        # orientation RMSE rose from 1.003 to 1.025-1.036 times the ANN's on the validation flights).
         off_track = max(fig["rmse_ratio"]) > cfg.max_rmse_ratio
         return (fig["limit_violations"], off_track, score), fig
 
