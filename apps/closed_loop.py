@@ -33,7 +33,6 @@ from neuroflyer.netx.metadata import SdnnMetadata
 from neuroflyer.netx.network import load_network
 from neuroflyer.netx.run_config import sim_config
 from neuroflyer.netx.sigma_delta import CHIP, DEFAULT_MODEL, check_model
-from neuroflyer.netx.startup_ramp import preroll_steps
 from neuroflyer.netx.validate import load_actor
 
 
@@ -116,7 +115,7 @@ def build_graph(
     k = int(steps_per_control or meta.steps_per_control)
     on_chip = backend == "loihi2"
     host_delta = on_chip if host_delta is None else bool(host_delta)
-    preroll = preroll_steps(meta.startup_ramp_steps, meta.startup_preroll)
+    preroll = meta.preroll_steps
     env = MujocoEnv(
         seed=seed, steps_per_control=k, env_cfg=env_cfg, record_path=record_path, preroll_steps=preroll
     )

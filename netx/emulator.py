@@ -34,7 +34,7 @@ from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.metadata import SdnnMetadata
 from neuroflyer.netx.network import DELTA, SIGMA, SIGMA_DELTA, NetxNetwork
 from neuroflyer.netx.sigma_delta import DEFAULT_MODEL, check_model, is_corrected
-from neuroflyer.netx.startup_ramp import control_step_of, preroll_steps, ramp_factor
+from neuroflyer.netx.startup_ramp import control_step_of, ramp_factor
 
 
 class Emulator:
@@ -263,8 +263,7 @@ class Emulator:
         if self.meta is None:
             raise NetxError(f"{self.net.path}: no neuroflyer metadata, so observations cannot be quantized")
         k = self.meta.steps_per_control
-        ramp = int(getattr(self.meta, "startup_ramp_steps", 0))
-        pre = preroll_steps(ramp, getattr(self.meta, "startup_preroll", False))
+        ramp, pre = self.meta.startup_ramp_steps, self.meta.preroll_steps
         if self.meta.dither:
             control_step = control_step_of(self._episode_steps + 1, k, pre)
             obs = np.asarray(obs, dtype=np.float64) + dither_offset(control_step, self.meta.dither)

@@ -16,6 +16,7 @@ import numpy as np
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.sigma_delta import CHIP, CORRECTED, DEFAULT_MODEL
+from neuroflyer.netx.startup_ramp import preroll_steps
 
 GROUP = "neuroflyer"
 """HDF5 group holding the metadata; netx ignores everything outside ``layer/``."""
@@ -80,6 +81,11 @@ class SdnnMetadata:
     """The conversion report (see ``neuroflyer.netx.report``) as plain JSON data."""
     format_version: int = FORMAT_VERSION
     """Version of this layout."""
+
+    @property
+    def preroll_steps(self) -> int:
+        """Lava steps fed before the first control step (``netx.startup_ramp.preroll_steps``)."""
+        return preroll_steps(self.startup_ramp_steps, self.startup_preroll)
 
 
 def write_metadata(h5: h5py.File, meta: SdnnMetadata) -> None:

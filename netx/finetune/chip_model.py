@@ -66,6 +66,11 @@ class ChipParams:
     extra: dict = field(default_factory=dict)
     """Anything else carried through unchanged (metadata fields)."""
 
+    @property
+    def preroll_steps(self) -> int:
+        """Lava steps fed before the first control step (``netx.startup_ramp.preroll_steps``)."""
+        return preroll_steps(self.ramp_steps, self.preroll)
+
 
 def _ste(x: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
     return x + (q - x).detach()
@@ -89,8 +94,7 @@ def quantized_inputs(obs: np.ndarray, p: ChipParams) -> np.ndarray:
     as the host feeds them: the pre-roll's P steps first (``netx.startup_ramp``), dithered, saturated, ramped
     and quantized (``fixed_point.quantize_observation``)."""
     obs = np.repeat(dithered(obs, p), p.steps_per_control, axis=1)
-    pre = preroll_steps(p.ramp_steps, p.preroll)
-    obs = np.concatenate([np.repeat(obs[:, :1], pre, axis=1), obs], axis=1)
+    obs = np.concatenate([np.repeat(obs[:, :1], p.preroll_steps, axis=1), obs], axis=1)
     ramp = ramp_factor(np.arange(1, obs.shape[1] + 1), p.ramp_steps)[None, :, None]  # netx.startup_ramp
     q, _ = fp.quantize_observation(obs, input_gain=p.input_gain, obs_limit=p.obs_limit, ramp=ramp)
     return q.astype(np.float64)
@@ -220,7 +224,7 @@ class ChipSdnn(nn.Module):
         y = _delayed(recon) @ ws[-1].T
         y = _ste(y, ys_x)  # equal up to float rounding; the exact value keeps the forward bit-exact
         k = self.p.steps_per_control
-        y_ctrl = y[:, preroll_steps(self.p.ramp_steps, self.p.preroll) + k - 1 :: k]
+        y_ctrl = y[:, self.p.preroll_steps + k - 1 :: k]
         actions = torch.clamp(y_ctrl / self.output_scale + self.output_bias, -1.0, 1.0)
         return {"y": y, "actions": actions, "acts": acts, "msgs": msgs}
 

@@ -41,8 +41,8 @@ def read_params(path: str | Path) -> tuple[ChipParams, SdnnMetadata]:
         output_scale=np.asarray(meta.output_scale, dtype=np.float64),
         output_bias=np.asarray(meta.output_bias, dtype=np.float64),
         steps_per_control=int(meta.steps_per_control),
-        ramp_steps=int(getattr(meta, "startup_ramp_steps", 0)),
-        preroll=bool(getattr(meta, "startup_preroll", False)),
+        ramp_steps=int(meta.startup_ramp_steps),
+        preroll=bool(meta.startup_preroll),
         obs_limit=float(meta.obs_limit),
         dither=float(meta.dither),
     )

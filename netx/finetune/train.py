@@ -11,6 +11,7 @@ import torch
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.finetune.chip_model import ChipParams, ChipSdnn, dithered, quantized_inputs
 from neuroflyer.netx.finetune.rollouts import ann_labels, fly_ann, fly_sdnn, observation_batch
+from neuroflyer.netx.frontier import pose_metrics
 from neuroflyer.netx.sigma_delta import CHIP, is_corrected
 
 FINETUNE_SEED0 = 20000
@@ -85,14 +86,6 @@ def validation_score(episodes) -> tuple[float, dict]:
     return fig["median_cm"] / 2 + fig["median_deg"], fig
 
 
-def rmse_ratio(episodes, ann_episodes) -> tuple[float, float]:
-    """Mean trajectory RMSE over the ANN's on the same goals: (position, orientation)."""
-    return tuple(
-        float(np.mean([getattr(e, k) for e in episodes]) / np.mean([getattr(e, k) for e in ann_episodes]))
-        for k in ("rmse_position_m", "rmse_orientation_deg")
-    )
-
-
 def finetune(actor, params: ChipParams, cfg: FinetuneConfig | None = None, progress=print) -> FinetuneResult:
     """Fine-tune ``params`` (from ``read_params`` of an exported file) against ``actor``.
 
@@ -129,7 +122,8 @@ def _finetune(actor, params: ChipParams, cfg: FinetuneConfig, progress) -> Finet
         eps, ctl = fly_sdnn(p, "random", val_seeds, cfg.sigma_delta)
         score, fig = validation_score(eps)
         fig["limit_violations"] = int(ctl.emulator.limit_violations().total().sum())
-        fig["rmse_ratio"] = rmse_ratio(eps, ann_val)
+        pose = pose_metrics(eps, ann_val)
+        fig["rmse_ratio"] = (pose["rmse_ratio_position"], pose["rmse_ratio_orientation"])
         # Rounds are ranked by values beyond Loihi 2's 16/24-bit ranges first: a round that leaves them more
         # often than the best so far is never kept, however precise. Then by whether they fly the ANN's
         # trajectories: training for the hold at the goal can cost the manoeuvre (from the third round on, the
