@@ -30,10 +30,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from neuroflyer.apps.closed_loop import fly_lava_episodes, load_checked
-    from neuroflyer.apps.controllers import EmulatorController
     from neuroflyer.envs import eval_env_config, fly
     from neuroflyer.netx import fixed_point as fp
+    from neuroflyer.netx.emulator_controller import EmulatorController
+    from neuroflyer.processes.closed_loop import fly_lava_episodes, load_checked
 
     path, meta = load_checked(args.net)
     cfg = dataclasses.replace(eval_env_config(args.task), episode_length=args.steps)
@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     ]
     best = min(lava, key=lambda e: e.timing["ms_per_lava_step"])
 
-    controller = EmulatorController(path, sigma_delta=args.sigma_delta)
+    controller = EmulatorController.from_file(path, sigma_delta=args.sigma_delta)
     emu = controller.emulator
     t0 = time.perf_counter()
     ref = fly(controller, cfg, [args.seed])[0]

@@ -10,11 +10,11 @@ from __future__ import annotations
 import argparse
 import math
 
-from neuroflyer.apps.backends import SDNN_BACKENDS
 from neuroflyer.envs.actuation import ASTROBEE_ACTUATOR_TAU_S
 from neuroflyer.envs.config import EnvConfig
 from neuroflyer.envs.robot import ISS_COM_OFFSET_M
 from neuroflyer.errors import NeuroflyerError
+from neuroflyer.processes.backends import SDNN_BACKENDS
 
 SCALE_FLAGS = ("mass_scale", "inertia_scale", "thrust_scale")
 PIPELINE_DEPTH = 3
@@ -218,12 +218,12 @@ def check_steps_per_control(
 
 def pipelined_success(k: int, net, conditions: dict, seeds) -> float:
     """Success rate of the SDNN at K over the undock and the random goals ``seeds``, in the emulator."""
-    from neuroflyer.apps.controllers import EmulatorController
     from neuroflyer.envs import eval_env_config, fly
     from neuroflyer.models.shipped import DEFAULT_NET
+    from neuroflyer.netx.emulator_controller import EmulatorController
 
     episodes = []
     for task, task_seeds in (("undock", list(seeds)[:1]), ("random", list(seeds))):
         cfg = eval_env_config(task, **conditions)
-        episodes += fly(EmulatorController(net or DEFAULT_NET, len(task_seeds), k), cfg, task_seeds)
+        episodes += fly(EmulatorController.from_file(net or DEFAULT_NET, len(task_seeds), k), cfg, task_seeds)
     return sum(e.success for e in episodes) / len(episodes)

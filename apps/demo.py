@@ -28,8 +28,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from neuroflyer.apps import evaluate
     from neuroflyer.apps.report import tables
-    from neuroflyer.apps.report.loihi2 import Loihi2Options
     from neuroflyer.apps.report.store import read_manifest
+    from neuroflyer.netx.loihi2 import Loihi2Options
 
     if args.seeds < 1:
         raise evaluate.EvalError(f"--seeds must be at least 1, not {args.seeds}")

@@ -14,9 +14,9 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from neuroflyer.apps.backends import BACKENDS, LAVA_BACKENDS, SDNN_BACKENDS
 from neuroflyer.envs.config import TASKS
 from neuroflyer.errors import NeuroflyerError
+from neuroflyer.processes.backends import BACKENDS, LAVA_BACKENDS, SDNN_BACKENDS
 
 DEFAULT_BACKENDS = "torch,emulator,lava-cpu"
 
@@ -56,17 +56,17 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--no-figures", action="store_true", help="tables, results.json and trajectories only"
     )
-    from neuroflyer.apps.conditions import add_condition_args, add_steps_per_control_arg
+    from neuroflyer.apps.condition_flags import add_condition_args, add_steps_per_control_arg
 
     add_condition_args(parser)
     add_steps_per_control_arg(parser)
     parser.add_argument(
         "--stress",
         action="store_true",
-        help="fly the stress suite instead (neuroflyer.apps.stress): --out/stress.json, stress.md",
+        help="fly the stress suite instead (neuroflyer.envs.stress): --out/stress.json, stress.md",
     )
     loihi = parser.add_argument_group("loihi2 backend (needs lava-loihi)")
-    from neuroflyer.apps.report.loihi2 import CHIP_GENERATIONS, Loihi2Options
+    from neuroflyer.netx.loihi2 import CHIP_GENERATIONS, Loihi2Options
 
     defaults = Loihi2Options()
     loihi.add_argument(
@@ -130,8 +130,8 @@ def split(value: str, allowed: tuple[str, ...], what: str) -> list[str]:
 
 
 def plan_from_args(args: argparse.Namespace) -> EvalPlan:
-    from neuroflyer.apps.conditions import check_steps_per_control, conditions_from_args
-    from neuroflyer.apps.report.loihi2 import Loihi2Options
+    from neuroflyer.apps.condition_flags import check_steps_per_control, conditions_from_args
+    from neuroflyer.netx.loihi2 import Loihi2Options
 
     if args.seeds < 1:
         raise EvalError(f"--seeds must be at least 1, not {args.seeds}")
@@ -176,7 +176,7 @@ def check(plan: EvalPlan) -> None:
     if plan.overwrite and plan.resume:
         raise EvalError("--overwrite and --resume contradict each other; pick one")
     if not plan.report_only:
-        from neuroflyer.apps.run_configs import require_backend
+        from neuroflyer.netx.run_config import require_backend
 
         for backend in plan.backends:
             if backend in LAVA_BACKENDS:
@@ -192,7 +192,7 @@ def check(plan: EvalPlan) -> None:
 
             load_policy(plan.policy or DEFAULT_POLICY)
         if any(b in SDNN_BACKENDS for b in plan.backends):
-            from neuroflyer.apps.closed_loop import load_checked
+            from neuroflyer.processes.closed_loop import load_checked
 
             load_checked(plan.net)
     plan.out = check_output_dir(plan.out, overwrite=plan.overwrite, resume=plan.resume or plan.report_only)
@@ -220,8 +220,8 @@ def _check_resumable(plan: EvalPlan) -> None:
 
 def execute(plan: EvalPlan) -> list[dict]:
     """Fly what is missing, write the report (also after a stop, from what finished), return the results."""
+    from neuroflyer.apps.report.eval_report import publish, write_report
     from neuroflyer.apps.report.flights import FlightJob, FlightOptions, fly_jobs
-    from neuroflyer.apps.report.report import publish, write_report
     from neuroflyer.apps.report.store import EpisodeLog, clear_report, episode_key, write_manifest
     from neuroflyer.envs import eval_env_config
 
@@ -231,7 +231,7 @@ def execute(plan: EvalPlan) -> list[dict]:
     config = plan.config()
     if not plan.report_only:
         if "loihi2" in plan.backends:
-            from neuroflyer.apps.report.loihi2 import apply_host
+            from neuroflyer.netx.loihi2 import apply_host
 
             apply_host(plan.loihi2)
         write_manifest(plan.out, config)
@@ -285,13 +285,3 @@ def run(args: argparse.Namespace) -> int:
     results = execute(plan)
     print_summary(results, plan.out)
     return 0
-
-
-def metric_stats(episodes) -> dict:
-    """Mean, SD and median of each pose metric over ``Episode`` objects, plus the success rate."""
-    from neuroflyer.apps.report.metrics import stats
-    from neuroflyer.envs.episode import SCALAR_METRICS
-
-    out = {key: stats([getattr(e, key) for e in episodes]) for key in SCALAR_METRICS}
-    out["success_rate"] = stats([float(e.success) for e in episodes])
-    return out

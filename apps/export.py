@@ -111,8 +111,8 @@ def check_arguments(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     from neuroflyer.models.actor import load_policy
+    from neuroflyer.netx.conversion_report import format_report
     from neuroflyer.netx.convert import convert_actor
-    from neuroflyer.netx.report import format_report
 
     # NetxError, OutputPathError and CheckpointError are printed by the CLI as one line with exit status 2.
     config = check_arguments(args)

@@ -11,14 +11,14 @@ import json
 import time
 from pathlib import Path
 
-from neuroflyer.apps.backends import BACKENDS, BATCHED_BACKENDS
-from neuroflyer.apps.conditions import (
+from neuroflyer.apps.condition_flags import (
     add_condition_args,
     add_steps_per_control_arg,
     check_steps_per_control,
     conditions_from_args,
 )
 from neuroflyer.envs.config import TASKS
+from neuroflyer.processes.backends import BACKENDS
 
 
 def _seed(text: str) -> int:
@@ -75,16 +75,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _fly(args: argparse.Namespace, env_cfg):
-    if args.backend in BATCHED_BACKENDS:
-        from neuroflyer.apps.controllers import make_controller
-        from neuroflyer.envs import fly
+    from neuroflyer.processes.backends import fly_episodes
 
-        controller = make_controller(args.backend, args.policy, 1, env_cfg, args.steps_per_control)
-        return fly(controller, env_cfg, [args.seed])[0]
-    from neuroflyer.apps.closed_loop import fly_lava_episodes
-
-    k = args.steps_per_control
-    return fly_lava_episodes(args.backend, args.policy, env_cfg, [args.seed], steps_per_control=k)[0]
+    return fly_episodes(args.backend, env_cfg, [args.seed], args.policy, args.steps_per_control)[0]
 
 
 def _print(args: argparse.Namespace, episode, wall: float) -> None:

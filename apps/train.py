@@ -18,7 +18,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-randomization", action="store_true", help="train on the nominal robot only")
     parser.add_argument("--no-curriculum", action="store_true", help="full goal ranges from the start")
     parser.add_argument("--torch-threads", type=int, default=None, help="torch intra-op threads (default 2)")
-    from neuroflyer.apps.conditions import add_condition_args
+    from neuroflyer.apps.condition_flags import add_condition_args
 
     # Fixed conditions for every robot; training's randomisation (train.config.TRAINING_RANDOMIZATION) adds to them.
     add_condition_args(parser)
@@ -43,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
         if v is not None
     }
     cfg = dataclasses.replace(cfg, **overrides)
-    from neuroflyer.apps.conditions import conditions_from_args
+    from neuroflyer.apps.condition_flags import conditions_from_args
 
     conditions = conditions_from_args(args, episode_length=cfg.env.episode_length)
     if conditions:

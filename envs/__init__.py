@@ -16,6 +16,7 @@ from neuroflyer.envs.config import (
     RewardConfig,
     TaskConfig,
 )
+from neuroflyer.envs.controller import Controller
 from neuroflyer.envs.episode import Episode, EpisodeRecorder, SimulationDiverged, eval_env_config, fly
 from neuroflyer.envs.mdp.observations import OBS_DIM
 from neuroflyer.envs.robot import ACTION_DIM
@@ -25,6 +26,7 @@ __all__ = [
     "OBS_DIM",
     "TASKS",
     "AstrobeeEnv",
+    "Controller",
     "EnvConfig",
     "EnvError",
     "Episode",

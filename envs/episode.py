@@ -26,6 +26,7 @@ import numpy as np
 
 from neuroflyer.envs.astrobee_env import AstrobeeEnv, EnvError
 from neuroflyer.envs.config import EnvConfig
+from neuroflyer.envs.controller import Controller
 from neuroflyer.envs.mdp.observations import OBS_DIM, orientation_error_body
 from neuroflyer.envs.mdp.terminations import at_goal
 from neuroflyer.envs.robot import ACTION_DIM
@@ -288,22 +289,6 @@ class EpisodeRecorder:
 
     def close(self) -> None:
         self.env.close()
-
-
-class Controller:
-    """What ``fly`` asks of a batched backend: ``reset()`` before the episode, then actions from observations."""
-
-    def reset(self) -> None:
-        """Start from the state a fresh episode needs (stateless controllers do nothing)."""
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        """(N, OBS_DIM) observations -> (N, ACTION_DIM) actions."""
-        raise NotImplementedError
-
-    def episode_counts(self) -> list[dict]:
-        """Per robot, what the controller counted since ``reset`` (``fly`` adds it to each Episode's ``counts``;
-        the SDNN backends report their limit violations and SigmaDelta model there). Default: nothing."""
-        return []
 
 
 def fly(

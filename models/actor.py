@@ -14,7 +14,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from neuroflyer.envs import ACTION_DIM, OBS_DIM
+from neuroflyer.envs import ACTION_DIM, OBS_DIM, Controller
 from neuroflyer.errors import NeuroflyerError
 
 HIDDEN_DIMS = (64, 64)
@@ -164,16 +164,20 @@ def load_policy(path: str | Path) -> LoadedPolicy:
     return LoadedPolicy(actor=actor, path=path, sha256=file_sha256(path), info=info)
 
 
-class ActorController:
-    """The float actor as a batched controller for ``neuroflyer.envs.fly``: actions clipped to [-1, 1]."""
+class ActorController(Controller):
+    """The float actor as a batched controller for ``neuroflyer.envs.fly``: actions clipped to [-1, 1].
 
-    def __init__(self, actor: nn.Module):
-        self.actor = actor
+    ``device`` is the torch device the actor runs on (``cuda`` for the GPU); actions come back to the host.
+    """
+
+    def __init__(self, actor: nn.Module, device: str = "cpu"):
+        self.device = torch.device(device)
+        self.actor = actor.to(self.device)
 
     def reset(self) -> None:
         """Stateless."""
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         with torch.no_grad():
-            out = self.actor(torch.as_tensor(obs, dtype=torch.float32))
-        return np.clip(out.numpy().astype(np.float64), -1.0, 1.0)
+            out = self.actor(torch.as_tensor(obs, dtype=torch.float32, device=self.device))
+        return np.clip(out.cpu().numpy().astype(np.float64), -1.0, 1.0)  # .cpu() waits for a GPU

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from neuroflyer.envs.config import EnvConfig
+from neuroflyer.envs.controller import Controller
 from neuroflyer.envs.mdp.observations import unscale
 
 
@@ -33,7 +34,7 @@ class PDGains:
     """Angular-rate damping, 1/s."""
 
 
-class PDController:
+class PDController(Controller):
     """Batched: maps (N, 12) scaled observations to (N, 6) normalised actions."""
 
     def __init__(self, env_cfg: EnvConfig | None = None, gains: PDGains | None = None):

@@ -19,13 +19,13 @@ from torch import nn
 
 from neuroflyer.envs import ACTION_DIM, OBS_DIM, EnvConfig
 from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.conversion_report import build_report
 from neuroflyer.netx.dither import default_dither
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.metadata import SdnnMetadata, write_metadata
 from neuroflyer.netx.network import load_network
 from neuroflyer.netx.neuron_scales import neuron_scales
 from neuroflyer.netx.output_trim import with_trim
-from neuroflyer.netx.report import build_report
 from neuroflyer.netx.rescale import ScaleLimits, Scales, SdnnTarget, apply_scales, choose_scales
 from neuroflyer.netx.sigma_delta import CORRECTED, DEFAULT_MODEL, check_model
 

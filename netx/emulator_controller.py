@@ -1,47 +1,52 @@
-"""The batched backends as controllers for ``neuroflyer.envs.fly``: ``reset()``, then obs -> actions.
+"""The SDNN in the bit-exact fixed-point emulator as a batched controller for ``neuroflyer.envs.fly``.
 
-``pd`` and ``torch`` are stateless; ``emulator`` carries the SDNN's state from one control step to the next,
-as the network on Loihi 2 does. The Lava backends fly inside a process graph instead
-(``neuroflyer.apps.closed_loop``).
+It carries the network's state from one control step to the next, as the network on Loihi 2 does; ``act``
+feeds it what the Lava closed loop feeds it (``neuroflyer.processes.closed_loop``), so the two fly bit for bit
+alike. Every emulator flight here goes through it: the backend, the frontier, the fine-tuning rollouts and the
+replay of a Lava episode's counts.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
 
-from neuroflyer.apps.backends import BATCHED_BACKENDS
-from neuroflyer.envs import EnvConfig
-from neuroflyer.envs.episode import Controller
-from neuroflyer.models.shipped import DEFAULT_NET, DEFAULT_POLICY
+from neuroflyer.envs.controller import Controller
+from neuroflyer.netx.emulator import Emulator
 from neuroflyer.netx.sigma_delta import DEFAULT_MODEL
 
 
 class EmulatorController(Controller):
-    """The SDNN in the bit-exact fixed-point emulator: what Lava computes, for many robots at once.
+    """``emulator.act`` as a controller: ``reset()`` zeroes the network, ``obs -> actions`` is one control step.
 
-    ``steps_per_control`` overrides the file's K (1 is the pipelined mode), as ``fly_lava_episodes`` allows.
-    ``sigma_delta`` picks the SigmaDelta arithmetic (``neuroflyer.netx.sigma_delta``; default ``chip``, what
-    Loihi 2 computes). Each episode's ``counts`` get the model's name and the values beyond Loihi 2's widths.
+    Each episode's ``counts`` get the SigmaDelta model's name and the values beyond Loihi 2's widths.
     """
 
-    def __init__(
-        self,
+    def __init__(self, emulator: Emulator):
+        self.emulator = emulator
+
+    @classmethod
+    def from_file(
+        cls,
         net_path: str | Path,
         batch: int = 1,
         steps_per_control: int | None = None,
         sigma_delta: str = DEFAULT_MODEL,
-    ):
-        import dataclasses
+    ) -> EmulatorController:
+        """A converted actor's netx file, checked as every backend checks it (``netx.validate.load_actor``).
 
-        from neuroflyer.netx.emulator import Emulator
+        ``steps_per_control`` overrides the file's K (1 is the pipelined mode), as the Lava closed loop allows;
+        ``sigma_delta`` picks the SigmaDelta arithmetic (``neuroflyer.netx.sigma_delta``; default ``chip``, what
+        Loihi 2 computes).
+        """
         from neuroflyer.netx.validate import load_actor
 
-        net, meta = load_actor(net_path)  # the check every backend makes
-        self.emulator = Emulator(net, batch=batch, sigma_delta=sigma_delta, meta=meta)
+        net, meta = load_actor(net_path)
         if steps_per_control is not None:
-            self.emulator.meta = dataclasses.replace(self.emulator.meta, steps_per_control=steps_per_control)
+            meta = dataclasses.replace(meta, steps_per_control=steps_per_control)
+        return cls(Emulator(net, batch=batch, sigma_delta=sigma_delta, meta=meta))
 
     def reset(self) -> None:
         """Zero the network state, as a freshly started Lava network is."""
@@ -67,30 +72,7 @@ def replay_counts(
     fed it (the two are bit-exact), so the counts are those of the network inside that run, hidden layers
     included, which no host process sees.
     """
-    controller = EmulatorController(net_path, 1, steps_per_control, sigma_delta)
+    controller = EmulatorController.from_file(net_path, 1, steps_per_control, sigma_delta)
     for obs in np.asarray(observations):
         controller(obs[None])
     return controller.episode_counts()[0]
-
-
-def make_controller(
-    backend: str,
-    path: str | Path | None,
-    batch: int,
-    env_cfg: EnvConfig,
-    steps_per_control: int | None = None,
-) -> Controller:
-    """A batched controller for ``batch`` robots. ``path`` is a checkpoint (torch) or a netx file (emulator);
-    ``steps_per_control`` overrides the emulator's K."""
-    if backend == "pd":
-        from neuroflyer.models.pd import PDController
-
-        return PDController(env_cfg)
-    path = Path(path) if path is not None else (DEFAULT_POLICY if backend == "torch" else DEFAULT_NET)
-    if backend == "torch":
-        from neuroflyer.models.actor import ActorController, load_policy
-
-        return ActorController(load_policy(path).actor)
-    if backend == "emulator":
-        return EmulatorController(path, batch, steps_per_control)
-    raise ValueError(f"backend {backend!r} is not batched; choose one of {', '.join(BATCHED_BACKENDS)}")

@@ -1,13 +1,14 @@
-"""The operation-count energy model: every coefficient, its source, and the two estimates built from them.
+"""The operation-count energy model, the one home of every energy coefficient: its source and the estimates.
 
-Used only where no meter exists (``neuroflyer.apps.report.meters``); every figure it gives is labelled
-``estimate:<model>`` in results.json and the tables. There is no public per-operation energy table for Loihi 2
-(``shared/research/loihi2_path_energy.md`` section 2.1), so the SDNN estimate uses Loihi 1's published figures,
-with Intel's measured Loihi 2 static power per chip and Intel's own step-time model for how long that static
-power is drawn. The ANN estimate uses 45 nm arithmetic and SRAM figures. Both count only the network's own
-operations: the paper's measured "dynamic" 8 mJ per inference on Loihi 2 is about 4x10^4 times the op-count
-figure (host I/O and board activity, not neural compute), so the two kinds of figure must never be compared as
-if they were the same thing.
+Every figure here is an **estimate** computed from counted operations, never a measurement: no power meter
+enters this model. Where a meter exists (``neuroflyer.apps.report.meters``, a Loihi 2 board's profilers) its
+measurement is kept instead; every figure this model gives is labelled ``estimate:<model>`` in results.json and
+the tables. There is no public per-operation energy table for Loihi 2, so the SDNN estimate uses Loihi 1's
+published figures, with Intel's measured Loihi 2 static power per chip and Intel's own step-time model for how
+long that static power is drawn. The ANN estimate uses 45 nm arithmetic and SRAM figures. Both count only the
+network's own operations: the paper's measured "dynamic" 8 mJ per inference on Loihi 2 is orders of magnitude
+above the op-count figure (host I/O and board activity, not neural compute), so the two kinds of figure must
+never be compared as if they were the same thing.
 
 Tags on sources: [src] read in the cited source, [mem] a widely cited figure recalled by the research notes
 and not re-opened there, [derived] arithmetic on sourced numbers (``shared/research/anchors.md`` section 1,
@@ -76,10 +77,17 @@ LOIHI_OPCOUNT = NeurocoreCoefficients(
 )
 """The SDNN model: Loihi 1's per-op energies, Loihi 2's static power and step-time model."""
 
-LOIHI2_ALLIN_SYNOP_J = 22.0 * PJ
-"""Cross-check: all-in dynamic energy per synop on Loihi 2 (neuron updates and routing included), 4.605 mJ /
+LOIHI2_ALLIN_PJ_PER_SYNOP = 22.0
+"""Cross-check, pJ: all-in dynamic energy per synop on Loihi 2 (neuron updates and routing included), 4.605 mJ /
 209.03 M synops per frame of Intel's YOLO-KP SDNN run (mbrehove/lava-dl ``yolo_kp/benchmark_unthrottled
 (1).ipynb`` outputs) [derived]."""
+LOIHI2_ALLIN_SYNOP_J = LOIHI2_ALLIN_PJ_PER_SYNOP * PJ
+"""The same, J."""
+
+
+def allin_dynamic_energy_nj(synops: float) -> float:
+    """Estimated dynamic energy of ``synops`` synaptic operations at the all-in figure, nJ."""
+    return synops * LOIHI2_ALLIN_PJ_PER_SYNOP / 1000
 
 
 @dataclass(frozen=True)

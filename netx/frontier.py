@@ -5,10 +5,9 @@ trajectory RMSE relative to the ANN's on the same goals, the synaptic operations
 dense network's multiply-accumulates (``synops_fraction``, with the dense count taken from the network:
 12*64 + 64*64 + 64*6 = 5,248 here), the Loihi 2 limit violations, and an op-count energy estimate.
 
-The energy estimate is the dynamic op-count term only: synaptic operations x ``PJ_PER_SYNOP``, the all-in
-dynamic energy per SynOp derived from an Intel Loihi 2 run (shared/research/loihi2_path_energy.md: 4.605 mJ
-over 209.03 M SynOps of a YOLO-KP SDNN, neuron updates and routing included). It is not a board measurement:
-static power and host I/O dominate a closed loop's energy and are not in it.
+The energy is an estimate, the dynamic op-count term only: synaptic operations x the all-in dynamic energy
+per SynOp of ``neuroflyer.netx.energy_model`` (``allin_dynamic_energy_nj``). It is not a measurement: static
+power and host I/O dominate a closed loop's energy and are not in it.
 """
 
 from __future__ import annotations
@@ -19,22 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from neuroflyer.envs import eval_env_config, fly
-
-PJ_PER_SYNOP = 22.0
-"""Loihi 2 all-in dynamic energy per synaptic operation, pJ (derived; see the module docstring)."""
-
-
-class _FileController:
-    def __init__(self, path: str | Path, batch: int, sigma_delta: str):
-        from neuroflyer.netx.emulator import Emulator
-
-        self.emulator = Emulator.from_file(path, batch=batch, sigma_delta=sigma_delta)
-
-    def reset(self) -> None:
-        self.emulator.reset()
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        return self.emulator.act(obs)
+from neuroflyer.netx.emulator_controller import EmulatorController
+from neuroflyer.netx.energy_model import allin_dynamic_energy_nj
 
 
 def pose_metrics(episodes, reference=None) -> dict:
@@ -76,7 +61,7 @@ def evaluate_file(
     point: dict = {"sigma_delta_model": sigma_delta}
     synops, violations = {}, 0
     for task, task_seeds in (("random", list(seeds)), ("undock", [0])):
-        ctl = _FileController(path, len(task_seeds), sigma_delta)
+        ctl = EmulatorController.from_file(path, len(task_seeds), sigma_delta=sigma_delta)
         episodes = fly(ctl, eval_env_config(task), task_seeds)
         point[task] = pose_metrics(episodes, None if reference is None else reference[task])
         counts = ctl.emulator.counts()
@@ -89,6 +74,6 @@ def evaluate_file(
     point["undock_synops_fraction"] = synops["undock"].synops_fraction
     point["limit_violations"] = violations
     k = ctl.emulator.meta.steps_per_control
-    point["energy_nj_per_lava_step"] = point["synops_per_lava_step"] * PJ_PER_SYNOP / 1000
+    point["energy_nj_per_lava_step"] = allin_dynamic_energy_nj(point["synops_per_lava_step"])
     point["energy_nj_per_action"] = point["energy_nj_per_lava_step"] * k
     return point

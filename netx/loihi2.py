@@ -3,7 +3,7 @@
 Written against lava-loihi's documented interface (lava's ``lava.utils.loihi``, lava-dl's PilotNet
 ``benchmark.ipynb``, Intel's YOLO-KP ``benchmark_unthrottled.py``; see ``shared/research/loihi2_path_energy.md``
 sections 1.2-1.3), not run here: lava-loihi is distributed to INRC members only, and without it the loihi2
-backend is refused before anything flies (``neuroflyer.apps.run_configs``).
+backend is refused before anything flies (``neuroflyer.netx.run_config``).
 
 An evaluation flies each loihi2 episode twice:
 

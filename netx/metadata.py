@@ -78,7 +78,7 @@ class SdnnMetadata:
     source_path: str = ""
     """Where that checkpoint was read from (informational)."""
     report: dict = field(default_factory=dict)
-    """The conversion report (see ``neuroflyer.netx.report``) as plain JSON data."""
+    """The conversion report (see ``neuroflyer.netx.conversion_report``) as plain JSON data."""
     format_version: int = FORMAT_VERSION
     """Version of this layout."""
 

@@ -1,8 +1,47 @@
-"""The CPU run configuration of every Lava run of a netx SDNN here: fixed point, and one SigmaDelta model."""
+"""The run configurations of every Lava run of a netx SDNN here: ``lava-cpu`` (fixed point on the CPU, one
+SigmaDelta model) and ``loihi2`` (the chip), and which of them can run in this installation.
+
+``loihi2`` needs lava-loihi, Intel's extension for INRC members. Without it lava 0.10.0's ``Loihi2HwCfg()``
+fails deep inside with ``NameError: CLoihiProcessModel``, so the backend is refused here first, before any
+process is built or compiled.
+"""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Any
+
+from neuroflyer.errors import NeuroflyerError
 from neuroflyer.netx.sigma_delta import DEFAULT_MODEL, is_corrected
+
+LAVA_BACKENDS = ("lava-cpu", "loihi2")
+"""Backends that fly inside a Lava process graph, one robot per run."""
+
+LOIHI_MISSING = (
+    "the loihi2 backend needs lava-loihi (Intel's Lava extension for Loihi 2: its compiler, the embedded I/O "
+    "adapters lava.proc.embedded_io and the profilers lava.utils.loihi2_profiler), which is not installed here. "
+    "It is distributed to members of Intel's Neuromorphic Research Community (INRC); install it into this "
+    "environment on an INRC host with access to a Loihi 2 system, or fly on the CPU with --backend lava-cpu."
+)
+
+
+class BackendUnavailable(NeuroflyerError, RuntimeError):
+    """A backend that cannot run in this installation; the message says what to install."""
+
+
+def loihi2_available() -> bool:
+    """Whether lava-loihi can be imported (lava's own probe: ``lava.utils.loihi.is_installed``)."""
+    from lava.utils import loihi
+
+    return loihi.is_installed() and loihi.is_installed("lava.proc.embedded_io")
+
+
+def require_backend(backend: str) -> None:
+    """Raise unless ``backend`` can run here: ``ValueError`` for an unknown name, ``BackendUnavailable`` else."""
+    if backend not in LAVA_BACKENDS:
+        raise ValueError(f"unknown Lava backend {backend!r}; choose one of {', '.join(LAVA_BACKENDS)}")
+    if backend == "loihi2" and not loihi2_available():
+        raise BackendUnavailable(LOIHI_MISSING)
 
 
 def sim_config(sigma_delta: str = DEFAULT_MODEL, extra: dict | None = None):
@@ -23,3 +62,54 @@ def sim_config(sigma_delta: str = DEFAULT_MODEL, extra: dict | None = None):
         exceptions[SigmaDelta] = PySigmaDeltaModelFixedCorrected
     exceptions.update(extra or {})
     return Loihi2SimCfg(select_tag="fixed_pt", exception_proc_model_map=exceptions)
+
+
+@dataclass
+class Loihi2Profilers:
+    """lava-loihi's profilers attached to a hardware run; read them after the run."""
+
+    power: Any
+    """``lava.utils.loihi2_profiler.Loihi2Power``: board power over the run."""
+    execution_time: Any
+    """``lava.utils.loihi2_profiler.Loihi2ExecutionTime``: chip time per step and per phase."""
+    num_chips: int = 1
+    """Chips on the board (their static power is measured together)."""
+    active_chips: int = 1
+    """Chips the network occupies."""
+
+    def summary(self) -> dict:
+        """Intel's benchmark figures: power per rail with idle chips subtracted, energy and time per step."""
+        from neuroflyer.netx.loihi2 import power_figures
+
+        return {"loihi2": power_figures(self.power, self.execution_time, self.num_chips, self.active_chips)}
+
+
+def loihi2_config(num_steps: int):
+    """``Loihi2HwCfg``, with lava-loihi's power and execution-time profilers unless this is a timing pass.
+
+    The options (board, chips) and whether to profile come from ``neuroflyer.netx.loihi2``'s session
+    (default: profilers on). Written against lava-loihi's documented interface (the lava-dl netx hardware
+    tests and PilotNet benchmark), not run here: lava-loihi is not installable without INRC access.
+
+    Returns:
+        ``(run_cfg, Loihi2Profilers or None)``.
+    """
+    require_backend("loihi2")
+    from lava.magma.core.run_configs import Loihi2HwCfg
+
+    from neuroflyer.netx.loihi2 import current_session, execution_time_profiler
+
+    options, profile = current_session()
+    if not profile:
+        return Loihi2HwCfg(select_sub_proc_model=True), None
+    from lava.utils import loihi2_profiler
+
+    profilers = Loihi2Profilers(
+        power=loihi2_profiler.Loihi2Power(num_steps=num_steps),
+        execution_time=execution_time_profiler(num_steps),
+        num_chips=options.chips,
+        active_chips=options.active_chips,
+    )
+    # netx blocks are SubProcessModels over lava.proc processes that lava-loihi maps onto neurocores.
+    cfg = Loihi2HwCfg(select_sub_proc_model=True, callback_fxs=[profilers.power, profilers.execution_time])
+    return cfg, profilers

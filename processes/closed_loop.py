@@ -24,14 +24,13 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from neuroflyer.apps.run_configs import loihi2_config, require_backend
 from neuroflyer.envs import EnvConfig
 from neuroflyer.envs.episode import Episode, new_record_file, read_record
 from neuroflyer.lava_runtime import LavaInterrupted, LavaRunError, run_graph
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.metadata import SdnnMetadata
 from neuroflyer.netx.network import load_network
-from neuroflyer.netx.run_config import sim_config
+from neuroflyer.netx.run_config import loihi2_config, require_backend, sim_config
 from neuroflyer.netx.sigma_delta import CHIP, DEFAULT_MODEL, check_model
 from neuroflyer.netx.validate import load_actor
 
@@ -175,7 +174,7 @@ def fly_lava_episodes(
     model) and ``counts``: saturated observation and action entries, 24-bit overflows of the output, input
     messages the host Delta encoder saturated at 16 bits, ``sigma_delta_model``, and ``limit_violations`` (with
     ``limit_violations_by_layer``): every message beyond 16 bits and state beyond 24 bits in the network,
-    counted by replaying the episode through the bit-exact emulator (``controllers.replay_counts``).
+    counted by replaying the episode through the bit-exact emulator (``netx.emulator_controller.replay_counts``).
 
     ``sigma_delta`` is the SigmaDelta model of the CPU run (``chip``, the default, or ``corrected``); Loihi 2
     runs its own arithmetic, which ``chip`` reproduces, so ``loihi2`` refuses ``corrected``.
@@ -253,7 +252,7 @@ def fly_lava_episode(
             )
             raise
         episode = read()
-    from neuroflyer.apps.controllers import replay_counts
+    from neuroflyer.netx.emulator_controller import replay_counts
 
     replayed = replay_counts(path_of(net_path), episode.observations, graph.steps_per_control, sigma_delta)
     episode.counts = {**counts, **replayed}

@@ -4,6 +4,9 @@ and ``TYPE_CHECKING`` ones included.
 Rules (README, "Architecture"):
 - ``apps/`` wires everything; nothing outside it imports ``neuroflyer.apps``.
 - the core (``neuroflyer/``) imports no project folder.
+- every other folder imports only the folders ``ALLOWED`` names for it (library code lives where its users
+  may import it: the closed loop and the backends in ``processes/``, the emulator controller, energy model,
+  run configurations and frontier in ``netx/``, the controller protocol and stress suite in ``envs/``).
 - ``envs/`` and ``models/`` import no Lava; ``train/`` imports no Lava and no Lava process.
 - the top-level folders form no import cycle.
 """
@@ -18,6 +21,16 @@ FOLDERS = ("envs", "models", "train", "netx", "processes", "apps")
 """Top-level project folders, installed as ``neuroflyer.<folder>``; ``neuroflyer/`` itself is the core."""
 CORE = "core"
 NO_LAVA = ("envs", "models", "train")
+ALLOWED = {
+    "envs": {CORE},
+    "models": {"envs", CORE},
+    "train": {"models", "envs", CORE},
+    "netx": {"models", "envs", CORE},
+    "processes": {"netx", "models", "envs", CORE},
+    "apps": {*FOLDERS, CORE},
+    CORE: {CORE},
+}
+"""Which folders each folder may import (itself always): a strict order, so no cycle can form."""
 
 
 def folder_of(module: str) -> str | None:
@@ -55,6 +68,13 @@ def violations(root: Path) -> list[str]:
                 out.append(f"{path}: imports {module}; {owner}/ imports no Lava")
             if owner == "train" and target == "processes":
                 out.append(f"{path}: imports {module}; train/ imports no Lava process")
+            elif (
+                owner not in (CORE, "apps")
+                and target not in (None, owner, *ALLOWED[owner])
+                and target != "apps"
+            ):
+                allowed = ", ".join(sorted(f"{f}/" for f in ALLOWED[owner] - {CORE}) + ["the core"])
+                out.append(f"{path}: imports {module}; {owner}/ imports only {allowed}")
             if target is not None and target != owner:
                 edges[owner].add(target)
     out += [f"import cycle between folders: {' -> '.join(cycle)}" for cycle in _cycles(edges)]

@@ -151,7 +151,7 @@ def test_ctrl_c_stops_the_run_and_keeps_the_flown_steps(tmp_path):
         textwrap.dedent(
             f"""
             import dataclasses
-            from neuroflyer.apps.closed_loop import fly_lava_episodes
+            from neuroflyer.processes.closed_loop import fly_lava_episodes
             from neuroflyer.lava_runtime import LavaInterrupted
             from neuroflyer.envs import eval_env_config
             cfg = dataclasses.replace(eval_env_config("undock"), episode_length=100000)

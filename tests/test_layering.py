@@ -40,6 +40,9 @@ def tree(tmp_path):
             "import cycle",
         ),
         ("netx/planted.py", "from ..apps import backends\n", "nothing outside apps/"),
+        ("netx/planted.py", "from neuroflyer.processes import closed_loop\n", "netx/ imports only"),
+        ("processes/planted.py", "from neuroflyer.train import config\n", "processes/ imports only"),
+        ("models/planted.py", "from neuroflyer.netx import emulator\n", "models/ imports only"),
     ],
 )
 def test_a_planted_violation_is_caught(tree, file, code, expected):

@@ -31,10 +31,10 @@ def sdnn_activity(
         per_step: also return ``synops_per_lava_step_series`` (reading the counters every step costs about as
             much as the replay itself).
     """
-    from neuroflyer.apps.controllers import EmulatorController
     from neuroflyer.netx import fixed_point as fp
+    from neuroflyer.netx.emulator_controller import EmulatorController
 
-    em = EmulatorController(_net(net_path), 1, steps_per_control).emulator
+    em = EmulatorController.from_file(_net(net_path), 1, steps_per_control).emulator
     em.reset()
     k = int(steps_per_control)
     synops = np.zeros(len(observations) * k)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from neuroflyer.apps.report import energy_model, figures, paper, render, tables
+from neuroflyer.apps.report import figures, paper, render, tables
 from neuroflyer.apps.report.aggregate import aggregate
 from neuroflyer.apps.report.store import (
     REPORT_FILES,
@@ -22,6 +22,7 @@ from neuroflyer.apps.report.store import (
     write_atomic,
     write_manifest,
 )
+from neuroflyer.netx import energy_model
 
 FIGURES = {
     "fig1": "figures/fig1_position_error.png",

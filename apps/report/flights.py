@@ -23,11 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
-from neuroflyer.apps.backends import BATCHED_BACKENDS, SDNN_BACKENDS
-from neuroflyer.apps.report.loihi2 import Loihi2Options
 from neuroflyer.apps.report.perf import counts_per_inference, energy, throughput_and_edp
 from neuroflyer.apps.report.store import encode
 from neuroflyer.envs import EnvConfig
+from neuroflyer.netx.loihi2 import Loihi2Options
+from neuroflyer.processes.backends import BATCHED_BACKENDS, SDNN_BACKENDS
 
 SERIES = ("position_error_m", "orientation_error_deg", "position_error_xyz_m", "orientation_error_xyz_deg")
 """Per-step fields of the episode record kept in every record (what the figures and trajectories.npz need)."""
@@ -38,7 +38,7 @@ class FlightJob:
     """Episodes of one backend on one task under one set of dynamics."""
 
     backend: str
-    """One of ``neuroflyer.apps.backends.BACKENDS``."""
+    """One of ``neuroflyer.processes.backends.BACKENDS``."""
     task: str
     """``undock`` or ``random``."""
     env_cfg: EnvConfig
@@ -133,23 +133,13 @@ class _Flight:
 
     # ------------------------------------------------------------------ batched backends
     def controller(self, backend: str, batch: int, env_cfg: EnvConfig):
-        from neuroflyer.apps.controllers import make_controller
+        from neuroflyer.processes.backends import make_controller
 
-        if backend == "torch":
+        if backend == "torch":  # one actor, loaded once, for every flight
             from neuroflyer.models.actor import ActorController
 
-            actor = self.actor()
-            if self.options.device != "cpu":
-                from neuroflyer.apps.report.timing import TorchDeviceController
-
-                return TorchDeviceController(actor, self.options.device)
-            return ActorController(actor)
-        if backend == "emulator":
-            from neuroflyer.apps.controllers import EmulatorController
-            from neuroflyer.models.shipped import DEFAULT_NET
-
-            return EmulatorController(self.options.net or DEFAULT_NET, batch, self.options.steps_per_control)
-        return make_controller(backend, self.options.net, batch, env_cfg)
+            return ActorController(self.actor(), self.options.device)
+        return make_controller(backend, self.options.net, batch, env_cfg, self.options.steps_per_control)
 
     def actor(self):
         if self._actor is None:
@@ -196,9 +186,9 @@ class _Flight:
 
     # ------------------------------------------------------------------ Lava backends
     def _fly_lava(self, job: FlightJob, seed: int) -> None:
-        from neuroflyer.apps.closed_loop import fly_lava_episodes
-        from neuroflyer.apps.report.loihi2 import loihi2_session
         from neuroflyer.lava_runtime import LavaInterrupted, LavaRunError
+        from neuroflyer.netx.loihi2 import loihi2_session
+        from neuroflyer.processes.closed_loop import fly_lava_episodes
 
         meter = self.meter("cpu") if job.backend == "lava-cpu" else None
         e0, t0 = (meter.read_j() if meter else 0.0), time.perf_counter()
@@ -238,7 +228,7 @@ class _Flight:
             chip_us = extra["loihi2"].get("chip_us_per_step")
             if chip_us is not None:
                 perf.update(ms_per_lava_step=chip_us * 1e-3, timing_source="Loihi2ExecutionTime (power pass)")
-            from neuroflyer.apps.report.loihi2 import measured_energy
+            from neuroflyer.netx.loihi2 import measured_energy
 
             perf.update(measured_energy(extra["loihi2"], k) or {})
         perf["latency_ms_per_inference"] = perf["ms_per_lava_step"] * k
@@ -261,8 +251,8 @@ class _Flight:
         return self._idle_w[meter.name]
 
     def _power_pass(self, job: FlightJob, seed: int, k: int) -> dict:
-        from neuroflyer.apps.closed_loop import fly_lava_episodes
-        from neuroflyer.apps.report.loihi2 import loihi2_session
+        from neuroflyer.netx.loihi2 import loihi2_session
+        from neuroflyer.processes.closed_loop import fly_lava_episodes
 
         length = self.options.loihi2.power_episode_length(k)
         env_cfg = dataclasses.replace(job.env_cfg, episode_length=length)

@@ -1,13 +1,13 @@
 """An episode's per-inference figures from its timing and counts: operation counts, energy, throughput, EDP.
 
 One inference is one action: K Lava steps for an SDNN, one forward pass for the ANN. Measured energy (a meter's)
-is kept as it is; otherwise the operation-count model of ``energy_model`` gives it, labelled as an estimate.
+is kept as it is; otherwise the operation-count model of ``neuroflyer.netx.energy_model`` gives it, labelled as an estimate.
 """
 
 from __future__ import annotations
 
-from neuroflyer.apps.backends import SDNN_BACKENDS
-from neuroflyer.apps.report import energy_model
+from neuroflyer.netx import energy_model
+from neuroflyer.processes.backends import SDNN_BACKENDS
 
 
 def counts_per_inference(backend: str, activity: dict, k: int) -> dict:

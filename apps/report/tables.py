@@ -50,7 +50,7 @@ TABLE2_NOTE = (
     "this machine's CPU. `Latency 2x step` is the paper's Loihi convention (2 × time per Lava step). "
     "Throughput = 1 / latency. EDP = energy × latency. **Energy source** says where each energy figure comes "
     "from: `measured:<meter>` was read from a meter, `estimate:<model>` is the operation-count model of "
-    "`neuroflyer.apps.report.energy_model` (Loihi per-op energies and static power for the SDNN, 45 nm MACs "
+    "`neuroflyer.netx.energy_model` (Loihi per-op energies and static power for the SDNN, 45 nm MACs "
     "for the ANN, whose static part is not modelled: its total is left blank). The paper's figures are "
     "measured board and GPU energy, dominated by static power and host I/O; the op-count estimates count "
     "only the network's own operations, so the two differ by orders of magnitude and are not comparable."

@@ -21,24 +21,6 @@ MIN_METER_WINDOW_S = 0.5
 """Shortest measured window: RAPL counters update about every millisecond, NVML's every few tens."""
 
 
-class TorchDeviceController:
-    """The float actor on a torch device (``cuda``), as a batched controller; results come back to the host."""
-
-    def __init__(self, actor, device: str):
-        import torch
-
-        self.torch, self.device = torch, torch.device(device)
-        self.actor = actor.to(self.device)
-
-    def reset(self) -> None:
-        """Stateless."""
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        with self.torch.no_grad():
-            out = self.actor(self.torch.as_tensor(obs, dtype=self.torch.float32, device=self.device))
-        return np.clip(out.cpu().numpy().astype(np.float64), -1.0, 1.0)  # .cpu() waits for the GPU
-
-
 def timing_pass(
     make_controller: Callable[[], object],
     observations: list[np.ndarray],

@@ -12,9 +12,9 @@ import numpy as np
 import torch
 
 from neuroflyer.envs import eval_env_config, fly
-from neuroflyer.envs.episode import Controller
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.emulator import Emulator
+from neuroflyer.netx.emulator_controller import EmulatorController
 from neuroflyer.netx.finetune.chip_model import ChipParams
 from neuroflyer.netx.metadata import SdnnMetadata
 from neuroflyer.netx.network import SIGMA_DELTA, NetxNetwork, sdnn_from_arrays
@@ -53,32 +53,17 @@ def metadata_of(params: ChipParams) -> SdnnMetadata:
     )
 
 
-class ChipController(Controller):
+def chip_controller(params: ChipParams, batch: int, sigma_delta: str = CHIP, track_peaks: bool = False):
     """``params`` flown by the bit-exact emulator through ``Emulator.act`` (ramp, saturation, K), as a file
-    holding them flies.
-
-    Args:
-        params: the network and host settings.
-        batch: robots.
-        sigma_delta: the SigmaDelta model (``neuroflyer.netx.sigma_delta``): ``chip`` or ``corrected``.
-        track_peaks: record the largest states and messages.
-    """
-
-    def __init__(self, params: ChipParams, batch: int, sigma_delta: str = CHIP, track_peaks: bool = False):
-        self.emulator = Emulator(
-            network_of(params), batch, sigma_delta, metadata_of(params), track_peaks=track_peaks
-        )
-
-    def reset(self) -> None:
-        self.emulator.reset()
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        return self.emulator.act(obs)
+    holding them flies: an ``EmulatorController`` for ``batch`` robots (``track_peaks``: record the largest
+    states and messages)."""
+    emulator = Emulator(network_of(params), batch, sigma_delta, metadata_of(params), track_peaks=track_peaks)
+    return EmulatorController(emulator)
 
 
 def fly_sdnn(params: ChipParams, task: str, seeds: Sequence[int], sigma_delta: str = CHIP, track_peaks=False):
     """Episodes of ``params`` flown by the emulator, and the controller (its counts and peaks)."""
-    ctl = ChipController(params, len(seeds), sigma_delta, track_peaks)
+    ctl = chip_controller(params, len(seeds), sigma_delta, track_peaks)
     return fly(ctl, eval_env_config(task), seeds), ctl
 
 

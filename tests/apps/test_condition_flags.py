@@ -4,7 +4,7 @@ import argparse
 
 import pytest
 
-from neuroflyer.apps.conditions import (
+from neuroflyer.apps.condition_flags import (
     ConditionError,
     add_condition_args,
     add_steps_per_control_arg,
@@ -13,10 +13,10 @@ from neuroflyer.apps.conditions import (
     pipeline_delay,
     pipelined_success,
 )
-from neuroflyer.apps.stress import combined_conditions
 from neuroflyer.envs import EnvConfig, eval_env_config
 from neuroflyer.envs.actuation import ASTROBEE_ACTUATOR_TAU_S
 from neuroflyer.envs.robot import ISS_COM_OFFSET_M
+from neuroflyer.envs.stress import combined_conditions
 from neuroflyer.errors import NeuroflyerError
 
 
@@ -140,12 +140,13 @@ def test_the_lava_environment_process_flies_every_condition_as_the_emulator_does
     """The Lava closed loop (one robot in the MujocoEnv process) and the batched emulator: the same actions."""
     import numpy as np
 
-    from neuroflyer.apps.closed_loop import fly_lava_episodes
-    from neuroflyer.apps.controllers import DEFAULT_NET, EmulatorController
     from neuroflyer.envs import fly
+    from neuroflyer.models.shipped import DEFAULT_NET
+    from neuroflyer.netx.emulator_controller import EmulatorController
+    from neuroflyer.processes.closed_loop import fly_lava_episodes
 
     cfg = eval_env_config("random", **combined_conditions(), episode_length=30)
     lava = fly_lava_episodes("lava-cpu", DEFAULT_NET, cfg, [100003])[0]
-    batched = fly(EmulatorController(DEFAULT_NET, 2), cfg, [100002, 100003])[1]
+    batched = fly(EmulatorController.from_file(DEFAULT_NET, 2), cfg, [100002, 100003])[1]
     np.testing.assert_array_equal(lava.actions, batched.actions)
     np.testing.assert_array_equal(lava.steps["qpos"], batched.steps["qpos"])

@@ -104,10 +104,10 @@ def test_ctrl_c_keeps_what_finished_and_resume_flies_the_rest(capsys, tmp_path, 
 
 
 def test_a_failed_lava_run_keeps_its_partial_episode(capsys, tmp_path, monkeypatch):
-    from neuroflyer.apps import closed_loop
     from neuroflyer.envs import eval_env_config, fly
     from neuroflyer.lava_runtime import LavaRunError
     from neuroflyer.models.pd import PDController
+    from neuroflyer.processes import closed_loop
 
     cfg = eval_env_config("undock")
     partial = dataclasses.replace(fly(PDController(cfg), cfg, [0], steps=5)[0], episode_length=200)

@@ -4,8 +4,8 @@ import json
 
 import pytest
 
-from neuroflyer.apps import controllers
 from neuroflyer.apps.cli import main
+from neuroflyer.processes import backends
 
 
 def test_a_diverged_simulation_exits_2_and_keeps_the_partial_episode(tmp_path, capsys):
@@ -18,7 +18,7 @@ def test_a_diverged_simulation_exits_2_and_keeps_the_partial_episode(tmp_path, c
 
 
 def test_ctrl_c_writes_the_steps_flown(tmp_path, monkeypatch):
-    real = controllers.make_controller
+    real = backends.make_controller
 
     def interrupting(*args, **kwargs):
         inner, calls = real(*args, **kwargs), []
@@ -31,7 +31,7 @@ def test_ctrl_c_writes_the_steps_flown(tmp_path, monkeypatch):
 
         return controller
 
-    monkeypatch.setattr(controllers, "make_controller", interrupting)
+    monkeypatch.setattr(backends, "make_controller", interrupting)
     out = tmp_path / "ep.json"
     assert main(["fly", "--backend", "pd", "--json", str(out)]) == 130
     record = json.loads(out.read_text())

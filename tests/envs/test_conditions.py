@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from neuroflyer.apps.stress import combined_conditions
+from neuroflyer.envs.stress import combined_conditions
 from neuroflyer.envs import AstrobeeEnv, EnvConfig, RandomizationConfig, eval_env_config
 from neuroflyer.envs.actuation import ASTROBEE_ACTUATOR_TAU_S
 from neuroflyer.envs.conditions import VELOCITY_NOISE_PER_S

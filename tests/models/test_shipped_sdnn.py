@@ -4,10 +4,10 @@ emulator flies it the same to the last bit."""
 
 import numpy as np
 
-from neuroflyer.apps.closed_loop import fly_lava_episodes
-from neuroflyer.apps.controllers import EmulatorController
 from neuroflyer.envs import eval_env_config, fly
 from neuroflyer.models.shipped import DEFAULT_NET
+from neuroflyer.netx.emulator_controller import EmulatorController
+from neuroflyer.processes.closed_loop import fly_lava_episodes
 
 UNDOCK_FINAL_POSITION_M = 0.000867
 """models/policies/README.md: the shipped SDNN ends the undock 0.087 cm and 0.050 deg from the goal."""
@@ -20,5 +20,5 @@ def test_shipped_sdnn_flies_the_undock_to_its_documented_figure_in_lava():
     assert lava.success and lava.counts["sigma_delta_model"] == "chip"
     assert abs(lava.final_position_m - UNDOCK_FINAL_POSITION_M) < 5e-6
     assert abs(lava.final_orientation_deg - UNDOCK_FINAL_ORIENTATION_DEG) < 5e-4
-    emulated = fly(EmulatorController(DEFAULT_NET), cfg, [0])[0]
+    emulated = fly(EmulatorController.from_file(DEFAULT_NET), cfg, [0])[0]
     np.testing.assert_array_equal(lava.actions, emulated.actions)

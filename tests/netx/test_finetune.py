@@ -12,7 +12,7 @@ from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.dither import dither_offset
 from neuroflyer.netx.finetune.chip_model import ChipParams, ChipSdnn, quantized_inputs
 from neuroflyer.netx.finetune.netx_file import read_params, write_params
-from neuroflyer.netx.finetune.rollouts import ChipController, fly_sdnn, observation_batch
+from neuroflyer.netx.finetune.rollouts import chip_controller, fly_sdnn, observation_batch
 from neuroflyer.netx.finetune.train import FinetuneConfig, finetune, validation_score
 from neuroflyer.netx.metadata import SdnnMetadata
 
@@ -103,7 +103,7 @@ def test_written_file_flies_as_the_chip_controller(coarse, tmp_path):
     params, meta = read_params(path)
     assert params.vth_mant == [6, 6] and meta.startup_ramp_steps == 16
     emu = Emulator.from_file(path, batch=2, sigma_delta="chip")
-    ctl = ChipController(coarse, 2)
+    ctl = chip_controller(coarse, 2)
     ctl.reset()
     rng = np.random.default_rng(0)
     for _ in range(30):  # the ramp (16 Lava steps) and beyond

@@ -63,7 +63,7 @@ def test_rescaled_limits_hold_on_calibration_data(exported):
 def test_threshold_zero_sdnn_equals_the_quantized_float_network(exported, calibration_obs):
     """At threshold 0 the corrected SDNN computes the ANN with the file's integers, up to the 2**-12 message
     floor; lava 0.10.0's stock SigmaDelta drifts away from it (the bug the corrected model fixes)."""
-    from neuroflyer.netx.report import open_loop_actions
+    from neuroflyer.netx.conversion_report import open_loop_actions
     from neuroflyer.netx.rescale import float_layers
 
     meta = exported.meta

@@ -71,10 +71,10 @@ CASES = {
 
 @pytest.mark.parametrize("kind", CASES)
 def test_every_backend_refuses_the_file_before_running(kind, exported, tmp_path, monkeypatch):
-    from neuroflyer.apps.closed_loop import fly_lava_episodes
-    from neuroflyer.apps.controllers import EmulatorController
     from neuroflyer.envs import eval_env_config
     from neuroflyer.netx.emulator import Emulator
+    from neuroflyer.netx.emulator_controller import EmulatorController
+    from neuroflyer.processes.closed_loop import fly_lava_episodes
 
     path = _bad_file(kind, exported.path, tmp_path)
     want = CASES[kind]
@@ -84,7 +84,7 @@ def test_every_backend_refuses_the_file_before_running(kind, exported, tmp_path,
 
     monkeypatch.setattr("lava.lib.dl.netx.hdf5.Network", no_network)
     with pytest.raises(NetxError, match=None) as info:
-        EmulatorController(path)
+        EmulatorController.from_file(path)
     assert want in str(info.value)
     with pytest.raises(NetxError) as info:
         Emulator.from_file(path)
@@ -94,7 +94,7 @@ def test_every_backend_refuses_the_file_before_running(kind, exported, tmp_path,
         fly_lava_episodes("lava-cpu", path, cfg, [0])
     assert want in str(info.value)
     # loihi2 checks the file the same way once its backend is there (lava-loihi is not installed here).
-    monkeypatch.setattr("neuroflyer.apps.run_configs.loihi2_available", lambda: True)
+    monkeypatch.setattr("neuroflyer.netx.run_config.loihi2_available", lambda: True)
     with pytest.raises(NetxError) as info:
         fly_lava_episodes("loihi2", path, cfg, [0])
     assert want in str(info.value)

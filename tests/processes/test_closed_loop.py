@@ -12,14 +12,15 @@ import pytest
 import torch
 from lava_probe import live_children
 
-from neuroflyer.apps.closed_loop import fly_lava_episodes
-from neuroflyer.apps.controllers import DEFAULT_NET, EmulatorController
-from neuroflyer.apps.run_configs import BackendUnavailable, loihi2_available
 from neuroflyer.envs import eval_env_config, fly
 from neuroflyer.lava_runtime import LavaRunError
 from neuroflyer.models.actor import make_actor
+from neuroflyer.models.shipped import DEFAULT_NET
 from neuroflyer.netx.convert import ConversionConfig, convert_actor
+from neuroflyer.netx.emulator_controller import EmulatorController
 from neuroflyer.netx.errors import NetxError
+from neuroflyer.netx.run_config import BackendUnavailable, loihi2_available
+from neuroflyer.processes.closed_loop import fly_lava_episodes
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +48,7 @@ def prerolled_path(tmp_path_factory) -> Path:
 def test_a_prerolled_file_matches_the_emulator_bit_for_bit(prerolled_path):
     cfg = dataclasses.replace(eval_env_config("random"), episode_length=6)
     lava = fly_lava_episodes("lava-cpu", prerolled_path, cfg, [3])[0]
-    ref = fly(EmulatorController(prerolled_path), cfg, [3])[0]
+    ref = fly(EmulatorController.from_file(prerolled_path), cfg, [3])[0]
     assert np.array_equal(lava.actions, ref.actions), f"{np.abs(lava.actions - ref.actions).max()=}"
     assert np.array_equal(lava.observations, ref.observations)
     assert np.ptp(lava.actions) > 0.01, "a constant action would make the comparison vacuous"
@@ -64,7 +65,7 @@ def test_matches_emulator_bit_for_bit(net_path, task, steps_per_control, host_de
     lava = fly_lava_episodes(
         "lava-cpu", net_path, cfg, [7], steps_per_control=steps_per_control, host_delta=host_delta
     )[0]
-    ref = fly(EmulatorController(net_path, steps_per_control=steps_per_control), cfg, [7])[0]
+    ref = fly(EmulatorController.from_file(net_path, steps_per_control=steps_per_control), cfg, [7])[0]
     assert lava.actions.shape == (12, 6)
     assert np.array_equal(lava.actions, ref.actions), f"{np.abs(lava.actions - ref.actions).max()=}"
     assert np.array_equal(lava.observations, ref.observations)
@@ -126,7 +127,7 @@ def test_full_episode_bit_for_bit(net_path, task):
     path = DEFAULT_NET if DEFAULT_NET.exists() else net_path
     cfg = eval_env_config(task)
     lava = fly_lava_episodes("lava-cpu", path, cfg, [3])[0]
-    ref = fly(EmulatorController(path), cfg, [3])[0]
+    ref = fly(EmulatorController.from_file(path), cfg, [3])[0]
     assert lava.actions.shape == (cfg.episode_length, 6)
     assert np.array_equal(lava.actions, ref.actions), f"{np.abs(lava.actions - ref.actions).max()=}"
     assert np.array_equal(lava.position_error_m, ref.position_error_m)

@@ -9,8 +9,8 @@ import pytest
 
 from neuroflyer.apps.report import figures
 from neuroflyer.apps.report.aggregate import RESULT_KEYS
+from neuroflyer.apps.report.eval_report import FIGURES, write_report
 from neuroflyer.apps.report.flights import FlightJob, FlightOptions, fly_jobs
-from neuroflyer.apps.report.report import FIGURES, write_report
 from neuroflyer.apps.report.store import REPORT_FILES, EpisodeLog, decode
 from neuroflyer.envs import eval_env_config
 
