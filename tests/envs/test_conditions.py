@@ -1,29 +1,22 @@
 """Flight conditions: action delay, actuator lag, sensor noise, centre-of-mass offset, initial velocities."""
 
 import dataclasses
-import hashlib
+from pathlib import Path
 
+import ideal_robot_flights as ideal
 import mujoco
 import numpy as np
 import pytest
 
-from neuroflyer.envs.stress import combined_conditions
 from neuroflyer.envs import AstrobeeEnv, EnvConfig, RandomizationConfig, eval_env_config
 from neuroflyer.envs.actuation import ASTROBEE_ACTUATOR_TAU_S
 from neuroflyer.envs.conditions import VELOCITY_NOISE_PER_S
 from neuroflyer.envs.config import ConfigError
 from neuroflyer.envs.episode import EpisodeRecorder, fly
 from neuroflyer.envs.robot import INERTIA_KGM2, ISS_COM_OFFSET_M, MASS_KG, MAX_FORCE_N, RobotConfig, mjcf
+from neuroflyer.envs.stress import combined_conditions
 from neuroflyer.models.pd import PDController
 
-# sha256 of trajectories computed with the environment as it was before the conditions existed (commit
-# cc2bff4), on this project's x86-64 machines; the default environment must reproduce them bit for bit.
-BEFORE = {
-    "default": "3d9e3c30462b06d6267e8afa5fa69b8b4d1bb56621edeb6daaaa2edcfba42c3f",
-    "randomized": "7c42cd4a4a356e338b277c8c16884157b50527346b21a70a46e796c54c2805b4",
-    "pd_undock": "55b70e10a90559b17fcf7c03d463667a2d3582d2052a77503a98b43fb03b4b44",
-    "pd_random": "3b83153401b93c52547160d14c97bd5309bdfb388b961a753b2b9a3dd9b51cde",
-}
 ZERO_CONDITIONS = dict(
     action_delay=0,
     obs_noise_position=0.0,
@@ -35,33 +28,27 @@ ZERO_CONDITIONS = dict(
 )
 
 
-def _digest_env(cfg: EnvConfig, steps: int = 250) -> str:
-    """Open-loop random actions (some beyond the limits) on 8 robots, through auto-resets."""
-    env = AstrobeeEnv(cfg, num_envs=8, seed=3)
-    h = hashlib.sha256(env.reset().tobytes())
-    rng = np.random.default_rng(7)
-    for _ in range(steps):
-        r = env.step(rng.uniform(-1.2, 1.2, (8, 6)))
-        for a in (r.obs, r.reward, r.terminated, r.truncated, env.qpos, env.qvel):
-            h.update(np.ascontiguousarray(a).tobytes())
-    env.close()
-    return h.hexdigest()
+def test_the_ideal_robot_flies_as_before():
+    """With every condition given as zero, the ideal robot flies as it did before the conditions existed (a
+    record of that code's flights, compared with the tolerance ``ideal_robot_flights`` states)."""
+    assert EnvConfig() == EnvConfig(**ZERO_CONDITIONS)  # the defaults are the ideal robot
+    with np.load(Path(__file__).parent / "data" / ideal.RECORD) as record:
+        before = {name: record[name] for name in record.files}
+    now = ideal.flights(**ZERO_CONDITIONS)
+    assert sorted(now) == sorted(before)
+    for name, value in before.items():
+        if value.dtype == bool:
+            np.testing.assert_array_equal(now[name], value, err_msg=name)
+        else:
+            np.testing.assert_allclose(now[name], value, rtol=ideal.RTOL, atol=ideal.ATOL, err_msg=name)
 
 
-def _digest_fly(cfg: EnvConfig) -> str:
-    h = hashlib.sha256()
-    for e in fly(PDController(cfg), cfg, [100000, 100001, 100002]):
-        for name in ("position_error_m", "orientation_error_deg", "observation", "action", "qpos", "failed"):
-            h.update(np.ascontiguousarray(e.steps[name]).tobytes())
-    return h.hexdigest()
-
-
-def test_the_ideal_robot_flies_bit_for_bit_as_before():
-    assert _digest_env(EnvConfig()) == BEFORE["default"]
-    assert _digest_env(EnvConfig(**ZERO_CONDITIONS)) == BEFORE["default"]
-    assert _digest_env(EnvConfig(randomization=RandomizationConfig(enabled=True))) == BEFORE["randomized"]
-    assert _digest_fly(eval_env_config("undock", **ZERO_CONDITIONS)) == BEFORE["pd_undock"]
-    assert _digest_fly(eval_env_config("random")) == BEFORE["pd_random"]
+def test_the_record_comparison_sees_a_condition_far_below_any_flown():
+    """A micrometre of sensor noise already leaves the tolerance: the comparison above can fail."""
+    with np.load(Path(__file__).parent / "data" / ideal.RECORD) as record:
+        before = record["default/obs"]
+    noisy = ideal.open_loop(EnvConfig(obs_noise_position=1e-6))["obs"]
+    assert not np.allclose(noisy, before, rtol=ideal.RTOL, atol=ideal.ATOL)
 
 
 def _open_loop(cfg: EnvConfig, actions: np.ndarray, seeds):
