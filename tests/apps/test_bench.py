@@ -2,6 +2,8 @@
 
 import re
 
+import pytest
+
 from neuroflyer.apps.cli import main
 
 
@@ -9,7 +11,41 @@ def test_bench_env_reports_a_ratio_per_size(capsys):
     assert main(["bench", "env", "--num-envs", "32,64", "--steps", "3", "--repeats", "1"]) == 0
     rows = [line.split() for line in capsys.readouterr().out.splitlines()[1:]]
     assert [r[0] for r in rows] == ["32", "64"]
-    assert all(0 < float(r[3]) < 5 for r in rows)
+    for _, raw, env, ratio in rows:  # the ratio printed is the environment's rate over the baseline's
+        raw, env = (float(v.replace(",", "")) for v in (raw, env))
+        assert float(ratio) == pytest.approx(env / raw, abs=0.006)
+
+
+class FakeClock:
+    """``time.perf_counter`` that only the benched functions advance: each takes exactly ``cost`` seconds."""
+
+    def __init__(self):
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+    def work(self, cost: float, spikes: dict | None = None):
+        calls = []
+
+        def fn():
+            calls.append(1)
+            self.now += (spikes or {}).get(len(calls), cost)
+
+        return fn
+
+
+def test_the_env_bench_finds_a_known_ratio_and_keeps_the_best_repeat(monkeypatch):
+    from neuroflyer.apps import bench_env
+
+    clock = FakeClock()
+    monkeypatch.setattr(bench_env.time, "perf_counter", clock)
+    fast = clock.work(0.001)
+    # Three times slower, and the first measured repeat (calls 2-11, after the warm-up call) hit a slow spell.
+    slow = clock.work(0.003, spikes={n: 0.05 for n in range(2, 12)})
+    raw_rate, slow_rate = bench_env._best_rates([fast, slow], n_envs=16, steps=10, repeats=3)
+    assert raw_rate == pytest.approx(16 / 0.001)
+    assert slow_rate / raw_rate == pytest.approx(1 / 3)
 
 
 def test_bench_train_reports_collection_and_update(capsys):

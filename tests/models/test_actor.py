@@ -37,7 +37,10 @@ def test_the_trained_config_is_believed_over_the_blocks_label(tmp_path):
     block = {"activation": "relu", "config": {"policy": {"activation": "elu"}}}
     with pytest.raises(CheckpointError, match="'elu'"):
         load_policy(_save(tmp_path / "claims.pt", make_actor(), block))
-    assert load_policy(_save(tmp_path / "ok.pt", make_actor(), {"activation": "relu"})).actor is not None
+    actor = make_actor()
+    loaded = load_policy(_save(tmp_path / "ok.pt", actor, {"activation": "relu"})).actor
+    x = torch.randn(8, 12)
+    torch.testing.assert_close(loaded(x), actor(x), rtol=0, atol=0)  # the saved weights, not fresh ones
 
 
 def test_describe_actor_reads_the_network_itself():
