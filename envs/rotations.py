@@ -31,14 +31,6 @@ def rotate_inverse(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     return v + w * t + np.cross(u, t)
 
 
-def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Express body vectors ``v`` in the world frame (R(q) v)."""
-    w = q[..., :1]
-    u = q[..., 1:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
-
-
 def rotation_vector_error(q_cur: np.ndarray, q_goal: np.ndarray) -> np.ndarray:
     """Body-frame rotation vector r with ``q_cur * exp(r) = q_goal``, along the shortest path (|r| <= pi).
 

@@ -2,7 +2,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from neuroflyer.envs.rotations import normalize, quat_mul, rotate, rotate_inverse, rotation_vector_error
+from neuroflyer.envs.rotations import normalize, quat_mul, rotate_inverse, rotation_vector_error
 
 
 def axis_angle_quat(axis, angle):
@@ -51,9 +51,14 @@ def test_error_is_in_the_body_frame():
     np.testing.assert_allclose(rotation_vector_error(cur[None], goal[None])[0], [0, -0.2, 0], atol=1e-12)
 
 
-def test_rotate_and_its_inverse():
+def test_rotate_inverse_is_mujocos_inverse_rotation():
     q = normalize(np.random.default_rng(1).normal(size=(10, 4)))
     v = np.random.default_rng(2).normal(size=(10, 3))
-    np.testing.assert_allclose(rotate_inverse(q, rotate(q, v)), v, atol=1e-12)
+    expected = np.empty_like(v)
+    for i in range(len(q)):
+        conj = np.empty(4)
+        mujoco.mju_negQuat(conj, q[i])
+        mujoco.mju_rotVecQuat(expected[i], v[i], conj)
+    np.testing.assert_allclose(rotate_inverse(q, v), expected, atol=1e-12)
     yaw = axis_angle_quat((0, 0, 1), np.pi / 2)[None]
-    np.testing.assert_allclose(rotate(yaw, np.array([[1.0, 0, 0]])), [[0, 1, 0]], atol=1e-12)
+    np.testing.assert_allclose(rotate_inverse(yaw, np.array([[0.0, 1, 0]])), [[1, 0, 0]], atol=1e-12)
