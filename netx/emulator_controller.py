@@ -2,8 +2,8 @@
 
 It carries the network's state from one control step to the next, as the network on Loihi 2 does; ``act``
 feeds it what the Lava closed loop feeds it (``neuroflyer.processes.closed_loop``), so the two fly bit for bit
-alike. Every emulator flight here goes through it: the backend, the frontier, the fine-tuning rollouts and the
-replay of a Lava episode's counts.
+alike. The emulator backend, the frontier, the fine-tuning rollouts and the replay of a Lava episode's counts
+all fly through it.
 """
 
 from __future__ import annotations

@@ -1,7 +1,8 @@
 """An episode's per-inference figures from its timing and counts: operation counts, energy, throughput, EDP.
 
 One inference is one action: K Lava steps for an SDNN, one forward pass for the ANN. Measured energy (a meter's)
-is kept as it is; otherwise the operation-count model of ``neuroflyer.netx.energy_model`` gives it, labelled as an estimate.
+is kept as it is; otherwise the operation-count model of ``neuroflyer.netx.energy_model`` gives it, labelled as
+an estimate.
 """
 
 from __future__ import annotations
