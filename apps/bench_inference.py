@@ -52,7 +52,6 @@ def run(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     import torch
 
-    from neuroflyer.netx import fixed_point as fp
     from neuroflyer.netx.convert import ConversionConfig, convert_actor
     from neuroflyer.netx.emulator import Emulator
     from neuroflyer.netx.errors import NetxError
@@ -79,9 +78,9 @@ def _run(args: argparse.Namespace) -> int:
         emu1 = Emulator.from_file(path, batch=1, sigma_delta=args.sigma_delta)
         # Both backends see the same traffic as in flight: an observation walk, each held steps_per_control
         # steps (a constant input would leave the SDNN silent and flatter the event-driven emulator).
-        k = meta.steps_per_control
+        k = meta.codec.steps_per_control
         obs = episode_observations(1, -(-(args.lava_steps + 20) // k), seed=2)
-        x_seq, _ = fp.quantize_observation(np.repeat(obs, k, axis=0), meta)
+        x_seq, _ = meta.codec.quantize(np.repeat(obs, k, axis=0))
         lava = run_in_lava(path, x_seq, sigma_delta=args.sigma_delta)
         lava_rate = 1.0 / lava.seconds_per_step
 

@@ -33,11 +33,10 @@ def run(args: argparse.Namespace) -> int:
     from neuroflyer.apps.closed_loop import fly_lava_episodes, load_checked
     from neuroflyer.apps.controllers import EmulatorController
     from neuroflyer.envs import eval_env_config, fly
-    from neuroflyer.netx import fixed_point as fp
 
     path, meta = load_checked(args.net)
     cfg = dataclasses.replace(eval_env_config(args.task), episode_length=args.steps)
-    k = meta.steps_per_control
+    k = meta.codec.steps_per_control
     lava = [
         fly_lava_episodes("lava-cpu", path, cfg, [args.seed], sigma_delta=args.sigma_delta)[0]
         for _ in range(max(args.repeats, 1))
@@ -49,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     ref = fly(controller, cfg, [args.seed])[0]
     emu_loop_ms = 1e3 * (time.perf_counter() - t0) / (k * args.steps)
-    x_int, _ = fp.quantize_observation(ref.observations, meta)
+    x_int, _ = meta.codec.quantize(ref.observations)
     emu.reset()
     t0 = time.perf_counter()
     for x in x_int:

@@ -112,31 +112,17 @@ def build_graph(
     from neuroflyer.processes.mujoco_env.process import MujocoEnv
     from neuroflyer.processes.quantize.process import Quantize
 
-    k = int(steps_per_control or meta.steps_per_control)
+    codec = meta.codec.replace(steps_per_control=int(steps_per_control or meta.codec.steps_per_control))
+    k = codec.steps_per_control
     on_chip = backend == "loihi2"
     host_delta = on_chip if host_delta is None else bool(host_delta)
-    preroll = meta.preroll_steps
+    preroll = codec.preroll_steps
     env = MujocoEnv(
         seed=seed, steps_per_control=k, env_cfg=env_cfg, record_path=record_path, preroll_steps=preroll
     )
     input_vth = load_network(path).layers[0].vth
-    quantize = Quantize(
-        shape=(meta.obs_dim,),
-        input_gain=meta.input_gain,
-        obs_limit=meta.obs_limit,
-        dither=meta.dither,
-        steps_per_control=k,
-        delta_encode=host_delta,
-        vth=input_vth,
-        ramp_steps=meta.startup_ramp_steps,
-        preroll_steps=preroll,
-    )
-    dequantize = Dequantize(
-        shape=(meta.action_dim,),
-        output_scale=meta.output_scale,
-        output_bias=meta.output_bias,
-        sign_extend=on_chip,
-    )
+    quantize = Quantize(codec=codec, shape=(meta.obs_dim,), delta_encode=host_delta, vth=input_vth)
+    dequantize = Dequantize(codec=codec, sign_extend=on_chip)
     # skip_layers=1 drops the Input block; netx then gives the first Dense 16-bit graded input messages.
     net = lava_dl.import_netx().hdf5.Network(net_config=str(path), skip_layers=1 if host_delta else 0)
     env.obs_out.connect(quantize.inp)

@@ -41,7 +41,8 @@ class EmulatorController(Controller):
         net, meta = load_actor(net_path)  # the check every backend makes
         self.emulator = Emulator(net, batch=batch, sigma_delta=sigma_delta, meta=meta)
         if steps_per_control is not None:
-            self.emulator.meta = dataclasses.replace(self.emulator.meta, steps_per_control=steps_per_control)
+            codec = meta.codec.replace(steps_per_control=steps_per_control)
+            self.emulator.meta = dataclasses.replace(meta, codec=codec)
 
     def reset(self) -> None:
         """Zero the network state, as a freshly started Lava network is."""

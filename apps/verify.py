@@ -45,18 +45,20 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def input_sequence(path: Path, steps: int, seed: int) -> tuple[np.ndarray, str]:
     """The integer inputs (steps, n_in) for ``path``, and a line saying what they are."""
-    from neuroflyer.netx import fixed_point as fp
     from neuroflyer.netx.synthetic import episode_observations
-    from neuroflyer.netx.validate import load_any
+    from neuroflyer.netx.validate import check_environment, load_any
 
     net, meta = load_any(path)  # the check every backend makes
     rng = np.random.default_rng(seed)
     if meta is not None:
-        k = meta.steps_per_control
+        check_environment(meta, path)  # the synthetic observations are the environment's
+        k = meta.codec.steps_per_control
         n_ctrl = -(-steps // k)
         length = max(n_ctrl // 2, 1)
-        obs = episode_observations(-(-n_ctrl // length), length, seed=seed, limit=min(4.0, meta.obs_limit))
-        x, _ = fp.quantize_observation(np.repeat(obs[:n_ctrl], k, axis=0)[:steps], meta)
+        obs = episode_observations(
+            -(-n_ctrl // length), length, seed=seed, limit=min(4.0, meta.codec.obs_limit)
+        )
+        x, _ = meta.codec.quantize(np.repeat(obs[:n_ctrl], k, axis=0)[:steps])
         return x, f"synthetic observations held {k} steps each, quantized with the file's metadata"
     if net.input_is_delta:
         walk = np.cumsum(rng.integers(-24, 25, size=(steps, net.n_in)), axis=0)

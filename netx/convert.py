@@ -3,7 +3,7 @@
 The blocks are lava-dl's own (``slayer.block.sigma_delta.Input``, two ``Dense``, ``Output``), exported with
 their ``export_hdf5`` into ``layer/<i>``, so the file is what lava-dl's tools write and netx reads. Hidden
 biases go through ``MeanOnlyBatchNorm`` (running_mean = -b), the only bias route slayer exports; the output
-bias and the per-action output scale are applied by the host (``fixed_point.dequantize_action``).
+bias and the per-action output scale are applied by the host (``netx.host.HostCodec.decode``).
 """
 
 from __future__ import annotations
@@ -19,8 +19,9 @@ from torch import nn
 
 from neuroflyer.envs import ACTION_DIM, OBS_DIM, EnvConfig
 from neuroflyer.netx import fixed_point as fp
-from neuroflyer.netx.dither import default_dither
+from neuroflyer.netx.dither import DITHER_SIGNS, default_dither
 from neuroflyer.netx.errors import NetxError
+from neuroflyer.netx.host import HostCodec
 from neuroflyer.netx.metadata import SdnnMetadata, write_metadata
 from neuroflyer.netx.network import load_network
 from neuroflyer.netx.neuron_scales import neuron_scales
@@ -53,9 +54,9 @@ class ConversionConfig:
     layer_thresholds: tuple[float, ...] | None = None
     """Threshold of each hidden layer; None gives every hidden layer ``threshold``."""
     ramp_steps: int = 0
-    """Start-up ramp length in Lava steps (``netx.startup_ramp``); 0: none."""
+    """Start-up ramp length in Lava steps (``netx.host``); 0: none."""
     preroll: bool = False
-    """Feed the ramp before the episode's first control step (``netx.startup_ramp``), not inside it."""
+    """Feed the ramp before the episode's first control step (``netx.host``), not inside it."""
     output_trim: bool = False
     """Set the host's output bias so the SDNN's steady action at obs = 0 is the ANN's (``netx.output_trim``)."""
     obs_limit: float | None = None
@@ -280,18 +281,21 @@ def convert_actor(
     meta = SdnnMetadata(
         obs_dim=OBS_DIM,
         action_dim=ACTION_DIM,
-        input_gain=scales.input_gain,
-        output_scale=scales.output,
-        output_bias=biases[-1].copy(),
         layer_scales=tuple(float(np.median(s)) for s in scales.hidden),
         threshold=vths[0] / fp.WEIGHT_SCALE,
         input_threshold=vth_in / fp.WEIGHT_SCALE,
-        steps_per_control=int(cfg.steps_per_control),
-        startup_ramp_steps=int(cfg.ramp_steps),
-        startup_preroll=bool(cfg.preroll and cfg.ramp_steps),
-        dither=float(default_dither(vths) if cfg.dither is None else cfg.dither),
+        codec=HostCodec(
+            input_gain=scales.input_gain,
+            output_scale=scales.output,
+            output_bias=biases[-1].copy(),
+            obs_limit=min(host_limit or np.inf, fp.saturation_point(scales.input_gain)),
+            dither=float(default_dither(vths) if cfg.dither is None else cfg.dither),
+            dither_signs=DITHER_SIGNS,
+            ramp_steps=int(cfg.ramp_steps),
+            preroll=bool(cfg.preroll and cfg.ramp_steps),
+            steps_per_control=int(cfg.steps_per_control),
+        ),
         hidden_thresholds=tuple(v / fp.WEIGHT_SCALE for v in vths),
-        obs_limit=min(host_limit or np.inf, fp.saturation_point(scales.input_gain)),
         sigma_delta_model=cfg.sigma_delta,
         # Scales searched and trimmed on a SigmaDelta model no chip is known to run (netx.sigma_delta).
         chip_unverified="corrected_sigma_delta" if cfg.sigma_delta == CORRECTED else "",

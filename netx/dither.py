@@ -17,9 +17,9 @@ The sign of each entry makes the dither of an axis's attitude error and of its r
 torque (Kp e - Kd w) the same way, so a small amplitude suffices, and alternates over the x, y and z axes so it
 pushes no axis in common.
 
-Host-side arithmetic, like the start-up ramp (``netx.startup_ramp``): the chip runs the network it always runs.
-Every path that feeds a network adds it the same way, before the saturation and the ramp: ``Emulator.act``, the
-Lava ``Quantize`` process and the fine-tuning model, counting control steps from 0 at the episode's first.
+Host-side arithmetic, applied by the host codec (``netx.host.HostCodec.encode``) before the saturation and the
+ramp: the chip runs the network it always runs. The signs here are Astrobee's observation layout; a file
+carries its own (``HostCodec.dither_signs``).
 """
 
 from __future__ import annotations
@@ -50,10 +50,3 @@ def default_dither(vth_mants) -> float:
     and 0.021 deg."""
     top = max((int(m) for m in vth_mants), default=0)
     return DITHER_AT_PAPER_THRESHOLD * top / PAPER_VTH_MANT
-
-
-def dither_offset(control_step: int | np.ndarray, amplitude: float) -> np.ndarray:
-    """The offset added to the scaled observation at 0-based control step(s) ``control_step``:
-    ``amplitude * (-1)**control_step * DITHER_SIGNS``, shape ``(..., 12)`` (zeros for amplitude 0)."""
-    flip = 1.0 - 2.0 * (np.asarray(control_step) % 2)
-    return float(amplitude) * np.asarray(flip, dtype=np.float64)[..., None] * DITHER_SIGNS

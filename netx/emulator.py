@@ -27,14 +27,12 @@ from pathlib import Path
 import numpy as np
 
 from neuroflyer.netx import fixed_point as fp
-from neuroflyer.netx.dither import dither_offset
 from neuroflyer.netx.emulator_counts import COUNT_CHUNK, Counts, LimitMonitor, LimitViolations, layer_names
 from neuroflyer.netx.emulator_synapses import Synapses
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.metadata import SdnnMetadata
 from neuroflyer.netx.network import DELTA, SIGMA, SIGMA_DELTA, NetxNetwork
 from neuroflyer.netx.sigma_delta import DEFAULT_MODEL, check_model, is_corrected
-from neuroflyer.netx.startup_ramp import control_step_of, ramp_factor
 
 
 class Emulator:
@@ -243,7 +241,8 @@ class Emulator:
         Returns:
             (B, action_dim) float actions in [-1, 1].
         """
-        return fp.dequantize_action(self.control_output(obs), self.meta)
+        y = self.control_output(obs)  # refuses a network without metadata
+        return self.meta.codec.decode(y)
 
     def control_output(self, obs: np.ndarray) -> np.ndarray:
         """One control step's Lava steps (``control_inputs``); the output integers of the last, (B, n_out)."""
@@ -253,36 +252,25 @@ class Emulator:
 
     def control_inputs(self, obs: np.ndarray):
         """The integer input of each Lava step of one control step, as the host feeds them: K arrays, and the
-        pre-roll's R more before them at an episode's first control step (``netx.startup_ramp``).
-
-        Adds the host's dither (``netx.dither``), quantizes ``obs`` (counting saturated entries) and applies the
-        start-up ramp (``netx.startup_ramp``) over the episode's first Lava steps; each yielded step advances the
-        episode's Lava-step clock. ``act`` and anything replaying a flight step by step go through here, so they
-        feed the network alike.
+        pre-roll's P more before them at an episode's first control step, each encoded by the file's host
+        codec (``netx.host.HostCodec.encode``) at its Lava step, which it advances. ``saturated`` counts the
+        entries saturated at the control step's last step. ``act`` and anything replaying a flight step by
+        step go through here, so they feed the network alike.
         """
         if self.meta is None:
             raise NetxError(f"{self.net.path}: no neuroflyer metadata, so observations cannot be quantized")
-        k = self.meta.steps_per_control
-        ramp, pre = self.meta.startup_ramp_steps, self.meta.preroll_steps
-        if self.meta.dither:
-            control_step = control_step_of(self._episode_steps + 1, k, pre)
-            obs = np.asarray(obs, dtype=np.float64) + dither_offset(control_step, self.meta.dither)
-        x_int, n_sat = fp.quantize_observation(obs, self.meta)
-        self.saturated += n_sat
-        steps = k
-        if pre and self._episode_steps.min() == 0:
-            if self._episode_steps.max():
-                raise NetxError(
-                    f"{self.net.path}: a pre-rolled start-up ramp needs every robot reset together"
-                )
-            steps += pre
-        for _ in range(steps):
+        codec = self.meta.codec
+        first = self._episode_steps.min() == 0
+        if first and codec.preroll_steps and self._episode_steps.max():
+            raise NetxError(f"{self.net.path}: a pre-rolled start-up ramp needs every robot reset together")
+        x_step, n_sat = None, 0
+        for _ in range(codec.steps_of_control(first)):
             self._episode_steps += 1
-            x_step = x_int
-            if ramp and self._episode_steps.min() <= ramp:
-                f = ramp_factor(self._episode_steps, ramp)[:, None]
-                x_step, _ = fp.quantize_observation(obs, self.meta, ramp=f)
+            # Within a control step the input changes only while the ramp rises.
+            if x_step is None or self._episode_steps.min() <= codec.ramp_steps:
+                x_step, n_sat = codec.encode(obs, self._episode_steps)
             yield x_step
+        self.saturated += n_sat
 
     def counts(self) -> Counts:
         """Messages and synaptic operations per layer per inference since the last full ``reset``.

@@ -21,12 +21,8 @@ output of the final Sigma        y * 2**18                 24 bit signed (sign-e
 from __future__ import annotations
 
 import functools
-from typing import TYPE_CHECKING
 
 import numpy as np
-
-if TYPE_CHECKING:
-    from neuroflyer.netx.metadata import SdnnMetadata
 
 SPIKE_EXP = 6
 """Base-2 exponent netx gives graded spikes on top of the state exponent (``Network(spike_exp=6)``)."""
@@ -73,13 +69,6 @@ VTH_MANT_MAX = SHIFTED_INT_MAX
 """Largest vThMant whose threshold (vThMant << 12) fits the 24-bit state: 2047, a threshold just under 32."""
 
 
-def outside_bits(x: np.ndarray, bits: int) -> np.ndarray:
-    """Boolean mask of the entries of ``x`` that do not fit ``bits`` signed bits."""
-    x = np.asarray(x, dtype=np.int64)
-    limit = 1 << (bits - 1)
-    return (x < -limit) | (x >= limit)
-
-
 def weight_integers(x: np.ndarray) -> np.ndarray:
     """Float weights or biases in file units as slayer rounds them, before its clamp: x * 64 to an even integer.
 
@@ -106,64 +95,26 @@ def clip_fraction(x: np.ndarray) -> float:
     return float(np.mean((q > WEIGHT_MAX) | (q < WEIGHT_MIN))) if q.size else 0.0
 
 
-def quantize_observation(
-    obs: np.ndarray,
-    meta: SdnnMetadata | None = None,
-    *,
-    input_gain: float | None = None,
-    obs_limit: float | None = None,
-    ramp: float | np.ndarray = 1.0,
-) -> tuple[np.ndarray, int]:
-    """Scaled float observations -> the integers fed into the input Delta neuron's ``a_in``.
-
-    Saturates |x| at ``obs_limit`` (the host's saturation, before the gain), scales by ``ramp`` (the start-up
-    ramp's factor, ``netx.startup_ramp``), then computes ``round(x * input_gain * 2**6)`` and saturates at
-    ``INPUT_INT_LIMIT``, beyond which the Delta neuron's 24-bit state (and Lava's int32 shift) would wrap. The
-    ramp follows the host's saturation so that each start-up step carries at most ``obs_limit / R``: ramped
-    first, a large observation would reach the limit in the ramp's first steps. A file whose ``obs_limit`` is
-    that 12-bit point (every file before the host's saturation had its own) quantizes exactly as before.
-
-    Args:
-        obs: float observations, shape (..., n_in), as the torch actor sees them.
-        meta: the file's metadata; supplies ``input_gain`` and ``obs_limit``.
-        input_gain: overrides ``meta.input_gain`` (for files without metadata, or during conversion).
-        obs_limit: overrides ``meta.obs_limit``; 0 or None without metadata: only the 12-bit saturation.
-        ramp: the start-up ramp's factor, broadcast against ``obs`` (1 after the ramp).
-
-    Returns:
-        ``(x_int, n_saturated)``: int32 array of obs's shape, and how many entries were saturated.
-    """
-    gain = input_gain if input_gain is not None else (meta.input_gain if meta is not None else 1.0)
-    limit = obs_limit if obs_limit is not None else (meta.obs_limit if meta is not None else 0.0)
-    x = np.asarray(obs, dtype=np.float64)
-    n_saturated = 0
-    if limit and limit < saturation_point(gain):
-        n_saturated = int(np.count_nonzero(np.abs(x) > limit))
-        x = np.clip(x, -limit, limit)
-    scaled = np.rint(x * ramp * (gain * (1 << INPUT_EXP)))
-    n_saturated += int(np.count_nonzero(np.abs(scaled) > INPUT_INT_LIMIT))
-    return np.clip(scaled, -INPUT_INT_LIMIT, INPUT_INT_LIMIT).astype(np.int32), n_saturated
-
-
 def saturation_point(input_gain: float) -> float:
     """Largest |obs| the input neuron takes at ``input_gain`` without saturating its 12-bit a_in: 2047 / (64 c)."""
     return INPUT_INT_LIMIT / ((1 << INPUT_EXP) * input_gain)
 
 
 def delta_encode(
-    q: np.ndarray, act: np.ndarray, residue: np.ndarray, vth: int
+    q: np.ndarray, act: np.ndarray, residue: np.ndarray, vth: int, message_bits: int = MESSAGE_BITS
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """The Input block's Delta neuron run on the host (lava 0.10.0's ``PyDeltaModelFixed``), with 16-bit messages.
 
     ``a = q << 12``; ``delta = a - act + residue``; ``s = delta`` where ``|delta| >= vth``, else 0; the message
-    is ``s >> 6``. A message that does not fit 16 signed bits is saturated there, and what it could not carry
-    stays in the residue to be sent on later steps: the chip's 16-bit input port could not carry it, and
-    nothing is dropped. Without saturation this is exactly the stock model.
+    is ``s >> 6``. A message that does not fit ``message_bits`` (16) signed bits is saturated there, and what
+    it could not carry stays in the residue to be sent on later steps: the chip's 16-bit input port could not
+    carry it, and nothing is dropped. Without saturation this is exactly the stock model.
 
     Args:
-        q: the quantized observation (``quantize_observation``).
+        q: the quantized observation (``netx.host.HostCodec.encode``).
         act, residue: the encoder's state (int32, state units), as returned by the previous call.
         vth: the threshold in state units (vThMant << 12).
+        message_bits: width of a message.
 
     Returns:
         ``(message, act, residue, n_saturated)``: int32 messages (x * 2**12), the new state, and how many
@@ -173,7 +124,8 @@ def delta_encode(
     delta = a - act + residue
     s = np.where(np.abs(delta) >= vth, delta, 0)
     message = np.right_shift(s, STATE_EXP)
-    sent = np.clip(message, -MESSAGE_INT_LIMIT, MESSAGE_INT_LIMIT - 1)
+    limit = 1 << (int(message_bits) - 1)
+    sent = np.clip(message, -limit, limit - 1)
     n_saturated = int(np.count_nonzero(sent != message))
     new_residue = delta - s + np.left_shift(message - sent, STATE_EXP)
     return sent.astype(np.int32), a.astype(np.int32), new_residue.astype(np.int32), n_saturated
@@ -201,23 +153,3 @@ def chip_dequantizer():
     from neuroflyer.compat import lava_dl
 
     return lava_dl.import_netx().modules.Dequantize(exp=OUTPUT_EXP, num_raw_bits=STATE_BITS)
-
-
-def dequantize_action(y_int: np.ndarray, meta: SdnnMetadata) -> np.ndarray:
-    """Sigma output integers (y * 2**18) -> actions in [-1, 1] (``action_from_output`` of ``output_to_float``).
-
-    Args:
-        y_int: output integers, shape (..., n_out); Loihi 2's words go through ``output_to_float`` first.
-        meta: the file's metadata (``output_scale``, ``output_bias``).
-    """
-    return action_from_output(output_to_float(y_int), meta)
-
-
-def action_from_output(y: np.ndarray, meta: SdnnMetadata) -> np.ndarray:
-    """Float outputs y -> actions in [-1, 1].
-
-    The output layer was scaled per action by ``meta.output_scale`` during conversion and carries no bias
-    (netx's Sigma has none), so both are undone here on the host; the result is clipped to [-1, 1] as the
-    environment expects.
-    """
-    return np.clip(y / meta.output_scale + meta.output_bias, -1.0, 1.0)

@@ -88,7 +88,7 @@ def evaluate_file(
     point["synops_fraction"] = counts.synops_fraction
     point["undock_synops_fraction"] = synops["undock"].synops_fraction
     point["limit_violations"] = violations
-    k = ctl.emulator.meta.steps_per_control
+    k = ctl.emulator.meta.codec.steps_per_control
     point["energy_nj_per_lava_step"] = point["synops_per_lava_step"] * PJ_PER_SYNOP / 1000
     point["energy_nj_per_action"] = point["energy_nj_per_lava_step"] * k
     return point

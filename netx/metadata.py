@@ -1,7 +1,9 @@
 """The project's metadata inside a netx file: everything the host needs to drive the SDNN.
 
-It lives in the HDF5 group ``neuroflyer/`` as attributes. netx only reads ``layer/``, so the file stays a
-plain netx network for lava-dl, and one file is all a user needs.
+It lives in the HDF5 group ``neuroflyer/`` as attributes, with the host's settings in its subgroup ``host``
+(``netx.host.HostCodec``). netx only reads ``layer/``, so the file stays a plain netx network for lava-dl, and
+one file is all a user needs. A reader refuses what it does not know (another version, an unknown attribute)
+rather than fly a file without part of its settings.
 """
 
 from __future__ import annotations
@@ -15,13 +17,15 @@ import numpy as np
 
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.errors import NetxError
+from neuroflyer.netx.host import HostCodec
 from neuroflyer.netx.sigma_delta import CHIP, CORRECTED, DEFAULT_MODEL
-from neuroflyer.netx.startup_ramp import preroll_steps
 
 GROUP = "neuroflyer"
 """HDF5 group holding the metadata; netx ignores everything outside ``layer/``."""
-FORMAT_VERSION = 1
-"""Bumped when a field changes meaning, so old files are refused rather than misread."""
+HOST = "host"
+"""Subgroup of ``GROUP`` holding the ``HostCodec``."""
+FORMAT_VERSION = 2
+"""Bumped when a field changes meaning or place; version 1 (flat host attributes) is read by ``_from_v1``."""
 
 
 @dataclass
@@ -32,32 +36,14 @@ class SdnnMetadata:
     """Length of the observation vector (inputs of layer 0)."""
     action_dim: int
     """Length of the action vector (outputs of the last layer)."""
-    input_gain: float
-    """The network sees ``input_gain * obs`` (the prototype's ``c``); folded out of layer 1's weights."""
-    output_scale: np.ndarray
-    """Per-action factor the output layer was multiplied by; ``dequantize_action`` divides by it."""
-    output_bias: np.ndarray
-    """Per-action bias of the actor's last Linear, added on the host (netx's Sigma carries no bias)."""
     layer_scales: tuple[float, ...]
     """Activation scale of each hidden layer relative to the float actor (ReLU homogeneity)."""
     threshold: float
     """Hidden-layer delta threshold in float activation units, as exported (vThMant / 64)."""
     input_threshold: float
     """Input Delta layer threshold in units of ``input_gain * obs``, as exported (vThMant / 64)."""
-    steps_per_control: int = 4
-    """Lava steps per control step; the observation is held for all of them and the last output is used."""
-    obs_limit: float = 0.0
-    """The host saturates |obs| here before the input gain (``fixed_point.quantize_observation``); at most the
-    input neuron's own 12-bit point ``fixed_point.saturation_point(input_gain)``, which files written before
-    the host's saturation hold (0: that point)."""
-    dither: float = 0.0
-    """Amplitude of the host's dither (``netx.dither``), in scaled observation units; 0: none."""
-    startup_ramp_steps: int = 0
-    """Start-up ramp: the host feeds obs * min(1, t / R) over the first R Lava steps of an episode
-    (``netx.startup_ramp``); 0 feeds the observation whole from the first step."""
-    startup_preroll: bool = False
-    """The ramp's steps come before the first control step (``netx.startup_ramp.preroll_steps``), whose action
-    is then read after R + K Lava steps; False (every file before it): the ramp runs inside the episode."""
+    codec: HostCodec
+    """The host's settings: gain, saturation, dither, ramp and pre-roll, K, output scale and bias."""
     hidden_thresholds: tuple[float, ...] = ()
     """Each hidden layer's delta threshold as exported (vThMant / 64); empty in files written before
     per-layer thresholds, where ``threshold`` applies to every hidden layer."""
@@ -82,11 +68,6 @@ class SdnnMetadata:
     format_version: int = FORMAT_VERSION
     """Version of this layout."""
 
-    @property
-    def preroll_steps(self) -> int:
-        """Lava steps fed before the first control step (``netx.startup_ramp.preroll_steps``)."""
-        return preroll_steps(self.startup_ramp_steps, self.startup_preroll)
-
 
 def write_metadata(h5: h5py.File, meta: SdnnMetadata) -> None:
     """Write ``meta`` into the open file's ``neuroflyer/`` group (replacing one already there)."""
@@ -94,7 +75,9 @@ def write_metadata(h5: h5py.File, meta: SdnnMetadata) -> None:
         del h5[GROUP]
     g = h5.create_group(GROUP)
     for name, value in vars(meta).items():
-        if name == "report":
+        if name == "codec":
+            g.create_group(HOST).attrs.update(value.to_attrs())
+        elif name == "report":
             g.attrs[name] = json.dumps(value)
         elif isinstance(value, np.ndarray | tuple | list):
             g.attrs[name] = np.asarray(value, dtype=np.float64)
@@ -106,39 +89,83 @@ def read_metadata(path: str | Path) -> SdnnMetadata | None:
     """The metadata of a netx file, or None for a netx file that has none (e.g. one lava-dl wrote).
 
     Raises:
-        NetxError: the file is missing, is not HDF5, or has metadata of an unknown version.
+        NetxError: the file is missing or is not HDF5, or its metadata has a version, an attribute or a
+            subgroup this code does not know, or lacks a field (one line naming the file and the field).
     """
     with open_netx(path) as h5:
         if GROUP not in h5:
             return None
         attrs = dict(h5[GROUP].attrs)
-    version = int(attrs.get("format_version", -1))
+        groups = {name: dict(h5[GROUP][name].attrs) for name in h5[GROUP]}
+    version = _plain(attrs.pop("format_version", -1))
+    if version == 1 and not groups:
+        return _from_v1(attrs, path)
     if version != FORMAT_VERSION:
-        raise NetxError(f"{path}: neuroflyer metadata version {version}, this code reads {FORMAT_VERSION}")
-    kwargs = {}
-    if "sigma_delta_model" not in attrs and "corrected_sigma_delta" in attrs:
-        kwargs["sigma_delta_model"] = CORRECTED if bool(attrs["corrected_sigma_delta"]) else CHIP
-    for name in SdnnMetadata.__dataclass_fields__:
-        if name not in attrs:
-            continue
-        value = attrs[name]
+        raise NetxError(
+            f"{path}: neuroflyer metadata format_version {version}, this code reads {FORMAT_VERSION}"
+        )
+    unknown = sorted(set(groups) - {HOST})
+    if unknown or HOST not in groups:
+        what = f"unknown subgroup {unknown[0]!r}" if unknown else f"no {HOST!r} subgroup"
+        raise NetxError(f"{path}: neuroflyer metadata has {what}")
+    return _metadata(attrs, HostCodec.from_attrs(groups[HOST], f"{path}: neuroflyer/{HOST}"), path)
+
+
+V1_HOST = {
+    "input_gain": "input_gain",
+    "output_scale": "output_scale",
+    "output_bias": "output_bias",
+    "obs_limit": "obs_limit",
+    "dither": "dither",
+    "startup_ramp_steps": "ramp_steps",
+    "startup_preroll": "preroll",
+    "steps_per_control": "steps_per_control",
+}
+"""Version 1's flat host attributes and the ``HostCodec`` field each became."""
+
+
+def _from_v1(attrs: dict, path: str | Path) -> SdnnMetadata:
+    """A version-1 file: its flat host attributes become the codec. Its dither was Astrobee's layout
+    (``netx.dither.DITHER_SIGNS``), the only one version 1 knew."""
+    from neuroflyer.netx.dither import DITHER_SIGNS
+
+    host = {new: attrs.pop(old) for old, new in V1_HOST.items() if old in attrs}
+    if "corrected_sigma_delta" in attrs and "sigma_delta_model" not in attrs:
+        attrs["sigma_delta_model"] = CORRECTED if bool(attrs.pop("corrected_sigma_delta")) else CHIP
+    obs_dim = _plain(attrs.get("obs_dim", 0))
+    host["dither_signs"] = DITHER_SIGNS if obs_dim == len(DITHER_SIGNS) else np.zeros(0)
+    host["schema_version"] = 1
+    return _metadata(attrs, HostCodec.from_attrs(host, f"{path}: neuroflyer metadata"), path)
+
+
+def _metadata(attrs: dict, codec: HostCodec, path: str | Path) -> SdnnMetadata:
+    fields = SdnnMetadata.__dataclass_fields__
+    unknown = sorted(set(attrs) - set(fields))
+    if unknown:
+        raise NetxError(
+            f"{path}: unknown neuroflyer metadata attribute {unknown[0]!r} (written by newer code?)"
+        )
+    kwargs = {"codec": codec}
+    for name, value in attrs.items():
         if name == "report":
             value = json.loads(value)
-        elif name in ("output_scale", "output_bias"):
-            value = np.asarray(value, dtype=np.float64)
         elif name in ("layer_scales", "hidden_thresholds"):
             value = tuple(float(v) for v in np.atleast_1d(value))
-        elif isinstance(value, np.generic):
-            value = value.item()
+        else:
+            value = _plain(value)
         kwargs[name] = value
     missing = [
         name
-        for name, f in SdnnMetadata.__dataclass_fields__.items()
+        for name, f in fields.items()
         if name not in kwargs and f.default is MISSING and f.default_factory is MISSING
     ]
     if missing:
-        raise NetxError(f"{path}: neuroflyer metadata lacks {', '.join(missing)}")
+        raise NetxError(f"{path}: neuroflyer metadata lacks {missing[0]!r}")
     return SdnnMetadata(**kwargs)
+
+
+def _plain(value):
+    return value.item() if isinstance(value, np.generic) else value
 
 
 def open_netx(path: str | Path) -> h5py.File:

@@ -37,11 +37,12 @@ def trimmed_output_bias(
     for _ in range(TRIM_CONTROL_STEPS):
         emu.act(zero)
     y = [fp.output_to_float(emu.control_output(zero))[0] for _ in range(2)]
-    return np.asarray(ann_at_zero, dtype=np.float64) - np.mean(y, axis=0) / meta.output_scale
+    return np.asarray(ann_at_zero, dtype=np.float64) - np.mean(y, axis=0) / meta.codec.output_scale
 
 
 def with_trim(
     net: NetxNetwork, meta: SdnnMetadata, ann_at_zero: np.ndarray, sigma_delta: str
 ) -> SdnnMetadata:
     """``meta`` with the trimmed output bias."""
-    return dataclasses.replace(meta, output_bias=trimmed_output_bias(net, meta, ann_at_zero, sigma_delta))
+    bias = trimmed_output_bias(net, meta, ann_at_zero, sigma_delta)
+    return dataclasses.replace(meta, codec=meta.codec.replace(output_bias=bias))

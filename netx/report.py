@@ -101,7 +101,9 @@ def build_report(
             )
         layers.append(entry)
     if emu.saturated:
-        warnings.append(f"{emu.saturated} observation entries saturated at |obs| > {meta.obs_limit:.2f}")
+        warnings.append(
+            f"{emu.saturated} observation entries saturated at |obs| > {meta.codec.obs_limit:.2f}"
+        )
 
     # Where the float actor saturates, small errors vanish in the clip: report the linear region on its own.
     linear = np.abs(reference_actions[: len(err)]) < 1.0

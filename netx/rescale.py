@@ -5,11 +5,11 @@ layer's weights by S_l) leaves the function unchanged. The network also sees ``i
 by the gain), which spends more of the input neuron's 1/64 resolution on the observation. The output layer is
 scaled per action and carries no bias; both are undone on the host::
 
-    u   = c * x                         (quantize_observation)
+    u   = c * x                         (HostCodec.encode)
     h1' = relu((S1 / c) W1 u + S1 b1)   = S1 h1
     h2' = relu((S2 / S1) W2 h1' + S2 b2) = S2 h2
     y_j = (S3_j / S2) W3_j h2'          = S3_j (W3 h2)_j
-    a_j = y_j / S3_j + b3_j             (dequantize_action)
+    a_j = y_j / S3_j + b3_j             (HostCodec.decode)
 
 Each scale is made as large as the limits allow, layer by layer, because larger activations make the fixed
 thresholds, the 1/32 bias steps and the 1/4096 message steps relatively finer, and larger weights use more of
@@ -28,6 +28,7 @@ import numpy as np
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.emulator import Emulator
 from neuroflyer.netx.errors import NetxError
+from neuroflyer.netx.host import HostCodec
 from neuroflyer.netx.metadata import SdnnMetadata
 from neuroflyer.netx.network import sdnn_from_arrays
 from neuroflyer.netx.sigma_delta import DEFAULT_MODEL
@@ -220,13 +221,12 @@ def emulated_error(
     meta = SdnnMetadata(
         obs_dim=obs.shape[1],
         action_dim=sw[-1].shape[0],
-        input_gain=scales.input_gain,
-        output_scale=scales.output,
-        output_bias=biases[-1],
         layer_scales=scales.hidden,
         threshold=target.vth_mant / fp.WEIGHT_SCALE,
         input_threshold=target.input_vth_mant / fp.WEIGHT_SCALE,
-        steps_per_control=target.steps_per_control,
+        codec=HostCodec(
+            scales.input_gain, scales.output, biases[-1], steps_per_control=target.steps_per_control
+        ),
     )
     robots, length = EMULATED_WINDOWS
     length = min(length, len(obs) // robots) or len(obs)

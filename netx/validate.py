@@ -19,35 +19,19 @@ from neuroflyer.netx.sigma_delta import MODELS
 
 
 def check_metadata(net: NetxNetwork, meta: SdnnMetadata, path: str | Path) -> None:
-    """Raise ``NetxError`` unless ``meta`` describes ``net`` and the environment's observation and action.
+    """Raise ``NetxError`` unless ``meta`` describes ``net``.
 
-    Checked: the sizes (metadata, network and environment agree), the input gain, the output scale and bias
-    (one finite entry per action, scales nonzero), ``steps_per_control`` (an integer >= 1), thresholds, the
-    fixed-point exponents the code is written for, and the SigmaDelta model's name.
+    Checked: the sizes (metadata and network agree), the host codec (``HostCodec.check``: gain, output scale
+    and bias, K, ramp, saturation, dither), thresholds, the fixed-point exponents the code is written for, and
+    the SigmaDelta model's name.
     """
-    from neuroflyer.envs import ACTION_DIM, OBS_DIM
-
     where = f"{path}: neuroflyer metadata"
-    for name, env_size, what in (("obs_dim", OBS_DIM, "observation"), ("action_dim", ACTION_DIM, "action")):
-        value = getattr(meta, name)
-        if not _is_int(value) or value != env_size:
-            raise NetxError(
-                f"{where} says {name}={value}, but the environment's {what} has {env_size} entries"
-            )
+    for name in ("obs_dim", "action_dim"):
+        if not _is_int(getattr(meta, name)) or getattr(meta, name) < 1:
+            raise NetxError(f"{where}: {name} must be an integer >= 1, got {getattr(meta, name)}")
     require_shape(net, meta.obs_dim, meta.action_dim)
-    if not (_is_number(meta.input_gain) and meta.input_gain > 0):
-        raise NetxError(f"{where}: input_gain must be a positive number, got {meta.input_gain}")
-    for name in ("output_scale", "output_bias"):
-        value = np.asarray(getattr(meta, name), dtype=np.float64)
-        if value.shape != (meta.action_dim,):
-            raise NetxError(f"{where}: {name} has shape {value.shape}, expected ({meta.action_dim},)")
-        if not np.isfinite(value).all():
-            raise NetxError(f"{where}: {name} is not finite: {value.tolist()}")
-    if (np.asarray(meta.output_scale) == 0).any():
-        raise NetxError(f"{where}: output_scale has a zero entry: {np.asarray(meta.output_scale).tolist()}")
-    if not _is_int(meta.steps_per_control) or meta.steps_per_control < 1:
-        raise NetxError(f"{where}: steps_per_control must be an integer >= 1, got {meta.steps_per_control}")
-    for name in ("threshold", "input_threshold", "obs_limit", "dither"):
+    meta.codec.check(meta.obs_dim, meta.action_dim, where)
+    for name in ("threshold", "input_threshold"):
         value = getattr(meta, name)
         if not (_is_number(value) and value >= 0):
             raise NetxError(f"{where}: {name} must be a number >= 0, got {value}")
@@ -62,6 +46,19 @@ def check_metadata(net: NetxNetwork, meta: SdnnMetadata, path: str | Path) -> No
         raise NetxError(f"{where}: unknown sigma_delta_model {meta.sigma_delta_model!r}")
 
 
+def check_environment(meta: SdnnMetadata, path: str | Path) -> None:
+    """Raise ``NetxError`` unless the file's observation and action are the Astrobee environment's."""
+    from neuroflyer.envs import ACTION_DIM, OBS_DIM
+
+    for name, env_size, what in (("obs_dim", OBS_DIM, "observation"), ("action_dim", ACTION_DIM, "action")):
+        value = getattr(meta, name)
+        if value != env_size:
+            raise NetxError(
+                f"{path}: neuroflyer metadata says {name}={value}, but the environment's {what} has {env_size} "
+                "entries"
+            )
+
+
 def load_any(path: str | Path) -> tuple[NetxNetwork, SdnnMetadata | None]:
     """Any netx SDNN file the emulator models: its network, and its metadata (checked) where it has some."""
     net = load_network(path)
@@ -72,7 +69,8 @@ def load_any(path: str | Path) -> tuple[NetxNetwork, SdnnMetadata | None]:
 
 
 def load_actor(path: str | Path) -> tuple[NetxNetwork, SdnnMetadata]:
-    """A converted actor's file, checked for flying: the network, and its metadata (required).
+    """A converted actor's file, checked for flying in the environment: the network, and its metadata
+    (required).
 
     Raises:
         NetxError: missing, non-HDF5 or unsupported file, no neuroflyer metadata, metadata that does not fit
@@ -87,6 +85,7 @@ def load_actor(path: str | Path) -> tuple[NetxNetwork, SdnnMetadata]:
             f"{path}: no neuroflyer metadata (input gain, output scale and bias); export the file with "
             "`neuroflyer export`"
         )
+    check_environment(meta, path)
     if net.layers[0].neuron != DELTA:
         raise NetxError(f"{path}: layer 0 is not an SDNN Input (Delta) block; observations cannot be fed")
     return net, meta

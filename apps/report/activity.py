@@ -32,7 +32,6 @@ def sdnn_activity(
             much as the replay itself).
     """
     from neuroflyer.apps.controllers import EmulatorController
-    from neuroflyer.netx import fixed_point as fp
 
     em = EmulatorController(_net(net_path), 1, steps_per_control).emulator
     em.reset()
@@ -51,7 +50,7 @@ def sdnn_activity(
             tot_msg = round(float(counts.messages.sum()) * counts.inferences)
             synops[t * k + j], messages[t * k + j] = tot_syn - prev_syn, tot_msg - prev_msg
             prev_syn, prev_msg = tot_syn, tot_msg
-        replayed[t] = fp.dequantize_action(y, em.meta)[0]
+        replayed[t] = em.meta.codec.decode(y)[0]
     counts = em.counts()  # means over every Lava step since the reset
     neurons = int(sum(layer.n_out for layer in em.net.layers))
     return {

@@ -192,7 +192,7 @@ class _Flight:
 
     @staticmethod
     def _k(controller) -> int:
-        return int(controller.emulator.meta.steps_per_control)
+        return int(controller.emulator.meta.codec.steps_per_control)
 
     # ------------------------------------------------------------------ Lava backends
     def _fly_lava(self, job: FlightJob, seed: int) -> None:

@@ -26,8 +26,7 @@ import torch
 from torch import nn
 
 from neuroflyer.netx import fixed_point as fp
-from neuroflyer.netx.dither import dither_offset
-from neuroflyer.netx.startup_ramp import preroll_steps, ramp_factor
+from neuroflyer.netx.host import HostCodec
 
 MSG = float(1 << fp.MESSAGE_EXP)
 """Graded spikes are multiples of 2**-12 in float units."""
@@ -47,29 +46,10 @@ class ChipParams:
     """vThMant of each hidden SigmaDelta layer."""
     input_vth_mant: int
     """vThMant of the input Delta layer."""
-    input_gain: float
-    """The network sees input_gain * obs."""
-    output_scale: np.ndarray
-    """Per-action output scale, undone on the host."""
-    output_bias: np.ndarray
-    """Per-action bias added on the host."""
-    steps_per_control: int = 4
-    """K, Lava steps per control step."""
-    ramp_steps: int = 0
-    """Start-up ramp length in Lava steps (0: none)."""
-    preroll: bool = False
-    """The ramp comes before the first control step (``netx.startup_ramp.preroll_steps``)."""
-    obs_limit: float = 0.0
-    """The host's saturation of |obs| before the gain (0: only the input neuron's 12-bit point)."""
-    dither: float = 0.0
-    """Amplitude of the host's dither (``netx.dither``); 0: none."""
+    codec: HostCodec
+    """The host's settings (``netx.host``); its output bias is learnt."""
     extra: dict = field(default_factory=dict)
     """Anything else carried through unchanged (metadata fields)."""
-
-    @property
-    def preroll_steps(self) -> int:
-        """Lava steps fed before the first control step (``netx.startup_ramp.preroll_steps``)."""
-        return preroll_steps(self.ramp_steps, self.preroll)
 
 
 def _ste(x: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
@@ -85,18 +65,18 @@ def quantize_8bit(w: torch.Tensor) -> torch.Tensor:
 
 
 def dithered(obs: np.ndarray, p: ChipParams) -> np.ndarray:
-    """(B, C, 12) observations per control step with the host's dither added (``netx.dither``)."""
-    return np.asarray(obs, dtype=np.float64) + dither_offset(np.arange(obs.shape[1]), p.dither)[None]
+    """(B, C, n) observations per control step with the host's dither added (``netx.host``)."""
+    return np.asarray(obs, dtype=np.float64) + p.codec.dither_offset(np.arange(obs.shape[1]))
 
 
 def quantized_inputs(obs: np.ndarray, p: ChipParams) -> np.ndarray:
-    """(B, C, 12) observations per control step -> (B, P + C*K, 12) input integers per Lava step (as floats),
-    as the host feeds them: the pre-roll's P steps first (``netx.startup_ramp``), dithered, saturated, ramped
-    and quantized (``fixed_point.quantize_observation``)."""
-    obs = np.repeat(dithered(obs, p), p.steps_per_control, axis=1)
-    obs = np.concatenate([np.repeat(obs[:, :1], p.preroll_steps, axis=1), obs], axis=1)
-    ramp = ramp_factor(np.arange(1, obs.shape[1] + 1), p.ramp_steps)[None, :, None]  # netx.startup_ramp
-    q, _ = fp.quantize_observation(obs, input_gain=p.input_gain, obs_limit=p.obs_limit, ramp=ramp)
+    """(B, C, n) observations per control step -> (B, P + C*K, n) input integers per Lava step (as floats),
+    as the host feeds them: each control step's held K times, the first's P more before them, each encoded by
+    the host codec at its Lava step (``netx.host.HostCodec.encode``)."""
+    codec = p.codec
+    obs = np.repeat(np.asarray(obs, dtype=np.float64), codec.steps_per_control, axis=1)
+    obs = np.concatenate([np.repeat(obs[:, :1], codec.preroll_steps, axis=1), obs], axis=1)
+    q, _ = codec.encode(obs, np.arange(1, obs.shape[1] + 1))
     return q.astype(np.float64)
 
 
@@ -112,8 +92,8 @@ class ChipSdnn(nn.Module):
         mants = [*p.vth_mant]
         self.thresholds = nn.Parameter(torch.tensor(mants, dtype=f64) / fp.WEIGHT_SCALE)
         self.thresholds.requires_grad_(learn_thresholds)
-        self.output_bias = nn.Parameter(torch.tensor(p.output_bias, dtype=f64))
-        self.register_buffer("output_scale", torch.tensor(p.output_scale, dtype=f64))
+        self.output_bias = nn.Parameter(torch.tensor(p.codec.output_bias, dtype=f64))
+        self.register_buffer("output_scale", torch.tensor(p.codec.output_scale, dtype=f64))
 
     # ------------------------------------------------------------------ the exported values
     def q_weights(self) -> list[torch.Tensor]:
@@ -138,14 +118,7 @@ class ChipSdnn(nn.Module):
                 biases=[b.numpy().copy() for b in self.q_biases()],
                 vth_mant=self.vth_mant(),
                 input_vth_mant=self.p.input_vth_mant,
-                input_gain=self.p.input_gain,
-                output_scale=self.p.output_scale.copy(),
-                output_bias=self.output_bias.detach().numpy().copy(),
-                steps_per_control=self.p.steps_per_control,
-                ramp_steps=self.p.ramp_steps,
-                preroll=self.p.preroll,
-                obs_limit=self.p.obs_limit,
-                dither=self.p.dither,
+                codec=self.p.codec.replace(output_bias=self.output_bias.detach().numpy().copy()),
                 extra=dict(self.p.extra),
             )
 
@@ -223,8 +196,7 @@ class ChipSdnn(nn.Module):
             msgs.append(torch.diff(recon, dim=1, prepend=torch.zeros_like(recon[:, :1])))
         y = _delayed(recon) @ ws[-1].T
         y = _ste(y, ys_x)  # equal up to float rounding; the exact value keeps the forward bit-exact
-        k = self.p.steps_per_control
-        y_ctrl = y[:, self.p.preroll_steps + k - 1 :: k]
+        y_ctrl = y[:, self.p.codec.readout()]
         actions = torch.clamp(y_ctrl / self.output_scale + self.output_bias, -1.0, 1.0)
         return {"y": y, "actions": actions, "acts": acts, "msgs": msgs}
 

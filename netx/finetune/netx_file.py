@@ -15,7 +15,7 @@ import numpy as np
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.finetune.chip_model import ChipParams
-from neuroflyer.netx.metadata import SdnnMetadata, open_netx, read_metadata, write_metadata
+from neuroflyer.netx.metadata import SdnnMetadata, open_netx, read_metadata
 
 
 def read_params(path: str | Path) -> tuple[ChipParams, SdnnMetadata]:
@@ -37,20 +37,13 @@ def read_params(path: str | Path) -> tuple[ChipParams, SdnnMetadata]:
         biases=biases,
         vth_mant=vth,
         input_vth_mant=vth_in,
-        input_gain=float(meta.input_gain),
-        output_scale=np.asarray(meta.output_scale, dtype=np.float64),
-        output_bias=np.asarray(meta.output_bias, dtype=np.float64),
-        steps_per_control=int(meta.steps_per_control),
-        ramp_steps=int(meta.startup_ramp_steps),
-        preroll=bool(meta.startup_preroll),
-        obs_limit=float(meta.obs_limit),
-        dither=float(meta.dither),
+        codec=meta.codec,
     )
     return params, meta
 
 
 def write_params(params: ChipParams, meta: SdnnMetadata, path: str | Path, **changes) -> SdnnMetadata:
-    """Write ``params`` as a netx file with ``meta`` updated to them (thresholds, output bias, K) and to
+    """Write ``params`` as a netx file with ``meta`` updated to them (thresholds, host codec) and to
     ``changes`` (other metadata fields, e.g. the report)."""
     from neuroflyer.netx.convert import build_blocks, export_blocks
 
@@ -66,8 +59,7 @@ def write_params(params: ChipParams, meta: SdnnMetadata, path: str | Path, **cha
         threshold=params.vth_mant[0] / fp.WEIGHT_SCALE,
         hidden_thresholds=tuple(m / fp.WEIGHT_SCALE for m in params.vth_mant),
         input_threshold=params.input_vth_mant / fp.WEIGHT_SCALE,
-        output_bias=np.asarray(params.output_bias, dtype=np.float64).copy(),
-        steps_per_control=int(params.steps_per_control),
+        codec=params.codec,
         **changes,
     )
     export_blocks(blocks, path, meta)
@@ -76,9 +68,3 @@ def write_params(params: ChipParams, meta: SdnnMetadata, path: str | Path, **cha
     if written != list(params.vth_mant):
         raise NetxError(f"{path}: wrote vThMant {written}, meant {params.vth_mant}")
     return meta
-
-
-def rewrite_metadata(path: str | Path, meta: SdnnMetadata) -> None:
-    """Replace the metadata of an existing file."""
-    with h5py.File(path, "r+") as h5:
-        write_metadata(h5, meta)

@@ -33,22 +33,14 @@ def network_of(params: ChipParams) -> NetxNetwork:
 
 
 def metadata_of(params: ChipParams) -> SdnnMetadata:
-    """The host side of ``params`` as a file's metadata (what ``Emulator.act`` feeds and decodes with)."""
-    n_out, n_in = params.weights[-1].shape[0], params.weights[0].shape[1]
+    """The network sizes and thresholds of ``params`` with its host codec (what ``Emulator.act`` needs)."""
     return SdnnMetadata(
-        obs_dim=n_in,
-        action_dim=n_out,
-        input_gain=params.input_gain,
-        output_scale=np.asarray(params.output_scale, dtype=np.float64),
-        output_bias=np.asarray(params.output_bias, dtype=np.float64),
+        obs_dim=params.weights[0].shape[1],
+        action_dim=params.weights[-1].shape[0],
         layer_scales=tuple(1.0 for _ in params.biases),  # informational only; the file's own are kept
         threshold=params.vth_mant[0] / fp.WEIGHT_SCALE,
         input_threshold=params.input_vth_mant / fp.WEIGHT_SCALE,
-        steps_per_control=int(params.steps_per_control),
-        startup_ramp_steps=int(params.ramp_steps),
-        startup_preroll=bool(params.preroll),
-        obs_limit=float(params.obs_limit),
-        dither=float(params.dither),
+        codec=params.codec,
         hidden_thresholds=tuple(m / fp.WEIGHT_SCALE for m in params.vth_mant),
     )
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from types import SimpleNamespace
-
 import numpy as np
 from lava.magma.core.decorator import implements, requires
 from lava.magma.core.model.py.model import PyLoihiProcessModel
@@ -28,15 +26,12 @@ class PyDequantizeModel(PyLoihiProcessModel):
 
     def __init__(self, proc_params) -> None:
         super().__init__(proc_params)
-        # action_from_output reads only these two fields of the file's metadata.
-        self.meta = SimpleNamespace(
-            output_scale=proc_params["output_scale"], output_bias=proc_params["output_bias"]
-        )
+        self.codec = proc_params["codec"]
         self.chip_words = proc_params["sign_extend"]
 
     def run_spk(self) -> None:
         y = fp.output_to_float(self.inp.recv(), chip_words=self.chip_words)
         self.overflow[0] += int(np.count_nonzero((y < -fp.STATE_LIMIT) | (y >= fp.STATE_LIMIT)))
-        action = fp.action_from_output(y, self.meta)
+        action = self.codec.action(y)
         self.saturated[0] += int(np.count_nonzero(np.abs(action) >= 1.0))
         self.out.send(action)

@@ -11,7 +11,7 @@ from lava.magma.core.process.variable import Var
 class Dequantize(AbstractProcess):
     """Decode the final Sigma layer's state into actions in [-1, 1].
 
-    Dynamics per Lava time step (``neuroflyer.netx.fixed_point.dequantize_action``)::
+    Dynamics per Lava time step (``neuroflyer.netx.host.HostCodec.decode``)::
 
         y = inp.recv() / 2**18                      # int, y * 2**18; on Loihi 2, whose output words are
                                                     # unsigned 24 bit, sign-extended first: lava-dl's
@@ -23,37 +23,26 @@ class Dequantize(AbstractProcess):
 
     Parameters
     ----------
-    shape : tuple
-        Action shape, (6,).
-    output_scale : array
-        Per-action factor of the exported output layer (the netx file's metadata).
-    output_bias : array
-        Per-action bias of the actor's last Linear (netx's Sigma layer has none).
+    codec : HostCodec
+        The netx file's host settings (``SdnnMetadata.codec``): the output scale and bias; the action shape
+        is the output scale's.
     sign_extend : bool
         Sign-extend 24-bit words first (outputs read back from Loihi 2).
     """
 
-    def __init__(
-        self,
-        *,
-        shape: tuple[int, ...] = (6,),
-        output_scale: np.ndarray,
-        output_bias: np.ndarray,
-        sign_extend: bool = False,
-        name: str | None = None,
-    ) -> None:
-        scale = np.broadcast_to(np.asarray(output_scale, dtype=np.float64), shape).copy()
-        bias = np.broadcast_to(np.asarray(output_bias, dtype=np.float64), shape).copy()
+    def __init__(self, *, codec, sign_extend: bool = False, name: str | None = None) -> None:
+        scale, bias = codec.output_scale, codec.output_bias
         if not (np.isfinite(scale).all() and np.isfinite(bias).all()) or (scale == 0).any():
             raise ValueError(f"output_scale {scale} / output_bias {bias} must be finite, the scale nonzero")
+        if scale.shape != bias.shape:
+            raise ValueError(f"output_scale {scale.shape} and output_bias {bias.shape} differ in shape")
         if sign_extend:
             # lava-dl's decoder, imported here so the forked model process inherits it instead of importing it.
             from neuroflyer.netx.fixed_point import chip_dequantizer
 
             chip_dequantizer()
-        super().__init__(
-            shape=tuple(shape), output_scale=scale, output_bias=bias, sign_extend=bool(sign_extend), name=name
-        )
+        shape = scale.shape
+        super().__init__(shape=shape, codec=codec, sign_extend=bool(sign_extend), name=name)
         self.inp = InPort(shape=shape)
         self.out = OutPort(shape=shape)
         self.saturated = Var(shape=(1,), init=0)

@@ -49,7 +49,7 @@ class MujocoEnv(AbstractProcess):
         Override the fields of ``env_cfg`` of the same names (``task`` sets ``env_cfg.task.name``).
     preroll_steps : int
         Lava steps before the first control step's K (the start-up ramp's, pre-rolled:
-        ``neuroflyer.netx.startup_ramp``), in which the robot waits at rest; 0: none.
+        ``neuroflyer.netx.host``), in which the robot waits at rest; 0: none.
     record_path : str, optional
         A ``.npy`` file of ``episode_length`` ``STEP_DTYPE`` rows made with
         ``neuroflyer.envs.episode.new_record_file``, into which the model writes each control step's row. It

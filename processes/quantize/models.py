@@ -10,9 +10,6 @@ from lava.magma.core.model.py.type import LavaPyType
 from lava.magma.core.resources import CPU
 from lava.magma.core.sync.protocols.loihi_protocol import LoihiProtocol
 
-from neuroflyer.netx import fixed_point as fp
-from neuroflyer.netx.dither import dither_offset
-from neuroflyer.netx.startup_ramp import control_step_of, ramp_factor
 from neuroflyer.processes.quantize.process import Quantize
 
 
@@ -30,14 +27,9 @@ class PyQuantizeModel(PyLoihiProcessModel):
 
     def __init__(self, proc_params) -> None:
         super().__init__(proc_params)
-        self.gain = proc_params["input_gain"]
-        self.obs_limit = proc_params["obs_limit"]
-        self.dither = proc_params["dither"]
-        self.steps_per_control = proc_params["steps_per_control"]
+        self.codec = proc_params["codec"]
         self.delta_encode = proc_params["delta_encode"]
         self.vth = np.int32(proc_params["vth"])
-        self.ramp_steps = proc_params["ramp_steps"]
-        self.preroll = proc_params["preroll_steps"]
 
     def run_spk(self) -> None:
         x = self.inp.recv()
@@ -46,15 +38,11 @@ class PyQuantizeModel(PyLoihiProcessModel):
                 f"non-finite observation at Lava step {self.time_step}: entries "
                 f"{np.flatnonzero(~np.isfinite(x)).tolist()} of {np.array2string(x, precision=3)}"
             )
-        if self.dither:  # one episode per run: t counts from 1
-            c = control_step_of(self.time_step, self.steps_per_control, self.preroll)
-            x = x + dither_offset(c, self.dither)
-        ramp = ramp_factor(self.time_step, self.ramp_steps)  # one episode per run: t counts from 1
-        q, n_sat = fp.quantize_observation(x, input_gain=self.gain, obs_limit=self.obs_limit, ramp=ramp)
+        q, n_sat = self.codec.encode(x, self.time_step)  # one episode per run: t counts from 1
         self.saturated[0] += n_sat
         if not self.delta_encode:
             self.out.send(q)
             return
-        message, self.act, self.residue, n_msg = fp.delta_encode(q, self.act, self.residue, self.vth)
+        message, self.act, self.residue, n_msg = self.codec.delta_encode(q, self.act, self.residue, self.vth)
         self.messages_saturated[0] += n_msg
         self.out.send(message)

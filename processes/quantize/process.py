@@ -8,22 +8,17 @@ from lava.magma.core.process.variable import Var
 
 
 class Quantize(AbstractProcess):
-    """Scale, round and saturate observations for the input Delta neuron, or delta-encode them on the host.
+    """The host codec's encoding of observations for the input Delta neuron, or Delta-encoded on the host.
 
-    Dynamics per Lava time step (``neuroflyer.netx.fixed_point.quantize_observation``)::
+    Dynamics per Lava time step t = 1, 2, ... (one episode per run; ``neuroflyer.netx.host.HostCodec``)::
 
         x = inp.recv()                              # float observation; non-finite values raise
-        x = x + dither * (-1)**c * DITHER_SIGNS     # the host's dither at control step c = max(t - 1 - P, 0) // K
-        saturated += count(|x| > obs_limit)         # counted, then (where obs_limit > 0)
-        x = clip(x, +-obs_limit)                    # the host's saturation, before the gain
-        x = x * min(1, t / ramp_steps)              # start-up ramp at Lava step t (1-based), if any
-        q = round(input_gain * x * 2**6)            # the units of the Delta neuron's a_in
-        saturated += count(|q| > INPUT_INT_LIMIT)   # counted, then
-        q = clip(q, +-INPUT_INT_LIMIT)              # 2047 keeps (q << 12) inside Loihi 2's 24-bit state
+        q, n = codec.encode(x, t)                   # dither, saturation, ramp, gain, rounding, 12-bit clip
+        saturated += n
 
     With ``delta_encode`` (Loihi 2, where netx's Input block is skipped and the first Dense receives graded
     spikes from the host) the model then runs the Input block's Delta neuron itself, the arithmetic of lava
-    0.10.0's ``PyDeltaModelFixed`` (state_exp = spike_exp = 6), with Loihi 2's 16-bit messages
+    0.10.0's ``PyDeltaModelFixed`` (state_exp = spike_exp = 6), with messages of ``codec.message_bits``
     (``neuroflyer.netx.fixed_point.delta_encode``)::
 
         a       = q << 12
@@ -39,52 +34,27 @@ class Quantize(AbstractProcess):
 
     Parameters
     ----------
+    codec : HostCodec
+        The netx file's host settings (``SdnnMetadata.codec``).
     shape : tuple
-        Observation shape, (12,).
-    input_gain : float
-        The network sees input_gain * obs (the netx file's metadata).
-    dither : float
-        Amplitude of the host's dither (``neuroflyer.netx.dither``); 0: none.
-    steps_per_control : int
-        K, Lava steps per control step (the dither flips once per control step).
-    obs_limit : float
-        The host saturates |obs| here before the gain (the netx file's metadata); 0: only at the input
-        neuron's 12-bit point.
+        Observation shape, (obs_dim,).
     delta_encode : bool
         Send Delta-encoded graded spikes instead of q.
     vth : int
         The Input block's threshold in state units (vThMant << 12); used with ``delta_encode``.
-    ramp_steps : int
-        Start-up ramp length in Lava steps (``neuroflyer.netx.startup_ramp``); 0: none.
-    preroll_steps : int
-        P, Lava steps before the first control step (the ramp's, pre-rolled); they belong to control step 0.
     """
 
     def __init__(
         self,
         *,
-        shape: tuple[int, ...] = (12,),
-        input_gain: float,
-        obs_limit: float = 0.0,
-        dither: float = 0.0,
-        steps_per_control: int = 1,
+        codec,
+        shape: tuple[int, ...],
         delta_encode: bool = False,
         vth: int = 0,
-        ramp_steps: int = 0,
-        preroll_steps: int = 0,
         name: str | None = None,
     ) -> None:
         super().__init__(
-            shape=tuple(shape),
-            input_gain=float(input_gain),
-            obs_limit=float(obs_limit),
-            dither=float(dither),
-            steps_per_control=int(steps_per_control),
-            delta_encode=bool(delta_encode),
-            vth=int(vth),
-            ramp_steps=int(ramp_steps),
-            preroll_steps=int(preroll_steps),
-            name=name,
+            shape=tuple(shape), codec=codec, delta_encode=bool(delta_encode), vth=int(vth), name=name
         )
         self.inp = InPort(shape=shape)
         self.out = OutPort(shape=shape)
@@ -95,7 +65,7 @@ class Quantize(AbstractProcess):
         self.residue = Var(shape=shape, init=0)
         """Delta encoder: change not yet sent (state units)."""
         self.messages_saturated = Var(shape=(1,), init=0)
-        """Delta encoder: messages beyond 16 bits, saturated there (the rest is kept in the residue)."""
+        """Delta encoder: messages beyond their width, saturated there (the rest is kept in the residue)."""
 
     @property
     def shape(self) -> tuple[int, ...]:

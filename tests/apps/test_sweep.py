@@ -41,11 +41,11 @@ def test_operations_grow_as_the_threshold_falls(tmp_path, calibration, capsys):
     from neuroflyer.netx.metadata import read_metadata
 
     meta = read_metadata(plain["file"])
-    assert meta.startup_ramp_steps == 0 and meta.input_threshold == meta.threshold
-    assert not meta.startup_preroll and meta.dither == 0
+    assert meta.codec.ramp_steps == 0 and meta.input_threshold == meta.threshold
+    assert not meta.codec.preroll and meta.codec.dither == 0
     levered = read_metadata(points[1]["file"])  # 0.1 with the levers: the pre-rolled ramp, the default dither
-    assert levered.startup_preroll and levered.startup_ramp_steps == 8
-    assert levered.dither == pytest.approx(0.0035)
+    assert levered.codec.preroll and levered.codec.ramp_steps == 8
+    assert levered.codec.dither == pytest.approx(0.0035)
     assert [p["threshold"] for p in points] == [0.4, 0.1, 0.0, [0.0, 0.1]]
     assert [p["vth_mant"] for p in points] == [[25, 25], [6, 6], [0, 0], [0, 6]]
     ops = [p["synops_fraction"] for p in points]

@@ -4,17 +4,7 @@ PD-like torque swing, not cancel."""
 import numpy as np
 import pytest
 
-from neuroflyer.envs import OBS_DIM
-from neuroflyer.netx.dither import DITHER_SIGNS, dither_offset
-
-
-def test_dither_flips_every_control_step_and_has_zero_mean():
-    d = dither_offset(np.arange(6), 0.002)
-    assert d.shape == (6, OBS_DIM)
-    np.testing.assert_array_equal(d[0], 0.002 * DITHER_SIGNS)
-    np.testing.assert_array_equal(d[1], -d[0])
-    np.testing.assert_array_equal(d[0] + d[1], np.zeros(OBS_DIM))
-    assert not dither_offset(np.arange(3), 0.0).any()
+from neuroflyer.netx.dither import DITHER_SIGNS
 
 
 def test_attitude_and_rate_dithers_push_a_pd_torque_the_same_way_and_translation_is_left_alone():

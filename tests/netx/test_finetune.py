@@ -9,11 +9,12 @@ import torch
 
 from neuroflyer.envs import OBS_DIM
 from neuroflyer.netx import fixed_point as fp
-from neuroflyer.netx.dither import dither_offset
+from neuroflyer.netx.dither import DITHER_SIGNS
 from neuroflyer.netx.finetune.chip_model import ChipParams, ChipSdnn, quantized_inputs
 from neuroflyer.netx.finetune.netx_file import read_params, write_params
 from neuroflyer.netx.finetune.rollouts import ChipController, fly_sdnn, observation_batch
 from neuroflyer.netx.finetune.train import FinetuneConfig, finetune, validation_score
+from neuroflyer.netx.host import HostCodec
 from neuroflyer.netx.metadata import SdnnMetadata
 
 GAIN = fp.INPUT_INT_LIMIT / (fp.WEIGHT_SCALE * 2.0)
@@ -53,13 +54,16 @@ def coarse(actor):
         biases=q[3:],
         vth_mant=[6, 6],
         input_vth_mant=0,
-        input_gain=GAIN,
-        output_scale=scales.output,
-        output_bias=b[-1] + OFFSET,
-        steps_per_control=4,
-        ramp_steps=16,
-        obs_limit=OBS_LIMIT,
-        dither=DITHER,
+        codec=HostCodec(
+            input_gain=GAIN,
+            output_scale=scales.output,
+            output_bias=b[-1] + OFFSET,
+            steps_per_control=4,
+            ramp_steps=16,
+            obs_limit=OBS_LIMIT,
+            dither=DITHER,
+            dither_signs=DITHER_SIGNS,
+        ),
     )
 
 
@@ -67,24 +71,17 @@ def _meta(p: ChipParams) -> SdnnMetadata:
     return SdnnMetadata(
         obs_dim=OBS_DIM,
         action_dim=6,
-        input_gain=p.input_gain,
-        output_scale=p.output_scale,
-        output_bias=p.output_bias,
         layer_scales=(1.0, 1.0),
         threshold=p.vth_mant[0] / 64,
         input_threshold=0.0,
-        steps_per_control=p.steps_per_control,
-        startup_ramp_steps=p.ramp_steps,
-        startup_preroll=p.preroll,
-        obs_limit=p.obs_limit,
-        dither=p.dither,
+        codec=p.codec,
         sigma_delta_model="chip",
     )
 
 
 @pytest.mark.parametrize("preroll", [False, True], ids=["ramp-in-episode", "pre-rolled"])
 def test_torch_chip_model_flies_exactly_as_the_emulator(coarse, preroll):
-    coarse = dataclasses.replace(coarse, preroll=preroll)
+    coarse = dataclasses.replace(coarse, codec=coarse.codec.replace(preroll=preroll))
     episodes, ctl = fly_sdnn(coarse, "random", [300001, 300002, 300003])
     obs = observation_batch(episodes)
     model = ChipSdnn(coarse)
@@ -101,7 +98,7 @@ def test_written_file_flies_as_the_chip_controller(coarse, tmp_path):
     path = tmp_path / "coarse.net"
     write_params(coarse, _meta(coarse), path)
     params, meta = read_params(path)
-    assert params.vth_mant == [6, 6] and meta.startup_ramp_steps == 16
+    assert params.vth_mant == [6, 6] and meta.codec.ramp_steps == 16 and params.codec.dither == DITHER
     emu = Emulator.from_file(path, batch=2, sigma_delta="chip")
     ctl = ChipController(coarse, 2)
     ctl.reset()
@@ -133,7 +130,7 @@ def test_finetuned_file_runs_in_netx_exactly_as_emulated(tuned, tmp_path):
     path = tmp_path / "tuned.net"
     write_params(tuned.params, _meta(tuned.params), path)
     obs = np.repeat(np.random.default_rng(1).normal(0, 0.3, (10, OBS_DIM)), 4, axis=0)
-    x, _ = fp.quantize_observation(obs, input_gain=GAIN)
+    x, _ = tuned.params.codec.replace(obs_limit=0.0).quantize(obs)
     emulated = Emulator.from_file(path, sigma_delta="chip").run(x)
     lava = run_in_lava(path, x, sigma_delta="chip").outputs
     assert np.abs(emulated).max() > 0
@@ -157,7 +154,6 @@ def test_the_ann_labels_the_dithered_observation_the_sdnn_is_fed(actor, coarse, 
     cfg = FinetuneConfig(rounds=1, episodes=1, epochs=1, batch=1, validation=1, seed0=20000)
     finetune(actor, coarse, cfg, progress=lambda s: None)
     offsets = labelled[0] - fed[0]
-    assert coarse.dither > 0 and np.abs(offsets).max() == pytest.approx(coarse.dither)
-    np.testing.assert_allclose(
-        offsets, np.broadcast_to(dither_offset(np.arange(fed[0].shape[1]), DITHER), fed[0].shape)
-    )
+    assert np.abs(offsets).max() == pytest.approx(DITHER)
+    flips = np.where(np.arange(fed[0].shape[1]) % 2, -1.0, 1.0)[:, None]
+    np.testing.assert_allclose(offsets, np.broadcast_to(DITHER * flips * DITHER_SIGNS, fed[0].shape))

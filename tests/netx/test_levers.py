@@ -7,13 +7,11 @@ import torch
 
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.convert import ConversionConfig, actor_parameters, convert_actor
-from neuroflyer.netx.dither import dither_offset
 from neuroflyer.netx.emulator import Emulator
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.neuron_scales import neuron_scales
 from neuroflyer.netx.output_trim import TRIM_CONTROL_STEPS
 from neuroflyer.netx.rescale import scaled_float_actions
-from neuroflyer.netx.startup_ramp import ramp_factor
 
 LEVERS = ConversionConfig(
     threshold=0.1,
@@ -37,24 +35,23 @@ def test_per_layer_thresholds_and_ramp_are_in_the_file(levered):
     emu = Emulator.from_file(levered.path, sigma_delta="chip")
     assert [layer.vth_mant for layer in emu.net.layers] == [0, 3, 5, 0]
     assert levered.meta.hidden_thresholds == (3 / 64, 5 / 64)
-    assert levered.meta.startup_ramp_steps == 8 and levered.meta.chip_unverified == ""
-    assert levered.meta.input_gain == pytest.approx(fp.INPUT_INT_LIMIT / (fp.WEIGHT_SCALE * 2.0))
+    assert levered.meta.codec.ramp_steps == 8 and levered.meta.chip_unverified == ""
+    assert levered.meta.codec.input_gain == pytest.approx(fp.INPUT_INT_LIMIT / (fp.WEIGHT_SCALE * 2.0))
 
 
 def test_the_emulator_ramps_the_first_observation(levered):
     ref = Emulator.from_file(levered.path, sigma_delta="chip")
     obs = np.full((1, 12), 0.5)
-    k = levered.meta.steps_per_control
+    codec = levered.meta.codec
+    k = codec.steps_per_control
     expected = []
     for t in range(1, 3 * k + 1):  # the ramp (8 Lava steps) and a control step after it
-        x, _ = fp.quantize_observation(obs * ramp_factor(t, 8), levered.meta)
+        x, _ = codec.quantize(obs, min(1.0, t / 8))
         expected.append(ref.step(x))
     emu = Emulator.from_file(levered.path, sigma_delta="chip")
     actions = [emu.act(obs) for _ in range(3)]
     for c in range(3):
-        np.testing.assert_array_equal(
-            actions[c], fp.dequantize_action(expected[(c + 1) * k - 1], levered.meta)
-        )
+        np.testing.assert_array_equal(actions[c], codec.decode(expected[(c + 1) * k - 1]))
     emu.reset(rows=[0])  # a robot restarted alone ramps again
     np.testing.assert_array_equal(emu.act(obs), actions[0])
 
@@ -65,18 +62,17 @@ def test_a_prerolled_ramp_comes_before_the_first_control_step(tmp_path, actor, c
     net = convert_actor(
         actor, calibration_obs, tmp_path / "pre.net", dataclasses.replace(LEVERS, preroll=True)
     )
-    assert net.meta.startup_preroll and net.meta.startup_ramp_steps == 8
-    k, obs = net.meta.steps_per_control, np.full((2, 12), 0.5)
+    codec = net.meta.codec
+    assert codec.preroll and codec.ramp_steps == 8
+    k, obs = codec.steps_per_control, np.full((2, 12), 0.5)
     ref = Emulator.from_file(net.path, batch=2, sigma_delta="chip")
-    offsets = [dither_offset(0, net.meta.dither)] * (8 + k) + [dither_offset(1, net.meta.dither)] * k
-    outputs = [
-        ref.step(fp.quantize_observation(obs + d, net.meta, ramp=ramp_factor(t, 8))[0])
-        for t, d in enumerate(offsets, start=1)
-    ]
+    d = codec.dither * codec.dither_signs
+    offsets = [d] * (8 + k) + [-d] * k
+    outputs = [ref.step(codec.quantize(obs + d, min(1.0, t / 8))[0]) for t, d in enumerate(offsets, start=1)]
     emu = Emulator.from_file(net.path, batch=2, sigma_delta="chip")
     first, second = emu.act(obs), emu.act(obs)  # 8 + K Lava steps, then K
-    np.testing.assert_array_equal(first, fp.dequantize_action(outputs[8 + k - 1], net.meta))
-    np.testing.assert_array_equal(second, fp.dequantize_action(outputs[8 + 2 * k - 1], net.meta))
+    np.testing.assert_array_equal(first, codec.decode(outputs[8 + k - 1]))
+    np.testing.assert_array_equal(second, codec.decode(outputs[8 + 2 * k - 1]))
     emu.reset(rows=[0])  # one robot cannot pre-roll while the other flies on
     with pytest.raises(NetxError, match="pre-rolled"):
         emu.act(obs)
@@ -87,8 +83,8 @@ def test_the_trim_makes_the_steady_action_at_the_goal_the_anns(levered, actor):
     zero = np.zeros((1, 12))
     for _ in range(60):
         emu.act(zero)
-    y = fp.output_to_float(emu.step(fp.quantize_observation(zero, levered.meta)[0]))
-    sdnn = y / levered.meta.output_scale + levered.meta.output_bias
+    y = fp.output_to_float(emu.step(levered.meta.codec.quantize(zero)[0]))
+    sdnn = y / levered.meta.codec.output_scale + levered.meta.codec.output_bias
     with torch.no_grad():
         ann = actor(torch.zeros(1, 12)).double().numpy()
     np.testing.assert_allclose(sdnn, ann, atol=1e-9)
@@ -100,7 +96,7 @@ def test_with_the_dither_the_trim_centres_the_two_phases_on_the_anns_action(tmp_
     conv = convert_actor(
         actor, calibration_obs, tmp_path / "dither.net", dataclasses.replace(LEVERS, dither=0.01)
     )
-    assert conv.meta.dither == 0.01
+    assert conv.meta.codec.dither == 0.01
     emu = Emulator.from_file(conv.path, sigma_delta="chip")
     zero = np.zeros((1, 12))
     for _ in range(TRIM_CONTROL_STEPS):
@@ -111,7 +107,9 @@ def test_with_the_dither_the_trim_centres_the_two_phases_on_the_anns_action(tmp_
         assert all(np.array_equal(x, inputs[0]) for x in inputs)  # held for the K steps of a control step
         phases.append((inputs[0], fp.output_to_float([emu.step(x) for x in inputs][-1])))
     assert not np.array_equal(phases[0][0], phases[1][0])  # the dither flipped
-    sdnn = np.mean([y for _, y in phases], axis=0) / conv.meta.output_scale + conv.meta.output_bias
+    sdnn = (
+        np.mean([y for _, y in phases], axis=0) / conv.meta.codec.output_scale + conv.meta.codec.output_bias
+    )
     with torch.no_grad():
         ann = actor(torch.zeros(1, 12)).double().numpy()
     np.testing.assert_allclose(sdnn, ann, atol=1e-9)
@@ -132,7 +130,9 @@ def test_a_gain_below_the_limits_own_saturates_on_the_host(tmp_path, actor, cali
 
     cfg = dataclasses.replace(LEVERS, obs_limit=1.0, input_gain=8.0, ramp_steps=0)
     conv = convert_actor(actor, calibration_obs, tmp_path / "host.net", cfg)
-    assert conv.meta.input_gain == 8.0 and conv.meta.obs_limit == 1.0  # the gain's own point would be 4.0
+    assert (
+        conv.meta.codec.input_gain == 8.0 and conv.meta.codec.obs_limit == 1.0
+    )  # the gain's own point would be 4.0
     emu = Emulator.from_file(conv.path, sigma_delta="chip")
     far, at_limit = np.full((1, 12), 3.0), np.full((1, 12), 1.0)
     np.testing.assert_array_equal(
@@ -146,7 +146,7 @@ def test_a_gain_below_the_limits_own_saturates_on_the_host(tmp_path, actor, cali
         tmp_path / "clipped.net",
         dataclasses.replace(cfg, obs_limit=None),
     )
-    np.testing.assert_array_equal(conv.meta.output_scale, clipped.meta.output_scale)
+    np.testing.assert_array_equal(conv.meta.codec.output_scale, clipped.meta.codec.output_scale)
 
 
 def test_bad_lever_values_are_refused():

@@ -34,11 +34,11 @@ def test_export_round_trip_netx_loads_the_file(exported):
     meta = read_metadata(exported.path)
     assert meta.sigma_delta_model == "chip" == meta.report["sigma_delta_model"]  # the default, recorded
     assert meta.source_sha256 == "ab" * 32
-    assert meta.steps_per_control == 4 and meta.threshold == 6 / 64 and meta.input_threshold == 6 / 64
-    np.testing.assert_allclose(meta.output_scale, exported.scales.output)
+    assert meta.codec.steps_per_control == 4 and meta.threshold == 6 / 64 and meta.input_threshold == 6 / 64
+    np.testing.assert_allclose(meta.codec.output_scale, exported.scales.output)
     assert meta.report["open_loop_action_error"] and meta.report["layers"][1]["name"] == "dense1"
     net_desc, meta2 = load_actor(exported.path)
-    assert meta2.input_gain == meta.input_gain and net_desc.n_in == 12
+    assert meta2.codec.input_gain == meta.codec.input_gain and net_desc.n_in == 12
 
 
 def test_rescaling_preserves_the_float_function(actor, calibration_obs):
@@ -70,8 +70,8 @@ def test_threshold_zero_sdnn_equals_the_quantized_float_network(exported, calibr
     with h5py.File(exported.path, "r") as h5:
         w = [h5[f"layer/{i}/weight"][()] / 64 for i in (1, 2, 3)]
         b = [h5[f"layer/{i}/bias"][()] / 64 for i in (1, 2)] + [np.zeros(6)]
-    u = np.round(calibration_obs * meta.input_gain * 64) / 64
-    expected = np.clip(float_layers(w, b, u)[-1] / meta.output_scale + meta.output_bias, -1, 1)
+    u = np.round(calibration_obs * meta.codec.input_gain * 64) / 64
+    expected = np.clip(float_layers(w, b, u)[-1] / meta.codec.output_scale + meta.codec.output_bias, -1, 1)
     corrected, _ = open_loop_actions(exported.path, meta, calibration_obs, "corrected", thresholds=(0, 0))
     stock, _ = open_loop_actions(exported.path, meta, calibration_obs, "chip", thresholds=(0, 0))
     assert np.abs(corrected - expected).max() < 0.02

@@ -2,7 +2,6 @@ import numpy as np
 import pytest
 from netx_helpers import needs_pilotnet, write_sdnn
 
-from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.emulator import Emulator
 from neuroflyer.netx.errors import NetxError
 
@@ -76,10 +75,10 @@ def test_act_holds_the_observation_for_steps_per_control(exported, calibration_o
     ref = Emulator.from_file(exported.path)
     for obs in calibration_obs[:20]:
         a = emu.act(obs[None])
-        x, _ = fp.quantize_observation(obs[None], meta)
-        for _ in range(meta.steps_per_control):
+        x, _ = meta.codec.quantize(obs[None])
+        for _ in range(meta.codec.steps_per_control):
             y = ref.step(x)
-        np.testing.assert_array_equal(a, fp.dequantize_action(y, meta))
+        np.testing.assert_array_equal(a, meta.codec.decode(y))
     assert emu.act(np.zeros((1, 12))).shape == (1, 6)
 
 
@@ -107,7 +106,7 @@ def test_reset_of_some_rows_restarts_only_those_robots(exported):
 def test_event_driven_small_batch_equals_dense_large_batch(exported, calibration_obs):
     """Batch 1 skips silent steps and gathers only sending rows; batch 16 does full matmuls: same integers."""
     meta = exported.meta
-    x, _ = fp.quantize_observation(np.repeat(calibration_obs[:60], 6, axis=0), meta)
+    x, _ = meta.codec.quantize(np.repeat(calibration_obs[:60], 6, axis=0))
     single = Emulator.from_file(exported.path)
     wide = Emulator.from_file(exported.path, batch=16)
     assert single._sparse and not wide._sparse

@@ -1,55 +1,6 @@
 import numpy as np
 
 from neuroflyer.netx import fixed_point as fp
-from neuroflyer.netx.metadata import SdnnMetadata
-
-
-def _meta(gain=2.0):
-    return SdnnMetadata(
-        obs_dim=2,
-        action_dim=2,
-        input_gain=gain,
-        output_scale=np.array([2.0, 0.5]),
-        output_bias=np.array([0.1, -0.2]),
-        layer_scales=(1.0,),
-        threshold=0.09375,
-        input_threshold=0.0,
-    )
-
-
-def test_quantize_rounds_scales_and_saturates():
-    x, n_sat = fp.quantize_observation(np.array([[0.01, -0.5], [100.0, -100.0]]), _meta(gain=2.0))
-    assert x.dtype == np.int32
-    assert x[0].tolist() == [1, -64]  # round(0.01 * 2 * 64) = 1, -0.5 * 128 = -64
-    assert x[1].tolist() == [fp.INPUT_INT_LIMIT, -fp.INPUT_INT_LIMIT]
-    assert n_sat == 2
-    # The saturation limit keeps the Delta neuron's state (a_in << 12) inside 24 bits.
-    assert (fp.INPUT_INT_LIMIT << 12) < (1 << 23) <= ((fp.INPUT_INT_LIMIT + 1) << 12)
-
-
-def test_the_hosts_saturation_clips_before_the_gain_and_old_files_quantize_as_before():
-    import dataclasses
-
-    obs = np.array([[0.3, -0.7], [1.2, -3.0], [50.0, -0.01]])
-    meta = dataclasses.replace(_meta(gain=2.0), obs_limit=1.0)
-    x, n_sat = fp.quantize_observation(obs, meta)
-    assert x.tolist() == [[38, -90], [128, -128], [128, -1]]  # round(clip(obs, +-1) * 128)
-    assert n_sat == 3
-    # A file that records the input neuron's own point (every file before the host's saturation) is unchanged.
-    own = dataclasses.replace(meta, obs_limit=fp.saturation_point(2.0))
-    for m in (own, _meta(gain=2.0)):
-        got = fp.quantize_observation(obs, m)
-        want = np.clip(np.rint(obs * 128), -fp.INPUT_INT_LIMIT, fp.INPUT_INT_LIMIT)
-        assert got[0].tolist() == want.tolist() and got[1] == 1
-    assert fp.saturation_point(2.0) * 2.0 * 64 == fp.INPUT_INT_LIMIT
-
-
-def test_dequantize_undoes_output_scale_and_adds_bias_then_clips():
-    meta = _meta()
-    y = np.array([[1 << 18, -(1 << 16)], [1 << 22, 0]])
-    a = fp.dequantize_action(y, meta)
-    np.testing.assert_allclose(a[0], [0.5 + 0.1, -0.5 - 0.2])
-    np.testing.assert_allclose(a[1], [1.0, -0.2])
 
 
 def sign_extend_24(x):

@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 from netx_helpers import PILOTNET, needs_pilotnet
 
-from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.emulator import Emulator
 from neuroflyer.netx.lava_run import run_in_lava
 from neuroflyer.netx.synthetic import episode_observations
@@ -15,7 +14,7 @@ def test_exported_actor_matches_lava_bit_for_bit(exported, sigma_delta):
     # Observations held 8 steps: long enough for the network to fall silent, so the emulator's no-op and
     # event-driven paths are exercised as well as the busy ones.
     obs = episode_observations(1, 12, seed=11)
-    x, _ = fp.quantize_observation(np.repeat(obs, 8, axis=0), exported.meta)
+    x, _ = exported.meta.codec.quantize(np.repeat(obs, 8, axis=0))
     lava = run_in_lava(exported.path, x, sigma_delta=sigma_delta)
     emulated = Emulator.from_file(exported.path, sigma_delta=sigma_delta).run(x)
     assert np.abs(lava.outputs).max() > 0
@@ -24,7 +23,7 @@ def test_exported_actor_matches_lava_bit_for_bit(exported, sigma_delta):
 
 def test_corrected_and_stock_models_differ(exported):
     obs = episode_observations(1, 20, seed=11)
-    x, _ = fp.quantize_observation(np.repeat(obs, 4, axis=0), exported.meta)
+    x, _ = exported.meta.codec.quantize(np.repeat(obs, 4, axis=0))
     stock = Emulator.from_file(exported.path, sigma_delta="chip").run(x)
     corrected = Emulator.from_file(exported.path, sigma_delta="corrected").run(x)
     assert np.any(stock != corrected)

@@ -10,17 +10,16 @@ from netx_helpers import write_sdnn
 
 from neuroflyer.apps.cli import main
 from neuroflyer.netx.errors import NetxError
-from neuroflyer.netx.metadata import GROUP, SdnnMetadata, write_metadata
+from neuroflyer.netx.host import HostCodec
+from neuroflyer.netx.metadata import GROUP, HOST, SdnnMetadata, write_metadata
 
 
 def _meta(n_in: int, n_out: int) -> SdnnMetadata:
     return SdnnMetadata(
         obs_dim=n_in,
         action_dim=n_out,
-        input_gain=1.0,
-        output_scale=np.ones(n_out),
-        output_bias=np.zeros(n_out),
         layer_scales=(1.0,),
+        codec=HostCodec(input_gain=1.0, output_scale=np.ones(n_out), output_bias=np.zeros(n_out)),
         threshold=0.0,
         input_threshold=0.0,
     )
@@ -41,7 +40,7 @@ def _bad_file(kind: str, exported_path, tmp_path):
         return _with_metadata(path, _meta(n_in, n_out))
     shutil.copy(exported_path, path)
     with h5py.File(path, "r+") as h5:
-        attrs = h5[GROUP].attrs
+        attrs = h5[GROUP][HOST].attrs
         if kind == "dense_without_weight":
             del h5["layer/2/weight"]
         elif kind == "output_scale_length":
@@ -69,6 +68,10 @@ CASES = {
 }
 
 
+ENVIRONMENT = ("13_inputs", "5_outputs")
+"""Files that fit their network but not the environment: refused for flying, run by the emulator."""
+
+
 @pytest.mark.parametrize("kind", CASES)
 def test_every_backend_refuses_the_file_before_running(kind, exported, tmp_path, monkeypatch):
     from neuroflyer.apps.closed_loop import fly_lava_episodes
@@ -86,9 +89,10 @@ def test_every_backend_refuses_the_file_before_running(kind, exported, tmp_path,
     with pytest.raises(NetxError, match=None) as info:
         EmulatorController(path)
     assert want in str(info.value)
-    with pytest.raises(NetxError) as info:
-        Emulator.from_file(path)
-    assert want in str(info.value)
+    if kind not in ENVIRONMENT:  # the emulator runs any shape; flying needs the environment's
+        with pytest.raises(NetxError) as info:
+            Emulator.from_file(path)
+        assert want in str(info.value)
     cfg = eval_env_config("undock")
     with pytest.raises(NetxError) as info:
         fly_lava_episodes("lava-cpu", path, cfg, [0])
@@ -116,14 +120,3 @@ def test_weights_beyond_8_bits_are_refused_not_clipped(exported, tmp_path):
         load_network(path)
     # The unmodified file is fine: the refusal is about the weight, not the file.
     assert load_network(exported.path).layers[1].n_out == 64
-
-
-def test_old_metadata_reads_its_sigma_delta_model(exported, tmp_path):
-    from neuroflyer.netx.metadata import read_metadata
-
-    path = tmp_path / "old.net"
-    shutil.copy(exported.path, path)
-    with h5py.File(path, "r+") as h5:
-        del h5[GROUP].attrs["sigma_delta_model"]
-        h5[GROUP].attrs["corrected_sigma_delta"] = True
-    assert read_metadata(path).sigma_delta_model == "corrected"

@@ -1,12 +1,10 @@
-"""The dequantize adapter against ``fixed_point.dequantize_action`` (CPU and Loihi 2 word formats)."""
-
-from types import SimpleNamespace
+"""The dequantize adapter against the host codec's ``decode`` (CPU and Loihi 2 word formats)."""
 
 import numpy as np
 from lava.magma.core.run_conditions import RunSteps
 from lava.proc.io import sink, source
 
-from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.host import HostCodec
 from neuroflyer.netx.run_config import sim_config
 from neuroflyer.processes.dequantize.process import Dequantize
 
@@ -19,8 +17,9 @@ def test_dequantize_cpu_and_loihi_words():
     y = np.random.default_rng(2).integers(-(1 << 19), 1 << 19, size=(steps, 6)).astype(np.int32)
     y[5, 1] = (1 << 23) + 5  # beyond 24 bits: fine in the CPU's int32, wraps on Loihi 2
     src = source.RingBuffer(data=y.T.copy())
-    cpu = Dequantize(shape=(6,), output_scale=SCALE, output_bias=BIAS)
-    chip = Dequantize(shape=(6,), output_scale=SCALE, output_bias=BIAS, sign_extend=True)
+    codec = HostCodec(input_gain=1.0, output_scale=SCALE, output_bias=BIAS)
+    cpu = Dequantize(codec=codec)
+    chip = Dequantize(codec=codec, sign_extend=True)
     out_cpu = sink.RingBuffer(shape=(6,), buffer=steps)
     out_chip = sink.RingBuffer(shape=(6,), buffer=steps)
     src.s_out.connect(cpu.inp)
@@ -35,9 +34,9 @@ def test_dequantize_cpu_and_loihi_words():
     finally:
         src.stop()
 
-    meta = SimpleNamespace(output_scale=SCALE, output_bias=BIAS)
-    want_cpu = fp.dequantize_action(y, meta)
-    want_chip = fp.dequantize_action(((y.astype(np.int64) & 0xFFFFFF) ^ 0x800000) - 0x800000, meta)
+    want_cpu = np.clip(y / 2**18 / SCALE + BIAS, -1, 1)
+    np.testing.assert_array_equal(codec.decode(y), want_cpu)
+    want_chip = codec.decode(((y.astype(np.int64) & 0xFFFFFF) ^ 0x800000) - 0x800000)
     np.testing.assert_array_equal(got_cpu, want_cpu)
     np.testing.assert_array_equal(got_chip, want_chip)
     assert got_chip[5, 1] != got_cpu[5, 1], "the out-of-range word must wrap only in the Loihi 2 format"

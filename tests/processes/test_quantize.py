@@ -1,11 +1,12 @@
-"""The quantize adapter against ``fixed_point.quantize_observation`` and a numpy Delta encoder."""
+"""The quantize adapter against the host codec (``netx.host``), the equations written out, and a numpy Delta
+encoder."""
 
 import numpy as np
 from lava.magma.core.run_conditions import RunSteps
 from lava.proc.io import sink, source
 
-from neuroflyer.netx import fixed_point as fp
-from neuroflyer.netx.dither import dither_offset
+from neuroflyer.netx.dither import DITHER_SIGNS
+from neuroflyer.netx.host import HostCodec
 from neuroflyer.netx.run_config import sim_config
 from neuroflyer.processes.quantize.process import Quantize
 
@@ -17,6 +18,16 @@ DITHER = 0.05
 """The host's dither, flipping every 2 Lava steps here (K = 2)."""
 
 
+def codec(**settings) -> HostCodec:
+    """A codec at ``GAIN`` with ``settings``; the output side is not used here."""
+    return HostCodec(input_gain=GAIN, output_scale=np.ones(6), output_bias=np.zeros(6), **settings)
+
+
+def offsets(control_steps: np.ndarray) -> np.ndarray:
+    """+-DITHER * DITHER_SIGNS, the sign flipping every control step (the equation written out)."""
+    return DITHER * np.where(control_steps % 2, -1.0, 1.0)[:, None] * DITHER_SIGNS
+
+
 def test_quantize_and_delta_encode():
     steps = 12
     rng = np.random.default_rng(1)
@@ -24,10 +35,12 @@ def test_quantize_and_delta_encode():
     obs = np.cumsum(rng.normal(scale=0.02, size=(steps, 12)), axis=0)
     obs[3, 2], obs[7, 5] = 15.0, -40.0
     src = source.RingBuffer(data=obs.T.copy())
-    plain = Quantize(shape=(12,), input_gain=GAIN)
-    delta = Quantize(shape=(12,), input_gain=GAIN, delta_encode=True, vth=VTH)
-    limited = Quantize(shape=(12,), input_gain=GAIN, obs_limit=LIMIT)
-    dithered = Quantize(shape=(12,), input_gain=GAIN, dither=DITHER, steps_per_control=2)
+    plain = Quantize(codec=codec(), shape=(12,))
+    delta = Quantize(codec=codec(), shape=(12,), delta_encode=True, vth=VTH)
+    limited = Quantize(codec=codec(obs_limit=LIMIT), shape=(12,))
+    dithered = Quantize(
+        codec=codec(dither=DITHER, dither_signs=DITHER_SIGNS, steps_per_control=2), shape=(12,)
+    )
     out_plain = sink.RingBuffer(shape=(12,), buffer=steps)
     out_delta = sink.RingBuffer(shape=(12,), buffer=steps)
     out_limited = sink.RingBuffer(shape=(12,), buffer=steps)
@@ -47,16 +60,24 @@ def test_quantize_and_delta_encode():
     finally:
         src.stop()
 
-    q, n_sat = fp.quantize_observation(obs, input_gain=GAIN)
+    q = np.clip(np.rint(obs * GAIN * 64), -2047, 2047)
+    n_sat = int((np.abs(np.rint(obs * GAIN * 64)) > 2047).sum())
     assert np.array_equal(got_plain, q), f"{np.flatnonzero(got_plain != q)=}"
     assert saturated == n_sat == 2, f"{saturated=} {n_sat=}"
     # The host's saturation: |obs| clipped at LIMIT before the gain, each clipped entry counted.
-    q_lim, n_lim = fp.quantize_observation(obs, input_gain=GAIN, obs_limit=LIMIT)
+    q_lim = np.rint(np.clip(obs, -LIMIT, LIMIT) * GAIN * 64)
+    n_lim = int((np.abs(obs) > LIMIT).sum())
     assert np.array_equal(got_limited, q_lim) and limited_saturated == n_lim
     assert np.abs(q_lim).max() == round(LIMIT * GAIN * 64) and n_lim == int((np.abs(obs) > LIMIT).sum()) >= 2
     # The host's dither: +-DITHER * DITHER_SIGNS, the sign flipping every control step of 2 Lava steps.
-    offsets = dither_offset(np.arange(steps) // 2, DITHER)
-    assert np.array_equal(got_dithered, fp.quantize_observation(obs + offsets, input_gain=GAIN)[0])
+    dithered_q = np.clip(np.rint((obs + offsets(np.arange(steps) // 2)) * GAIN * 64), -2047, 2047)
+    assert np.array_equal(got_dithered, dithered_q)
+    assert np.array_equal(
+        got_dithered,
+        codec(dither=DITHER, dither_signs=DITHER_SIGNS, steps_per_control=2).encode(
+            obs, np.arange(1, steps + 1)
+        )[0],
+    )
     assert not np.array_equal(got_dithered, q)
 
     # lava 0.10.0's PyDeltaModelFixed, written out, with messages saturated at 16 bits and the rest kept.
@@ -83,15 +104,16 @@ def test_the_ramp_follows_the_saturation_and_the_pre_roll_is_control_step_0():
     k, ramp, pre, steps = 2, 4, 4, 10
     obs = np.tile(np.linspace(-3.0, 3.0, 12), (steps, 1))  # beyond LIMIT at both ends
     src = source.RingBuffer(data=obs.T.copy())
-    proc = Quantize(
-        shape=(12,),
-        input_gain=GAIN,
+    host = codec(
         obs_limit=LIMIT,
         dither=DITHER,
+        dither_signs=DITHER_SIGNS,
         steps_per_control=k,
         ramp_steps=ramp,
-        preroll_steps=pre,
+        preroll=True,
     )
+    assert host.preroll_steps == pre
+    proc = Quantize(codec=host, shape=(12,))
     out = sink.RingBuffer(shape=(12,), buffer=steps)
     src.s_out.connect(proc.inp)
     proc.out.connect(out.a_in)
@@ -104,7 +126,8 @@ def test_the_ramp_follows_the_saturation_and_the_pre_roll_is_control_step_0():
     t = np.arange(1, steps + 1)
     control = np.maximum(t - 1 - pre, 0) // k  # the pre-roll's steps belong to control step 0
     f = np.minimum(1.0, t / ramp)[:, None]
-    x = np.clip(obs + dither_offset(control, DITHER), -LIMIT, LIMIT) * f
+    x = np.clip(obs + offsets(control), -LIMIT, LIMIT) * f
     np.testing.assert_array_equal(got, np.rint(x * GAIN * 64))
+    np.testing.assert_array_equal(got, host.encode(obs, t)[0])
     # The first step carries a quarter of the saturated observation, not of the raw one.
     assert np.abs(got[0]).max() == round(LIMIT * GAIN * 64 / ramp)

@@ -11,7 +11,7 @@ from neuroflyer.netx.metadata import read_metadata
 
 
 def test_replay_of_a_ramped_flight_matches_its_actions():
-    assert read_metadata(DEFAULT_NET).startup_ramp_steps > 0, "the case this checks: a file with a ramp"
+    assert read_metadata(DEFAULT_NET).codec.ramp_steps > 0, "the case this checks: a file with a ramp"
     cfg = dataclasses.replace(eval_env_config("random"), episode_length=12)
     episode = fly(EmulatorController(DEFAULT_NET), cfg, [100000])[0]
     replay = sdnn_activity(DEFAULT_NET, episode.observations, episode.actions, 4)

@@ -1,0 +1,223 @@
+"""The host codec: every host-side setting around a netx SDNN, and the one encoding and decoding of its I/O.
+
+The chip runs the network; the host turns float observations into the input layer's integers and the output
+layer's integers back into actions. Per Lava step t = 1, 2, ... of an episode (K = ``steps_per_control``,
+R = ``ramp_steps``, P = ``preroll_steps``: R when pre-rolled, else 0)::
+
+    c = max(t - 1 - P, 0) // K                  # the control step t belongs to (the pre-roll's are step 0)
+    x = obs + dither * (-1)**c * dither_signs   # the dither, flipping every control step
+    x = clip(x, +-obs_limit)                    # the host's saturation, before the gain (0: none)
+    q = rint(input_gain * x * min(1, t / R) * 2**6)   # the ramp, then the Delta neuron's a_in units
+    q = clip(q, +-INPUT_INT_LIMIT)              # 2047: (q << 12) stays inside the 24-bit state
+
+and after each control step's last Lava step (P + K (c + 1)), from the final Sigma's output y_int = y * 2**18::
+
+    a = clip(y / output_scale + output_bias, -1, 1)
+
+Saturated entries are counted at both clips (``encode`` returns the count). On Loihi 2 the host also runs the
+Input block's Delta encoding (``delta_encode``), with messages saturated at ``message_bits``.
+
+The start-up ramp spreads the first observation over R Lava steps, so the first message from the zero state is
+1/R of it and the scales are bounded by the 24-bit states rather than by that one step. Pre-rolled, those R
+steps come before the first control step, whose action then answers the whole first observation; the robot
+waits at rest meanwhile. The dither keeps the neurons near their thresholds sending where the observation
+changes by less than a threshold, so the output follows it on average (``netx.dither``). All of it is host
+arithmetic: the chip runs the network it always runs.
+
+Stored as the subgroup ``neuroflyer/host`` of the netx file, its attributes the fields plus ``schema_version``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.errors import NetxError
+
+SCHEMA_VERSION = 1
+"""Version of the ``host`` subgroup's layout; a file with another is refused."""
+
+_ARRAYS = ("output_scale", "output_bias", "dither_signs")
+
+
+@dataclass(frozen=True, eq=False)
+class HostCodec:
+    """What the host does around the network (equations in the module docstring)."""
+
+    input_gain: float
+    """c: the network sees c * obs (folded out of the first Dense's weights)."""
+    output_scale: np.ndarray
+    """Per-action factor the output layer was multiplied by; ``decode`` divides by it."""
+    output_bias: np.ndarray
+    """Per-action bias added on the host (netx's Sigma carries none)."""
+    obs_limit: float = 0.0
+    """|obs| is saturated here before the gain; 0: only at the input neuron's own 12-bit point
+    (``fixed_point.saturation_point``)."""
+    dither: float = 0.0
+    """Amplitude of the dither, in scaled observation units; 0: none."""
+    dither_signs: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """Per observation entry, the dither's sign (0: undithered); empty: no dither."""
+    ramp_steps: int = 0
+    """R, the start-up ramp's length in Lava steps; 0: the observation whole from the first step."""
+    preroll: bool = False
+    """The ramp's R steps come before the first control step rather than inside it."""
+    steps_per_control: int = 4
+    """K, Lava steps per control step; the observation is held for all of them, the last one's output read."""
+    message_bits: int = fp.MESSAGE_BITS
+    """Width of the graded spikes the host's Delta encoder sends (Loihi 2's 16 bit)."""
+
+    def __post_init__(self) -> None:
+        for name in _ARRAYS:
+            object.__setattr__(self, name, np.atleast_1d(np.asarray(getattr(self, name), dtype=np.float64)))
+
+    @property
+    def preroll_steps(self) -> int:
+        """P, Lava steps fed before the first control step: the ramp's where it is pre-rolled, else 0."""
+        return int(self.ramp_steps) if self.preroll else 0
+
+    def episode_steps(self, control_steps: int) -> int:
+        """Lava steps of an episode of ``control_steps`` control steps: P + K * control_steps."""
+        return self.preroll_steps + int(self.steps_per_control) * int(control_steps)
+
+    def steps_of_control(self, first: bool) -> int:
+        """Lava steps of one control step: K, and P more for an episode's first."""
+        return int(self.steps_per_control) + (self.preroll_steps if first else 0)
+
+    def readout(self) -> slice:
+        """The 0-based Lava steps whose output is a control step's action, as a slice of an episode's steps."""
+        k = int(self.steps_per_control)
+        return slice(self.preroll_steps + k - 1, None, k)
+
+    def control_step(self, t: int | np.ndarray) -> np.ndarray:
+        """The 0-based control step of 1-based Lava step(s) ``t``."""
+        return np.maximum(np.asarray(t) - 1 - self.preroll_steps, 0) // int(self.steps_per_control)
+
+    def ramp(self, t: int | np.ndarray) -> float | np.ndarray:
+        """min(1, t / R) at 1-based Lava step(s) ``t`` (1 everywhere without a ramp)."""
+        if self.ramp_steps <= 0:
+            return np.ones_like(np.asarray(t, dtype=np.float64)) if np.ndim(t) else 1.0
+        f = np.minimum(1.0, np.asarray(t, dtype=np.float64) / float(self.ramp_steps))
+        return f if np.ndim(t) else float(f)
+
+    def dither_offset(self, control_step: int | np.ndarray) -> np.ndarray | float:
+        """dither * (-1)**c * dither_signs at 0-based control step(s) c, shape (..., n); 0 without a dither."""
+        if not self.dither or not self.dither_signs.size:
+            return 0.0
+        flip = 1.0 - 2.0 * (np.asarray(control_step) % 2)
+        return float(self.dither) * np.asarray(flip, dtype=np.float64)[..., None] * self.dither_signs
+
+    def encode(self, obs: np.ndarray, t: int | np.ndarray) -> tuple[np.ndarray, int]:
+        """Float observations (..., n) at 1-based Lava step(s) ``t`` -> (int32 a_in integers, entries saturated).
+
+        ``t`` is a number, or an array of the shape of obs without its last axis (one step per row).
+        """
+        x = np.asarray(obs, dtype=np.float64)
+        if self.dither:
+            x = x + self.dither_offset(self.control_step(t))
+        ramp = self.ramp(t)
+        return self.quantize(x, ramp[..., None] if np.ndim(ramp) else ramp)
+
+    def quantize(self, x: np.ndarray, ramp: float | np.ndarray = 1.0) -> tuple[np.ndarray, int]:
+        """The saturation, ramp factor ``ramp``, gain and rounding of ``encode``, without the dither."""
+        gain, limit = float(self.input_gain), float(self.obs_limit)
+        x = np.asarray(x, dtype=np.float64)
+        n_saturated = 0
+        if limit and limit < fp.saturation_point(gain):
+            n_saturated = int(np.count_nonzero(np.abs(x) > limit))
+            x = np.clip(x, -limit, limit)
+        scaled = np.rint(x * ramp * (gain * (1 << fp.INPUT_EXP)))
+        n_saturated += int(np.count_nonzero(np.abs(scaled) > fp.INPUT_INT_LIMIT))
+        return np.clip(scaled, -fp.INPUT_INT_LIMIT, fp.INPUT_INT_LIMIT).astype(np.int32), n_saturated
+
+    def delta_encode(self, q: np.ndarray, act: np.ndarray, residue: np.ndarray, vth: int):
+        """The Input block's Delta neuron on the host (``fixed_point.delta_encode``) at ``message_bits``."""
+        return fp.delta_encode(q, act, residue, vth, message_bits=int(self.message_bits))
+
+    def action(self, y: np.ndarray) -> np.ndarray:
+        """Float outputs y (..., n_out) -> actions clip(y / output_scale + output_bias, -1, 1)."""
+        return np.clip(y / self.output_scale + self.output_bias, -1.0, 1.0)
+
+    def decode(self, y_int: np.ndarray) -> np.ndarray:
+        """The final Sigma's output integers (y * 2**18) -> actions in [-1, 1]."""
+        return self.action(fp.output_to_float(y_int))
+
+    def replace(self, **changes) -> HostCodec:
+        """A copy with ``changes`` applied (``dataclasses.replace``)."""
+        return dataclasses.replace(self, **changes)
+
+    def check(self, obs_dim: int, action_dim: int, where: str = "host codec") -> None:
+        """Raise ``NetxError`` unless every setting is usable for ``obs_dim`` observation entries and
+        ``action_dim`` actions."""
+        if not (_is_number(self.input_gain) and self.input_gain > 0):
+            raise NetxError(f"{where}: input_gain must be a positive number, got {self.input_gain}")
+        for name in ("output_scale", "output_bias"):
+            value = getattr(self, name)
+            if value.shape != (action_dim,):
+                raise NetxError(f"{where}: {name} has shape {value.shape}, expected ({action_dim},)")
+            if not np.isfinite(value).all():
+                raise NetxError(f"{where}: {name} is not finite: {value.tolist()}")
+        if (self.output_scale == 0).any():
+            raise NetxError(f"{where}: output_scale has a zero entry: {self.output_scale.tolist()}")
+        for name in ("steps_per_control", "ramp_steps", "message_bits"):
+            low = 0 if name == "ramp_steps" else 1
+            value = getattr(self, name)
+            if not _is_int(value) or value < low:
+                raise NetxError(f"{where}: {name} must be an integer >= {low}, got {value}")
+        for name in ("obs_limit", "dither"):
+            value = getattr(self, name)
+            if not (_is_number(value) and value >= 0):
+                raise NetxError(f"{where}: {name} must be a number >= 0, got {value}")
+        if self.dither_signs.shape not in ((0,), (obs_dim,)) or not np.isfinite(self.dither_signs).all():
+            raise NetxError(
+                f"{where}: dither_signs must be empty or {obs_dim} finite numbers, got {self.dither_signs.tolist()}"
+            )
+
+    def to_attrs(self) -> dict:
+        """The fields as HDF5 attributes, with ``schema_version``."""
+        out = {"schema_version": SCHEMA_VERSION}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            out[f.name] = np.asarray(value, dtype=np.float64) if f.name in _ARRAYS else value
+        return out
+
+    @classmethod
+    def from_attrs(cls, attrs: dict, where: str) -> HostCodec:
+        """The codec of a ``host`` subgroup's attributes; ``NetxError`` naming ``where`` and the field for an
+        unknown schema version, an unknown attribute or a missing one."""
+        attrs = dict(attrs)
+        version = _plain(attrs.pop("schema_version", -1))
+        if version != SCHEMA_VERSION:
+            raise NetxError(f"{where}: host schema_version {version}, this code reads {SCHEMA_VERSION}")
+        names = {f.name: f for f in dataclasses.fields(cls)}
+        unknown = sorted(set(attrs) - set(names))
+        if unknown:
+            raise NetxError(f"{where}: unknown host attribute {unknown[0]!r} (written by newer code?)")
+        missing = [
+            n
+            for n, f in names.items()
+            if n not in attrs
+            and f.default is dataclasses.MISSING
+            and f.default_factory is dataclasses.MISSING
+        ]
+        if missing:
+            raise NetxError(f"{where}: host settings lack {missing[0]!r}")
+        return cls(**{k: (np.asarray(v) if k in _ARRAYS else _plain(v)) for k, v in attrs.items()})
+
+
+def _plain(value):
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def _is_int(value) -> bool:
+    return isinstance(value, int | np.integer) and not isinstance(value, bool)
+
+
+def _is_number(value) -> bool:
+    return (
+        isinstance(value, int | float | np.number)
+        and not isinstance(value, bool)
+        and bool(np.isfinite(value))
+    )
