@@ -52,10 +52,11 @@ def run(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     import torch
 
-    from neuroflyer.netx.convert import ConversionConfig, convert_actor
+    from neuroflyer.netx.convert import convert_actor
     from neuroflyer.netx.emulator import Emulator
     from neuroflyer.netx.errors import NetxError
     from neuroflyer.netx.lava_run import run_in_lava
+    from neuroflyer.netx.recipe import PLAIN
     from neuroflyer.netx.synthetic import episode_observations, scaled_random_actor
     from neuroflyer.netx.validate import load_actor
 
@@ -68,7 +69,7 @@ def _run(args: argparse.Namespace) -> int:
                 actor,
                 episode_observations(4, 500, seed=1),
                 path,
-                ConversionConfig(sigma_delta=args.sigma_delta),
+                PLAIN.replace(sigma_delta=args.sigma_delta),
             )
         try:
             _, meta = load_actor(path)  # a converted actor, 12 -> 6, with metadata

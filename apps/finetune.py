@@ -115,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
     config = dataclasses.replace(config, sigma_delta=model)
     ft_cfg = finetune_config(args, model)
     policy = load_policy(args.policy)
-    obs = export.calibration_observations(policy.actor, args)
+    obs = export.calibration_observations(policy.actor, args, config)
     block = convert_and_finetune(policy, obs, config, ft_cfg, Path(args.out))
     last = block["history"][-1]
     best = block["history"][block["kept_round"]]

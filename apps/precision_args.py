@@ -1,56 +1,17 @@
-"""The precision levers of the ANN -> SDNN conversion as command-line options (``export``, ``finetune``, ``sweep``).
+"""The conversion recipe's fields as command-line options (``export``, ``finetune``, ``sweep``).
 
-Each default was chosen by flying the chip model closed loop on random goals used neither in calibration nor in
-evaluation (seeds 300000 and up; see ``models/policies/README.md`` for the figures). ``--plain`` gives the
-conversion as it was before the levers existed, the baseline of the frontier.
+Every option defaults to None, meaning the recipe's value: ``netx.recipe.DEFAULT``, or ``netx.recipe.PLAIN``
+with ``--plain``. A given option replaces that one field.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 
-DEFAULTS = {
-    "input_threshold": 0.0,
-    "ramp_steps": 8,
-    "preroll": True,
-    "output_trim": True,
-    "obs_limit": 1.1,
-    "input_gain": 24.0,
-    "neuron_scales": True,
-    "state_target": 30.0,
-    "dither": None,
-}
-"""The levers' defaults (the plain conversion: input threshold = hidden, no ramp, no trim, no saturation
-lever, one scale per layer, states to 24). The host saturates |obs| at 1.1, which bounds the hidden states,
-before a gain of 24, whose own 12-bit point is 1.33: 24 keeps the fastest change seen in flight (0.28 per
-control step, a roll rate) inside a 16-bit input message (24 x 0.28 = 6.7 < 8). Each hidden neuron's states
-may reach 0.8 x 30 on the calibration flights (the 24-bit limit is 32; unseen flights reached 1.15 x their
-calibrated peak). The dither (None: ``netx.dither.default_dither``, 0.0035 at threshold 0.1) follows the hidden
-threshold."""
+from neuroflyer.netx.recipe import DEFAULT, PLAIN, ConversionRecipe
 
-PLAIN = {
-    "input_threshold": None,
-    "ramp_steps": 0,
-    "preroll": False,
-    "output_trim": False,
-    "obs_limit": None,
-    "input_gain": None,
-    "neuron_scales": False,
-    "state_target": 24.0,
-    "dither": 0.0,
-}
-"""What ``--plain`` sets: the conversion before the levers (what ``export`` wrote before issue 12)."""
-
-
-def with_levers(config, levers: dict):
-    """``config`` (a ``ConversionConfig``) with ``levers`` (``DEFAULTS``, ``PLAIN`` or ``precision_kwargs``)
-    applied; the state target goes into its ``limits``."""
-    from neuroflyer.netx.rescale import ScaleLimits
-
-    levers = dict(levers)
-    limits = dataclasses.replace(config.limits or ScaleLimits(), state_target=levers.pop("state_target"))
-    return dataclasses.replace(config, limits=limits, **levers)
+NO_LIMIT = "none"
+"""What ``--obs-limit none`` parses to: no saturation on the host (the recipe's None)."""
 
 
 def _thresholds(text: str) -> tuple[float, ...]:
@@ -58,62 +19,101 @@ def _thresholds(text: str) -> tuple[float, ...]:
         values = tuple(float(v) for v in text.split(",") if v.strip())
     except ValueError as exc:
         raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from exc
-    if len(values) != 2:
-        raise argparse.ArgumentTypeError(f"expected one threshold per hidden layer (2), got {text!r}")
+    if not values:
+        raise argparse.ArgumentTypeError(f"expected one threshold per hidden layer, got {text!r}")
     return values
 
 
-def _limit(text: str) -> float | None:
-    return None if text.lower() in ("none", "off", "0") else float(text)
+def _limit(text: str) -> float | str:
+    return NO_LIMIT if text.lower() in ("none", "off", "0") else float(text)
 
 
-def add_precision_args(parser: argparse.ArgumentParser) -> None:
-    """The lever options (the hidden ``--threshold``, ``--input-threshold`` and ``--steps-per-control`` are
-    the exporter's own)."""
+def add_recipe_args(parser: argparse.ArgumentParser) -> None:
+    """One option per recipe field a user tunes; help gives ``DEFAULT``'s value."""
+    d = DEFAULT
+    parser.add_argument("--threshold", type=float, help=f"hidden delta threshold (default {d.threshold})")
+    parser.add_argument(
+        "--input-threshold",
+        type=float,
+        help=f"input layer threshold (default {d.input_threshold}: every change is sent; --plain: --threshold)",
+    )
+    parser.add_argument(
+        "--steps-per-control", type=int, help=f"Lava steps per control step (default {d.steps_per_control})"
+    )
+    parser.add_argument(
+        "--input-gain",
+        type=float,
+        help=f"fixed input gain (default {d.input_gain:g} with the default --obs-limit, that limit's own with "
+        "another, calibrated with --plain)",
+    )
+    parser.add_argument(
+        "--no-rescale",
+        dest="rescale",
+        action="store_const",
+        const=False,
+        help="export the weights unscaled (must fit 8 bit)",
+    )
+    parser.add_argument(
+        "--greedy-scales",
+        dest="search_scales",
+        action="store_const",
+        const=False,
+        help="per-layer scales: the largest the limits allow, without the search (needs --no-neuron-scales)",
+    )
+    parser.add_argument(
+        "--state-target",
+        type=float,
+        help=f"largest calibrated state (24-bit limit 32; default {d.state_target:g}, per neuron at "
+        f"{d.neuron_margin} of it; --plain: {PLAIN.state_target:g})",
+    )
+    parser.add_argument(
+        "--message-target",
+        type=float,
+        help=f"largest calibrated per-step change (16-bit limit 8; default {d.message_target}); 'inf' ignores "
+        "the width (simulation only)",
+    )
+    parser.add_argument(
+        "--calibration-seeds",
+        type=int,
+        help=f"random-goal episodes to record (default {d.calibration_seeds})",
+    )
     g = parser.add_argument_group("precision levers (defaults chosen by closed-loop measurement)")
     g.add_argument(
         "--layer-thresholds",
         type=_thresholds,
-        default=None,
         metavar="T1,T2",
-        help="threshold of each hidden layer (default: --threshold for both)",
+        help="threshold of each hidden layer (default: --threshold for every one)",
     )
     g.add_argument(
         "--ramp-steps",
         type=int,
-        default=None,
-        help=f"start-up ramp over this many Lava steps, 0 for none (default {DEFAULTS['ramp_steps']})",
+        help=f"start-up ramp over this many Lava steps, 0 for none (default {d.ramp_steps})",
     )
     g.add_argument(
         "--preroll",
         action=argparse.BooleanOptionalAction,
-        default=None,
         help="feed the ramp before the first control step, so the first action answers the whole first "
         "observation (default on)",
     )
     g.add_argument(
         "--output-trim",
         action=argparse.BooleanOptionalAction,
-        default=None,
         help="trim the host's output bias to the ANN's action at the goal (default on)",
     )
     g.add_argument(
         "--obs-limit",
         type=_limit,
-        default=argparse.SUPPRESS,
-        help=f"saturate |obs| here before the input gain, which then rises to match; 'none' calibrates the "
-        f"gain on the raw observations (default {DEFAULTS['obs_limit']})",
+        help="saturate |obs| here before the input gain, which then rises to match; 'none' calibrates the "
+        f"gain on the raw observations (default {d.obs_limit})",
     )
     g.add_argument(
         "--neuron-scales",
         action=argparse.BooleanOptionalAction,
-        default=None,
         help="one scale per hidden neuron instead of one per layer (default on)",
     )
     g.add_argument(
         "--dither",
         type=float,
-        default=None,
         metavar="AMP",
         help="the host's dither of the observation's rotation entries, +-AMP flipping every control step, 0 "
         "for none (default 0.0035 at vThMant 6, in proportion to the largest hidden vThMant)",
@@ -121,32 +121,45 @@ def add_precision_args(parser: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--plain",
         action="store_true",
-        help="the conversion without the levers (input threshold = --threshold, no ramp, trim, saturation, "
-        "per-neuron scales or dither), unless an option above says otherwise",
+        help="start from the conversion without the levers (netx.recipe.PLAIN: input threshold = --threshold, "
+        "no ramp, trim, saturation, per-neuron scales or dither), then apply the options above",
     )
 
 
-def precision_kwargs(args: argparse.Namespace) -> dict:
-    """``ConversionConfig`` fields for the levers: each option given, else ``--plain``'s or the default."""
-    base = PLAIN if getattr(args, "plain", False) else DEFAULTS
-    given = {
-        "ramp_steps": getattr(args, "ramp_steps", None),
-        "preroll": getattr(args, "preroll", None),
-        "output_trim": getattr(args, "output_trim", None),
-        "neuron_scales": getattr(args, "neuron_scales", None),
-        "dither": getattr(args, "dither", None),
-    }
-    out = {k: (base[k] if v is None else v) for k, v in given.items()}
-    out["obs_limit"] = getattr(args, "obs_limit", base["obs_limit"])
-    given_gain = getattr(args, "input_gain", None)
-    # The default gain belongs to the default limit; a limit of one's own gets that limit's own gain.
-    default_gain = base["input_gain"] if out["obs_limit"] == base["obs_limit"] else None
-    out["input_gain"] = default_gain if given_gain is None else given_gain
-    if getattr(args, "input_threshold", None) is None:
-        out["input_threshold"] = base["input_threshold"]
-    else:
-        out["input_threshold"] = args.input_threshold
-    out["layer_thresholds"] = getattr(args, "layer_thresholds", None)
-    given_target = getattr(args, "state_target", None)
-    out["state_target"] = base["state_target"] if given_target is None else given_target
-    return out
+FIELDS = (
+    "threshold",
+    "input_threshold",
+    "steps_per_control",
+    "input_gain",
+    "rescale",
+    "search_scales",
+    "state_target",
+    "message_target",
+    "calibration_seeds",
+    "layer_thresholds",
+    "ramp_steps",
+    "preroll",
+    "output_trim",
+    "obs_limit",
+    "neuron_scales",
+    "dither",
+    "sigma_delta",
+)
+"""The recipe fields the options set (``--sigma-delta`` is shared with the commands that fly)."""
+
+
+def recipe_from_args(args: argparse.Namespace) -> ConversionRecipe:
+    """``DEFAULT`` (``PLAIN`` with ``--plain``) with each given option's field replaced, checked.
+
+    A ``--obs-limit`` other than the base's without ``--input-gain`` also clears the base's input gain, which
+    belongs to its own limit: that limit then gets its own gain (``netx.recipe.ConversionRecipe.input_gain``).
+    """
+    base = PLAIN if getattr(args, "plain", False) else DEFAULT
+    changes = {f: getattr(args, f) for f in FIELDS if getattr(args, f, None) is not None}
+    if changes.get("obs_limit") == NO_LIMIT:
+        changes["obs_limit"] = None
+    if "obs_limit" in changes and changes["obs_limit"] != base.obs_limit:
+        changes.setdefault("input_gain", None)
+    recipe = base.replace(**changes)
+    recipe.check()
+    return recipe

@@ -69,11 +69,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from neuroflyer.apps import export
     from neuroflyer.apps.finetune import convert_and_finetune, finetune_config, model_of
-    from neuroflyer.apps.precision_args import PLAIN, with_levers
     from neuroflyer.models.actor import load_policy
     from neuroflyer.netx.convert import convert_actor
     from neuroflyer.netx.frontier import ann_episodes, evaluate_file, pose_metrics
     from neuroflyer.netx.network import SIGMA_DELTA, load_network
+    from neuroflyer.netx.recipe import without_levers
     from neuroflyer.paths import check_output_dir
 
     if args.seeds < 1:
@@ -86,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
     ft_cfg = finetune_config(args, model) if args.finetune else None
     out_dir.mkdir(parents=True, exist_ok=True)
     policy = load_policy(args.policy)
-    obs = export.calibration_observations(policy.actor, args)
+    obs = export.calibration_observations(policy.actor, args, base)
     seeds = list(range(args.seed_offset, args.seed_offset + args.seeds))
     reference = ann_episodes(policy.actor, seeds)
     ann = {task: pose_metrics(eps) for task, eps in reference.items()}
@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
         )
 
     if not args.no_baseline:
-        plain = with_levers(dataclasses.replace(base, threshold=0.1, layer_thresholds=None), PLAIN)
+        plain = without_levers(base).replace(threshold=0.1, layer_thresholds=None)
         path = out_dir / "plain_t0.1.net"
         convert_actor(policy.actor, obs, path, plain, policy.sha256, str(policy.path))
         add("plain conversion 0.1", path, 0.1, False)

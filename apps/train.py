@@ -59,4 +59,9 @@ def run(args: argparse.Namespace) -> int:
     # CLI exits with 130 or 128 + the signal's number.
     last = train(cfg, args.out, resume=args.resume)
     print(f"last checkpoint: {last}")
+    from neuroflyer.models.trim import trim_checkpoint
+
+    policy = Path(args.out) / "policy.pt"  # the last checkpoint trimmed (models.trim): the one to convert
+    trim_checkpoint(last, policy)
+    print(f"trimmed policy: {policy}")
     return 0

@@ -1,14 +1,20 @@
-"""Trim a trained actor so that the robot at rest at its goal commands no force and no torque.
+"""The trim: the last bias set so that the controller, at rest at its goal (every observation entry 0),
+commands what it should there. One idea, used twice::
 
-At the goal at rest every observation entry is zero and the right action is zero. PPO leaves the actor's output
-there at about 1 % of the fan limits (its exploration noise is larger, so nothing in training pins it down),
-and a memoryless policy then parks the robot wherever its output crosses zero: for the policy trained under
-flight conditions 0.04 cm and 0.05 degrees from every goal. The trim subtracts the actor's output at zero from
-its last layer's bias; the ReLU network is otherwise unchanged, so its output at zero becomes exactly zero and
-a nominal flight ends on the goal. Everything else the actor does moves by that same constant, about 0.01.
+    b' = target - raw / scale        raw: the output at obs = 0 without the bias, scale: what it is divided by
 
-Run it on a checkpoint of ``neuroflyer train``; the trimmed file stays a loadable, convertible checkpoint and
-records what was removed in ``infos.neuroflyer.trim``::
+- the trained actor (``trim_checkpoint``, applied by ``neuroflyer train`` to its last checkpoint): target 0,
+  scale 1. PPO leaves the actor's output at the goal at about 1 % of the fan limits (its exploration noise is
+  larger, so nothing in training pins it down), and a memoryless policy then parks the robot wherever its
+  output crosses zero: for the policy trained under flight conditions 0.04 cm and 0.05 degrees from every goal.
+  The rest of the network is unchanged, so everything else it does moves by that constant, about 0.01.
+- the SDNN's host output bias (the conversion's trim stage, ``netx.convert``): target the ANN's action at
+  obs = 0, raw the fixed-point network's steady output there, scale the output scale. Quantization and the
+  thresholds leave an offset there that would be a constant force at the goal; the host adds the bias anyway
+  (netx's Sigma has none), so correcting it costs nothing on the chip.
+
+The trimmed checkpoint stays loadable and convertible and records what was removed in
+``infos.neuroflyer.trim``::
 
     ./nf python -m neuroflyer.models.trim runs/ppo/model_799.pt models/policies/astrobee_ppo.pt
 """
@@ -33,6 +39,12 @@ LAST_BIAS = "actor.4.bias"
 """The output layer's bias in rsl-rl's ``ActorCritic`` state dict (actor: Linear, ReLU, Linear, ReLU, Linear)."""
 
 
+def bias_for(target, raw, scale=1.0):
+    """``target - raw / scale``: the bias that makes ``raw / scale + bias`` equal ``target`` at the goal (numpy
+    arrays or torch tensors)."""
+    return target - raw / scale
+
+
 def output_at_goal(actor_state: dict) -> torch.Tensor:
     """(6,) the actor's output for the all-zero observation (at rest at the goal)."""
     actor = make_actor()
@@ -48,7 +60,8 @@ def trim_checkpoint(src: str | Path, dst: str | Path) -> torch.Tensor:
     if "trim" in info:
         raise CheckpointError(f"{src} is already trimmed")
     removed = output_at_goal(actor_state)
-    ckpt["model_state_dict"][LAST_BIAS] = ckpt["model_state_dict"][LAST_BIAS] - removed
+    bias = ckpt["model_state_dict"][LAST_BIAS]
+    ckpt["model_state_dict"][LAST_BIAS] = bias_for(0.0, removed - bias)
     ckpt["infos"]["neuroflyer"]["trim"] = {
         "removed_output": removed.tolist(),
         "source": str(src),

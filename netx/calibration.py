@@ -20,11 +20,25 @@ def record_observations(
     tasks: Sequence[str] = TASKS,
     env_cfg: EnvConfig | None = None,
 ) -> np.ndarray:
-    """(n, OBS_DIM) observations the float ``actor`` (a torch module) saw: the undock once, then each seed's
-    random goal (every seed of any other task)."""
-    chunks = []
+    """(n, OBS_DIM) observations the float ``actor`` (a torch module) saw: ``record_episodes`` one after the
+    other."""
+    episodes = record_episodes(actor, seeds, tasks, env_cfg)
+    return episodes.reshape(-1, episodes.shape[-1])
+
+
+def record_episodes(
+    actor,
+    seeds: Sequence[int] = range(CALIBRATION_SEED0, CALIBRATION_SEED0 + 100),
+    tasks: Sequence[str] = TASKS,
+    env_cfg: EnvConfig | None = None,
+) -> np.ndarray:
+    """(episodes, steps, OBS_DIM) observations the float ``actor`` (a torch module) saw flying: for each task
+    in turn, the undock once, then each seed's episode (every seed of any other task)."""
+    episodes = []
     for task in tasks:
         task_seeds = list(seeds)[:1] if task == "undock" else list(seeds)
-        for ep in fly(ActorController(actor), eval_env_config(task, env_cfg), task_seeds):
-            chunks.append(ep.observations)
-    return np.concatenate(chunks, axis=0)
+        flown = fly(ActorController(actor), eval_env_config(task, env_cfg), task_seeds)
+        episodes += [ep.observations for ep in flown]
+    if len({len(e) for e in episodes}) != 1:
+        raise ValueError(f"calibration episodes differ in length: {sorted({len(e) for e in episodes})}")
+    return np.stack(episodes)

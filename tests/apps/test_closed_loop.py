@@ -18,8 +18,9 @@ from neuroflyer.apps.run_configs import BackendUnavailable, loihi2_available
 from neuroflyer.envs import eval_env_config, fly
 from neuroflyer.lava_runtime import LavaRunError
 from neuroflyer.models.actor import make_actor
-from neuroflyer.netx.convert import ConversionConfig, convert_actor
+from neuroflyer.netx.convert import convert_actor
 from neuroflyer.netx.errors import NetxError
+from neuroflyer.netx.recipe import PLAIN
 
 
 @pytest.fixture(scope="module")
@@ -28,7 +29,7 @@ def net_path(tmp_path_factory) -> Path:
     torch.manual_seed(0)
     obs = np.random.default_rng(0).normal(size=(256, 12))
     path = tmp_path_factory.mktemp("sdnn") / "actor.net"
-    convert_actor(make_actor(), obs, path)
+    convert_actor(make_actor(), obs, path, PLAIN)
     return path
 
 
@@ -39,7 +40,7 @@ def prerolled_path(tmp_path_factory) -> Path:
     torch.manual_seed(0)
     obs = np.random.default_rng(0).normal(size=(256, 12))
     path = tmp_path_factory.mktemp("sdnn") / "prerolled.net"
-    cfg = ConversionConfig(ramp_steps=3, preroll=True, dither=0.01, obs_limit=1.5, neuron_scales=True)
+    cfg = PLAIN.replace(ramp_steps=3, preroll=True, dither=0.01, obs_limit=1.5, neuron_scales=True)
     convert_actor(make_actor(), obs, path, cfg)
     return path
 

@@ -22,6 +22,7 @@ def calibration_obs():
 @pytest.fixture(scope="session")
 def exported(tmp_path_factory, actor, calibration_obs):
     from neuroflyer.netx.convert import convert_actor
+    from neuroflyer.netx.recipe import PLAIN
 
     path = tmp_path_factory.mktemp("netx") / "actor.net"
-    return convert_actor(actor, calibration_obs, path, source_sha256="ab" * 32)
+    return convert_actor(actor, calibration_obs, path, PLAIN, source_sha256="ab" * 32)

@@ -6,14 +6,14 @@ import pytest
 import torch
 
 from neuroflyer.netx import fixed_point as fp
-from neuroflyer.netx.convert import ConversionConfig, actor_parameters, convert_actor
+from neuroflyer.netx.convert import TRIM_CONTROL_STEPS, actor_parameters, convert_actor
 from neuroflyer.netx.emulator import Emulator
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.neuron_scales import neuron_scales
-from neuroflyer.netx.output_trim import TRIM_CONTROL_STEPS
+from neuroflyer.netx.recipe import PLAIN
 from neuroflyer.netx.rescale import scaled_float_actions
 
-LEVERS = ConversionConfig(
+LEVERS = PLAIN.replace(
     threshold=0.1,
     layer_thresholds=(3 / 64, 5 / 64),
     input_threshold=0.0,
@@ -150,9 +150,11 @@ def test_a_gain_below_the_limits_own_saturates_on_the_host(tmp_path, actor, cali
 
 
 def test_bad_lever_values_are_refused():
-    for bad in ({"layer_thresholds": (0.1,)}, {"ramp_steps": -1}, {"obs_limit": 0.0}):
+    for bad in ({"ramp_steps": -1}, {"obs_limit": 0.0}, {"steps_per_control": 0}, {"dither": -1.0}):
         with pytest.raises(NetxError):
-            ConversionConfig(**bad).check()
+            PLAIN.replace(**bad).check()
+    with pytest.raises(NetxError, match="one per hidden layer"):
+        PLAIN.replace(layer_thresholds=(0.1,)).hidden_thresholds(2)
 
 
 def test_neuron_scales_bound_every_step_of_the_start_up_ramp(actor, calibration_obs):

@@ -78,12 +78,13 @@ def _export(tmp_path, *extra):
 @pytest.mark.parametrize(
     ("extra", "message"),
     [
-        (["--calibration-seeds", "0"], "--calibration-seeds must be at least 1, got 0"),
+        (["--calibration-seeds", "0"], "calibration seeds must be an integer >= 1, got 0"),
         (["--threshold", "nan"], "threshold must be a finite number >= 0, got nan"),
         (["--threshold", "inf"], "threshold must be a finite number >= 0, got inf"),
         (["--threshold", "100"], "threshold 100 needs vThMant 6400, beyond the 2047 a 24-bit state holds"),
         (["--input-threshold", "-1"], "input threshold must be a finite number >= 0, got -1"),
-        (["--steps-per-control", "0"], "steps_per_control must be >= 1, got 0"),
+        (["--steps-per-control", "0"], "steps per control must be an integer >= 1, got 0"),
+        (["--greedy-scales"], "greedy scales choose one scale per layer"),
         (["--input-gain", "nan"], "input gain must be a positive number, got nan"),
         (["--state-target", "40"], "state target must be in (0, 32], got 40"),
         (["--out", "DIR"], "is a directory; give a file name"),
@@ -99,7 +100,7 @@ def test_export_refuses_bad_options_before_any_work(tmp_path, actor, monkeypatch
     def no_calibration(*args, **kwargs):
         raise AssertionError("calibration started before the options were checked")
 
-    monkeypatch.setattr("neuroflyer.netx.calibration.record_observations", no_calibration)
+    monkeypatch.setattr("neuroflyer.netx.calibration.record_episodes", no_calibration)
     monkeypatch.setattr("neuroflyer.models.actor.load_policy", no_calibration)
     assert main(_export(tmp_path, *extra)) == 2
     err = capsys.readouterr().err.strip()

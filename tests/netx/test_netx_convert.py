@@ -5,9 +5,10 @@ import torch
 from torch import nn
 
 from neuroflyer.models.actor import make_actor
-from neuroflyer.netx.convert import ConversionConfig, actor_parameters, convert_actor
+from neuroflyer.netx.convert import actor_parameters, convert_actor
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.metadata import GROUP, read_metadata
+from neuroflyer.netx.recipe import PLAIN
 from neuroflyer.netx.rescale import choose_scales, scaled_float_actions
 from neuroflyer.netx.validate import load_actor
 
@@ -81,7 +82,7 @@ def test_threshold_zero_sdnn_equals_the_quantized_float_network(exported, calibr
 def test_other_activation_is_refused(calibration_obs, tmp_path):
     actor = make_actor()
     actor[1] = nn.Tanh()
-    with pytest.raises(NetxError, match="Linear-ReLU-Linear-ReLU-Linear"):
+    with pytest.raises(NetxError, match="needs a ReLU MLP"):
         convert_actor(actor, calibration_obs, tmp_path / "x.net")
 
 
@@ -90,7 +91,7 @@ def test_unscaled_weights_that_would_saturate_are_refused(calibration_obs, tmp_p
     with torch.no_grad():
         actor[2].weight[0, 0] = 9.0
     with pytest.raises(NetxError, match="layer 2 weights reach 9.000.*would saturate"):
-        convert_actor(actor, calibration_obs, tmp_path / "x.net", ConversionConfig(rescale=False))
+        convert_actor(actor, calibration_obs, tmp_path / "x.net", PLAIN.replace(rescale=False))
     assert not (tmp_path / "x.net").exists()
 
 

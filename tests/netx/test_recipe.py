@@ -1,0 +1,82 @@
+"""The conversion recipe: ``ConversionRecipe()`` is the tuned one the CLI uses, flags replace single fields, and
+exporting the shipped policy with it reproduces the shipped network bit for bit."""
+
+import argparse
+import dataclasses
+
+import h5py
+import numpy as np
+import pytest
+
+from neuroflyer.apps.precision_args import add_recipe_args, recipe_from_args
+from neuroflyer.netx.recipe import DEFAULT, LEVERS, PLAIN, STAGES, ConversionRecipe, convert, without_levers
+
+
+def parse(*argv: str) -> ConversionRecipe:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--sigma-delta", default=None)
+    add_recipe_args(parser)
+    return recipe_from_args(parser.parse_args(list(argv)))
+
+
+def test_the_default_recipe_is_the_clis_and_argparse_holds_no_default():
+    assert ConversionRecipe() == DEFAULT == parse()
+    parser = argparse.ArgumentParser()
+    add_recipe_args(parser)
+    assert all(v in (None, False) for v in vars(parser.parse_args([])).values())
+    assert parse("--plain") == PLAIN and without_levers(DEFAULT) == PLAIN
+    assert set(LEVERS) >= {"ramp_steps", "preroll", "output_trim", "obs_limit", "neuron_scales", "dither"}
+    assert sorted(f for fields in STAGES.values() for f in fields) == sorted(
+        f.name for f in dataclasses.fields(ConversionRecipe)
+    ), "every field belongs to exactly one stage"
+
+
+@pytest.mark.parametrize(
+    "argv, changes",
+    [
+        (["--threshold", "0.05"], {"threshold": 0.05}),
+        (["--input-threshold", "0.1"], {"input_threshold": 0.1}),
+        (["--ramp-steps", "0", "--no-preroll"], {"ramp_steps": 0, "preroll": False}),
+        (["--obs-limit", "none"], {"obs_limit": None, "input_gain": None}),  # a limit's gain goes with it
+        (["--obs-limit", "2", "--input-gain", "8"], {"obs_limit": 2.0, "input_gain": 8.0}),
+        (["--no-neuron-scales", "--greedy-scales"], {"neuron_scales": False, "search_scales": False}),
+        (["--layer-thresholds", "0.05,0.1,0.2"], {"layer_thresholds": (0.05, 0.1, 0.2)}),
+        (["--calibration-seeds", "20"], {"calibration_seeds": 20}),
+    ],
+)
+def test_a_flag_replaces_its_field_and_nothing_else(argv, changes):
+    assert parse(*argv) == DEFAULT.replace(**changes)
+
+
+def test_the_input_thresholds_help_says_its_default():
+    parser = argparse.ArgumentParser()
+    add_recipe_args(parser)
+    (action,) = [a for a in parser._actions if a.dest == "input_threshold"]
+    assert f"default {DEFAULT.input_threshold}" in action.help and DEFAULT.input_threshold == 0.0
+
+
+def layer_contents(path) -> dict:
+    """Every dataset (dtype, shape, bytes) and attribute under ``layer/``, by name."""
+    out = {}
+    with h5py.File(path, "r") as h5:
+
+        def visit(name, obj):
+            if isinstance(obj, h5py.Dataset):
+                out[name] = (obj.dtype.str, obj.shape, np.asarray(obj[()]).tobytes())
+            for key, value in obj.attrs.items():
+                out[f"{name}@{key}"] = np.asarray(value).tobytes()
+
+        h5["layer"].visititems(visit)
+    return out
+
+
+@pytest.mark.slow
+def test_exporting_the_shipped_policy_with_the_default_recipe_reproduces_its_network(tmp_path):
+    from neuroflyer.models.actor import load_policy
+    from neuroflyer.models.shipped import DEFAULT_NET, DEFAULT_POLICY
+
+    policy = load_policy(DEFAULT_POLICY)
+    again = convert(policy.actor, out=tmp_path / "again.net", recipe=ConversionRecipe())
+    shipped = layer_contents(DEFAULT_NET)
+    assert len(shipped) > 20
+    assert layer_contents(again) == shipped
