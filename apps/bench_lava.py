@@ -31,13 +31,12 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from neuroflyer.envs import eval_env_config, fly
-    from neuroflyer.netx import fixed_point as fp
     from neuroflyer.netx.emulator_controller import EmulatorController
     from neuroflyer.processes.closed_loop import fly_lava_episodes, load_checked
 
     path, meta = load_checked(args.net)
     cfg = dataclasses.replace(eval_env_config(args.task), episode_length=args.steps)
-    k = meta.steps_per_control
+    k = meta.codec.steps_per_control
     lava = [
         fly_lava_episodes("lava-cpu", path, cfg, [args.seed], sigma_delta=args.sigma_delta)[0]
         for _ in range(max(args.repeats, 1))
@@ -49,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     ref = fly(controller, cfg, [args.seed])[0]
     emu_loop_ms = 1e3 * (time.perf_counter() - t0) / (k * args.steps)
-    x_int, _ = fp.quantize_observation(ref.observations, meta)
+    x_int, _ = meta.codec.quantize(ref.observations)
     emu.reset()
     t0 = time.perf_counter()
     for x in x_int:

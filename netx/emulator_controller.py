@@ -45,7 +45,7 @@ class EmulatorController(Controller):
 
         net, meta = load_actor(net_path)
         if steps_per_control is not None:
-            meta = dataclasses.replace(meta, steps_per_control=steps_per_control)
+            meta = dataclasses.replace(meta, codec=meta.codec.replace(steps_per_control=steps_per_control))
         return cls(Emulator(net, batch=batch, sigma_delta=sigma_delta, meta=meta))
 
     def reset(self) -> None:

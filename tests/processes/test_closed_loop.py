@@ -16,9 +16,10 @@ from neuroflyer.envs import eval_env_config, fly
 from neuroflyer.lava_runtime import LavaRunError
 from neuroflyer.models.actor import make_actor
 from neuroflyer.models.shipped import DEFAULT_NET
-from neuroflyer.netx.convert import ConversionConfig, convert_actor
+from neuroflyer.netx.convert import convert_actor
 from neuroflyer.netx.emulator_controller import EmulatorController
 from neuroflyer.netx.errors import NetxError
+from neuroflyer.netx.recipe import PLAIN
 from neuroflyer.netx.run_config import BackendUnavailable, loihi2_available
 from neuroflyer.processes.closed_loop import fly_lava_episodes
 
@@ -29,7 +30,7 @@ def net_path(tmp_path_factory) -> Path:
     torch.manual_seed(0)
     obs = np.random.default_rng(0).normal(size=(256, 12))
     path = tmp_path_factory.mktemp("sdnn") / "actor.net"
-    convert_actor(make_actor(), obs, path)
+    convert_actor(make_actor(), obs, path, PLAIN)
     return path
 
 
@@ -40,7 +41,7 @@ def prerolled_path(tmp_path_factory) -> Path:
     torch.manual_seed(0)
     obs = np.random.default_rng(0).normal(size=(256, 12))
     path = tmp_path_factory.mktemp("sdnn") / "prerolled.net"
-    cfg = ConversionConfig(ramp_steps=3, preroll=True, dither=0.01, obs_limit=1.5, neuron_scales=True)
+    cfg = PLAIN.replace(ramp_steps=3, preroll=True, dither=0.01, obs_limit=1.5, neuron_scales=True)
     convert_actor(make_actor(), obs, path, cfg)
     return path
 
