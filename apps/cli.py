@@ -8,6 +8,7 @@ fast and does not pull in torch or Lava.
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import sys
 
@@ -26,6 +27,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sweep": ("neuroflyer.apps.sweep", "the precision/operations frontier over hidden thresholds"),
     "bench": ("neuroflyer.apps.bench", "benchmarks: env, train, inference, lava"),
 }
+
+
+_DISK_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EFBIG, errno.EIO)
+"""Errors of a disk that refuses a write: one line and exit 2, like any error of the run's own outputs."""
 
 
 def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
@@ -49,6 +54,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser(argv).parse_args(argv)
     module = importlib.import_module(COMMANDS[args.command][0])
     from neuroflyer.errors import NeuroflyerError
+    from neuroflyer.folder_lock import release_all
     from neuroflyer.signals import Terminated, terminate_as_interrupt
 
     try:
@@ -57,12 +63,21 @@ def main(argv: list[str] | None = None) -> int:
     except NeuroflyerError as exc:
         print(f"neuroflyer {args.command}: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:
+        if exc.errno not in _DISK_ERRNOS:
+            raise
+        # A write outside the project's own writers (a library's log, say) that the disk refused.
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"neuroflyer {args.command}: cannot write {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
     except Terminated as exc:
         print(f"neuroflyer: stopped by {exc.name}", file=sys.stderr)
         return 128 + exc.signum
     except KeyboardInterrupt:
         print("neuroflyer: interrupted", file=sys.stderr)
         return 130
+    finally:
+        release_all()  # the folders this command locked (neuroflyer.folder_lock)
 
 
 if __name__ == "__main__":

@@ -19,7 +19,6 @@ and no forked model process left behind, whatever happened. A failure in a model
 
 from __future__ import annotations
 
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +33,7 @@ from neuroflyer.netx.network import load_network
 from neuroflyer.netx.run_config import sim_config
 from neuroflyer.netx.sigma_delta import CHIP, DEFAULT_MODEL, check_model
 from neuroflyer.netx.validate import load_actor
+from neuroflyer.tempdirs import run_tempdir
 
 
 @dataclass
@@ -221,8 +221,9 @@ def fly_lava_episode(
     sigma_delta: str = DEFAULT_MODEL,
 ) -> Episode:
     """One episode of ``fly_lava_episodes``."""
-    with tempfile.TemporaryDirectory(prefix="neuroflyer-lava-") as tmp:
-        record_path = str(Path(tmp) / "record.npy")
+    # Named after this process: a run killed by SIGKILL leaves it behind, and the next run removes it.
+    with run_tempdir("neuroflyer-lava-") as tmp:
+        record_path = str(tmp / "record.npy")
         new_record_file(record_path, env_cfg.episode_length)
         graph = build_graph(
             net_path,

@@ -53,6 +53,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--publish", type=Path, default=None, help="also copy tables, figures, results to DIR"
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from neuroflyer.paths import add_package_data_flag
+
+    add_package_data_flag(parser)
     parser.add_argument(
         "--no-figures", action="store_true", help="tables, results.json and trajectories only"
     )
@@ -105,6 +108,7 @@ class EvalPlan:
     loihi2: object = None
     command: str = "eval"
     steps_per_control: int | None = None
+    allow_package_data: bool = False
 
     def config(self) -> dict:
         return {
@@ -158,6 +162,7 @@ def plan_from_args(args: argparse.Namespace) -> EvalPlan:
         publish=args.publish,
         progress=not args.no_progress,
         figures=not args.no_figures,
+        allow_package_data=args.allow_package_data,
         loihi2=Loihi2Options(
             loihi_gen=args.loihi_gen,
             partition=args.partition,
@@ -195,11 +200,15 @@ def check(plan: EvalPlan) -> None:
             from neuroflyer.apps.closed_loop import load_checked
 
             load_checked(plan.net)
-    plan.out = check_output_dir(plan.out, overwrite=plan.overwrite, resume=plan.resume or plan.report_only)
+    # Locked from here to the end of the command: nothing below is read, flown or removed by two runs at once.
+    inputs = (("--policy", plan.policy), ("--net", plan.net))
+    allow = plan.allow_package_data
+    resume = plan.resume or plan.report_only
+    plan.out = check_output_dir(plan.out, plan.overwrite, resume, inputs, allow)
     if plan.report_only and not (plan.out / "episodes.jsonl").is_file():
         raise EvalError(f"--report-only: {plan.out} holds no episodes.jsonl to report from")
     if plan.publish is not None:
-        plan.publish = check_output_dir(plan.publish, overwrite=True)
+        plan.publish = check_output_dir(plan.publish, True, False, inputs, allow)
     if plan.resume:
         _check_resumable(plan)
 
@@ -223,11 +232,16 @@ def execute(plan: EvalPlan) -> list[dict]:
     from neuroflyer.apps.report.flights import FlightJob, FlightOptions, fly_jobs
     from neuroflyer.apps.report.report import publish, write_report
     from neuroflyer.apps.report.store import EpisodeLog, clear_report, episode_key, write_manifest
+    from neuroflyer.atomic import OutputWriteError
     from neuroflyer.envs import eval_env_config
 
     if plan.overwrite:
         clear_report(plan.out)
     log = EpisodeLog(plan.out)
+    if plan.resume:
+        dropped = log.repair()  # appends must start on a fresh line, after whole records only
+        if dropped:
+            print(f"--resume: {dropped}", file=sys.stderr)
     config = plan.config()
     if not plan.report_only:
         if "loihi2" in plan.backends:
@@ -253,9 +267,13 @@ def execute(plan: EvalPlan) -> list[dict]:
         except BaseException:
             records = log.read()
             if records:
-                write_report(plan.out, records, config, figures_on=plan.figures)
-                n = sum(r["complete"] for r in records)
-                print(f"wrote the report of the {n} finished episode(s) to {plan.out}", file=sys.stderr)
+                try:
+                    write_report(plan.out, records, config, figures_on=plan.figures)
+                except OutputWriteError as exc:  # a full disk: the error that stopped the run is the one to say
+                    print(f"could not write the report of the finished episodes: {exc}", file=sys.stderr)
+                else:
+                    n = sum(r["complete"] for r in records)
+                    print(f"wrote the report of the {n} finished episode(s) to {plan.out}", file=sys.stderr)
             raise
     report = write_report(plan.out, log.read(), config, figures_on=plan.figures)
     if plan.publish is not None:
@@ -279,7 +297,15 @@ def run(args: argparse.Namespace) -> int:
     plan = plan_from_args(args)
     if args.stress:
         from neuroflyer.apps.stress import run_from_args
+        from neuroflyer.folder_lock import lock_folder
+        from neuroflyer.paths import JSON, TEXT, check_output
 
+        inputs, allow = (("--policy", plan.policy), ("--net", plan.net)), plan.allow_package_data
+        out = check_output(args.out, "--out", inputs=inputs, allow_package_data=allow, folder=True)
+        for name, kind in (("stress.json", JSON), ("stress.md", TEXT)):
+            check_output(out / name, "--out", kind, inputs, allow)
+        out.mkdir(parents=True, exist_ok=True)
+        lock_folder(out, "--out")
         return run_from_args(args, plan.backends, plan.seeds, plan.tasks)
     check(plan)
     results = execute(plan)

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from neuroflyer import atomic
 from neuroflyer.envs.robot import ISS_COM_OFFSET_M
 
 
@@ -283,8 +284,8 @@ def write(result: dict, out: Path) -> tuple[Path, Path]:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     json_path, md_path = out / "stress.json", out / "stress.md"
-    json_path.write_text(json.dumps(result, indent=2, default=_jsonable))
-    md_path.write_text(markdown(result))
+    atomic.write_text(json_path, json.dumps(result, indent=2, default=_jsonable))
+    atomic.write_text(md_path, markdown(result))
     return json_path, md_path
 
 

@@ -1,9 +1,18 @@
-"""Output paths checked before any long work starts, so a bad one costs a second, not a finished run."""
+"""Output paths checked before any long work starts, so a bad one costs a second, not a finished run.
+
+``check_output`` is the one check of a file or folder a command writes; it refuses an output that is one of
+the command's inputs, one that would replace a file of another kind (read from its first bytes, not its
+suffix), and one inside the installed package's data (``models/policies/``) unless the command was given
+``--allow-package-data`` (``add_package_data_flag``).
+"""
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import tempfile
+import zipfile
+from collections.abc import Iterable
 from pathlib import Path
 
 from neuroflyer.errors import NeuroflyerError
@@ -72,3 +81,122 @@ def check_input_file(path: str | Path, what: str) -> Path:
 
 class InputPathError(NeuroflyerError, ValueError):
     """An input path that is missing or is not a file."""
+
+
+PACKAGE_DATA_FLAG = "--allow-package-data"
+
+HDF5 = "netx (HDF5) file"
+TORCH = "torch checkpoint"
+NPZ = "NumPy archive"
+PNG = "PNG image"
+JSON = "JSON file"
+TEXT = "text file"
+BINARY = "binary file"
+ACCEPTS = {JSON: {JSON}, TEXT: {TEXT, JSON}}
+"""The kinds of existing file each kind of output may replace (any other kind: only itself)."""
+
+
+def add_package_data_flag(parser) -> None:
+    """``--allow-package-data`` on a command's argparse parser."""
+    parser.add_argument(
+        PACKAGE_DATA_FLAG,
+        action="store_true",
+        help="let this command write into the installed package's data (models/policies/), to regenerate the "
+        "shipped files",
+    )
+
+
+def package_data_dir() -> Path | None:
+    """The installed package's data folder (``neuroflyer/models/policies``), located without importing it."""
+    try:
+        spec = importlib.util.find_spec("neuroflyer.models")
+    except (ImportError, ValueError):
+        return None
+    if spec is None or not spec.submodule_search_locations:
+        return None
+    return Path(os.path.realpath(next(iter(spec.submodule_search_locations)))) / "policies"
+
+
+def file_kind(path: str | Path) -> str | None:
+    """What an existing file holds, read from its first bytes (None: missing, empty or not a file)."""
+    path = Path(path)
+    try:
+        if not path.is_file():
+            return None
+        with open(path, "rb") as f:
+            head = f.read(4096)
+    except OSError:
+        return None
+    if not head:
+        return None
+    if head.startswith(b"\x89HDF\r\n\x1a\n"):
+        return HDF5
+    if head.startswith(b"\x89PNG\r\n\x1a\n"):
+        return PNG
+    if head.startswith(b"PK\x03\x04"):
+        try:
+            with zipfile.ZipFile(path) as z:
+                names = z.namelist()
+        except (OSError, zipfile.BadZipFile):
+            return BINARY
+        if any(n.endswith("data.pkl") for n in names):
+            return TORCH
+        return NPZ if names and all(n.endswith(".npy") for n in names) else BINARY
+    if head[:1] == b"\x80":  # a pickle (torch's legacy format)
+        return TORCH
+    if b"\x00" in head:
+        return BINARY
+    try:
+        text = head.decode("utf-8")
+    except UnicodeDecodeError:
+        # the 4 KB may end inside a character
+        try:
+            text = head[:-3].decode("utf-8")
+        except UnicodeDecodeError:
+            return BINARY
+    return JSON if text.lstrip()[:1] in ("{", "[") else TEXT
+
+
+def _real(path: str | Path) -> Path:
+    return Path(os.path.realpath(path))
+
+
+def check_output(
+    path: str | Path,
+    what: str,
+    kind: str | None = None,
+    inputs: Iterable[tuple[str, str | Path | None]] = (),
+    allow_package_data: bool = False,
+    folder: bool = False,
+) -> Path:
+    """The one check of an output: raise ``OutputPathError`` before anything runs if ``path`` cannot be used.
+
+    Refused: an output inside the installed package's data unless ``allow_package_data``; one that is the
+    same file as one of ``inputs`` (``(what, path)`` pairs; None paths are skipped); an existing file whose
+    content is of another kind than ``kind`` (a checkpoint where a netx file would go, say; an empty file may
+    be replaced); a path that cannot be written (``check_output_file`` / ``check_output_dir``).
+    """
+    path = Path(path)
+    data = package_data_dir()
+    real = _real(path)
+    if data is not None and not allow_package_data and (real == data or real.is_relative_to(data)):
+        raise OutputPathError(
+            f"{what} {path} lies in the installed package's data ({data}); pass {PACKAGE_DATA_FLAG} to write there"
+        )
+    for name, source in inputs:
+        if source is None:
+            continue
+        src = _real(source)
+        if src == real:
+            raise OutputPathError(f"{what} {path} is also this command's input ({name}); give another path")
+    if folder:
+        return check_output_dir(path, what)
+    check_output_file(path, what)
+    if kind is not None:
+        found = file_kind(path)
+        if found is not None and found not in ACCEPTS.get(kind, {kind}):
+            raise OutputPathError(
+                f"{what} {path} holds a {found}; writing a {kind} there would destroy it (give another path or "
+                "remove it first)"
+            )
+    return path

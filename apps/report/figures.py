@@ -15,6 +15,7 @@ from neuroflyer.apps.report import paper
 from neuroflyer.apps.report.metrics import band95
 from neuroflyer.apps.report.store import decode
 from neuroflyer.apps.report.tables import TASK_ORDER, platform
+from neuroflyer.atomic import atomic_path
 
 DPI = 100
 ERROR_FIGSIZE = (11.0, 4.2)
@@ -86,7 +87,8 @@ def error_figure(records: list[dict], series: str, ylabel: str, path: Path, devi
         ax.legend(fontsize=8)
     fig.suptitle(f"{ylabel} against time: mean and 95 % confidence band of the mean", fontsize=11)
     fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=DPI)
     plt.close(fig)
     return path
 
@@ -141,7 +143,8 @@ def throughput_energy_figure(results: list[dict], path: Path, device: str = "cpu
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
     fig.subplots_adjust(left=0.08, right=0.6, top=0.93, bottom=0.1)
-    fig.savefig(path, dpi=DPI)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=DPI)
     plt.close(fig)
     return path
 
@@ -186,6 +189,7 @@ def synops_figure(records: list[dict], path: Path, device: str = "cpu") -> Path 
         "SDNN synaptic operations per Lava step (counted by the bit-exact emulator replay)", fontsize=11
     )
     fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=DPI)
     plt.close(fig)
     return path

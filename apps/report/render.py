@@ -20,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from neuroflyer.atomic import atomic_path
+
 PANEL_PX = (480, 400)
 """Width and height of one panel of the MuJoCo rendering, pixels."""
 PANEL_IN = (5.0, 4.4)
@@ -54,6 +56,11 @@ def final_pose_figure(panels: list[dict], path: Path, backends=GL_BACKENDS) -> s
     """Draw Figure 4 to ``path``; returns ``mujoco:<gl>`` or ``matplotlib-3d`` (None when there is nothing to draw)."""
     if not panels:
         return None
+    with atomic_path(path) as drawn:  # the renderer writes the temporary; ``path`` only ever holds a whole figure
+        return _draw(panels, drawn, backends)
+
+
+def _draw(panels: list[dict], path: Path, backends) -> str:
     spec = path.with_suffix(".json")
     spec.write_text(json.dumps(panels))
     try:

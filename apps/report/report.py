@@ -22,6 +22,7 @@ from neuroflyer.apps.report.store import (
     write_atomic,
     write_manifest,
 )
+from neuroflyer.atomic import atomic_path
 
 FIGURES = {
     "fig1": "figures/fig1_position_error.png",
@@ -88,7 +89,8 @@ def publish(out: Path, dest: Path) -> list[Path]:
             continue
         target = Path(dest) / name
         target.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(out / name, target)
+        with atomic_path(target) as tmp:
+            shutil.copyfile(out / name, tmp)
         copied.append(target)
     return copied
 
@@ -134,9 +136,8 @@ def _trajectories(path: Path, complete: list[dict]) -> None:
             arrays[f"{key}/{name}"] = np.stack([decode(r["series"][name]) for r in have])
             if len(have) < len(rs):  # the synops series is kept for the first seeds only
                 arrays[f"{key}/{name}_seeds"] = np.array([r["seed"] for r in have], dtype=np.int64)
-    tmp = path.with_name(f".{path.stem}.tmp.npz")
-    np.savez_compressed(tmp, **arrays)
-    tmp.replace(path)
+    with atomic_path(path) as tmp:
+        np.savez_compressed(tmp, **arrays)
 
 
 def _report_md(out: Path, results, records, device, renderer, written) -> str:

@@ -8,6 +8,8 @@ Layout of ``DIR``::
 
 A directory that already holds a report is refused unless the caller overwrites it (only the files a report
 writes are removed, those ``run.json`` lists) or resumes it (episodes already recorded are not flown again).
+The directory is locked for the run (``neuroflyer.folder_lock``) before anything in it is read or removed, so
+a second run into it is refused; every file but ``episodes.jsonl`` is written whole (``neuroflyer.atomic``).
 """
 
 from __future__ import annotations
@@ -20,8 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
+from neuroflyer import atomic, paths
+from neuroflyer.folder_lock import lock_folder
 from neuroflyer.paths import OutputPathError
-from neuroflyer.paths import check_output_dir as neuroflyer_check_output_dir
 
 MANIFEST = "run.json"
 EPISODES = "episodes.jsonl"
@@ -41,18 +44,32 @@ OutputError = OutputPathError
 """An output path that cannot be used; found before anything flies."""
 
 
-def check_output_dir(out: Path, overwrite: bool = False, resume: bool = False) -> Path:
-    """Make sure ``out`` can take a report: create it, prove it writable, and refuse to clobber a report.
+KINDS = {".json": paths.JSON, ".jsonl": paths.JSON, ".npz": paths.NPZ, ".png": paths.PNG}
+"""The kind of each report file by its name (the rest: text)."""
+
+
+def check_output_dir(
+    out: Path,
+    overwrite: bool = False,
+    resume: bool = False,
+    inputs: tuple = (),
+    allow_package_data: bool = False,
+) -> Path:
+    """Make sure ``out`` can take a report: create it, lock it for this run, and refuse to clobber anything.
 
     Raises:
-        OutputError: ``out`` or a parent is a file, it cannot be created or written, it already holds a report
-            (without ``overwrite`` or ``resume``), or one of the report's files there is not a writable file.
+        OutputError: ``out`` or a parent is a file, it cannot be created or written, it lies in the package's
+            data (without ``allow_package_data``), it already holds a report (without ``overwrite`` or
+            ``resume``), or one of the report's files there is not a writable file of its kind or is one of
+            ``inputs`` (``(what, path)`` pairs).
+        FolderBusyError: another run holds ``out``.
     """
-    out = neuroflyer_check_output_dir(out, "output directory")
+    out = paths.check_output(out, "output directory", inputs=inputs, allow_package_data=allow_package_data, folder=True)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputError(f"cannot write to output directory {out}: {exc.strerror or exc}") from exc
+    lock_folder(out, "output directory")
     ours = [name for name in (MANIFEST, EPISODES, *REPORT_FILES) if (out / name).exists()]
     if ours and not (overwrite or resume):
         raise OutputError(
@@ -68,6 +85,11 @@ def check_output_dir(out: Path, overwrite: bool = False, resume: bool = False) -
             raise OutputError(
                 f"{path} is in the way: it is not a writable {'folder' if name == 'figures' else 'file'}"
             )
+        if name != "figures":
+            paths.check_output(path, "report file", KINDS.get(path.suffix, paths.TEXT), inputs, True)
+    for name in (read_manifest(out) or {}).get("report_files", []):
+        if (out / name).is_file() and name not in REPORT_FILES:
+            paths.check_output(out / name, "report file", KINDS.get(Path(name).suffix, paths.TEXT), inputs, True)
     return out
 
 
@@ -93,38 +115,80 @@ def write_manifest(out: Path, manifest: dict) -> None:
 
 def write_atomic(path: Path, text: str) -> None:
     """Write through a temporary file and a rename, so a crash never leaves half a file."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    atomic.write_text(path, text)
 
 
 class EpisodeLog:
-    """``episodes.jsonl``: each record is one line, flushed to disk as soon as its episode finishes."""
+    """``episodes.jsonl``: each record is one line ending in a newline, written and flushed in one write as
+    soon as its episode finishes.
+
+    Reading takes only complete lines: a torn last line (a kill or a full disk during a write) is ignored, a
+    complete line that is not a record (an old run's append onto a torn line) is dropped, and of an episode
+    recorded twice (two runs into one folder before it was locked) the first complete record is kept (a
+    partial record counts only while no complete one exists). ``dropped`` says what the last read left out.
+    """
 
     def __init__(self, out: Path):
         self.path = Path(out) / EPISODES
+        self.dropped = {"duplicates": 0, "unreadable": 0, "torn_bytes": 0}
+        """What the last ``read`` left out: duplicate records, unreadable lines, bytes of a torn last line."""
 
     def append(self, records: list[dict]) -> None:
         if not records:
             return
-        with self.path.open("a") as f:
-            for record in records:
-                f.write(json.dumps(clean(record)) + "\n")
-            f.flush()
-            os.fsync(f.fileno())
+        data = "".join(json.dumps(clean(record)) + "\n" for record in records)
+        atomic.append_record(self.path, data.encode())
 
-    def read(self) -> list[dict]:
-        """Every record; a last line cut short by a kill is skipped, and a later record of a key wins."""
-        if not self.path.exists():
-            return []
-        records: dict[tuple, dict] = {}
-        for line in self.path.read_text().splitlines():
+    def _lines(self) -> tuple[list[bytes], int]:
+        try:
+            raw = self.path.read_bytes()
+        except FileNotFoundError:
+            return [], 0
+        whole, _, torn = raw.rpartition(b"\n")
+        return (whole.split(b"\n") if whole or raw.startswith(b"\n") else []), len(torn)
+
+    def _kept(self) -> list[tuple[bytes, dict]]:
+        lines, torn = self._lines()
+        kept: dict[tuple, tuple[bytes, dict]] = {}
+        duplicates = unreadable = 0
+        for line in lines:
+            if not line.strip():
+                continue
             try:
                 record = json.loads(line)
-            except ValueError:
+                key = episode_key(record)
+            except (ValueError, KeyError, TypeError):
+                unreadable += 1
                 continue
-            records[episode_key(record)] = record
-        return list(records.values())
+            if key not in kept:
+                kept[key] = (line, record)
+            elif not kept[key][1]["complete"]:
+                kept[key] = (line, record)  # a stopped flight's partial record, flown again since
+            else:
+                duplicates += 1
+        self.dropped = {"duplicates": duplicates, "unreadable": unreadable, "torn_bytes": torn}
+        return list(kept.values())
+
+    def read(self) -> list[dict]:
+        """Every episode once, in the order first recorded (see the class docstring)."""
+        return [record for _, record in self._kept()]
+
+    def repair(self) -> str | None:
+        """Rewrite the file (atomically) without what ``read`` leaves out, so that appends start on a fresh
+        line; returns a sentence saying what was dropped (None: the file was whole)."""
+        kept = self._kept()
+        d = self.dropped
+        if not any(d.values()):
+            return None
+        atomic.write_bytes(self.path, b"".join(line + b"\n" for line, _ in kept))
+        said = []
+        if d["duplicates"]:
+            said.append(f"{d['duplicates']} duplicate record(s) (the first of each episode kept)")
+        if d["unreadable"]:
+            said.append(f"{d['unreadable']} unreadable line(s)")
+        if d["torn_bytes"]:
+            said.append(f"a torn last line ({d['torn_bytes']} bytes, its episode is flown again)")
+        return f"{self.path}: dropped {', '.join(said)}"
 
 
 def episode_key(record: dict) -> tuple:

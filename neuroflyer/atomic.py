@@ -1,0 +1,163 @@
+"""Files written whole or not at all, and a failed write as one line naming the file.
+
+- ``atomic_path(path)`` yields a temporary name in ``path``'s folder, ``.<stem>.<pid>.tmp<suffix>`` (the
+  suffix kept, so writers that pick a format from it still do). When the block ends without an error the
+  temporary is flushed to disk and renamed over ``path`` (``os.replace``): a reader, or a command stopped at
+  any moment, finds the old file or the new one, never a part. On an error the temporary is removed.
+- ``write_bytes`` / ``write_text``: one file written that way.
+- ``append_record(path, data)``: one ``os.write`` of a whole record (ending in a newline) to an append-only
+  file; a write that fails part-way is cut back off, so the file still ends after its last whole record.
+- An ``OSError`` while writing (a full disk, a read-only file system) is raised as ``OutputWriteError``, a
+  ``NeuroflyerError``: the command prints one line naming the file and exits with 2.
+- Temporaries of a process that no longer exists (one killed by SIGKILL) are removed the next time a file of
+  the same name is written into that folder.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import re
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from neuroflyer.errors import NeuroflyerError
+
+
+class OutputWriteError(NeuroflyerError):
+    """Writing an output file failed (``errno`` as the ``OSError`` had it); what was complete is kept."""
+
+    def __init__(self, path: str | Path, exc: OSError):
+        self.path = Path(path)
+        self.errno = exc.errno
+        reason = exc.strerror or str(exc) or type(exc).__name__
+        super().__init__(f"cannot write {self.path}: {reason}; what was complete is kept")
+
+
+def pid_alive(pid: int) -> bool:
+    """Whether a process ``pid`` exists (one of another user counts)."""
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def temporary_name(path: Path, pid: int | None = None) -> Path:
+    """``.<stem>.<pid>.tmp<suffix>`` beside ``path``."""
+    return path.with_name(f".{path.stem}.{os.getpid() if pid is None else pid}.tmp{path.suffix}")
+
+
+def remove_stale_temporaries(path: Path) -> list[Path]:
+    """Remove the temporaries of ``path`` left by processes that no longer exist; returns those removed."""
+    pattern = re.compile(rf"\.{re.escape(path.stem)}\.(\d+)\.tmp{re.escape(path.suffix)}")
+    removed = []
+    try:
+        siblings = list(path.parent.iterdir())
+    except OSError:
+        return removed
+    for sibling in siblings:
+        m = pattern.fullmatch(sibling.name)
+        if m is not None and not pid_alive(int(m.group(1))):
+            try:
+                sibling.unlink()
+                removed.append(sibling)
+            except OSError:
+                pass
+    return removed
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+@contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """Yield a temporary path to write; renamed to ``path`` once the block has finished without an error.
+
+    Raises:
+        OutputWriteError: an ``OSError`` in the block or in the rename (a full disk, say); ``path`` is left
+            as it was and the temporary is removed.
+    """
+    path = Path(path)
+    remove_stale_temporaries(path)
+    tmp = temporary_name(path)
+    try:
+        yield tmp
+        _fsync(tmp)
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise OutputWriteError(path, exc) from exc
+    finally:
+        try:
+            tmp.unlink()
+        except FileNotFoundError:
+            pass
+        except OSError:
+            pass
+
+
+def _write_all(fd: int, data: bytes) -> None:
+    view = memoryview(data)
+    while view:
+        n = os.write(fd, view)
+        if n <= 0:  # a file system that takes nothing without saying why
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        view = view[n:]
+
+
+def write_bytes(path: str | Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` through ``atomic_path``."""
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+        try:
+            _write_all(fd, data)
+        finally:
+            os.close(fd)
+    return path
+
+
+def write_text(path: str | Path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` through ``atomic_path``."""
+    return write_bytes(path, text.encode("utf-8"))
+
+
+def append_record(path: str | Path, data: bytes) -> None:
+    """Append ``data`` (whole records, each ending in a newline) to ``path`` in one write, flushed to disk.
+
+    A write that fails part-way is cut back to the file's previous end, so the file never ends inside a
+    record because of it (a kill during the write may still leave a torn last line; readers skip it).
+
+    Raises:
+        OutputWriteError: the write failed (a full disk, say); the file holds what it held before.
+    """
+    path = Path(path)
+    if not data.endswith(b"\n"):
+        raise ValueError("an appended record ends in a newline")
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
+    except OSError as exc:
+        raise OutputWriteError(path, exc) from exc
+    try:
+        end = os.fstat(fd).st_size
+        try:
+            _write_all(fd, data)
+            os.fsync(fd)
+        except OSError as exc:
+            try:
+                os.ftruncate(fd, end)
+            except OSError:
+                pass
+            raise OutputWriteError(path, exc) from exc
+    finally:
+        os.close(fd)
