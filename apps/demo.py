@@ -23,6 +23,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--overwrite", action="store_true", help="replace a report there that the demo did not write"
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from neuroflyer.paths import add_package_data_flag
+
+    add_package_data_flag(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -43,6 +46,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         loihi2=Loihi2Options(),
         command="demo",
+        allow_package_data=args.allow_package_data,
     )
     evaluate.check(plan)
     results = evaluate.execute(plan)

@@ -269,7 +269,9 @@ def execute(plan: EvalPlan) -> list[dict]:
             if records:
                 try:
                     write_report(plan.out, records, config, figures_on=plan.figures)
-                except OutputWriteError as exc:  # a full disk: the error that stopped the run is the one to say
+                except (
+                    OutputWriteError
+                ) as exc:  # a full disk: the error that stopped the run is the one to say
                     print(f"could not write the report of the finished episodes: {exc}", file=sys.stderr)
                 else:
                     n = sum(r["complete"] for r in records)

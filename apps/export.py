@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
 from pathlib import Path
 
 import numpy as np
@@ -62,6 +61,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     add_sigma_delta_argument(parser)  # the model the scale search emulates and the report is measured with
     add_precision_args(parser)
+    from neuroflyer.paths import add_package_data_flag
+
+    add_package_data_flag(parser)
 
 
 def calibration_observations(actor, args: argparse.Namespace) -> np.ndarray:
@@ -97,10 +99,10 @@ def conversion_config(args: argparse.Namespace):
 
 def check_arguments(args: argparse.Namespace):
     """Every option and path checked before the policy is loaded or a calibration episode flown."""
-    from neuroflyer.paths import check_input_file, check_output_file
+    from neuroflyer.paths import HDF5, check_input_file, check_output
 
     config = conversion_config(args)
-    check_output_file(args.out, "--out")
+    check_output(args.out, "--out", HDF5, input_files(args), args.allow_package_data)
     check_input_file(args.policy, "--policy")
     if args.calibration_obs is not None:
         check_input_file(args.calibration_obs, "--calibration-obs")
@@ -109,7 +111,13 @@ def check_arguments(args: argparse.Namespace):
     return config
 
 
+def input_files(args: argparse.Namespace) -> list[tuple[str, Path | None]]:
+    """The files the conversion reads, as ``(option, path)``: no output may be one of them."""
+    return [("--policy", args.policy), ("--calibration-obs", args.calibration_obs)]
+
+
 def run(args: argparse.Namespace) -> int:
+    from neuroflyer.atomic import atomic_path
     from neuroflyer.models.actor import load_policy
     from neuroflyer.netx.convert import convert_actor
     from neuroflyer.netx.report import format_report
@@ -122,14 +130,10 @@ def run(args: argparse.Namespace) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     # Written beside the target and renamed at the end: a refused or interrupted conversion leaves no half file
     # and never replaces a good one.
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-    try:
+    with atomic_path(out) as tmp:
         result = convert_actor(
             policy.actor, obs, tmp, config, source_sha256=policy.sha256, source_path=str(policy.path)
         )
-        os.replace(tmp, out)
-    finally:
-        tmp.unlink(missing_ok=True)
     print(f"wrote {out} (from {policy.path}, sha256 {policy.sha256[:12]})")
     print(format_report(result.meta.report))
     return 0

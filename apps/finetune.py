@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
 from pathlib import Path
 
 from neuroflyer.netx.errors import NetxError
@@ -90,19 +89,18 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def convert_and_finetune(policy, obs, config, ft_cfg, out: Path, progress=print) -> dict:
     """Convert with ``config`` beside ``out``, fine-tune into ``out``; the fine-tuning block of the report."""
+    from neuroflyer.atomic import atomic_path, scratch_path
     from neuroflyer.netx.convert import convert_actor
     from neuroflyer.netx.finetune.pipeline import finetune_file
 
     out.parent.mkdir(parents=True, exist_ok=True)
-    converted = out.with_name(f".{out.name}.{os.getpid()}.converted")
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-    try:
+    # Both beside ``out``; the converted file is removed, the fine-tuned one renamed to ``out`` when complete.
+    with (
+        atomic_path(out) as tmp,
+        scratch_path(out.with_name(f"{out.stem}.converted{out.suffix}")) as converted,
+    ):
         convert_actor(policy.actor, obs, converted, config, policy.sha256, str(policy.path))
         block = finetune_file(policy.actor, converted, tmp, ft_cfg, progress=progress)
-        os.replace(tmp, out)
-    finally:
-        converted.unlink(missing_ok=True)
-        tmp.unlink(missing_ok=True)
     return block
 
 

@@ -39,6 +39,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--task", choices=TASKS, default="undock")
     parser.add_argument("--seed", type=_seed, default=0, help="episode seed, >= 0 (fixes a random goal)")
     parser.add_argument("--json", type=Path, default=None, help="write the episode, per-step errors included")
+    from neuroflyer.paths import add_package_data_flag
+
+    add_package_data_flag(parser)
     add_steps_per_control_arg(parser)
     add_condition_args(parser)
 
@@ -46,14 +49,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from neuroflyer.envs import eval_env_config
     from neuroflyer.errors import NeuroflyerError
-    from neuroflyer.paths import check_input_file, check_output_file
+    from neuroflyer.paths import JSON, check_input_file, check_output
 
     if args.backend == "pd" and args.policy is not None:
         raise NeuroflyerError("the pd backend is a fixed control law and takes no --policy")
     if args.policy is not None:
         check_input_file(args.policy, "--policy")
     if args.json is not None:
-        check_output_file(args.json, "--json")
+        check_output(args.json, "--json", JSON, [("--policy", _policy_file(args))], args.allow_package_data)
     conditions = conditions_from_args(args)
     env_cfg = eval_env_config(args.task, **conditions)
     args.steps_per_control = check_steps_per_control(
@@ -72,6 +75,15 @@ def run(args: argparse.Namespace) -> int:
     if args.json is not None:
         _write_json(args, episode, wall)
     return 0
+
+
+def _policy_file(args: argparse.Namespace) -> Path | None:
+    """The file the backend flies (the shipped one by default; None for pd)."""
+    if args.policy is not None or args.backend == "pd":
+        return args.policy
+    from neuroflyer.models.shipped import DEFAULT_NET, DEFAULT_POLICY
+
+    return DEFAULT_POLICY if args.backend == "torch" else DEFAULT_NET
 
 
 def _fly(args: argparse.Namespace, env_cfg):
@@ -118,7 +130,7 @@ def _write_json(args: argparse.Namespace, episode, wall: float, error: str | Non
         "timing": episode.timing,
         "counts": episode.counts,
     }
+    from neuroflyer.atomic import write_text
+
     args.json.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.json.with_name(args.json.name + ".tmp")
-    tmp.write_text(json.dumps(record, indent=2))
-    tmp.replace(args.json)
+    write_text(args.json, json.dumps(record, indent=2))

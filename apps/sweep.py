@@ -70,21 +70,29 @@ def run(args: argparse.Namespace) -> int:
     from neuroflyer.apps import export
     from neuroflyer.apps.finetune import convert_and_finetune, finetune_config, model_of
     from neuroflyer.apps.precision_args import PLAIN, with_levers
+    from neuroflyer.atomic import atomic_path, write_text
+    from neuroflyer.folder_lock import lock_folder
     from neuroflyer.models.actor import load_policy
     from neuroflyer.netx.convert import convert_actor
     from neuroflyer.netx.frontier import ann_episodes, evaluate_file, pose_metrics
     from neuroflyer.netx.network import SIGMA_DELTA, load_network
-    from neuroflyer.paths import check_output_dir
+    from neuroflyer.paths import check_output
 
     if args.seeds < 1:
         raise NetxError(f"--seeds must be at least 1, got {args.seeds}")
-    out_dir = check_output_dir(args.out, "--out")
+    inputs = export.input_files(args)
+    out_dir = check_output(
+        args.out, "--out", inputs=inputs, allow_package_data=args.allow_package_data, folder=True
+    )
     args.out = out_dir / "check.net"  # export's checks want a file path; each point writes its own
     base = export.check_arguments(args)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    lock_folder(out_dir, "--out")  # one sweep per folder, until this command ends
+    for name, kind in _outputs(args):
+        check_output(out_dir / name, "--out", kind, inputs, args.allow_package_data)
     model = model_of(args)
     base = dataclasses.replace(base, sigma_delta=model)
     ft_cfg = finetune_config(args, model) if args.finetune else None
-    out_dir.mkdir(parents=True, exist_ok=True)
     policy = load_policy(args.policy)
     obs = export.calibration_observations(policy.actor, args)
     seeds = list(range(args.seed_offset, args.seed_offset + args.seeds))
@@ -113,14 +121,16 @@ def run(args: argparse.Namespace) -> int:
     if not args.no_baseline:
         plain = with_levers(dataclasses.replace(base, threshold=0.1, layer_thresholds=None), PLAIN)
         path = out_dir / "plain_t0.1.net"
-        convert_actor(policy.actor, obs, path, plain, policy.sha256, str(policy.path))
+        with atomic_path(path) as tmp:  # a stopped sweep leaves no half-converted file under a point's name
+            convert_actor(policy.actor, obs, tmp, plain, policy.sha256, str(policy.path))
         add("plain conversion 0.1", path, 0.1, False)
     for t in args.thresholds:
         layers = t if isinstance(t, tuple) else None
         config = dataclasses.replace(base, threshold=layers[0] if layers else t, layer_thresholds=layers)
         config.check()
         path = out_dir / f"sdnn_t{_name(t)}.net"
-        convert_actor(policy.actor, obs, path, config, policy.sha256, str(policy.path))
+        with atomic_path(path) as tmp:
+            convert_actor(policy.actor, obs, tmp, config, policy.sha256, str(policy.path))
         add(f"levers {_name(t)}", path, list(t) if layers else t, False)
         if ft_cfg is not None:
             ft_path = out_dir / f"sdnn_t{_name(t)}_finetuned.net"
@@ -135,10 +145,21 @@ def run(args: argparse.Namespace) -> int:
         "paper_sdnn": PAPER_SDNN,
         "points": points,
     }
-    (out_dir / "frontier.json").write_text(json.dumps(result, indent=2))
-    plot_frontier(result, out_dir / "frontier.png")
+    write_text(out_dir / "frontier.json", json.dumps(result, indent=2))
+    with atomic_path(out_dir / "frontier.png") as tmp:
+        plot_frontier(result, tmp)
     print(f"wrote {out_dir / 'frontier.json'} and {out_dir / 'frontier.png'}")
     return 0
+
+
+def _outputs(args: argparse.Namespace) -> list[tuple[str, str]]:
+    """Every file the sweep writes into ``--out``, with its kind."""
+    from neuroflyer.paths import HDF5, JSON, PNG
+
+    names = [] if args.no_baseline else ["plain_t0.1.net"]
+    for t in args.thresholds:
+        names += [f"sdnn_t{_name(t)}.net", *([f"sdnn_t{_name(t)}_finetuned.net"] if args.finetune else [])]
+    return [*((n, HDF5) for n in names), ("frontier.json", JSON), ("frontier.png", PNG)]
 
 
 def plot_frontier(result: dict, path: Path) -> None:

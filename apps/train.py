@@ -18,6 +18,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-randomization", action="store_true", help="train on the nominal robot only")
     parser.add_argument("--no-curriculum", action="store_true", help="full goal ranges from the start")
     parser.add_argument("--torch-threads", type=int, default=None, help="torch intra-op threads (default 2)")
+    from neuroflyer.paths import add_package_data_flag
+
+    add_package_data_flag(parser)
     from neuroflyer.apps.conditions import add_condition_args
 
     # Fixed conditions for every robot; training's randomisation (train.config.TRAINING_RANDOMIZATION) adds to them.
@@ -57,6 +60,6 @@ def run(args: argparse.Namespace) -> int:
         cfg = dataclasses.replace(cfg, curriculum=dataclasses.replace(cfg.curriculum, enabled=False))
     # An interrupt (Ctrl-C, SIGTERM, SIGHUP) propagates once the last finished iteration is saved, so that the
     # CLI exits with 130 or 128 + the signal's number.
-    last = train(cfg, args.out, resume=args.resume)
+    last = train(cfg, args.out, resume=args.resume, allow_package_data=args.allow_package_data)
     print(f"last checkpoint: {last}")
     return 0

@@ -10,7 +10,7 @@ a nominal flight ends on the goal. Everything else the actor does moves by that 
 Run it on a checkpoint of ``neuroflyer train``; the trimmed file stays a loadable, convertible checkpoint and
 records what was removed in ``infos.neuroflyer.trim``::
 
-    ./nf python -m neuroflyer.models.trim runs/ppo/model_799.pt models/policies/astrobee_ppo.pt
+    ./nf python -m neuroflyer.models.trim runs/ppo/model_799.pt models/policies/astrobee_ppo.pt --allow-package-data
 """
 
 from __future__ import annotations
@@ -21,6 +21,8 @@ from pathlib import Path
 
 import torch
 
+from neuroflyer.atomic import atomic_path
+from neuroflyer.errors import NeuroflyerError
 from neuroflyer.models.actor import (
     CheckpointError,
     checked_actor_state,
@@ -28,6 +30,7 @@ from neuroflyer.models.actor import (
     make_actor,
     read_checkpoint,
 )
+from neuroflyer.paths import TORCH, add_package_data_flag, check_output
 
 LAST_BIAS = "actor.4.bias"
 """The output layer's bias in rsl-rl's ``ActorCritic`` state dict (actor: Linear, ReLU, Linear, ReLU, Linear)."""
@@ -54,7 +57,8 @@ def trim_checkpoint(src: str | Path, dst: str | Path) -> torch.Tensor:
         "source": str(src),
         "source_sha256": file_sha256(src),
     }
-    torch.save(ckpt, dst)
+    with atomic_path(dst) as tmp:
+        torch.save(ckpt, tmp)
     return removed
 
 
@@ -64,8 +68,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("src", type=Path, help="checkpoint written by neuroflyer train")
     parser.add_argument("dst", type=Path, help="where the trimmed checkpoint goes")
+    add_package_data_flag(parser)
     args = parser.parse_args(argv)
-    removed = trim_checkpoint(args.src, args.dst)
+    try:
+        check_output(args.dst, "dst", TORCH, [("src", args.src)], args.allow_package_data)
+        removed = trim_checkpoint(args.src, args.dst)
+    except NeuroflyerError as exc:
+        print(f"neuroflyer.models.trim: {exc}", file=sys.stderr)
+        return 2
     print(f"removed output at the goal {[round(float(x), 6) for x in removed]}; wrote {args.dst}")
     return 0
 

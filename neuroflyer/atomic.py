@@ -4,7 +4,8 @@
   suffix kept, so writers that pick a format from it still do). When the block ends without an error the
   temporary is flushed to disk and renamed over ``path`` (``os.replace``): a reader, or a command stopped at
   any moment, finds the old file or the new one, never a part. On an error the temporary is removed.
-- ``write_bytes`` / ``write_text``: one file written that way.
+- ``write_bytes`` / ``write_text``: one file written that way; ``scratch_path``: a temporary that is always
+  removed.
 - ``append_record(path, data)``: one ``os.write`` of a whole record (ending in a newline) to an append-only
   file; a write that fails part-way is cut back off, so the file still ends after its last whole record.
 - An ``OSError`` while writing (a full disk, a read-only file system) is raised as ``OutputWriteError``, a
@@ -100,8 +101,23 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     finally:
         try:
             tmp.unlink()
-        except FileNotFoundError:
+        except OSError:  # renamed already, or never made
             pass
+
+
+@contextmanager
+def scratch_path(path: str | Path) -> Iterator[Path]:
+    """Yield a temporary name beside ``path`` for a file needed only within the block; removed at its end."""
+    path = Path(path)
+    remove_stale_temporaries(path)
+    tmp = temporary_name(path)
+    try:
+        yield tmp
+    except OSError as exc:
+        raise OutputWriteError(tmp, exc) from exc
+    finally:
+        try:
+            tmp.unlink()
         except OSError:
             pass
 

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import json
-import os
 import re
 from pathlib import Path
 
+from neuroflyer import atomic
 from neuroflyer.errors import NeuroflyerError
-from neuroflyer.paths import check_output_dir
+from neuroflyer.folder_lock import FolderLock, lock_folder
+from neuroflyer.paths import check_output
 
 _CHECKPOINT = re.compile(r"model_(\d+)\.pt")
 
@@ -22,13 +23,14 @@ def checkpoint_path(out_dir: Path, iteration: int) -> Path:
     return out_dir / f"model_{iteration}.pt"
 
 
-def check(out_dir: Path, first_iteration: int, resuming: bool) -> None:
+def check(out_dir: Path, first_iteration: int, resuming: bool, allow_package_data: bool = False) -> None:
     """Check that ``out_dir`` is, or can be made, a writable directory without checkpoints this run would overwrite.
 
     A fresh run needs a directory without checkpoints; a resumed run may share its directory with the run it
-    continues, as long as no checkpoint from ``first_iteration`` on is already there.
+    continues, as long as no checkpoint from ``first_iteration`` on is already there. A directory in the
+    package's data (``models/policies/``) needs ``allow_package_data``.
     """
-    check_output_dir(out_dir, "run directory (--out)")
+    check_output(out_dir, "run directory (--out)", allow_package_data=allow_package_data, folder=True)
     names = [p.name for p in out_dir.iterdir()] if out_dir.is_dir() else []
     taken = sorted(int(m.group(1)) for name in names if (m := _CHECKPOINT.fullmatch(name)) is not None)
     if taken and not resuming:
@@ -42,6 +44,15 @@ def check(out_dir: Path, first_iteration: int, resuming: bool) -> None:
             f"{out_dir} already holds model_{later[0]}.pt, which this run (from iteration {first_iteration}) "
             f"would overwrite; give another --out"
         )
+
+
+def lock(out_dir: Path) -> FolderLock:
+    """Create ``out_dir`` and lock it for this run (``neuroflyer.folder_lock``); a context manager."""
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunDirError(f"cannot create the run directory {out_dir} ({exc.strerror or exc})") from exc
+    return lock_folder(out_dir, "run directory (--out)")
 
 
 def write_config(out_dir: Path, record: dict) -> Path:
@@ -61,12 +72,4 @@ def write_config(out_dir: Path, record: dict) -> Path:
 
 def atomic_write(path: Path, data: bytes) -> None:
     """Write ``data`` to a temporary file beside ``path``, then rename it: ``path`` is whole, old or new."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    atomic.write_bytes(path, data)

@@ -113,20 +113,30 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def train(cfg: TrainConfig, out_dir: Path, resume: Path | None = None, command: str | None = None) -> Path:
+def train(
+    cfg: TrainConfig,
+    out_dir: Path,
+    resume: Path | None = None,
+    command: str | None = None,
+    allow_package_data: bool = False,
+) -> Path:
     """Train, writing ``config.json``, TensorBoard logs and ``model_<it>.pt`` into ``out_dir``.
 
     Everything that can be checked (the config, the checkpoint resumed, the directory) is checked before any
-    work starts. Returns the path of the last checkpoint written. On an interrupt (Ctrl-C, or SIGTERM / SIGHUP
-    through ``neuroflyer.signals``) it saves the last finished iteration, if not saved yet, and re-raises.
+    work starts; ``out_dir`` is locked for the run (a second run into it is refused). ``allow_package_data``
+    lets it be in the package's data. Returns the path of the last checkpoint written. On an interrupt (Ctrl-C,
+    or SIGTERM / SIGHUP through ``neuroflyer.signals``) it saves the last finished iteration, if not saved
+    yet, and re-raises.
     """
     command = command or shlex.join(["neuroflyer", *sys.argv[1:]])
     cfg.validate()
     saved = read_training_checkpoint(resume) if resume is not None else None
     if saved is not None:
         check_resumable(cfg, saved.config)
-    run_dir.check(out_dir, saved.first_iteration if saved else 0, resuming=saved is not None)
-    with torch_threads(cfg.torch_threads):
+    first = saved.first_iteration if saved else 0
+    run_dir.check(out_dir, first, resuming=saved is not None, allow_package_data=allow_package_data)
+    with run_dir.lock(out_dir), torch_threads(cfg.torch_threads):
+        run_dir.check(out_dir, first, resuming=saved is not None, allow_package_data=allow_package_data)
         seed_everything(cfg.seed)
         env = AstrobeeVecEnv(cfg.env, cfg.num_envs, seed=cfg.seed, curriculum=cfg.curriculum)
         runner = None

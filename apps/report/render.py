@@ -56,7 +56,9 @@ def final_pose_figure(panels: list[dict], path: Path, backends=GL_BACKENDS) -> s
     """Draw Figure 4 to ``path``; returns ``mujoco:<gl>`` or ``matplotlib-3d`` (None when there is nothing to draw)."""
     if not panels:
         return None
-    with atomic_path(path) as drawn:  # the renderer writes the temporary; ``path`` only ever holds a whole figure
+    with atomic_path(
+        path
+    ) as drawn:  # the renderer writes the temporary; ``path`` only ever holds a whole figure
         return _draw(panels, drawn, backends)
 
 

@@ -64,7 +64,9 @@ def check_output_dir(
             ``inputs`` (``(what, path)`` pairs).
         FolderBusyError: another run holds ``out``.
     """
-    out = paths.check_output(out, "output directory", inputs=inputs, allow_package_data=allow_package_data, folder=True)
+    out = paths.check_output(
+        out, "output directory", inputs=inputs, allow_package_data=allow_package_data, folder=True
+    )
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -87,9 +89,6 @@ def check_output_dir(
             )
         if name != "figures":
             paths.check_output(path, "report file", KINDS.get(path.suffix, paths.TEXT), inputs, True)
-    for name in (read_manifest(out) or {}).get("report_files", []):
-        if (out / name).is_file() and name not in REPORT_FILES:
-            paths.check_output(out / name, "report file", KINDS.get(Path(name).suffix, paths.TEXT), inputs, True)
     return out
 
 

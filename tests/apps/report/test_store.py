@@ -44,14 +44,15 @@ def test_a_report_is_kept_unless_overwritten_and_only_its_files_go(tmp_path):
         check_output_dir(out)
     check_output_dir(out, overwrite=True)
     clear_report(out)
-    assert sorted(p.name for p in out.rglob("*")) == ["figures", "my_plot.png", "notes.txt"]
+    # the lock file of the run that holds the folder (neuroflyer.folder_lock) stays
+    assert sorted(p.name for p in out.rglob("*")) == [".neuroflyer.lock", "figures", "my_plot.png", "notes.txt"]
 
 
 def test_episode_log_appends_and_survives_a_cut_line(tmp_path):
     log = EpisodeLog(tmp_path)
     first = {"backend": "pd", "task": "undock", "label": "", "seed": 0, "complete": False, "x": float("nan")}
     log.append([first])
-    log.append([{**first, "complete": True, "x": 1.5}])  # the same episode again: the later record wins
+    log.append([{**first, "complete": True, "x": 1.5}])  # flown again after a stop: the complete record wins
     log.append([{**first, "seed": 1}])
     with log.path.open("a") as f:
         f.write('{"backend": "pd", "ta')  # a kill in the middle of a write
