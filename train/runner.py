@@ -135,8 +135,7 @@ def train(
         check_resumable(cfg, saved.config)
     first = saved.first_iteration if saved else 0
     run_dir.check(out_dir, first, resuming=saved is not None, allow_package_data=allow_package_data)
-    with run_dir.lock(out_dir), torch_threads(cfg.torch_threads):
-        run_dir.check(out_dir, first, resuming=saved is not None, allow_package_data=allow_package_data)
+    with torch_threads(cfg.torch_threads):
         seed_everything(cfg.seed)
         env = AstrobeeVecEnv(cfg.env, cfg.num_envs, seed=cfg.seed, curriculum=cfg.curriculum)
         runner = None
@@ -145,8 +144,11 @@ def train(
             if saved is not None:
                 _resume(runner, env, saved)
             resumed = {"resumed_from": str(resume)} if resume is not None else {}
-            run_dir.write_config(out_dir, {"command": command, **resumed, **cfg.to_dict()})
-            _learn(runner, cfg, fresh=saved is None)
+            # Locked before anything is written (nothing before this writes), checked again under the lock.
+            with run_dir.lock(out_dir):
+                run_dir.check(out_dir, first, saved is not None, allow_package_data)
+                run_dir.write_config(out_dir, {"command": command, **resumed, **cfg.to_dict()})
+                _learn(runner, cfg, fresh=saved is None)
         finally:
             env.close()
             if runner is not None and runner.writer is not None:

@@ -110,7 +110,11 @@ def test_export_refuses_bad_options_before_any_work(tmp_path, actor, monkeypatch
 def test_export_refuses_a_threshold_that_silences_the_network(tmp_path, actor, calibration_obs, capsys):
     np.save(tmp_path / "obs.npy", calibration_obs)
     _checkpoint(tmp_path / "policy.pt", actor)
-    (tmp_path / "a.net").write_bytes(b"an older file")
+    import h5py
+
+    with h5py.File(tmp_path / "a.net", "w") as h5:  # an older netx file (only its kind is checked)
+        h5["layer/0/older"] = 1
+    older = (tmp_path / "a.net").read_bytes()
     args = [*_export(tmp_path, "--calibration-obs", str(tmp_path / "obs.npy"), "--threshold", "30")]
     rc = main([*args, "--dither", "0"])
     err = capsys.readouterr().err
@@ -119,5 +123,5 @@ def test_export_refuses_a_threshold_that_silences_the_network(tmp_path, actor, c
     rc = main([*args, "--dither", "0.6"])
     err = capsys.readouterr().err
     assert rc == 2 and "silences dense2" in err, err
-    assert (tmp_path / "a.net").read_bytes() == b"an older file", "a refused export must not replace the file"
-    assert list(tmp_path.glob(".a.net*")) == [], "no temporary file left behind"
+    assert (tmp_path / "a.net").read_bytes() == older, "a refused export must not replace the file"
+    assert list(tmp_path.glob(".a.*")) == [], "no temporary file left behind"

@@ -64,7 +64,7 @@ def test_ctrl_c_inside_an_update_saves_the_last_finished_iteration_unchanged(
     expected = ["model_0.pt", "model_1.pt"]
     assert sorted(p.name for p in run.glob("model_*.pt")) == expected
     assert_same_checkpoint(run / "model_1.pt", reference)
-    assert not [p.name for p in run.iterdir() if p.name.endswith(".tmp")]
+    assert not [p.name for p in run.iterdir() if ".tmp" in p.name]
 
 
 def test_ctrl_c_before_any_iteration_finished_saves_nothing(tmp_path, monkeypatch):
@@ -115,7 +115,7 @@ def test_a_stop_signal_saves_what_finished_and_exits_with_128_plus_the_signal(tm
     # model_0.pt is the periodic checkpoint; the last is the last iteration that finished before the signal.
     assert saved[0] == 0 and saved[-1] >= 2 and len(saved) == 2, saved
     assert f"interrupted: saved {tmp_path / 'run' / f'model_{saved[-1]}.pt'}" in err
-    assert not [p for p in os.listdir(tmp_path / "run") if p.endswith(".tmp")]
+    assert not [p for p in os.listdir(tmp_path / "run") if ".tmp" in p]
     # Training is deterministic: the same iteration of an uninterrupted run in this process is the same state.
     cfg = TrainConfig(num_envs=16, iterations=saved[-1] + 1, torch_threads=1)
     reference = train(cfg, tmp_path / "ref", command="test")
