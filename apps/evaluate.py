@@ -177,9 +177,11 @@ def plan_from_args(args: argparse.Namespace) -> EvalPlan:
 def check(plan: EvalPlan) -> None:
     """Refuse, before anything flies, what cannot run: backends, device, input files, output directories."""
     from neuroflyer.apps.report.store import check_output_dir
+    from neuroflyer.folder_lock import check_free
 
     if plan.overwrite and plan.resume:
         raise EvalError("--overwrite and --resume contradict each other; pick one")
+    check_free(plan.out, "output directory")  # a second writer is refused at once, before the slow checks
     if not plan.report_only:
         from neuroflyer.apps.run_configs import require_backend
 
@@ -269,10 +271,8 @@ def execute(plan: EvalPlan) -> list[dict]:
             if records:
                 try:
                     write_report(plan.out, records, config, figures_on=plan.figures)
-                except (
-                    OutputWriteError
-                ) as exc:  # a full disk: the error that stopped the run is the one to say
-                    print(f"could not write the report of the finished episodes: {exc}", file=sys.stderr)
+                except OutputWriteError:
+                    pass  # a full disk: the error that stopped the run says so, and --resume writes the report
                 else:
                     n = sum(r["complete"] for r in records)
                     print(f"wrote the report of the {n} finished episode(s) to {plan.out}", file=sys.stderr)
@@ -299,9 +299,10 @@ def run(args: argparse.Namespace) -> int:
     plan = plan_from_args(args)
     if args.stress:
         from neuroflyer.apps.stress import run_from_args
-        from neuroflyer.folder_lock import lock_folder
+        from neuroflyer.folder_lock import check_free, lock_folder
         from neuroflyer.paths import JSON, TEXT, check_output
 
+        check_free(args.out, "--out")
         inputs, allow = (("--policy", plan.policy), ("--net", plan.net)), plan.allow_package_data
         out = check_output(args.out, "--out", inputs=inputs, allow_package_data=allow, folder=True)
         for name, kind in (("stress.json", JSON), ("stress.md", TEXT)):

@@ -71,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
     from neuroflyer.apps.finetune import convert_and_finetune, finetune_config, model_of
     from neuroflyer.apps.precision_args import PLAIN, with_levers
     from neuroflyer.atomic import atomic_path, write_text
-    from neuroflyer.folder_lock import lock_folder
+    from neuroflyer.folder_lock import check_free, lock_folder
     from neuroflyer.models.actor import load_policy
     from neuroflyer.netx.convert import convert_actor
     from neuroflyer.netx.frontier import ann_episodes, evaluate_file, pose_metrics
@@ -80,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.seeds < 1:
         raise NetxError(f"--seeds must be at least 1, got {args.seeds}")
+    check_free(args.out, "--out")
     inputs = export.input_files(args)
     out_dir = check_output(
         args.out, "--out", inputs=inputs, allow_package_data=args.allow_package_data, folder=True

@@ -28,6 +28,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from neuroflyer.folder_lock import check_free
+
+    check_free(args.out, "run directory (--out)")  # before torch loads: a second run is refused at once
     from neuroflyer.train.checkpoint import read_checkpoint_config
     from neuroflyer.train.config import TrainConfig
     from neuroflyer.train.runner import train

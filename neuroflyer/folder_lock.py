@@ -65,6 +65,37 @@ def holder_pid(folder: str | Path) -> int | None:
     return int(text) if text.isdigit() else None
 
 
+def _busy(key: Path, what: str) -> FolderBusyError:
+    pid = holder_pid(key)
+    holder = f"process {pid}" if pid is not None else "another process"
+    return FolderBusyError(
+        f"{what} {key} is in use by {holder} (another neuroflyer run writing there); wait for it to end or "
+        "give another folder"
+    )
+
+
+def check_free(folder: str | Path, what: str = "output folder") -> None:
+    """Raise ``FolderBusyError`` if another process holds ``folder``'s lock; creates and keeps nothing.
+
+    A command calls it first, so a second writer is refused before its slow checks (loading torch, say).
+    """
+    key = Path(os.path.realpath(folder))
+    if key in _held:
+        return
+    try:
+        fd = os.open(key / LOCK_NAME, os.O_RDONLY | os.O_CLOEXEC)
+    except OSError:
+        return  # no lock file (or no folder): nobody holds it; ``lock_folder`` says what else is wrong
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        raise _busy(key, what) from None
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
 def lock_folder(folder: str | Path, what: str = "output folder") -> FolderLock:
     """Lock the existing directory ``folder`` for this process, or raise ``FolderBusyError`` at once."""
     key = Path(os.path.realpath(folder))
@@ -81,12 +112,7 @@ def lock_folder(folder: str | Path, what: str = "output folder") -> FolderLock:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
         os.close(fd)
-        pid = holder_pid(key)
-        holder = f"process {pid}" if pid is not None else "another process"
-        raise FolderBusyError(
-            f"{what} {key} is in use by {holder} (another neuroflyer run writing there); wait for it to end "
-            "or give another folder"
-        ) from None
+        raise _busy(key, what) from None
     except OSError as exc:
         os.close(fd)
         raise FolderBusyError(f"cannot lock {what} {key}: {exc.strerror or exc}") from exc

@@ -15,6 +15,7 @@ import torch
 
 from neuroflyer.compat import rsl_rl
 from neuroflyer.compat.rsl_rl import IterationStats, ReportingRunner, checkpoint_bytes
+from neuroflyer.folder_lock import check_free
 from neuroflyer.models.actor import CheckpointError, describe_actor
 from neuroflyer.models.threads import torch_threads
 from neuroflyer.train import run_dir
@@ -129,6 +130,7 @@ def train(
     yet, and re-raises.
     """
     command = command or shlex.join(["neuroflyer", *sys.argv[1:]])
+    check_free(out_dir, "run directory (--out)")
     cfg.validate()
     saved = read_training_checkpoint(resume) if resume is not None else None
     if saved is not None:

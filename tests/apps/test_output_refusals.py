@@ -1,0 +1,77 @@
+"""Issue 22's overwrite cases, as a user types them: exit 2, one line, and every file's sha256 unchanged."""
+
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from neuroflyer.models.shipped import DEFAULT_NET, DEFAULT_POLICY, POLICIES
+
+
+def digests(folder: Path) -> dict[str, str]:
+    return {
+        p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.iterdir()) if p.is_file()
+    }
+
+
+def neuroflyer(*args, cwd=None) -> subprocess.CompletedProcess:
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    cmd = [sys.executable, "-m", "neuroflyer.apps.cli", *map(str, args)]
+    return subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=cwd, timeout=300)
+
+
+@pytest.fixture
+def copies(tmp_path):
+    shutil.copy(DEFAULT_POLICY, tmp_path / "astrobee_ppo.pt")
+    shutil.copy(DEFAULT_NET, tmp_path / "astrobee_sdnn.net")
+    shutil.copy(DEFAULT_NET, tmp_path / "F.net")
+    shutil.copy(DEFAULT_POLICY, tmp_path / "P.pt")
+    return tmp_path
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["fly", "--backend", "emulator", "--json", "{d}/astrobee_ppo.pt"], "holds a torch checkpoint"),
+        (["fly", "--backend", "torch", "--json", "{d}/astrobee_sdnn.net"], "holds a netx (HDF5) file"),
+        (
+            ["fly", "--backend", "emulator", "--policy", "{d}/F.net", "--json", "{d}/F.net"],
+            "input (--policy)",
+        ),
+        (["export", "--policy", "{d}/P.pt", "--out", "{d}/P.pt"], "input (--policy)"),
+        (["export", "--policy", "{d}/P.pt", "--out", "{d}/astrobee_ppo.pt"], "holds a torch checkpoint"),
+        (["fly", "--backend", "pd", "--json", "{d}/F.net"], "holds a netx (HDF5) file"),
+    ],
+)
+def test_an_input_or_a_file_of_another_kind_is_never_replaced(copies, args, message):
+    before = digests(copies)
+    done = neuroflyer(*[a.format(d=copies) for a in args])
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 2 and len(lines) == 1 and message in lines[0], done.stderr
+    assert digests(copies) == before
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["fly", "--backend", "emulator", "--json", f"{POLICIES}/astrobee_ppo.pt"],
+        ["fly", "--backend", "torch", "--json", f"{POLICIES}/astrobee_sdnn.net"],
+        ["export", "--policy", DEFAULT_POLICY, "--out", f"{POLICIES}/astrobee_sdnn.net"],
+        ["eval", "--backends", "torch", "--seeds", "1", "--out", POLICIES],
+        ["demo", "--seeds", "1", "--out", POLICIES],
+        ["train", "--num-envs", "4", "--iterations", "1", "--out", POLICIES],
+        ["sweep", "--policy", DEFAULT_POLICY, "--thresholds", "0.1", "--seeds", "1", "--out", POLICIES],
+    ],
+    ids=["fly-json-ppo", "fly-json-sdnn", "export", "eval", "demo", "train", "sweep"],
+)
+def test_the_package_data_needs_the_flag(args):
+    before = digests(POLICIES)
+    names = sorted(os.listdir(POLICIES))
+    done = neuroflyer(*args)
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 2 and len(lines) == 1 and "--allow-package-data" in lines[0], done.stderr
+    assert digests(POLICIES) == before and sorted(os.listdir(POLICIES)) == names
