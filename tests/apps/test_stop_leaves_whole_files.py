@@ -1,0 +1,113 @@
+"""Issue 22: SIGTERM or SIGKILL at ten moments of ``sweep``, ``export``, ``finetune`` and ``train`` never leaves
+a file under its final name that fails to load (temporaries are hidden ``.<stem>.<pid>.tmp<suffix>`` names)."""
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from neuroflyer.models.shipped import DEFAULT_POLICY
+
+MOMENTS = 10
+P = str(DEFAULT_POLICY)
+COMMANDS = {
+    "export": ["export", "--policy", P, "--out", "{d}/a.net", "--calibration-seeds", "10"],
+    "sweep": ["sweep", "--policy", P, "--thresholds", "0.1", "--seeds", "2", "--calibration-seeds", "10"]
+    + ["--out", "{d}/sweep"],
+    "finetune": [
+        "finetune",
+        "--policy",
+        P,
+        "--out",
+        "{d}/f.net",
+        "--calibration-seeds",
+        "10",
+        "--rounds",
+        "1",
+    ]
+    + ["--episodes", "4", "--epochs", "1"],
+    "train": ["train", "--num-envs", "16", "--iterations", "6", "--torch-threads", "1", "--out", "{d}/run"],
+}
+TEMPORARY = re.compile(r"\..+\.\d+\.tmp.*")
+NOT_OURS = ("events.out.tfevents",)
+"""TensorBoard's append-only event log (rsl-rl's writer), not a file the project writes whole."""
+
+
+def start(name, folder):
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    args = [a.format(d=folder) for a in COMMANDS[name]]
+    cmd = [sys.executable, "-m", "neuroflyer.apps.cli", *args]
+    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
+
+
+def load(path: Path) -> None:
+    """Raise unless ``path`` is a whole file of its kind."""
+    if path.suffix == ".net":
+        from neuroflyer.netx.metadata import read_metadata
+        from neuroflyer.netx.network import load_network
+
+        load_network(path)
+        assert read_metadata(path).report, f"{path}: no report (a conversion that did not finish)"
+    elif path.suffix == ".pt":
+        from neuroflyer.train.checkpoint import read_training_checkpoint
+
+        read_training_checkpoint(path)
+    elif path.suffix == ".json":
+        json.loads(path.read_text())
+    elif path.suffix == ".png":
+        import matplotlib.image
+
+        matplotlib.image.imread(path)
+
+
+def final_files(folder: Path) -> tuple[list[Path], list[Path]]:
+    finals, temporaries = [], []
+    for p in sorted(folder.rglob("*")):
+        if not p.is_file() or p.name == ".neuroflyer.lock" or p.name.startswith(NOT_OURS) or "git" in p.parts:
+            continue
+        (temporaries if TEMPORARY.fullmatch(p.name) else finals).append(p)
+    return finals, temporaries
+
+
+@pytest.fixture(scope="module")
+def durations(tmp_path_factory):
+    return {}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
+@pytest.mark.parametrize("name", list(COMMANDS))
+def test_a_stop_at_any_moment_leaves_only_whole_files(tmp_path, durations, name, sig):
+    if name not in durations:
+        t0 = time.monotonic()
+        whole = start(name, tmp_path / "whole")
+        _, err = whole.communicate(timeout=600)
+        assert whole.returncode == 0, err
+        durations[name] = time.monotonic() - t0
+    d = durations[name]
+    checked, left, codes = 0, 0, []
+    for i in range(MOMENTS):
+        folder = tmp_path / f"m{i}"
+        folder.mkdir()
+        proc = start(name, folder)
+        time.sleep(d * (i + 0.5) / MOMENTS)
+        proc.send_signal(sig)
+        proc.communicate(timeout=120)
+        codes.append(proc.returncode)
+        finals, temporaries = final_files(folder)
+        for p in finals:
+            load(p)
+        checked += len(finals)
+        left += len(temporaries)
+        if sig == signal.SIGTERM:
+            assert temporaries == [], temporaries  # a handled stop removes its own
+    print(
+        f"\n{name} {sig.name}: {MOMENTS} moments over {d:.1f} s, exit codes {codes}, {checked} files under final "
+        f"names all load, {left} hidden temporaries left"
+    )
