@@ -52,7 +52,12 @@ def test_an_input_or_a_file_of_another_kind_is_never_replaced(copies, args, mess
     done = neuroflyer(*[a.format(d=copies) for a in args])
     lines = done.stderr.strip().splitlines()
     assert done.returncode == 2 and len(lines) == 1 and message in lines[0], done.stderr
-    assert digests(copies) == before
+    after = digests(copies)
+    assert after == before
+    target = Path(args[-1].format(d=copies)).name
+    print(
+        f"\n{' '.join(args[:2])} ... {target}: exit 2, sha256 {before[target][:16]} -> {after[target][:16]}"
+    )
 
 
 @pytest.mark.parametrize(
@@ -74,4 +79,6 @@ def test_the_package_data_needs_the_flag(args):
     done = neuroflyer(*args)
     lines = done.stderr.strip().splitlines()
     assert done.returncode == 2 and len(lines) == 1 and "--allow-package-data" in lines[0], done.stderr
-    assert digests(POLICIES) == before and sorted(os.listdir(POLICIES)) == names
+    after = digests(POLICIES)
+    assert after == before and sorted(os.listdir(POLICIES)) == names
+    print(f"\n{args[0]} into {POLICIES}: exit 2, " + ", ".join(f"{k} {v[:12]}" for k, v in after.items()))

@@ -4,6 +4,7 @@ a file under its final name that fails to load (temporaries are hidden ``.<stem>
 import json
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -92,9 +93,15 @@ def test_a_stop_at_any_moment_leaves_only_whole_files(tmp_path, durations, name,
         durations[name] = time.monotonic() - t0
     d = durations[name]
     checked, left, codes = 0, 0, []
+    print(f"\n{name}: the uninterrupted run took {d:.1f} s")
     for i in range(MOMENTS):
         folder = tmp_path / f"m{i}"
-        folder.mkdir()
+        if (
+            name == "train"
+        ):  # a fresh run refuses a folder with checkpoints; its own saves are what is checked
+            folder.mkdir()
+        else:  # the finished run's files under their final names, to be replaced whole or not at all
+            shutil.copytree(tmp_path / "whole", folder, ignore=shutil.ignore_patterns(".*"))
         proc = start(name, folder)
         time.sleep(d * (i + 0.5) / MOMENTS)
         proc.send_signal(sig)
