@@ -53,6 +53,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--publish", type=Path, default=None, help="also copy tables, figures, results to DIR"
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from neuroflyer.paths import add_package_data_flag
+
+    add_package_data_flag(parser)
     parser.add_argument(
         "--no-figures", action="store_true", help="tables, results.json and trajectories only"
     )
@@ -105,6 +108,7 @@ class EvalPlan:
     loihi2: object = None
     command: str = "eval"
     steps_per_control: int | None = None
+    allow_package_data: bool = False
 
     def config(self) -> dict:
         return {
@@ -158,6 +162,7 @@ def plan_from_args(args: argparse.Namespace) -> EvalPlan:
         publish=args.publish,
         progress=not args.no_progress,
         figures=not args.no_figures,
+        allow_package_data=args.allow_package_data,
         loihi2=Loihi2Options(
             loihi_gen=args.loihi_gen,
             partition=args.partition,
@@ -172,9 +177,11 @@ def plan_from_args(args: argparse.Namespace) -> EvalPlan:
 def check(plan: EvalPlan) -> None:
     """Refuse, before anything flies, what cannot run: backends, device, input files, output directories."""
     from neuroflyer.apps.report.store import check_output_dir
+    from neuroflyer.folder_lock import check_free
 
     if plan.overwrite and plan.resume:
         raise EvalError("--overwrite and --resume contradict each other; pick one")
+    check_free(plan.out, "output directory")  # a second writer is refused at once, before the slow checks
     if not plan.report_only:
         from neuroflyer.netx.run_config import require_backend
 
@@ -195,11 +202,15 @@ def check(plan: EvalPlan) -> None:
             from neuroflyer.processes.closed_loop import load_checked
 
             load_checked(plan.net)
-    plan.out = check_output_dir(plan.out, overwrite=plan.overwrite, resume=plan.resume or plan.report_only)
+    # Locked from here to the end of the command: nothing below is read, flown or removed by two runs at once.
+    inputs = (("--policy", plan.policy), ("--net", plan.net))
+    allow = plan.allow_package_data
+    resume = plan.resume or plan.report_only
+    plan.out = check_output_dir(plan.out, plan.overwrite, resume, inputs, allow)
     if plan.report_only and not (plan.out / "episodes.jsonl").is_file():
         raise EvalError(f"--report-only: {plan.out} holds no episodes.jsonl to report from")
     if plan.publish is not None:
-        plan.publish = check_output_dir(plan.publish, overwrite=True)
+        plan.publish = check_output_dir(plan.publish, True, False, inputs, allow)
     if plan.resume:
         _check_resumable(plan)
 
@@ -223,11 +234,16 @@ def execute(plan: EvalPlan) -> list[dict]:
     from neuroflyer.apps.report.eval_report import publish, write_report
     from neuroflyer.apps.report.flights import FlightJob, FlightOptions, fly_jobs
     from neuroflyer.apps.report.store import EpisodeLog, clear_report, episode_key, write_manifest
+    from neuroflyer.atomic import OutputWriteError
     from neuroflyer.envs import eval_env_config
 
     if plan.overwrite:
         clear_report(plan.out)
     log = EpisodeLog(plan.out)
+    if plan.resume:
+        dropped = log.repair()  # appends must start on a fresh line, after whole records only
+        if dropped:
+            print(f"--resume: {dropped}", file=sys.stderr)
     config = plan.config()
     if not plan.report_only:
         if "loihi2" in plan.backends:
@@ -253,9 +269,13 @@ def execute(plan: EvalPlan) -> list[dict]:
         except BaseException:
             records = log.read()
             if records:
-                write_report(plan.out, records, config, figures_on=plan.figures)
-                n = sum(r["complete"] for r in records)
-                print(f"wrote the report of the {n} finished episode(s) to {plan.out}", file=sys.stderr)
+                try:
+                    write_report(plan.out, records, config, figures_on=plan.figures)
+                except OutputWriteError:
+                    pass  # a full disk: the error that stopped the run says so, and --resume writes the report
+                else:
+                    n = sum(r["complete"] for r in records)
+                    print(f"wrote the report of the {n} finished episode(s) to {plan.out}", file=sys.stderr)
             raise
     report = write_report(plan.out, log.read(), config, figures_on=plan.figures)
     if plan.publish is not None:
@@ -279,7 +299,16 @@ def run(args: argparse.Namespace) -> int:
     plan = plan_from_args(args)
     if args.stress:
         from neuroflyer.apps.stress import run_from_args
+        from neuroflyer.folder_lock import check_free, lock_folder
+        from neuroflyer.paths import JSON, TEXT, check_output
 
+        check_free(args.out, "--out")
+        inputs, allow = (("--policy", plan.policy), ("--net", plan.net)), plan.allow_package_data
+        out = check_output(args.out, "--out", inputs=inputs, allow_package_data=allow, folder=True)
+        for name, kind in (("stress.json", JSON), ("stress.md", TEXT)):
+            check_output(out / name, "--out", kind, inputs, allow)
+        out.mkdir(parents=True, exist_ok=True)
+        lock_folder(out, "--out")
         return run_from_args(args, plan.backends, plan.seeds, plan.tasks)
     check(plan)
     results = execute(plan)

@@ -18,6 +18,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-randomization", action="store_true", help="train on the nominal robot only")
     parser.add_argument("--no-curriculum", action="store_true", help="full goal ranges from the start")
     parser.add_argument("--torch-threads", type=int, default=None, help="torch intra-op threads (default 2)")
+    from neuroflyer.paths import add_package_data_flag
+
+    add_package_data_flag(parser)
     from neuroflyer.apps.condition_flags import add_condition_args
 
     # Fixed conditions for every robot; training's randomisation (train.config.TRAINING_RANDOMIZATION) adds to them.
@@ -25,6 +28,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from neuroflyer.folder_lock import check_free
+
+    check_free(args.out, "run directory (--out)")  # before torch loads: a second run is refused at once
     from neuroflyer.train.checkpoint import read_checkpoint_config
     from neuroflyer.train.config import TrainConfig
     from neuroflyer.train.runner import train
@@ -57,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
         cfg = dataclasses.replace(cfg, curriculum=dataclasses.replace(cfg.curriculum, enabled=False))
     # An interrupt (Ctrl-C, SIGTERM, SIGHUP) propagates once the last finished iteration is saved, so that the
     # CLI exits with 130 or 128 + the signal's number.
-    last = train(cfg, args.out, resume=args.resume)
+    last = train(cfg, args.out, resume=args.resume, allow_package_data=args.allow_package_data)
     print(f"last checkpoint: {last}")
     from neuroflyer.models.trim import trim_checkpoint
 

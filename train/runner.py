@@ -15,6 +15,7 @@ import torch
 
 from neuroflyer.compat import rsl_rl
 from neuroflyer.compat.rsl_rl import IterationStats, ReportingRunner, checkpoint_bytes
+from neuroflyer.folder_lock import check_free
 from neuroflyer.models.actor import CheckpointError, describe_actor
 from neuroflyer.models.threads import torch_threads
 from neuroflyer.train import run_dir
@@ -113,19 +114,29 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def train(cfg: TrainConfig, out_dir: Path, resume: Path | None = None, command: str | None = None) -> Path:
+def train(
+    cfg: TrainConfig,
+    out_dir: Path,
+    resume: Path | None = None,
+    command: str | None = None,
+    allow_package_data: bool = False,
+) -> Path:
     """Train, writing ``config.json``, TensorBoard logs and ``model_<it>.pt`` into ``out_dir``.
 
     Everything that can be checked (the config, the checkpoint resumed, the directory) is checked before any
-    work starts. Returns the path of the last checkpoint written. On an interrupt (Ctrl-C, or SIGTERM / SIGHUP
-    through ``neuroflyer.signals``) it saves the last finished iteration, if not saved yet, and re-raises.
+    work starts; ``out_dir`` is locked for the run (a second run into it is refused). ``allow_package_data``
+    lets it be in the package's data. Returns the path of the last checkpoint written. On an interrupt (Ctrl-C,
+    or SIGTERM / SIGHUP through ``neuroflyer.signals``) it saves the last finished iteration, if not saved
+    yet, and re-raises.
     """
     command = command or shlex.join(["neuroflyer", *sys.argv[1:]])
+    check_free(out_dir, "run directory (--out)")
     cfg.validate()
     saved = read_training_checkpoint(resume) if resume is not None else None
     if saved is not None:
         check_resumable(cfg, saved.config)
-    run_dir.check(out_dir, saved.first_iteration if saved else 0, resuming=saved is not None)
+    first = saved.first_iteration if saved else 0
+    run_dir.check(out_dir, first, resuming=saved is not None, allow_package_data=allow_package_data)
     with torch_threads(cfg.torch_threads):
         seed_everything(cfg.seed)
         env = AstrobeeVecEnv(cfg.env, cfg.num_envs, seed=cfg.seed, curriculum=cfg.curriculum)
@@ -135,8 +146,11 @@ def train(cfg: TrainConfig, out_dir: Path, resume: Path | None = None, command: 
             if saved is not None:
                 _resume(runner, env, saved)
             resumed = {"resumed_from": str(resume)} if resume is not None else {}
-            run_dir.write_config(out_dir, {"command": command, **resumed, **cfg.to_dict()})
-            _learn(runner, cfg, fresh=saved is None)
+            # Locked before anything is written (nothing before this writes), checked again under the lock.
+            with run_dir.lock(out_dir):
+                run_dir.check(out_dir, first, saved is not None, allow_package_data)
+                run_dir.write_config(out_dir, {"command": command, **resumed, **cfg.to_dict()})
+                _learn(runner, cfg, fresh=saved is None)
         finally:
             env.close()
             if runner is not None and runner.writer is not None:
