@@ -307,6 +307,9 @@ def run(args: argparse.Namespace) -> int:
         out = check_output(args.out, "--out", inputs=inputs, allow_package_data=allow, folder=True)
         for name, kind in (("stress.json", JSON), ("stress.md", TEXT)):
             check_output(out / name, "--out", kind, inputs, allow)
+        if args.publish is not None:  # the table alone: the episodes stay in --out
+            folder = check_output(args.publish, "--publish", inputs=inputs, allow_package_data=allow, folder=True)
+            check_output(folder / "stress.md", "--publish", TEXT, inputs, allow)
         out.mkdir(parents=True, exist_ok=True)
         lock_folder(out, "--out")
         return run_from_args(args, plan.backends, plan.seeds, plan.tasks)

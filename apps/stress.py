@@ -112,4 +112,9 @@ def run_from_args(args, backends: list[str], seeds: list[int], tasks: list[str])
     json_path, md_path = write(result, args.out)
     print(md_path.read_text())
     print(f"wrote {json_path} and {md_path}", file=sys.stderr)
+    if args.publish is not None:
+        target = Path(args.publish) / "stress.md"
+        target.parent.mkdir(parents=True, exist_ok=True)
+        atomic.write_text(target, markdown(result))
+        print(f"published {target}", file=sys.stderr)
     return 0

@@ -181,3 +181,11 @@ class ActorController(Controller):
         with torch.no_grad():
             out = self.actor(torch.as_tensor(obs, dtype=torch.float32, device=self.device))
         return np.clip(out.cpu().numpy().astype(np.float64), -1.0, 1.0)  # .cpu() waits for a GPU
+
+
+def load_actor(path: str | Path | None = None) -> nn.Sequential:
+    """The float ReLU actor of a ``neuroflyer train`` checkpoint (None: the shipped policy), observation
+    normaliser folded in: (N, 12) observations -> (N, 6) actions before clipping."""
+    from neuroflyer.models.shipped import DEFAULT_POLICY
+
+    return load_policy(DEFAULT_POLICY if path is None else path).actor

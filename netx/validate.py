@@ -68,26 +68,33 @@ def load_any(path: str | Path) -> tuple[NetxNetwork, SdnnMetadata | None]:
     return net, meta
 
 
-def load_actor(path: str | Path) -> tuple[NetxNetwork, SdnnMetadata]:
-    """A converted actor's file, checked for flying in the environment: the network, and its metadata
-    (required).
+def load_converted(path: str | Path) -> tuple[NetxNetwork, SdnnMetadata]:
+    """A file ``convert`` wrote, of any observation and action sizes: the network and its metadata (required).
 
     Raises:
         NetxError: missing, non-HDF5 or unsupported file, no neuroflyer metadata, metadata that does not fit
-            the network or the environment, or a first layer that is not the Input (Delta) block.
+            the network, or a first layer that is not the Input (Delta) block.
     """
-    from neuroflyer.envs import ACTION_DIM, OBS_DIM
-
     net, meta = load_any(path)
     if meta is None:
-        require_shape(net, OBS_DIM, ACTION_DIM)  # the more telling complaint, where it applies
         raise NetxError(
             f"{path}: no neuroflyer metadata (input gain, output scale and bias); export the file with "
-            "`neuroflyer export`"
+            "`neuroflyer export` or `neuroflyer.convert`"
         )
-    check_environment(meta, path)
     if net.layers[0].neuron != DELTA:
         raise NetxError(f"{path}: layer 0 is not an SDNN Input (Delta) block; observations cannot be fed")
+    return net, meta
+
+
+def load_actor(path: str | Path) -> tuple[NetxNetwork, SdnnMetadata]:
+    """A converted actor's file, checked for flying in the Astrobee environment (``load_converted``, and
+    the environment's observation and action sizes)."""
+    from neuroflyer.envs import ACTION_DIM, OBS_DIM
+
+    if read_metadata(path) is None:
+        require_shape(load_network(path), OBS_DIM, ACTION_DIM)  # the more telling complaint, where it applies
+    net, meta = load_converted(path)
+    check_environment(meta, path)
     return net, meta
 
 

@@ -106,25 +106,52 @@ def build_graph(
     """
     require_backend(backend)
     path, meta = load_checked(net_path)
-    from neuroflyer.compat import lava_dl
-    from neuroflyer.processes.dequantize.process import Dequantize
     from neuroflyer.processes.mujoco_env.process import MujocoEnv
-    from neuroflyer.processes.quantize.process import Quantize
 
     codec = meta.codec.replace(steps_per_control=int(steps_per_control or meta.codec.steps_per_control))
     k = codec.steps_per_control
-    on_chip = backend == "loihi2"
-    host_delta = on_chip if host_delta is None else bool(host_delta)
     preroll = codec.preroll_steps
     env = MujocoEnv(
         seed=seed, steps_per_control=k, env_cfg=env_cfg, record_path=record_path, preroll_steps=preroll
     )
-    input_vth = load_network(path).layers[0].vth
-    quantize = Quantize(codec=codec, shape=(meta.obs_dim,), delta_encode=host_delta, vth=input_vth)
+    sdnn = connect_sdnn(path, codec, backend=backend, host_delta=host_delta)
+    env.obs_out.connect(sdnn.quantize.inp)
+    sdnn.dequantize.out.connect(env.act_in)
+    return LavaGraph(env, sdnn.quantize, sdnn.net, sdnn.dequantize, meta, k, sdnn.adapters, preroll)
+
+
+@dataclass
+class SdnnChain:
+    """Quantize -> the netx network -> Dequantize, connected; ``quantize.inp`` and ``dequantize.out`` are free."""
+
+    quantize: object
+    """``Quantize``: float observations in (``inp``)."""
+    net: object
+    """lava-dl ``netx.hdf5.Network``."""
+    dequantize: object
+    """``Dequantize``: float actions out (``out``)."""
+    adapters: list = field(default_factory=list)
+    """Embedded I/O adapters between host and chip (loihi2 only)."""
+
+
+def connect_sdnn(path: Path, codec, *, backend: str = "lava-cpu", host_delta: bool | None = None) -> SdnnChain:
+    """Build the SDNN's three processes from a checked netx file and its host codec, and connect them.
+
+    ``host_delta`` runs the Input layer's Delta encoding in the quantize process and skips netx's Input block
+    (what Loihi 2 needs; default: only for loihi2). On Loihi 2 the embedded I/O adapters sit between host and
+    chip, and the output's unsigned 24-bit words are sign-extended by the dequantize process.
+    """
+    from neuroflyer.compat import lava_dl
+    from neuroflyer.processes.dequantize.process import Dequantize
+    from neuroflyer.processes.quantize.process import Quantize
+
+    on_chip = backend == "loihi2"
+    host_delta = on_chip if host_delta is None else bool(host_delta)
+    network = load_network(path)
+    quantize = Quantize(codec=codec, shape=(network.n_in,), delta_encode=host_delta, vth=network.layers[0].vth)
     dequantize = Dequantize(codec=codec, sign_extend=on_chip)
     # skip_layers=1 drops the Input block; netx then gives the first Dense 16-bit graded input messages.
     net = lava_dl.import_netx().hdf5.Network(net_config=str(path), skip_layers=1 if host_delta else 0)
-    env.obs_out.connect(quantize.inp)
     adapters = []
     if on_chip:
         from lava.proc import embedded_io as eio
@@ -139,8 +166,7 @@ def build_graph(
     else:
         quantize.out.connect(net.inp if host_delta else lava_dl.delta_input(net))
         net.out.connect(dequantize.inp)
-    dequantize.out.connect(env.act_in)
-    return LavaGraph(env, quantize, net, dequantize, meta, k, adapters, preroll)
+    return SdnnChain(quantize, net, dequantize, adapters)
 
 
 def fly_lava_episodes(

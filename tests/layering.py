@@ -3,7 +3,8 @@ and ``TYPE_CHECKING`` ones included.
 
 Rules (README, "Architecture"):
 - ``apps/`` wires everything; nothing outside it imports ``neuroflyer.apps``.
-- the core (``neuroflyer/``) imports no project folder.
+- the core (``neuroflyer/``) imports no project folder, except its ``__init__.py``: the public face, which
+  re-exports the public names from their homes (``FACE_IMPORTS``); no project file imports them from it.
 - every other folder imports only the folders ``ALLOWED`` names for it (library code lives where its users
   may import it: the closed loop and the backends in ``processes/``, the emulator controller, energy model,
   run configurations and frontier in ``netx/``, the controller protocol and stress suite in ``envs/``).
@@ -31,6 +32,9 @@ ALLOWED = {
     CORE: {CORE},
 }
 """Which folders each folder may import (itself always): a strict order, so no cycle can form."""
+FACE = "neuroflyer/__init__.py"
+FACE_IMPORTS = {"processes", "netx", "models", CORE}
+"""What the public face may import: the homes of the names it re-exports."""
 
 
 def folder_of(module: str) -> str | None:
@@ -57,13 +61,20 @@ def violations(root: Path) -> list[str]:
     """Every broken rule, one line each (empty when the layering holds)."""
     out = []
     edges: dict[str, set[str]] = defaultdict(set)
+    face_names = {f"neuroflyer.{name}" for name in _public_names(root / FACE)}
     for owner, pairs in imports(root).items():
         for path, module in pairs:
             target = folder_of(module)
             if owner != "apps" and target == "apps":
                 out.append(f"{path}: imports {module}; nothing outside apps/ may import apps")
+            if path == FACE:
+                if target not in (None, *FACE_IMPORTS):
+                    out.append(f"{path}: imports {module}; the public face re-exports from {FACE_IMPORTS}")
+                continue
             if owner == CORE and target not in (None, CORE):
                 out.append(f"{path}: imports {module}; the core imports no project folder")
+            if module in face_names:
+                out.append(f"{path}: imports {module}; import it from its home, not from the public face")
             if owner in NO_LAVA and (module == "lava" or module.startswith("lava.")):
                 out.append(f"{path}: imports {module}; {owner}/ imports no Lava")
             if owner == "train" and target == "processes":
@@ -79,6 +90,14 @@ def violations(root: Path) -> list[str]:
                 edges[owner].add(target)
     out += [f"import cycle between folders: {' -> '.join(cycle)}" for cycle in _cycles(edges)]
     return out
+
+
+def _public_names(face: Path) -> list[str]:
+    """The names in the public face's ``__all__``."""
+    for node in ast.walk(ast.parse(face.read_text())):
+        if isinstance(node, ast.Assign) and any(getattr(t, "id", "") == "__all__" for t in node.targets):
+            return [elt.value for elt in node.value.elts if elt.value != "__version__"]
+    return []
 
 
 def _package_of(path: Path, root: Path) -> str:

@@ -20,6 +20,7 @@ from lava_probe import linked, live_children, probe, unowned
 from neuroflyer.compat import UnsupportedVersion
 from neuroflyer.lava_runtime import LavaInterrupted, LavaRunError, LavaTerminated, run_graph
 from neuroflyer.models.shipped import DEFAULT_NET
+from neuroflyer.netx.host import HostCodec
 from neuroflyer.signals import Terminated, terminate_as_interrupt
 
 
@@ -64,7 +65,9 @@ def test_exception_in_an_adapter_is_surfaced():
     obs = np.zeros((12, 6))
     obs[4, 3] = np.nan
     src = source.RingBuffer(data=obs)
-    quantize = Quantize(shape=(12,), input_gain=1.0)
+    quantize = Quantize(
+        codec=HostCodec(input_gain=1.0, output_scale=np.ones(6), output_bias=np.zeros(6)), shape=(12,)
+    )
     out = sink.RingBuffer(shape=(12,), buffer=6)
     src.s_out.connect(quantize.inp)
     quantize.out.connect(out.a_in)

@@ -43,6 +43,8 @@ def tree(tmp_path):
         ("netx/planted.py", "from neuroflyer.processes import closed_loop\n", "netx/ imports only"),
         ("processes/planted.py", "from neuroflyer.train import config\n", "processes/ imports only"),
         ("models/planted.py", "from neuroflyer.netx import emulator\n", "models/ imports only"),
+        ("neuroflyer/__init__.py", "from neuroflyer.train import config\n", "the public face re-exports"),
+        ("processes/planted.py", "from neuroflyer import SdnnPolicy\n", "not from the public face"),
     ],
 )
 def test_a_planted_violation_is_caught(tree, file, code, expected):

@@ -17,8 +17,7 @@ from neuroflyer.netx.network import load_network
 from neuroflyer.netx.recipe import convert
 from neuroflyer.netx.run_config import sim_config
 from neuroflyer.netx.validate import load_actor
-from neuroflyer.processes.dequantize.process import Dequantize
-from neuroflyer.processes.quantize.process import Quantize
+from neuroflyer.processes.policy import SdnnPolicy
 
 SIZES = (8, 32, 32, 32, 4)
 CONTROL_STEPS = 15
@@ -61,28 +60,23 @@ def test_the_shape_comes_from_the_actor_and_no_astrobee_dither(converted):
 
 
 def lava_actions(path, obs: np.ndarray, host_delta: bool) -> np.ndarray:
-    """Actions of Lava's Quantize -> netx -> Dequantize on ``obs`` (one row per control step), each read at
-    its control step's last Lava step."""
-    meta = read_metadata(path)
-    codec = meta.codec
+    """Actions of the policy's Lava processes (Quantize -> netx -> Dequantize) on ``obs`` (one row per control
+    step), each read at its control step's last Lava step."""
+    policy = SdnnPolicy.load(path)
+    codec = policy.codec
     per_step = np.repeat(obs, codec.steps_per_control, axis=0)
     per_step = np.concatenate([np.repeat(obs[:1], codec.preroll_steps, axis=0), per_step])
     steps = len(per_step)
-    net = lava_dl.import_netx().hdf5.Network(net_config=str(path), skip_layers=1 if host_delta else 0)
-    vth = load_network(path).layers[0].vth
+    chain = policy.lava_processes(host_delta=host_delta)
     try:
         src = source.RingBuffer(data=per_step.T.copy())
-        quantize = Quantize(codec=codec, shape=(meta.obs_dim,), delta_encode=host_delta, vth=vth)
-        dequantize = Dequantize(codec=codec)
-        out = sink.RingBuffer(shape=(meta.action_dim,), buffer=steps)
-        src.s_out.connect(quantize.inp)
-        quantize.out.connect(net.inp if host_delta else lava_dl.delta_input(net))
-        net.out.connect(dequantize.inp)
-        dequantize.out.connect(out.a_in)
+        out = sink.RingBuffer(shape=(policy.action_dim,), buffer=steps)
+        src.s_out.connect(chain.quantize.inp)
+        chain.dequantize.out.connect(out.a_in)
         extra = {source.RingBuffer: source.PySendModelFloat, sink.RingBuffer: sink.PyReceiveModelFloat}
         actions, _ = run_graph(src, sim_config(extra=extra), steps, lambda: out.data.get().T)
     finally:
-        lava_dl.close(net)
+        lava_dl.close(chain.net)
     return np.asarray(actions)[codec.readout()]
 
 
@@ -94,8 +88,10 @@ def lava_actions(path, obs: np.ndarray, host_delta: bool) -> np.ndarray:
 def test_emulator_and_lava_fly_it_bit_for_bit(converted, host_delta):
     actor, episodes, path = converted
     obs = episodes[1, :CONTROL_STEPS]
+    policy = SdnnPolicy.load(path)
+    emulated = np.stack([policy.act(o) for o in obs])
     emu = Emulator.from_file(path)
-    emulated = np.concatenate([emu.act(o[None]) for o in obs])
+    np.testing.assert_array_equal(emulated, np.concatenate([emu.act(o[None]) for o in obs]))
     lava = lava_actions(path, obs, host_delta)
     assert lava.shape == (CONTROL_STEPS, 4)
     np.testing.assert_array_equal(lava, emulated)
