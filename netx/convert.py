@@ -18,7 +18,6 @@ import torch
 from torch import nn
 
 from neuroflyer.netx import fixed_point as fp
-from neuroflyer.netx.dither import DITHER_SIGNS, default_dither
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.host import HostCodec
 from neuroflyer.netx.metadata import SdnnMetadata, write_metadata
@@ -165,31 +164,13 @@ def convert_actor(
                     "they would saturate. Convert with rescaling enabled."
                 )
     n_in = weights[0].shape[1]
-    signs = np.asarray(
-        recipe.dither_signs
-        if recipe.dither_signs is not None
-        else DITHER_SIGNS
-        if n_in == len(DITHER_SIGNS)
-        else ()
-    )
-    dither = float(default_dither(vths) if recipe.dither is None else recipe.dither) if signs.size else 0.0
     meta = SdnnMetadata(
         obs_dim=n_in,
         action_dim=weights[-1].shape[0],
         layer_scales=tuple(float(np.median(s)) for s in scales.hidden),
         threshold=vths[0] / fp.WEIGHT_SCALE,
         input_threshold=vth_in / fp.WEIGHT_SCALE,
-        codec=HostCodec(
-            input_gain=scales.input_gain,
-            output_scale=scales.output,
-            output_bias=biases[-1].copy(),
-            obs_limit=min(host_limit or np.inf, fp.saturation_point(scales.input_gain)),
-            dither=dither,
-            dither_signs=signs,
-            ramp_steps=int(recipe.ramp_steps),
-            preroll=bool(recipe.preroll and recipe.ramp_steps),
-            steps_per_control=int(recipe.steps_per_control),
-        ),
+        codec=recipe.host_codec(n_in, scales.input_gain, scales.output, biases[-1].copy(), host_limit, vths),
         hidden_thresholds=tuple(v / fp.WEIGHT_SCALE for v in vths),
         sigma_delta_model=recipe.sigma_delta,
         # Scales searched and trimmed on a SigmaDelta model no chip is known to run (netx.sigma_delta).

@@ -151,7 +151,7 @@ class HostCodec:
     def check(self, obs_dim: int, action_dim: int, where: str = "host codec") -> None:
         """Raise ``NetxError`` unless every setting is usable for ``obs_dim`` observation entries and
         ``action_dim`` actions."""
-        if not (_is_number(self.input_gain) and self.input_gain > 0):
+        if not (is_number(self.input_gain) and self.input_gain > 0):
             raise NetxError(f"{where}: input_gain must be a positive number, got {self.input_gain}")
         for name in ("output_scale", "output_bias"):
             value = getattr(self, name)
@@ -164,11 +164,11 @@ class HostCodec:
         for name in ("steps_per_control", "ramp_steps", "message_bits"):
             low = 0 if name == "ramp_steps" else 1
             value = getattr(self, name)
-            if not _is_int(value) or value < low:
+            if not is_int(value) or value < low:
                 raise NetxError(f"{where}: {name} must be an integer >= {low}, got {value}")
         for name in ("obs_limit", "dither"):
             value = getattr(self, name)
-            if not (_is_number(value) and value >= 0):
+            if not (is_number(value) and value >= 0):
                 raise NetxError(f"{where}: {name} must be a number >= 0, got {value}")
         if self.dither_signs.shape not in ((0,), (obs_dim,)) or not np.isfinite(self.dither_signs).all():
             raise NetxError(
@@ -211,11 +211,13 @@ def _plain(value):
     return value.item() if isinstance(value, np.generic) else value
 
 
-def _is_int(value) -> bool:
+def is_int(value) -> bool:
+    """An integer, not a bool."""
     return isinstance(value, int | np.integer) and not isinstance(value, bool)
 
 
-def _is_number(value) -> bool:
+def is_number(value) -> bool:
+    """A finite int or float, not a bool."""
     return (
         isinstance(value, int | float | np.number)
         and not isinstance(value, bool)

@@ -25,7 +25,9 @@ import numpy as np
 from torch import nn
 
 from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.dither import DITHER_SIGNS, default_dither
 from neuroflyer.netx.errors import NetxError
+from neuroflyer.netx.host import HostCodec
 from neuroflyer.netx.rescale import ScaleLimits
 from neuroflyer.netx.sigma_delta import DEFAULT_MODEL, check_model
 
@@ -109,6 +111,28 @@ class ConversionRecipe:
             message_target=self.message_target,
             max_input_gain=self.max_input_gain,
             startup_messages=not self.ramp_steps,
+        )
+
+    def host_codec(self, obs_dim, input_gain, output_scale, output_bias, host_limit, vth_mants) -> HostCodec:
+        """The export stage's host codec: the scale stage's gain and output scale, the actor's output bias, the
+        saturate stage's limit (0: none), and the dither for the hidden layers' vThMant ``vth_mants``."""
+        if self.dither_signs is not None:
+            signs = np.asarray(self.dither_signs, dtype=np.float64)
+        else:
+            signs = DITHER_SIGNS if obs_dim == len(DITHER_SIGNS) else np.zeros(0)
+        dither = (
+            float(default_dither(vth_mants) if self.dither is None else self.dither) if signs.size else 0.0
+        )
+        return HostCodec(
+            input_gain=input_gain,
+            output_scale=output_scale,
+            output_bias=output_bias,
+            obs_limit=min(host_limit or np.inf, fp.saturation_point(input_gain)),
+            dither=dither,
+            dither_signs=signs,
+            ramp_steps=int(self.ramp_steps),
+            preroll=bool(self.preroll and self.ramp_steps),
+            steps_per_control=int(self.steps_per_control),
         )
 
     def check(self) -> None:

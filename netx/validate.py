@@ -13,6 +13,7 @@ import numpy as np
 
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.errors import NetxError
+from neuroflyer.netx.host import is_int, is_number
 from neuroflyer.netx.metadata import SdnnMetadata, read_metadata
 from neuroflyer.netx.network import DELTA, NetxNetwork, load_network, require_shape
 from neuroflyer.netx.sigma_delta import MODELS
@@ -27,13 +28,13 @@ def check_metadata(net: NetxNetwork, meta: SdnnMetadata, path: str | Path) -> No
     """
     where = f"{path}: neuroflyer metadata"
     for name in ("obs_dim", "action_dim"):
-        if not _is_int(getattr(meta, name)) or getattr(meta, name) < 1:
+        if not is_int(getattr(meta, name)) or getattr(meta, name) < 1:
             raise NetxError(f"{where}: {name} must be an integer >= 1, got {getattr(meta, name)}")
     require_shape(net, meta.obs_dim, meta.action_dim)
     meta.codec.check(meta.obs_dim, meta.action_dim, where)
     for name in ("threshold", "input_threshold"):
         value = getattr(meta, name)
-        if not (_is_number(value) and value >= 0):
+        if not (is_number(value) and value >= 0):
             raise NetxError(f"{where}: {name} must be a number >= 0, got {value}")
     if not np.isfinite(np.asarray(meta.layer_scales, dtype=np.float64)).all():
         raise NetxError(f"{where}: layer_scales are not finite: {list(meta.layer_scales)}")
@@ -89,15 +90,3 @@ def load_actor(path: str | Path) -> tuple[NetxNetwork, SdnnMetadata]:
     if net.layers[0].neuron != DELTA:
         raise NetxError(f"{path}: layer 0 is not an SDNN Input (Delta) block; observations cannot be fed")
     return net, meta
-
-
-def _is_int(value) -> bool:
-    return isinstance(value, int | np.integer) and not isinstance(value, bool)
-
-
-def _is_number(value) -> bool:
-    return (
-        isinstance(value, int | float | np.number)
-        and not isinstance(value, bool)
-        and bool(np.isfinite(value))
-    )

@@ -40,3 +40,36 @@ def test_the_shipped_policy_is_trimmed():
     with torch.no_grad():
         out = load_policy(DEFAULT_POLICY).actor(torch.zeros(1, 12))
     torch.testing.assert_close(out, torch.zeros(1, 6), atol=1e-7, rtol=0)
+
+
+def test_bias_for_is_the_trim_of_both_the_actor_and_the_sdnn(untrimmed):
+    import numpy as np
+
+    from neuroflyer.models.trim import bias_for
+
+    bias = torch.load(untrimmed, weights_only=False)["model_state_dict"][LAST_BIAS]
+    out = bias + torch.linspace(0.01, 0.02, 6)  # an output at the goal
+    assert torch.equal(bias_for(0.0, out - bias), bias - out)  # the actor: target 0, scale 1
+    raw, scale, target = np.array([0.5, -1.0]), np.array([2.0, 4.0]), np.array([0.1, 0.0])
+    b = bias_for(target, raw, scale)  # the SDNN: the ANN's action, the output scale
+    np.testing.assert_allclose(raw / scale + b, target, atol=1e-15)
+
+
+def test_train_writes_the_trimmed_policy(untrimmed, tmp_path, monkeypatch, capsys):
+    import shutil
+
+    from neuroflyer.apps import train as train_app
+
+    out = tmp_path / "run"
+    out.mkdir()
+    last = shutil.copy(untrimmed, out / "model_9.pt")
+    monkeypatch.setattr("neuroflyer.train.runner.train", lambda cfg, out_dir, resume=None: last)
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    train_app.configure(parser)
+    assert train_app.run(parser.parse_args(["--out", str(out), "--iterations", "1"])) == 0
+    assert f"trimmed policy: {out / 'policy.pt'}" in capsys.readouterr().out
+    policy = load_policy(out / "policy.pt").actor
+    with torch.no_grad():
+        torch.testing.assert_close(policy(torch.zeros(1, 12)), torch.zeros(1, 6), atol=1e-7, rtol=0)
