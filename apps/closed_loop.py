@@ -55,7 +55,7 @@ class LavaGraph:
     adapters: list = field(default_factory=list)
     """Embedded I/O adapters between host and chip (loihi2 only)."""
     preroll_steps: int = 0
-    """Lava steps before the first control step (``netx.startup_ramp``)."""
+    """Lava steps before the first control step (``netx.host``)."""
 
     @property
     def episode_length(self) -> int:
