@@ -308,7 +308,9 @@ def run(args: argparse.Namespace) -> int:
         for name, kind in (("stress.json", JSON), ("stress.md", TEXT)):
             check_output(out / name, "--out", kind, inputs, allow)
         if args.publish is not None:  # the table alone: the episodes stay in --out
-            folder = check_output(args.publish, "--publish", inputs=inputs, allow_package_data=allow, folder=True)
+            folder = check_output(
+                args.publish, "--publish", inputs=inputs, allow_package_data=allow, folder=True
+            )
             check_output(folder / "stress.md", "--publish", TEXT, inputs, allow)
         out.mkdir(parents=True, exist_ok=True)
         lock_folder(out, "--out")

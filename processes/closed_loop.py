@@ -54,7 +54,7 @@ class LavaGraph:
     adapters: list = field(default_factory=list)
     """Embedded I/O adapters between host and chip (loihi2 only)."""
     preroll_steps: int = 0
-    """Lava steps before the first control step (``netx.startup_ramp``)."""
+    """Lava steps before the first control step (``netx.host``)."""
 
     @property
     def episode_length(self) -> int:
@@ -134,7 +134,9 @@ class SdnnChain:
     """Embedded I/O adapters between host and chip (loihi2 only)."""
 
 
-def connect_sdnn(path: Path, codec, *, backend: str = "lava-cpu", host_delta: bool | None = None) -> SdnnChain:
+def connect_sdnn(
+    path: Path, codec, *, backend: str = "lava-cpu", host_delta: bool | None = None
+) -> SdnnChain:
     """Build the SDNN's three processes from a checked netx file and its host codec, and connect them.
 
     ``host_delta`` runs the Input layer's Delta encoding in the quantize process and skips netx's Input block
@@ -148,7 +150,9 @@ def connect_sdnn(path: Path, codec, *, backend: str = "lava-cpu", host_delta: bo
     on_chip = backend == "loihi2"
     host_delta = on_chip if host_delta is None else bool(host_delta)
     network = load_network(path)
-    quantize = Quantize(codec=codec, shape=(network.n_in,), delta_encode=host_delta, vth=network.layers[0].vth)
+    quantize = Quantize(
+        codec=codec, shape=(network.n_in,), delta_encode=host_delta, vth=network.layers[0].vth
+    )
     dequantize = Dequantize(codec=codec, sign_extend=on_chip)
     # skip_layers=1 drops the Input block; netx then gives the first Dense 16-bit graded input messages.
     net = lava_dl.import_netx().hdf5.Network(net_config=str(path), skip_layers=1 if host_delta else 0)

@@ -59,9 +59,13 @@ def fly(
     if backend is None:
         return fly_batched(_controller(controller), env_cfg, seeds)
     if backend not in LAVA_BACKENDS:
-        raise EnvError(f"backend {backend!r}: fly flies in this process (None) or in {', '.join(LAVA_BACKENDS)}")
+        raise EnvError(
+            f"backend {backend!r}: fly flies in this process (None) or in {', '.join(LAVA_BACKENDS)}"
+        )
     if not isinstance(controller, SdnnPolicy):
-        raise EnvError(f"backend {backend!r} flies an SdnnPolicy's netx file, not a {type(controller).__name__}")
+        raise EnvError(
+            f"backend {backend!r} flies an SdnnPolicy's netx file, not a {type(controller).__name__}"
+        )
     from neuroflyer.processes.closed_loop import fly_lava_episodes
 
     return fly_lava_episodes(backend, controller.path, env_cfg, seeds, sigma_delta=controller.sigma_delta)

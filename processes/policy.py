@@ -87,7 +87,9 @@ class SdnnPolicy:
         single = obs.ndim == 1
         batch = obs[None] if single else obs
         if batch.ndim != 2 or batch.shape[1] != self.obs_dim:
-            raise NetxError(f"{self.path}: act takes ({self.obs_dim},) or (B, {self.obs_dim}), got {obs.shape}")
+            raise NetxError(
+                f"{self.path}: act takes ({self.obs_dim},) or (B, {self.obs_dim}), got {obs.shape}"
+            )
         emulator = self._emulator_for(len(batch))
         action = emulator.act(batch)
         self._stepped = True
@@ -101,7 +103,9 @@ class SdnnPolicy:
         if self._emulator is None:
             return []
         limits = self._emulator.limit_violations()
-        return [{"sigma_delta_model": self.sigma_delta, **limits.robot(b)} for b in range(self._emulator.batch)]
+        return [
+            {"sigma_delta_model": self.sigma_delta, **limits.robot(b)} for b in range(self._emulator.batch)
+        ]
 
     def lava_processes(self, backend: str = "lava-cpu", host_delta: bool | None = None) -> SdnnChain:
         """The SDNN as Lava processes, Quantize -> netx ``hdf5.Network`` -> Dequantize, already connected.
