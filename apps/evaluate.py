@@ -122,7 +122,22 @@ class EvalPlan:
             "device": self.device,
             "steps_per_control": self.steps_per_control,
             "loihi2": self.loihi2.as_dict() if "loihi2" in self.backends else None,
+            "files": self.files(),
         }
+
+    def files(self) -> dict:
+        """The files flown, each with its sha256: the netx file (SDNN backends) and the checkpoint (torch)."""
+        from neuroflyer.models.actor import file_sha256
+        from neuroflyer.models.shipped import DEFAULT_NET, DEFAULT_POLICY, display_path
+
+        out = {}
+        for key, path, used in (
+            ("net", self.net or DEFAULT_NET, any(b in SDNN_BACKENDS for b in self.backends)),
+            ("policy", self.policy or DEFAULT_POLICY, "torch" in self.backends),
+        ):
+            if used and Path(path).is_file():
+                out[key] = {"path": display_path(path), "sha256": file_sha256(path)}
+        return out
 
 
 def split(value: str, allowed: tuple[str, ...], what: str) -> list[str]:

@@ -1,6 +1,6 @@
 """Astrobee's physical parameters and its MJCF model.
 
-Sources (see ``shared/research/astrobee.md``): mass, inertia and centre-of-mass offset from ``nasa/astrobee``
+Sources: mass, inertia and centre-of-mass offset from ``nasa/astrobee``
 ``astrobee/config/worlds/iss.config`` (flight unit with 4 batteries, measured 2019-02-26); force limits at
 the 2800 RPM impeller speed from the Brief Guide to Astrobee, Table 1; torque limits are a tenth of those,
 as the guide (thrusters about 0.1 m from the centre of mass) and pyastrobee do.

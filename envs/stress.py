@@ -1,6 +1,6 @@
 """The stress suite: the policy under flight-realistic conditions, one row per condition, for any backend.
 
-Rows: the nominal robot; each condition alone at its strength (the figures' strengths of issue 11) and at
+Rows: the nominal robot; each condition alone at its figure strength (the strength the robot must hold) and at
 twice it; then the six figure conditions at once. Every backend flies every row over the same seeds (and so the
 same goals and the same noise and initial-velocity draws); the undock flies once per seed too, since its
 conditions are random. Who flies is the caller's: ``run_suite`` takes a ``fly_case(backend, env_cfg, seeds)``
@@ -41,7 +41,7 @@ class Condition:
     double: dict
     """At twice it."""
     figure: bool = True
-    """One of issue 11's figure conditions (joins the combined row)."""
+    """One of the figure conditions: those the suite requires the robot to hold (they join the combined row)."""
 
 
 CONDITIONS = (
@@ -98,7 +98,7 @@ class Case:
     overrides: dict = field(default_factory=dict)
     """``EnvConfig`` fields of the row."""
     least_success: float | None = None
-    """Issue 11's figure for the row: the least success rate over the undock and the random goals."""
+    """The row's requirement: the least success rate over the undock and the random goals (None: none)."""
 
 
 def combined_conditions() -> dict:
@@ -117,7 +117,7 @@ def suite() -> list[Case]:
 
 
 NOMINAL_MEDIAN = {"final_position_m": 0.0005, "final_orientation_deg": 0.02}
-"""Issue 11's figure at nominal conditions: medians of the random goals' final errors at most these (ANN)."""
+"""The requirement at nominal conditions: medians of the random goals' final errors at most these (ANN)."""
 
 
 def row_stats(episodes) -> dict:
@@ -185,7 +185,7 @@ def run_suite(
 
 
 def figure_check(case: Case, row: dict) -> dict | None:
-    """Whether a row meets issue 11's figure for it (None where the issue sets none)."""
+    """Whether a row meets its requirement (None where the suite sets none)."""
     if case.least_success is None:
         return None
     out = {"least_success": case.least_success, "met": row["all"]["success_rate"] >= case.least_success}

@@ -10,9 +10,8 @@ network's own operations: the paper's measured "dynamic" 8 mJ per inference on L
 above the op-count figure (host I/O and board activity, not neural compute), so the two kinds of figure must
 never be compared as if they were the same thing.
 
-Tags on sources: [src] read in the cited source, [mem] a widely cited figure recalled by the research notes
-and not re-opened there, [derived] arithmetic on sourced numbers (``shared/research/anchors.md`` section 1,
-``loihi2_path_energy.md`` section 2).
+Tags on sources: [src] read in the cited source, [mem] a widely cited figure not re-read at the source,
+[derived] arithmetic on sourced numbers.
 """
 
 from __future__ import annotations

@@ -43,11 +43,9 @@ Astrobee's 2500 RPM mode, 0.8), 0-2 control steps of action delay, an actuator l
 servos: 0.07 s), sensor noise up to 3 mm and 0.3 degrees, the centre of mass anywhere within 5 mm of the centre
 per axis (the flight unit's is within 3.7 mm), and initial velocities up to 0.05 m/s and 0.05 rad/s per axis.
 
-The noise stays below the stress suite's 5 mm and 0.5 degrees on purpose. Training tunes the policy averaged
-over the noise it sees; a ReLU network's noise-free output then has its zero (where the robot comes to rest)
-off the goal by an amount that grows with the noise's variance: up to 7.5 mm and 0.75 degrees the policy ended
-0.06 cm and 0.05 degrees from every goal at nominal conditions (issue 11 asks at most 0.05 cm and 0.02), while
-a policy trained without noise already holds 5 mm and 0.5 degrees at 100 %."""
+The noise stays below the stress suite's 5 mm and 0.5 degrees on purpose: training tunes the policy averaged
+over the noise it sees, so a ReLU network's noise-free output has its zero (where the robot comes to rest) off
+the goal by an amount that grows with the noise's variance (``models/policies/README.md``)."""
 
 
 @dataclass
@@ -125,8 +123,7 @@ class TrainConfig:
     save_interval: int = 50
     """Write a checkpoint every this many iterations (and always at the end and on Ctrl-C)."""
     torch_threads: int = 2
-    """Torch intra-op threads: on the idle 2-core machine ``neuroflyer bench train`` ran a PPO iteration about
-    17 % faster with 2 than with 1; when other jobs load the cores, 1 is faster (``--torch-threads 1``)."""
+    """Torch intra-op threads (``neuroflyer bench train`` compares counts; on a loaded machine 1 can be faster)."""
     init_at_random_ep_len: bool = True
     """Spread the robots' episode phases so that resets do not arrive in waves."""
     empirical_normalization: bool = False

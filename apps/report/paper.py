@@ -1,4 +1,4 @@
-"""The paper's Tables I and II (Stewart et al., arXiv:2512.03911; ``shared/seed/loihi2_rl_control_paper.tex``).
+"""The paper's Tables I and II (Stewart et al., arXiv:2512.03911).
 
 Mean and SD over 10 seeds. Pose errors are "averaged across all axes of motion"; GPU energy is Zeus's
 measurement on a Quadro RTX 8000, Loihi 2's the board profiler's on a Kapoho Point N3C1 (8 chips, the network

@@ -6,6 +6,7 @@ import json
 import pytest
 
 from neuroflyer.apps.cli import main
+from neuroflyer.models.actor import file_sha256
 from neuroflyer.models.shipped import DEFAULT_NET, DEFAULT_POLICY
 
 FAST = ["--backends", "pd", "--no-progress", "--no-figures"]
@@ -141,6 +142,9 @@ def test_demo_flies_lava_and_prints_both_tables(capsys, tmp_path):
         and "SDNN, Lava Loihi2SimCfg (CPU) | undock" in printed
     )
     assert f"report: {out}" in printed
+    files = json.loads((out / "results.json").read_text())["config"]["files"]
+    assert files["net"] == {"path": "models/policies/astrobee_sdnn.net", "sha256": file_sha256(DEFAULT_NET)}
+    assert files["policy"]["sha256"] == file_sha256(DEFAULT_POLICY)
     assert main(["demo", "--seeds", "1", "--out", str(out), "--no-progress"]) == 0  # its own report: replaced
 
 
