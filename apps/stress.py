@@ -70,8 +70,8 @@ def markdown(result: dict) -> str:
     note = (
         f"\n{n} episodes per task and row, seeds {first}-{last} (the same goals, noise and initial velocities in "
         "every row and backend). Success: within 2 cm and 1 degree at the end of the 20 s episode. Figure: the "
-        "least success the suite requires over all episodes of the row (nominal, ANN: also random-goal medians of at most "
-        "0.05 cm and 0.02 deg)."
+        "least success the suite requires over all episodes of the row (nominal, ANN: also random-goal "
+        "medians of at most 0.05 cm and 0.02 deg)."
     )
     if result.get("steps_per_control"):
         note += f" SDNN backends flown with K = {result['steps_per_control']} Lava steps per control step."
