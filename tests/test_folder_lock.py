@@ -48,29 +48,17 @@ def test_sigkill_of_the_holder_frees_the_folder_at_once(tmp_path, holder):
     assert waited < 1.0
 
 
+def check_free_elsewhere(folder) -> subprocess.CompletedProcess:
+    """``check_free`` on ``folder`` from another process."""
+    code = "import sys; from neuroflyer.folder_lock import check_free; check_free(sys.argv[1])"
+    return subprocess.run([sys.executable, "-c", code, str(folder)], capture_output=True, text=True)
+
+
 def test_the_lock_is_reentrant_within_a_process_and_released_at_the_end(tmp_path):
     with lock_folder(tmp_path) as outer:
         assert lock_folder(tmp_path) is outer  # a command that checks its folder twice
         outer.release()
         check_free(tmp_path)  # our own lock is no obstacle to us
-        probe = subprocess.run(
-            [
-                sys.executable,
-                "-c",
-                "import sys; from neuroflyer.folder_lock import check_free; check_free(sys.argv[1])",
-                str(tmp_path),
-            ],
-            capture_output=True,
-            text=True,
-        )
+        probe = check_free_elsewhere(tmp_path)
         assert probe.returncode != 0 and "in use by process" in probe.stderr  # still held
-    probe = subprocess.run(
-        [
-            sys.executable,
-            "-c",
-            "import sys; from neuroflyer.folder_lock import check_free; check_free(sys.argv[1])",
-            str(tmp_path),
-        ],
-        capture_output=True,
-    )
-    assert probe.returncode == 0
+    assert check_free_elsewhere(tmp_path).returncode == 0
