@@ -64,7 +64,11 @@ def test_exception_in_an_adapter_is_surfaced():
     obs = np.zeros((12, 6))
     obs[4, 3] = np.nan
     src = source.RingBuffer(data=obs)
-    quantize = Quantize(shape=(12,), input_gain=1.0)
+    from neuroflyer.netx.host import HostCodec
+
+    quantize = Quantize(
+        codec=HostCodec(input_gain=1.0, output_scale=np.ones(6), output_bias=np.zeros(6)), shape=(12,)
+    )
     out = sink.RingBuffer(shape=(12,), buffer=6)
     src.s_out.connect(quantize.inp)
     quantize.out.connect(out.a_in)
