@@ -63,7 +63,7 @@ def test_train_writes_the_trimmed_policy(untrimmed, tmp_path, monkeypatch, capsy
     out = tmp_path / "run"
     out.mkdir()
     last = shutil.copy(untrimmed, out / "model_9.pt")
-    monkeypatch.setattr("neuroflyer.train.runner.train", lambda cfg, out_dir, resume=None: last)
+    monkeypatch.setattr("neuroflyer.train.runner.train", lambda cfg, out_dir, resume=None, **_: last)
     import argparse
 
     parser = argparse.ArgumentParser()
