@@ -303,9 +303,13 @@ def print_summary(results: list[dict], out: Path) -> None:
         fp, fo, sr = r["final_position_m"], r["final_orientation_deg"], r["success_rate"]
         if fp is None:
             continue
+        synops, macs = r.get("synops_per_lava_step"), r.get("dense_macs_per_inference")
+        activity = ""
+        if synops and macs:  # the dense network does its MACs once per action; the SDNN's ops are per Lava step
+            activity = f", {100 * synops['median'] / macs['median']:.1f} % of the dense MACs per Lava step"
         print(
             f"{r['backend']:>9} {r['task']:>7}: final {100 * fp['median']:.3f} cm {fo['median']:.3f} deg (median), "
-            f"success {100 * sr['mean']:.1f} % of {r['num_episodes']}"
+            f"success {100 * sr['mean']:.1f} % of {r['num_episodes']}{activity}"
         )
     print(f"report: {out / 'report.md'}", file=sys.stderr)
 
