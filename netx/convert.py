@@ -9,6 +9,7 @@ bias and the per-action output scale are applied by the host (``fixed_point.dequ
 from __future__ import annotations
 
 import dataclasses
+import io
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -187,12 +188,18 @@ def build_blocks(
 
 
 def export_blocks(blocks: nn.ModuleList, path: str | Path, meta: SdnnMetadata) -> None:
-    """Write the blocks as ``layer/<i>`` (lava-dl's layout) and the metadata as ``neuroflyer/``."""
-    with h5py.File(path, "w") as h5:
+    """Write the blocks as ``layer/<i>`` (lava-dl's layout) and the metadata as ``neuroflyer/``.
+
+    Built in memory and written in one go: a disk that refuses the write then raises an ``OSError`` here,
+    where HDF5 writing to the disk itself crashes the process.
+    """
+    buffer = io.BytesIO()
+    with h5py.File(buffer, "w") as h5:
         layer = h5.create_group("layer")
         for i, blk in enumerate(blocks):
             blk.export_hdf5(layer.create_group(str(i)))
         write_metadata(h5, meta)
+    Path(path).write_bytes(buffer.getvalue())
 
 
 @dataclass

@@ -17,22 +17,13 @@ from neuroflyer.models.shipped import DEFAULT_POLICY
 
 MOMENTS = 10
 P = str(DEFAULT_POLICY)
+FAST = ["--calibration-obs", "{obs}", "--greedy-scales"]
+"""Calibration from a file and no scale search: the stops are what is tested, not the conversion."""
 COMMANDS = {
-    "export": ["export", "--policy", P, "--out", "{d}/a.net", "--calibration-seeds", "10"],
-    "sweep": ["sweep", "--policy", P, "--thresholds", "0.1", "--seeds", "2", "--calibration-seeds", "10"]
-    + ["--out", "{d}/sweep"],
-    "finetune": [
-        "finetune",
-        "--policy",
-        P,
-        "--out",
-        "{d}/f.net",
-        "--calibration-seeds",
-        "10",
-        "--rounds",
-        "1",
-    ]
-    + ["--episodes", "4", "--epochs", "1"],
+    "export": ["export", "--policy", P, "--out", "{d}/a.net", *FAST],
+    "sweep": ["sweep", "--policy", P, "--thresholds", "0.1", "--seeds", "1", *FAST, "--out", "{d}/sweep"],
+    "finetune": ["finetune", "--policy", P, "--out", "{d}/f.net", *FAST, "--rounds", "1", "--episodes", "4"]
+    + ["--epochs", "1"],
     "train": ["train", "--num-envs", "16", "--iterations", "6", "--torch-threads", "1", "--out", "{d}/run"],
 }
 TEMPORARY = re.compile(r"\..+\.\d+\.tmp.*")
@@ -42,7 +33,7 @@ NOT_OURS = ("events.out.tfevents",)
 
 def start(name, folder):
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    args = [a.format(d=folder) for a in COMMANDS[name]]
+    args = [a.format(d=folder, obs=folder.parent / "obs.npy") for a in COMMANDS[name]]
     cmd = [sys.executable, "-m", "neuroflyer.apps.cli", *args]
     return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
 
@@ -67,6 +58,18 @@ def load(path: Path) -> None:
         matplotlib.image.imread(path)
 
 
+def save_observations(path: Path) -> None:
+    if path.exists():
+        return
+    import numpy as np
+
+    from neuroflyer.models.actor import load_policy
+    from neuroflyer.netx.calibration import CALIBRATION_SEED0, record_observations
+
+    actor = load_policy(DEFAULT_POLICY).actor
+    np.save(path, record_observations(actor, range(CALIBRATION_SEED0, CALIBRATION_SEED0 + 4)))
+
+
 def final_files(folder: Path) -> tuple[list[Path], list[Path]]:
     finals, temporaries = [], []
     for p in sorted(folder.rglob("*")):
@@ -77,31 +80,38 @@ def final_files(folder: Path) -> tuple[list[Path], list[Path]]:
 
 
 @pytest.fixture(scope="module")
-def durations(tmp_path_factory):
-    return {}
+def uninterrupted(tmp_path_factory):
+    """name -> (seconds, folder) of each command's uninterrupted run, made on first use."""
+    runs = {}
+
+    def run(name):
+        if name not in runs:
+            folder = tmp_path_factory.mktemp(f"{name}_whole")
+            save_observations(folder.parent / "obs.npy")
+            t0 = time.monotonic()
+            whole = start(name, folder)
+            _, err = whole.communicate(timeout=900)
+            assert whole.returncode == 0, err
+            runs[name] = (time.monotonic() - t0, folder)
+        return runs[name]
+
+    return run
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
 @pytest.mark.parametrize("name", list(COMMANDS))
-def test_a_stop_at_any_moment_leaves_only_whole_files(tmp_path, durations, name, sig):
-    if name not in durations:
-        t0 = time.monotonic()
-        whole = start(name, tmp_path / "whole")
-        _, err = whole.communicate(timeout=600)
-        assert whole.returncode == 0, err
-        durations[name] = time.monotonic() - t0
-    d = durations[name]
+def test_a_stop_at_any_moment_leaves_only_whole_files(tmp_path, uninterrupted, name, sig):
+    d, whole = uninterrupted(name)
     checked, left, codes = 0, 0, []
     print(f"\n{name}: the uninterrupted run took {d:.1f} s")
     for i in range(MOMENTS):
         folder = tmp_path / f"m{i}"
-        if (
-            name == "train"
-        ):  # a fresh run refuses a folder with checkpoints; its own saves are what is checked
+        if name == "train":  # a fresh run refuses a folder with checkpoints; its own saves are checked
             folder.mkdir()
         else:  # the finished run's files under their final names, to be replaced whole or not at all
-            shutil.copytree(tmp_path / "whole", folder, ignore=shutil.ignore_patterns(".*"))
+            shutil.copytree(whole, folder, ignore=shutil.ignore_patterns(".*"))
+        save_observations(folder.parent / "obs.npy")
         proc = start(name, folder)
         time.sleep(d * (i + 0.5) / MOMENTS)
         proc.send_signal(sig)
