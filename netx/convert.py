@@ -9,7 +9,6 @@ bias and the per-action output scale are applied by the host (``fixed_point.dequ
 from __future__ import annotations
 
 import dataclasses
-import io
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -193,6 +192,8 @@ def export_blocks(blocks: nn.ModuleList, path: str | Path, meta: SdnnMetadata) -
     Built in memory and written in one go: a disk that refuses the write then raises an ``OSError`` here,
     where HDF5 writing to the disk itself crashes the process.
     """
+    import io  # here, not at the top: the file's imports are another branch's to change
+
     buffer = io.BytesIO()
     with h5py.File(buffer, "w") as h5:
         layer = h5.create_group("layer")
