@@ -192,7 +192,7 @@ def export_blocks(blocks: nn.ModuleList, path: str | Path, meta: SdnnMetadata) -
     Built in memory and written in one go: a disk that refuses the write then raises an ``OSError`` here,
     where HDF5 writing to the disk itself crashes the process.
     """
-    import io  # here, not at the top: the file's imports are another branch's to change
+    import io
 
     buffer = io.BytesIO()
     with h5py.File(buffer, "w") as h5:
