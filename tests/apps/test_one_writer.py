@@ -58,7 +58,7 @@ def test_a_second_run_into_the_folder_exits_2_at_once_and_episodes_are_flown_onc
     assert b.returncode == 2 and len(lines) == 1, err
     assert str(out) in lines[0] and f"in use by process {a.pid}" in lines[0]
     # What bounds the refusal is the first run still flying (above); its time is start-up, printed for the record
-    # (about 2 s on an idle 2-core machine) rather than asserted, since a loaded machine stretches it.
+    # rather than asserted, since a loaded machine stretches it.
     print(f"{first} then {second}: second refused after {refused_after:.2f} s")
     _, err = a.communicate(timeout=300)
     assert a.returncode == 0, err
