@@ -45,7 +45,12 @@ def test_a_report_is_kept_unless_overwritten_and_only_its_files_go(tmp_path):
     check_output_dir(out, overwrite=True)
     clear_report(out)
     # the lock file of the run that holds the folder (neuroflyer.folder_lock) stays
-    assert sorted(p.name for p in out.rglob("*")) == [".neuroflyer.lock", "figures", "my_plot.png", "notes.txt"]
+    assert sorted(p.name for p in out.rglob("*")) == [
+        ".neuroflyer.lock",
+        "figures",
+        "my_plot.png",
+        "notes.txt",
+    ]
 
 
 def test_episode_log_appends_and_survives_a_cut_line(tmp_path):
