@@ -1,9 +1,11 @@
 """The SDNN in the bit-exact fixed-point emulator as a batched controller for ``neuroflyer.envs.fly``.
 
-It carries the network's state from one control step to the next, as the network on Loihi 2 does; ``act``
-feeds it what the Lava closed loop feeds it (``neuroflyer.processes.closed_loop``), so the two fly bit for bit
-alike. Every emulator flight here goes through it: the backend, the frontier, the fine-tuning rollouts and the
-replay of a Lava episode's counts.
+It carries the network's state from one control step to the next, as the network on Loihi 2 does, and feeds
+it what the Lava closed loop feeds it (``neuroflyer.processes.closed_loop``), so the two fly bit for bit alike:
+on the ``host`` input path (the chip's) the host's Delta encoder (``fixed_point.delta_encode``: 16-bit messages,
+the remainder carried) feeds the first Dense, as the quantize process does; on the ``netx`` path the
+quantized observation goes into the file's Input block (``Emulator.act``). Every emulator flight here goes
+through it: the backend, the frontier, the fine-tuning rollouts and the replay of a Lava episode's counts.
 """
 
 from __future__ import annotations
@@ -14,7 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from neuroflyer.envs.controller import Controller
+from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.emulator import Emulator
+from neuroflyer.netx.run_config import HOST_INPUT, NETX_INPUT, check_input_path
 from neuroflyer.netx.sigma_delta import DEFAULT_MODEL
 
 
@@ -24,8 +28,15 @@ class EmulatorController(Controller):
     Each episode's ``counts`` get the SigmaDelta model's name and the values beyond Loihi 2's widths.
     """
 
-    def __init__(self, emulator: Emulator):
+    def __init__(self, emulator: Emulator, host_vth: int | None = None):
+        """``host_vth``: encode on the host with the Input block's threshold (state units); the emulator then
+        holds the network without its Input block. None: ``emulator.act`` (the Input block in the network)."""
         self.emulator = emulator
+        self.host_vth = host_vth
+        self.input_path = NETX_INPUT if host_vth is None else HOST_INPUT
+        self.messages_saturated = 0
+        """Host encoder: messages saturated at 16 bits since ``reset``."""
+        self._enc = None
 
     @classmethod
     def from_file(
@@ -34,37 +45,60 @@ class EmulatorController(Controller):
         batch: int = 1,
         steps_per_control: int | None = None,
         sigma_delta: str = DEFAULT_MODEL,
+        input_path: str = NETX_INPUT,
     ) -> EmulatorController:
         """A converted actor's netx file, checked as every backend checks it (``netx.validate.load_actor``).
 
         ``steps_per_control`` overrides the file's K (1 is the pipelined mode), as the Lava closed loop allows;
         ``sigma_delta`` picks the SigmaDelta arithmetic (``neuroflyer.netx.sigma_delta``; default ``chip``, what
-        Loihi 2 computes).
+        Loihi 2 computes); ``input_path`` is ``host`` (the chip's, as every Lava backend flies by default) or
+        ``netx`` (``neuroflyer.netx.run_config.INPUT_PATHS``).
         """
+        from neuroflyer.netx.network import load_network
         from neuroflyer.netx.validate import load_actor
 
         net, meta = load_actor(net_path)
         if steps_per_control is not None:
             meta = dataclasses.replace(meta, steps_per_control=steps_per_control)
-        return cls(Emulator(net, batch=batch, sigma_delta=sigma_delta, meta=meta))
+        host_vth = None
+        if check_input_path("emulator", input_path) == HOST_INPUT:
+            host_vth = int(net.layers[0].vth)
+            net = load_network(net_path, first_layer=1)  # the Dense layers, fed by the host's messages
+        return cls(Emulator(net, batch=batch, sigma_delta=sigma_delta, meta=meta), host_vth)
 
     def reset(self) -> None:
         """Zero the network state, as a freshly started Lava network is."""
         self.emulator.reset()
+        self._enc, self.messages_saturated = None, 0
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        return self.emulator.act(obs)
+        if self.host_vth is None:
+            return self.emulator.act(obs)
+        emu = self.emulator
+        for q in emu.control_inputs(obs):
+            if self._enc is None:
+                self._enc = (np.zeros(q.shape, np.int32), np.zeros(q.shape, np.int32))
+            message, act, residue, n = fp.delta_encode(q, *self._enc, self.host_vth)
+            self._enc = (act, residue)
+            self.messages_saturated += n
+            y = emu.step(message)
+        return fp.dequantize_action(y, emu.meta)
 
     def episode_counts(self) -> list[dict]:
-        """Per robot: ``sigma_delta_model`` and the limit violations since ``reset`` (``limit_violations``, the
-        total, and ``limit_violations_by_layer``)."""
+        """Per robot: ``sigma_delta_model``, ``input_path`` and the limit violations since ``reset``
+        (``limit_violations``, the total, and ``limit_violations_by_layer``)."""
         limits = self.emulator.limit_violations()
         model = self.emulator.sigma_delta
-        return [{"sigma_delta_model": model, **limits.robot(b)} for b in range(self.emulator.batch)]
+        extra = {"sigma_delta_model": model, "input_path": self.input_path}
+        return [{**extra, **limits.robot(b)} for b in range(self.emulator.batch)]
 
 
 def replay_counts(
-    net_path: str | Path, observations: np.ndarray, steps_per_control: int, sigma_delta: str = DEFAULT_MODEL
+    net_path: str | Path,
+    observations: np.ndarray,
+    steps_per_control: int,
+    sigma_delta: str = DEFAULT_MODEL,
+    input_path: str = NETX_INPUT,
 ) -> dict:
     """The emulator's ``episode_counts`` of one robot for an episode flown elsewhere (a Lava run).
 
@@ -72,7 +106,7 @@ def replay_counts(
     fed it (the two are bit-exact), so the counts are those of the network inside that run, hidden layers
     included, which no host process sees.
     """
-    controller = EmulatorController.from_file(net_path, 1, steps_per_control, sigma_delta)
+    controller = EmulatorController.from_file(net_path, 1, steps_per_control, sigma_delta, input_path)
     for obs in np.asarray(observations):
         controller(obs[None])
     return controller.episode_counts()[0]

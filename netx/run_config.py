@@ -17,6 +17,16 @@ from neuroflyer.netx.sigma_delta import DEFAULT_MODEL, is_corrected
 LAVA_BACKENDS = ("lava-cpu", "loihi2")
 """Backends that fly inside a Lava process graph, one robot per run."""
 
+HOST_INPUT = "host"
+"""The chip's input path, the default on every backend: the quantize process runs the Input block's Delta
+encoder on the host (16-bit messages, saturated there with the remainder carried to later steps) and netx's
+Input block is skipped (``skip_layers=1``), so the first Dense receives graded spikes from the host."""
+NETX_INPUT = "netx"
+"""The CPU-only alternative: quantized integers into netx's own Input block (its Delta neuron's ``a_in``), whose
+messages are unbounded int32. It agrees with ``host`` while no input message exceeds 16 bits."""
+INPUT_PATHS = (HOST_INPUT, NETX_INPUT)
+"""Where the observation's Delta encoding runs (``--input-path``)."""
+
 LOIHI_MISSING = (
     "the loihi2 backend needs lava-loihi (Intel's Lava extension for Loihi 2: its compiler, the embedded I/O "
     "adapters lava.proc.embedded_io and the profilers lava.utils.loihi2_profiler), which is not installed here. "
@@ -42,6 +52,19 @@ def require_backend(backend: str) -> None:
         raise ValueError(f"unknown Lava backend {backend!r}; choose one of {', '.join(LAVA_BACKENDS)}")
     if backend == "loihi2" and not loihi2_available():
         raise BackendUnavailable(LOIHI_MISSING)
+
+
+def check_input_path(backend: str, input_path: str) -> str:
+    """``input_path`` if ``backend`` can take it (``NetxError`` names the choices otherwise)."""
+    from neuroflyer.netx.errors import NetxError
+
+    if input_path not in INPUT_PATHS:
+        raise NetxError(f"unknown input path {input_path!r}; choose one of {', '.join(INPUT_PATHS)}")
+    if backend == "loihi2" and input_path != HOST_INPUT:
+        raise NetxError(
+            f"--input-path {input_path} runs netx's Input block on the CPU; on Loihi 2 the host encodes ('host')"
+        )
+    return input_path
 
 
 def sim_config(sigma_delta: str = DEFAULT_MODEL, extra: dict | None = None):

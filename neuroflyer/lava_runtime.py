@@ -6,6 +6,13 @@ turns a child's exception into a ``LavaRunError`` naming the original cause, and
 processes its runtime forked outlives it, whatever happened: a failure, Ctrl-C, SIGTERM or SIGHUP (through
 ``neuroflyer.signals.terminate_as_interrupt``), or even SIGKILL of this process (the children are forked with
 a death signal). Lava's private runtime attributes are reached only through ``neuroflyer.compat.lava``.
+
+A run that stops making progress (a host -> chip -> host cycle in which one side never sends) is ended by a
+watchdog: when no Lava step completes within ``stall_s`` seconds, it raises ``LavaStalled`` naming the
+processes still inside that step (``neuroflyer.lava_stall`` reads their stacks) and cleans up as after any
+failure. Progress is the caller's step counter where it has one (the closed loop's environment process writes
+the Lava step it completed), else the model processes' CPU time: every wait in lava 0.10.0's Python runtime
+blocks on a semaphore, so a stalled graph uses none.
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ from typing import Any, TypeVar
 
 from neuroflyer.compat import lava
 from neuroflyer.errors import NeuroflyerError
+from neuroflyer.lava_stall import inside_step, read_stacks, stack_dumps_for_forks
 from neuroflyer.signals import Terminated, children_die_with_parent, deferred
 
 T = TypeVar("T")
@@ -29,6 +37,11 @@ STOP_TIMEOUT_S = 10.0
 
 END_TIMEOUT_S = 2.0
 """How long terminated model processes get to exit before they are killed."""
+
+STALL_TIMEOUT_S = 60.0
+"""Default watchdog bound: seconds without a completed Lava step before a run is ended (``--stall-timeout``).
+A Lava step of the closed loop takes milliseconds on the CPU; the bound leaves room for a loaded machine and
+a board's first steps."""
 
 
 class _Measured:
@@ -54,6 +67,10 @@ class LavaRunError(_Measured, NeuroflyerError, RuntimeError):
     """A Lava run that failed in a model process (or in compiling or starting); names the original cause."""
 
 
+class LavaStalled(LavaRunError):
+    """No Lava step completed within the watchdog's bound; the message names the processes still in the step."""
+
+
 class LavaInterrupted(_Measured, KeyboardInterrupt):
     """Ctrl-C during a Lava run; still a KeyboardInterrupt, so command lines exit as for any interrupt."""
 
@@ -63,7 +80,14 @@ class LavaTerminated(LavaInterrupted, Terminated):
     ``Terminated``, so a command line exits with 128 + signum."""
 
 
-def run_graph(root, run_cfg, num_steps: int, read: Callable[[], T]) -> tuple[T, dict]:
+def run_graph(
+    root,
+    run_cfg,
+    num_steps: int,
+    read: Callable[[], T],
+    progress: Callable[[], int] | None = None,
+    stall_s: float | None = STALL_TIMEOUT_S,
+) -> tuple[T, dict]:
     """Compile, start and run the graph ``root`` belongs to for ``num_steps``, ``read`` it, and always clean up.
 
     One ``run(RunSteps(num_steps))``. Whatever happens, the runtime is stopped and every process it forked is
@@ -76,6 +100,9 @@ def run_graph(root, run_cfg, num_steps: int, read: Callable[[], T]) -> tuple[T, 
         run_cfg: the Lava run configuration.
         num_steps: Lava time steps to run.
         read: called after the run, while the runtime is still up (``Var.get`` works only then).
+        progress: the number of Lava steps completed so far, readable while the run goes on (None: the model
+            processes' CPU time stands for it).
+        stall_s: the watchdog's bound in seconds (None: no watchdog).
 
     Returns:
         ``(read(), timing)``: timing has ``compile_s``, ``startup_s`` (forking the model processes),
@@ -85,6 +112,7 @@ def run_graph(root, run_cfg, num_steps: int, read: Callable[[], T]) -> tuple[T, 
         UnsupportedVersion: lava-nc is not the version ``neuroflyer.compat.lava`` was written for.
         LavaRunError: a model process failed (its exception's type and message are in the error's message and
             attributes, its traceback in ``child_traceback``), or compiling or starting failed.
+        LavaStalled: no Lava step completed within ``stall_s`` (a ``LavaRunError``).
         LavaInterrupted: Ctrl-C; ``LavaTerminated`` (also a ``Terminated``) for SIGTERM or SIGHUP.
     """
     from lava.magma.core.run_conditions import RunSteps
@@ -96,11 +124,11 @@ def run_graph(root, run_cfg, num_steps: int, read: Callable[[], T]) -> tuple[T, 
         executable = root.compile(run_cfg)
         t1 = time.perf_counter()
         # Held back while forking: interrupted there, lava could lose track of a child it has just forked.
-        with deferred(), children_die_with_parent():
+        with deferred(), children_die_with_parent(), stack_dumps_for_forks() as stacks_path:
             root.create_runtime(executable=executable)
         t2 = time.perf_counter()
         root.run(condition=RunSteps(num_steps=num_steps, blocking=False))
-        _wait(root.runtime)
+        _wait(root.runtime, watch=_Watch(root.runtime, progress, stall_s, stacks_path))
         t3 = time.perf_counter()
         result = read()
     except BaseException as exc:
@@ -175,13 +203,60 @@ class _ModelProcessEnded(RuntimeError):
     """A model process ended during the run while the others still waited for it."""
 
 
-def _wait(runtime, poll_s: float = 0.05, grace_s: float = 1.0) -> None:
+class _Stalled(RuntimeError):
+    """No Lava step completed within the watchdog's bound (the message names where the run is stuck)."""
+
+
+class _Watch:
+    """The no-progress watchdog of one run: ``check()`` raises ``_Stalled`` once progress stops for ``stall_s``."""
+
+    def __init__(self, runtime, progress, stall_s, stacks_path) -> None:
+        self.runtime, self.stall_s, self.stacks_path = runtime, stall_s, stacks_path
+        self.read = progress if progress is not None else self._cpu_ticks
+        self.steps = progress is not None
+        self.last, self.since = None, time.monotonic()
+
+    def _cpu_ticks(self) -> int:
+        total = 0
+        for actor in lava.model_processes(self.runtime):
+            try:
+                fields = open(f"/proc/{actor.pid}/stat").read().rsplit(")", 1)[1].split()
+                total += int(fields[11]) + int(fields[12])  # utime, stime (stat fields 14 and 15)
+            except (OSError, ValueError, IndexError):
+                pass
+        return total
+
+    def check(self) -> None:
+        if self.stall_s is None:
+            return
+        now, value = time.monotonic(), self.read()
+        if value != self.last:
+            self.last, self.since = value, now
+            return
+        if now - self.since > self.stall_s:
+            raise _Stalled(self.message())
+
+    def message(self) -> str:
+        names = lava.actor_names(self.runtime)
+        stacks = read_stacks(list(names), self.stacks_path)
+        stuck = [f"{names[pid]} in {where}" for pid, s in stacks.items() if (where := inside_step(s))]
+        done = f"after Lava step {self.last}" if self.steps else "(no model process used CPU time)"
+        if not stuck:
+            return (
+                f"no Lava step completed in {self.stall_s:g} s {done}; no host process is inside a step, so the "
+                f"processes Lava does not run in Python (on Loihi 2: the chip) have not answered"
+            )
+        return f"no Lava step completed in {self.stall_s:g} s {done}; stalled: {'; '.join(stuck)}"
+
+
+def _wait(runtime, poll_s: float = 0.05, grace_s: float = 1.0, watch: _Watch | None = None) -> None:
     """``runtime.wait()`` that cannot hang on a failed model process, and that Ctrl-C interrupts at once.
 
     In lava 0.10.0 a model that raises before sending its step's output leaves its receivers blocked, and the
     runtime service then waits for their answers forever, so ``wait()`` never returns. The wait therefore runs
     in a helper thread while this one watches the model processes: one that has ended while the wait is still
     pending ``grace_s`` later is a failure (a finished run keeps every model process alive until ``stop``).
+    ``watch`` (the no-progress watchdog) is checked on every poll.
     """
     outcome: dict = {}
 
@@ -203,6 +278,8 @@ def _wait(runtime, poll_s: float = 0.05, grace_s: float = 1.0) -> None:
             raise _ModelProcessEnded(
                 "a model process ended during the run; the others were left waiting for it"
             )
+        if watch is not None and waiter.is_alive():
+            watch.check()
     if "error" in outcome:
         raise outcome["error"]
 
@@ -217,6 +294,10 @@ def _run_error(exc: BaseException, runtime) -> LavaRunError | LavaInterrupted:
     if isinstance(exc, KeyboardInterrupt):
         err = LavaInterrupted("interrupted (Ctrl-C)")
         err._set_cause("KeyboardInterrupt", "interrupted")
+        return err
+    if isinstance(exc, _Stalled):
+        err = LavaStalled(f"stalled: {exc}")
+        err._set_cause("LavaStalled", str(exc))
         return err
     if child is not None:
         cause, tb = child

@@ -11,7 +11,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from neuroflyer.netx.run_config import LAVA_BACKENDS
+from neuroflyer.netx.run_config import HOST_INPUT, LAVA_BACKENDS
 
 if TYPE_CHECKING:  # the command line reads the names without loading MuJoCo
     from neuroflyer.envs import Controller, EnvConfig, Episode
@@ -39,6 +39,7 @@ def make_controller(
     env_cfg: EnvConfig,
     steps_per_control: int | None = None,
     device: str = "cpu",
+    input_path: str = HOST_INPUT,
 ) -> Controller:
     """A batched controller for ``batch`` robots.
 
@@ -49,6 +50,7 @@ def make_controller(
         env_cfg: the flight's environment (the PD law reads the robot's mass, inertia and limits from it).
         steps_per_control: the emulator's K (None: the file's).
         device: the torch actor's device.
+        input_path: the emulator's input path (``host``, the chip's, as the Lava backends fly by default).
     """
     from neuroflyer.models.shipped import DEFAULT_NET, DEFAULT_POLICY
 
@@ -64,7 +66,7 @@ def make_controller(
     if backend == "emulator":
         from neuroflyer.netx.emulator_controller import EmulatorController
 
-        return EmulatorController.from_file(path, batch, steps_per_control)
+        return EmulatorController.from_file(path, batch, steps_per_control, input_path=input_path)
     raise ValueError(f"backend {backend!r} is not batched; choose one of {', '.join(BATCHED_BACKENDS)}")
 
 
@@ -74,16 +76,29 @@ def fly_episodes(
     seeds: Sequence[int],
     path: str | Path | None = None,
     steps_per_control: int | None = None,
+    **lava_options,
 ) -> list[Episode]:
     """One episode per seed with any backend (``path`` and ``steps_per_control`` as ``make_controller``'s).
+
+    ``lava_options`` go to ``closed_loop.fly_lava_episodes`` (``input_path``, ``stall_s``) on a Lava backend; the
+    emulator takes ``input_path``.
 
     Raises what ``neuroflyer.envs.fly`` or ``closed_loop.fly_lava_episodes`` raise, with the episodes flown.
     """
     if backend in BATCHED_BACKENDS:
         from neuroflyer.envs import fly
 
-        controller = make_controller(backend, path, len(seeds), env_cfg, steps_per_control)
+        controller = make_controller(
+            backend,
+            path,
+            len(seeds),
+            env_cfg,
+            steps_per_control,
+            input_path=lava_options.get("input_path", HOST_INPUT),
+        )
         return fly(controller, env_cfg, list(seeds))
     from neuroflyer.processes.closed_loop import fly_lava_episodes
 
-    return fly_lava_episodes(backend, path, env_cfg, seeds, steps_per_control=steps_per_control)
+    return fly_lava_episodes(
+        backend, path, env_cfg, seeds, steps_per_control=steps_per_control, **lava_options
+    )

@@ -2,10 +2,16 @@
 
 ::
 
-    MujocoEnv.obs_out -> Quantize.inp   Quantize.out -> the Input block's Delta neuron  (lava-cpu)
-                                        Quantize.out -> PyToNxAdapter -> net.inp      (loihi2: host Delta)
+    MujocoEnv.obs_out -> Quantize.inp   Quantize.out -> net.inp                          (lava-cpu, host input)
+                                        Quantize.out -> PyToNxAdapter -> net.inp         (loihi2)
+                                        Quantize.out -> the Input block's Delta neuron   (lava-cpu, netx input)
     net.out -> Dequantize.inp  (loihi2: net.out -> NxToPyAdapter -> Dequantize.inp)
     Dequantize.out -> MujocoEnv.act_in
+
+By default every backend flies the chip's graph: the quantize process runs the Input block's Delta encoder on
+the host (16-bit messages, the remainder carried; ``netx.run_config.HOST_INPUT``) and netx skips its Input
+block, so ``lava-cpu``, ``loihi2`` and the emulator take one input path. ``input_path="netx"`` keeps the
+in-graph Delta neuron of netx's Input block on the CPU (unbounded int32 messages) as a named alternative.
 
 The SDNN is the netx file loaded by lava-dl's ``netx.hdf5.Network``. Timing is the environment process's
 (``neuroflyer.processes.mujoco_env.process.MujocoEnv``): K = ``steps_per_control`` Lava steps per control step
@@ -24,13 +30,21 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from neuroflyer.envs import EnvConfig
 from neuroflyer.envs.episode import Episode, new_record_file, read_record
-from neuroflyer.lava_runtime import LavaInterrupted, LavaRunError, run_graph
+from neuroflyer.lava_runtime import STALL_TIMEOUT_S, LavaInterrupted, LavaRunError, run_graph
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.metadata import SdnnMetadata
 from neuroflyer.netx.network import load_network
-from neuroflyer.netx.run_config import loihi2_config, require_backend, sim_config
+from neuroflyer.netx.run_config import (
+    HOST_INPUT,
+    check_input_path,
+    loihi2_config,
+    require_backend,
+    sim_config,
+)
 from neuroflyer.netx.sigma_delta import CHIP, DEFAULT_MODEL, check_model
 from neuroflyer.netx.validate import load_actor
 
@@ -89,8 +103,9 @@ def build_graph(
     *,
     backend: str = "lava-cpu",
     steps_per_control: int | None = None,
-    host_delta: bool | None = None,
+    input_path: str = HOST_INPUT,
     record_path: str | None = None,
+    progress_path: str | None = None,
 ) -> LavaGraph:
     """Build and connect the closed-loop graph (nothing is compiled or started).
 
@@ -100,11 +115,14 @@ def build_graph(
         seed: episode seed.
         backend: ``lava-cpu`` or ``loihi2`` (refused here when lava-loihi is missing).
         steps_per_control: K; None takes the file's ``steps_per_control``. 1 is the pipelined mode.
-        host_delta: run the Input layer's Delta encoding in the quantize process and skip netx's Input block
-            (what Loihi 2 needs; default: only for loihi2). On the CPU it gives the same actions.
+        input_path: ``host`` (default; the chip's graph): the quantize process Delta-encodes with 16-bit
+            messages and netx's Input block is skipped; ``netx`` (CPU only): quantized integers into the Input
+            block's Delta neuron (``netx.run_config.INPUT_PATHS``).
         record_path: passed to ``MujocoEnv`` (the per-step record that survives a failure).
+        progress_path: passed to ``MujocoEnv`` (the Lava step it completed last, for the runner's watchdog).
     """
     require_backend(backend)
+    host_delta = check_input_path(backend, input_path) == HOST_INPUT
     path, meta = load_checked(net_path)
     from neuroflyer.compat import lava_dl
     from neuroflyer.processes.dequantize.process import Dequantize
@@ -113,10 +131,14 @@ def build_graph(
 
     k = int(steps_per_control or meta.steps_per_control)
     on_chip = backend == "loihi2"
-    host_delta = on_chip if host_delta is None else bool(host_delta)
     preroll = meta.preroll_steps
     env = MujocoEnv(
-        seed=seed, steps_per_control=k, env_cfg=env_cfg, record_path=record_path, preroll_steps=preroll
+        seed=seed,
+        steps_per_control=k,
+        env_cfg=env_cfg,
+        record_path=record_path,
+        progress_path=progress_path,
+        preroll_steps=preroll,
     )
     input_vth = load_network(path).layers[0].vth
     quantize = Quantize(
@@ -164,8 +186,9 @@ def fly_lava_episodes(
     seeds: Sequence[int],
     progress: Callable[[str], None] | None = None,
     steps_per_control: int | None = None,
-    host_delta: bool | None = None,
+    input_path: str = HOST_INPUT,
     sigma_delta: str = DEFAULT_MODEL,
+    stall_s: float | None = STALL_TIMEOUT_S,
 ) -> list[Episode]:
     """Fly one episode per seed in Lava, ``env_cfg.episode_length`` control steps each, a fresh network each.
 
@@ -177,15 +200,20 @@ def fly_lava_episodes(
     counted by replaying the episode through the bit-exact emulator (``netx.emulator_controller.replay_counts``).
 
     ``sigma_delta`` is the SigmaDelta model of the CPU run (``chip``, the default, or ``corrected``); Loihi 2
-    runs its own arithmetic, which ``chip`` reproduces, so ``loihi2`` refuses ``corrected``.
+    runs its own arithmetic, which ``chip`` reproduces, so ``loihi2`` refuses ``corrected``. ``input_path`` is
+    ``build_graph``'s (``host``, the chip's graph, by default); the episodes' ``timing`` records it.
+    ``stall_s`` bounds the time without a completed Lava step (``neuroflyer.lava_runtime``'s watchdog).
 
     Raises:
         ValueError / BackendUnavailable: unknown backend, or loihi2 without lava-loihi (before anything builds).
-        NetxError: the netx file is unusable (``neuroflyer.netx.validate``), or an unknown SigmaDelta model.
-        LavaRunError: a model process failed or the run was interrupted; ``.episodes`` holds what was flown.
+        NetxError: the netx file is unusable (``neuroflyer.netx.validate``), an unknown SigmaDelta model or
+            input path.
+        LavaRunError: a model process failed or stalled (``LavaStalled``); ``.episodes`` holds what was flown.
+        LavaInterrupted: the run was interrupted; ``.episodes`` holds what was flown.
     """
     require_backend(backend)
     check_model(sigma_delta)
+    check_input_path(backend, input_path)
     if backend == "loihi2" and sigma_delta != CHIP:
         raise NetxError(
             f"--sigma-delta {sigma_delta} is a CPU model; Loihi 2 runs its own arithmetic (which 'chip' reproduces)"
@@ -195,7 +223,7 @@ def fly_lava_episodes(
     for seed in seeds:
         try:
             episode = fly_lava_episode(
-                backend, path, env_cfg, int(seed), steps_per_control, host_delta, sigma_delta
+                backend, path, env_cfg, int(seed), steps_per_control, input_path, sigma_delta, stall_s
             )
         except (LavaRunError, LavaInterrupted) as exc:
             exc.episodes = [*episodes, *([exc.partial] if exc.partial is not None else [])]
@@ -216,21 +244,25 @@ def fly_lava_episode(
     env_cfg: EnvConfig,
     seed: int,
     steps_per_control: int | None = None,
-    host_delta: bool | None = None,
+    input_path: str = HOST_INPUT,
     sigma_delta: str = DEFAULT_MODEL,
+    stall_s: float | None = STALL_TIMEOUT_S,
 ) -> Episode:
     """One episode of ``fly_lava_episodes``."""
     with tempfile.TemporaryDirectory(prefix="neuroflyer-lava-") as tmp:
         record_path = str(Path(tmp) / "record.npy")
         new_record_file(record_path, env_cfg.episode_length)
+        progress_path = str(Path(tmp) / "progress.npy")
+        new_progress_file(progress_path)
         graph = build_graph(
             net_path,
             env_cfg,
             seed,
             backend=backend,
             steps_per_control=steps_per_control,
-            host_delta=host_delta,
+            input_path=input_path,
             record_path=record_path,
+            progress_path=progress_path,
         )
         profilers = None
         if backend == "loihi2":
@@ -242,7 +274,14 @@ def fly_lava_episode(
             return read_record(record_path, env_cfg.task.name, seed, env_cfg.control_dt)
 
         try:
-            counts, timing = run_graph(graph.env, run_cfg, graph.num_steps, lambda: read_counts(graph))
+            counts, timing = run_graph(
+                graph.env,
+                run_cfg,
+                graph.num_steps,
+                lambda: read_counts(graph),
+                progress=lambda: read_progress(progress_path),
+                stall_s=stall_s,
+            )
         except (LavaRunError, LavaInterrupted) as exc:
             exc.partial = read()
             done = 0 if exc.partial is None else len(exc.partial.steps)
@@ -254,11 +293,14 @@ def fly_lava_episode(
         episode = read()
     from neuroflyer.netx.emulator_controller import replay_counts
 
-    replayed = replay_counts(path_of(net_path), episode.observations, graph.steps_per_control, sigma_delta)
+    replayed = replay_counts(
+        path_of(net_path), episode.observations, graph.steps_per_control, sigma_delta, input_path
+    )
     episode.counts = {**counts, **replayed}
     episode.timing = {
         **timing,
         "sigma_delta_model": sigma_delta,
+        "input_path": input_path,
         "steps_per_control": graph.steps_per_control,
         **(profilers.summary() if profilers is not None else {}),
     }
@@ -273,3 +315,16 @@ def read_counts(graph: LavaGraph) -> dict:
         "output_overflows_24bit": int(graph.dequantize.overflow.get()[0]),
         "input_messages_saturated_16bit": int(graph.quantize.messages_saturated.get()[0]),
     }
+
+
+def new_progress_file(path: str) -> None:
+    """A zeroed progress file for ``MujocoEnv(progress_path=...)`` (one int64: the last Lava step completed)."""
+    np.save(path, np.zeros(1, np.int64))
+
+
+def read_progress(path: str) -> int:
+    """The Lava step the environment process completed last (0 before the first, or if unreadable)."""
+    try:
+        return int(np.load(path, mmap_mode="r")[0])
+    except (OSError, ValueError, IndexError):
+        return 0

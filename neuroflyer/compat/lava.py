@@ -14,6 +14,9 @@ lava 0.10.0 stops a runtime cleanly only after a run that succeeded; after a fai
   ``use_watchdog`` is compiled in) owns processes of its own.
 - ``mark_stopped``: ``Runtime.__del__`` calls ``stop()`` again while ``_is_started`` is set, which would block
   on the dead runtime services; a runtime ended by hand is marked stopped.
+- ``actor_names``: which Lava process (or runtime service) each forked actor runs, for the runner's stall
+  message: ``SystemProcess`` keeps its ``builder`` in ``mp.Process._kwargs``, and
+  ``Runtime._executable.proc_builders`` maps each ``AbstractProcess`` to its builder.
 
 Each function accepts a runtime whose start-up failed part way (no message infrastructure yet, say) and then
 does nothing. Nothing else in the project touches a private attribute of lava-nc.
@@ -72,6 +75,20 @@ def stop_watchdog(runtime) -> None:
     watchdog = getattr(runtime, "_watchdog_manager", None) if runtime is not None else None
     if watchdog is not None:
         watchdog.stop()
+
+
+def actor_names(runtime) -> dict[int, str]:
+    """``{pid: "process name (ProcessModel class)"}`` for the runtime's live actors (runtime services too)."""
+    executable = getattr(runtime, "_executable", None)
+    by_builder = {id(b): p for p, b in getattr(executable, "proc_builders", {}).items()}
+    names = {}
+    for actor in model_processes(runtime):
+        builder = getattr(actor, "_kwargs", {}).get("builder")
+        model = getattr(builder, "proc_model", None) or getattr(builder, "rs_class", None) or type(builder)
+        proc = by_builder.get(id(builder))
+        label = getattr(model, "__name__", "?")
+        names[actor.pid] = f"{proc.name} ({label})" if proc is not None else label
+    return names
 
 
 def mark_stopped(runtime) -> None:

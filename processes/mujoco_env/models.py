@@ -38,6 +38,8 @@ class PyMujocoEnvModel(PyLoihiProcessModel):
         self.recorder = EpisodeRecorder(proc_params["env_cfg"], [proc_params["seed"]])
         path = proc_params["record_path"]
         self.record = None if path is None else np.load(path, mmap_mode="r+")
+        path = proc_params.get("progress_path")
+        self.progress = None if path is None else np.load(path, mmap_mode="r+")
 
     def run_spk(self) -> None:
         self.obs_out.send(self.recorder.obs[0])
@@ -46,6 +48,8 @@ class PyMujocoEnvModel(PyLoihiProcessModel):
             # Vars are assigned after __init__, so the reset's pose and goal are published here.
             self._publish()
         self.lava_step[0] = self.time_step
+        if self.progress is not None:
+            self.progress[0] = self.time_step
         t = self.time_step - self.preroll
         if t <= 0 or t % self.k or self.recorder.done:
             return

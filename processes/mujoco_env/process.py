@@ -26,6 +26,7 @@ class MujocoEnv(AbstractProcess):
             obs = recorder.step(y)                 # records obs and y, steps MuJoCo; sent from step t + 1 on
             record_file[control_step] = the step's row (errors, pose, goal, action, observation, flags)
             control_step += 1
+        progress_file[0] = t                       # the Lava step completed (the runner's watchdog reads it)
 
     Outputs of the other K - 1 steps are received and dropped. The network's state is never reset, so the
     held observation lets the SDNN's three Dense delays settle (K >= 4 reaches the steady state of a constant
@@ -55,6 +56,10 @@ class MujocoEnv(AbstractProcess):
         ``neuroflyer.envs.episode.new_record_file``, into which the model writes each control step's row. It
         is how the episode leaves the process (``neuroflyer.envs.episode.read_record``): Vars die with the
         runtime, the file also survives a run that fails.
+    progress_path : str, optional
+        A ``.npy`` file of one int64 (``neuroflyer.processes.closed_loop.new_progress_file``) into which the
+        model writes each Lava step it completed: the run's progress, readable while it goes on
+        (``neuroflyer.lava_runtime.run_graph``'s watchdog).
     """
 
     def __init__(
@@ -69,6 +74,7 @@ class MujocoEnv(AbstractProcess):
         inertia_scale: float | None = None,
         thrust_scale: float | None = None,
         record_path: str | None = None,
+        progress_path: str | None = None,
         preroll_steps: int = 0,
         name: str | None = None,
     ) -> None:
@@ -89,6 +95,7 @@ class MujocoEnv(AbstractProcess):
             steps_per_control=int(steps_per_control),
             env_cfg=cfg,
             record_path=None if record_path is None else str(record_path),
+            progress_path=None if progress_path is None else str(progress_path),
             preroll_steps=int(preroll_steps),
             name=name,
         )

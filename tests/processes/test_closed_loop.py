@@ -48,24 +48,29 @@ def prerolled_path(tmp_path_factory) -> Path:
 def test_a_prerolled_file_matches_the_emulator_bit_for_bit(prerolled_path):
     cfg = dataclasses.replace(eval_env_config("random"), episode_length=6)
     lava = fly_lava_episodes("lava-cpu", prerolled_path, cfg, [3])[0]
-    ref = fly(EmulatorController.from_file(prerolled_path), cfg, [3])[0]
+    ref = fly(EmulatorController.from_file(prerolled_path, input_path="host"), cfg, [3])[0]
     assert np.array_equal(lava.actions, ref.actions), f"{np.abs(lava.actions - ref.actions).max()=}"
+    # The host encoder saturated input messages at 16 bits here, where netx's Input block would not have.
+    assert lava.counts["input_messages_saturated_16bit"] > 0 and lava.timing["input_path"] == "host"
+    netx_path = fly(EmulatorController.from_file(prerolled_path, input_path="netx"), cfg, [3])[0]
+    assert not np.array_equal(netx_path.actions, lava.actions), "the two input paths differ once it saturates"
     assert np.array_equal(lava.observations, ref.observations)
     assert np.ptp(lava.actions) > 0.01, "a constant action would make the comparison vacuous"
     assert lava.timing["lava_steps"] == 3 + 6 * 4  # the pre-roll, then K = 4 per control step
 
 
 @pytest.mark.parametrize(
-    ("task", "steps_per_control", "host_delta"),
-    [("undock", None, False), ("random", 1, True)],
-    ids=["undock-K4", "random-pipelined-host-delta"],
+    ("task", "steps_per_control", "input_path"),
+    [("undock", None, "netx"), ("random", 1, "host")],
+    ids=["undock-K4-netx-input", "random-pipelined-host-input"],
 )
-def test_matches_emulator_bit_for_bit(net_path, task, steps_per_control, host_delta):
+def test_matches_emulator_bit_for_bit(net_path, task, steps_per_control, input_path):
     cfg = dataclasses.replace(eval_env_config(task), episode_length=12)
     lava = fly_lava_episodes(
-        "lava-cpu", net_path, cfg, [7], steps_per_control=steps_per_control, host_delta=host_delta
+        "lava-cpu", net_path, cfg, [7], steps_per_control=steps_per_control, input_path=input_path
     )[0]
-    ref = fly(EmulatorController.from_file(net_path, steps_per_control=steps_per_control), cfg, [7])[0]
+    ctl = EmulatorController.from_file(net_path, steps_per_control=steps_per_control, input_path=input_path)
+    ref = fly(ctl, cfg, [7])[0]
     assert lava.actions.shape == (12, 6)
     assert np.array_equal(lava.actions, ref.actions), f"{np.abs(lava.actions - ref.actions).max()=}"
     assert np.array_equal(lava.observations, ref.observations)
@@ -76,9 +81,10 @@ def test_matches_emulator_bit_for_bit(net_path, task, steps_per_control, host_de
     assert lava.timing["lava_steps"] == 12 * k and lava.timing["ms_per_lava_step"] > 0
     assert {"saturated_observations", "saturated_actions", "output_overflows_24bit"} <= set(lava.counts)
     # The SigmaDelta model and the limit counts are the same whoever flew it (the Lava run's are a replay).
-    for key in ("sigma_delta_model", "limit_violations", "limit_violations_by_layer"):
+    for key in ("sigma_delta_model", "input_path", "limit_violations", "limit_violations_by_layer"):
         assert lava.counts[key] == ref.counts[key], key
     assert lava.counts["sigma_delta_model"] == "chip" == lava.timing["sigma_delta_model"]
+    assert lava.timing["input_path"] == input_path
 
 
 @pytest.mark.skipif(loihi2_available(), reason="lava-loihi is installed here")
@@ -127,7 +133,7 @@ def test_full_episode_bit_for_bit(net_path, task):
     path = DEFAULT_NET if DEFAULT_NET.exists() else net_path
     cfg = eval_env_config(task)
     lava = fly_lava_episodes("lava-cpu", path, cfg, [3])[0]
-    ref = fly(EmulatorController.from_file(path), cfg, [3])[0]
+    ref = fly(EmulatorController.from_file(path, input_path="host"), cfg, [3])[0]
     assert lava.actions.shape == (cfg.episode_length, 6)
     assert np.array_equal(lava.actions, ref.actions), f"{np.abs(lava.actions - ref.actions).max()=}"
     assert np.array_equal(lava.position_error_m, ref.position_error_m)
