@@ -16,6 +16,7 @@ from pathlib import Path
 
 from neuroflyer.envs.config import TASKS
 from neuroflyer.errors import NeuroflyerError
+from neuroflyer.lava_runtime import STALL_TIMEOUT_S
 from neuroflyer.processes.backends import BACKENDS, LAVA_BACKENDS, SDNN_BACKENDS
 
 DEFAULT_BACKENDS = "torch,emulator,lava-cpu"
@@ -65,23 +66,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="fly the stress suite instead (neuroflyer.envs.stress): --out/stress.json, stress.md",
     )
-    loihi = parser.add_argument_group("loihi2 backend (needs lava-loihi)")
-    from neuroflyer.netx.loihi2 import CHIP_GENERATIONS, Loihi2Options
+    from neuroflyer.apps.lava_args import add_board_args, add_run_args
 
-    defaults = Loihi2Options()
-    loihi.add_argument(
-        "--loihi-gen", choices=CHIP_GENERATIONS, default=defaults.loihi_gen, help="chip generation"
-    )
-    loihi.add_argument("--partition", default=None, help="SLURM partition (e.g. kp, oheogulch)")
-    loihi.add_argument("--board", default=None, help="SLURM board name instead of a partition")
-    loihi.add_argument("--loihi-host", default=None, help="board host address over Ethernet (no SLURM)")
-    loihi.add_argument("--loihi-chips", type=int, default=None, help="chips on the board (default: 8 on kp)")
-    loihi.add_argument(
-        "--loihi-power-steps",
-        type=int,
-        default=defaults.power_steps,
-        help="Lava steps of each power pass (0: none)",
-    )
+    add_run_args(parser)
+    add_board_args(parser, power=True)
 
 
 @dataclass
@@ -105,6 +93,8 @@ class EvalPlan:
     loihi2: object = None
     command: str = "eval"
     steps_per_control: int | None = None
+    input_path: str = "host"
+    stall_s: float | None = STALL_TIMEOUT_S
 
     def config(self) -> dict:
         return {
@@ -117,6 +107,7 @@ class EvalPlan:
             "net": str(self.net) if self.net else None,
             "device": self.device,
             "steps_per_control": self.steps_per_control,
+            "input_path": self.input_path,
             "loihi2": self.loihi2.as_dict() if "loihi2" in self.backends else None,
         }
 
@@ -131,7 +122,7 @@ def split(value: str, allowed: tuple[str, ...], what: str) -> list[str]:
 
 def plan_from_args(args: argparse.Namespace) -> EvalPlan:
     from neuroflyer.apps.condition_flags import check_steps_per_control, conditions_from_args
-    from neuroflyer.netx.loihi2 import Loihi2Options
+    from neuroflyer.apps.lava_args import board_from_args, stall_s
 
     if args.seeds < 1:
         raise EvalError(f"--seeds must be at least 1, not {args.seeds}")
@@ -140,6 +131,7 @@ def plan_from_args(args: argparse.Namespace) -> EvalPlan:
     if args.loihi_power_steps < 0 or (args.loihi_chips is not None and args.loihi_chips < 1):
         raise EvalError("--loihi-power-steps must be 0 or more and --loihi-chips at least 1")
     backends = split(args.backends, BACKENDS, "backend")
+    loihi2 = board_from_args(args, [] if args.report_only else backends)
     conditions = conditions_from_args(args)
     k = check_steps_per_control(args.steps_per_control, backends, args.net, conditions)
     return EvalPlan(
@@ -158,14 +150,9 @@ def plan_from_args(args: argparse.Namespace) -> EvalPlan:
         publish=args.publish,
         progress=not args.no_progress,
         figures=not args.no_figures,
-        loihi2=Loihi2Options(
-            loihi_gen=args.loihi_gen,
-            partition=args.partition,
-            board=args.board,
-            host=args.loihi_host,
-            num_chips=args.loihi_chips,
-            power_steps=args.loihi_power_steps,
-        ),
+        loihi2=loihi2,
+        input_path=args.input_path,
+        stall_s=stall_s(args),
     )
 
 
@@ -212,7 +199,9 @@ def _check_resumable(plan: EvalPlan) -> None:
         return
     new = plan.config()
     differ = [
-        k for k in ("scales", "policy", "net", "device", "steps_per_control") if old.get(k) != new.get(k)
+        k
+        for k in ("scales", "policy", "net", "device", "steps_per_control", "input_path")
+        if old.get(k, "netx" if k == "input_path" else None) != new.get(k)
     ]
     if differ:
         raise EvalError(f"--resume: {plan.out} was flown with other {', '.join(differ)}; use another --out")
@@ -247,6 +236,8 @@ def execute(plan: EvalPlan) -> list[dict]:
             device=plan.device,
             loihi2=plan.loihi2,
             steps_per_control=plan.steps_per_control,
+            input_path=plan.input_path,
+            stall_s=plan.stall_s,
         )
         try:
             fly_jobs(jobs, options, log, done, progress=plan.progress)

@@ -17,6 +17,7 @@ from neuroflyer.apps.condition_flags import (
     check_steps_per_control,
     conditions_from_args,
 )
+from neuroflyer.apps.lava_args import add_board_args, add_run_args, board_from_args, stall_s
 from neuroflyer.envs.config import TASKS
 from neuroflyer.processes.backends import BACKENDS
 
@@ -41,6 +42,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", type=Path, default=None, help="write the episode, per-step errors included")
     add_steps_per_control_arg(parser)
     add_condition_args(parser)
+    add_run_args(parser)
+    add_board_args(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -50,6 +53,9 @@ def run(args: argparse.Namespace) -> int:
 
     if args.backend == "pd" and args.policy is not None:
         raise NeuroflyerError("the pd backend is a fixed control law and takes no --policy")
+    # Before anything else: a loihi2 run without lava-loihi or without a board is refused here.
+    args.loihi2 = board_from_args(args, [args.backend])
+    args.stall_s = stall_s(args)
     if args.policy is not None:
         check_input_file(args.policy, "--policy")
     if args.json is not None:
@@ -75,9 +81,19 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _fly(args: argparse.Namespace, env_cfg):
-    from neuroflyer.processes.backends import fly_episodes
+    from neuroflyer.netx.loihi2 import apply_host, loihi2_session
+    from neuroflyer.processes.backends import LAVA_BACKENDS, fly_episodes
 
-    return fly_episodes(args.backend, env_cfg, [args.seed], args.policy, args.steps_per_control)[0]
+    lava = {"input_path": args.input_path, "stall_s": args.stall_s} if args.backend in LAVA_BACKENDS else {}
+    if args.backend == "emulator":
+        lava = {"input_path": args.input_path}
+    if args.backend == "loihi2":
+        apply_host(args.loihi2)
+    # One episode is a timing pass: no profiler (eval's power pass attaches them).
+    with loihi2_session(args.loihi2, profile=False):
+        return fly_episodes(args.backend, env_cfg, [args.seed], args.policy, args.steps_per_control, **lava)[
+            0
+        ]
 
 
 def _print(args: argparse.Namespace, episode, wall: float) -> None:

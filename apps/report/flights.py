@@ -26,6 +26,7 @@ import numpy as np
 from neuroflyer.apps.report.perf import counts_per_inference, energy, throughput_and_edp
 from neuroflyer.apps.report.store import encode
 from neuroflyer.envs import EnvConfig
+from neuroflyer.lava_runtime import STALL_TIMEOUT_S
 from neuroflyer.netx.loihi2 import Loihi2Options
 from neuroflyer.processes.backends import BATCHED_BACKENDS, SDNN_BACKENDS
 
@@ -69,6 +70,10 @@ class FlightOptions:
     """K of the SDNN backends (None: the netx file's)."""
     series_episodes: int = 10
     """Episodes per job (its first seeds) whose SDNN synaptic ops are kept per Lava step, for the figure."""
+    input_path: str = "host"
+    """Where the SDNN backends Delta-encode the observation (``netx.run_config.INPUT_PATHS``)."""
+    stall_s: float | None = STALL_TIMEOUT_S
+    """The Lava runs' no-progress bound in seconds (``neuroflyer.lava_runtime``'s watchdog; None: off)."""
 
 
 def fly_jobs(
@@ -139,7 +144,14 @@ class _Flight:
             from neuroflyer.models.actor import ActorController
 
             return ActorController(self.actor(), self.options.device)
-        return make_controller(backend, self.options.net, batch, env_cfg, self.options.steps_per_control)
+        return make_controller(
+            backend,
+            self.options.net,
+            batch,
+            env_cfg,
+            self.options.steps_per_control,
+            input_path=self.options.input_path,
+        )
 
     def actor(self):
         if self._actor is None:
@@ -200,6 +212,7 @@ class _Flight:
                     job.env_cfg,
                     [seed],
                     steps_per_control=self.options.steps_per_control,
+                    **self.lava_options(),
                 )[0]
         except (LavaRunError, LavaInterrupted) as exc:
             self.keep([episode_record(job, e) for e in getattr(exc, "episodes", [])])
@@ -234,6 +247,10 @@ class _Flight:
         perf["latency_ms_per_inference"] = perf["ms_per_lava_step"] * k
         self.keep([self._finish(job, episode, perf, k, extra)], 1)
 
+    def lava_options(self) -> dict:
+        """``fly_lava_episodes``'s input path and watchdog bound."""
+        return {"input_path": self.options.input_path, "stall_s": self.options.stall_s}
+
     def meter(self, device: str):
         """The energy meter for ``device`` (None where there is none), found once per run."""
         if device not in self._meters:
@@ -258,7 +275,12 @@ class _Flight:
         env_cfg = dataclasses.replace(job.env_cfg, episode_length=length)
         with loihi2_session(self.options.loihi2, profile=True):
             episode = fly_lava_episodes(
-                "loihi2", self.options.net, env_cfg, [seed], steps_per_control=self.options.steps_per_control
+                "loihi2",
+                self.options.net,
+                env_cfg,
+                [seed],
+                steps_per_control=self.options.steps_per_control,
+                **self.lava_options(),
             )[0]
         return {**episode.timing.get("loihi2", {}), "power_pass_lava_steps": length * k}
 
