@@ -163,10 +163,10 @@ def build_graph(
     env.obs_out.connect(quantize.inp)
     adapters = []
     if on_chip:
-        from lava.proc import embedded_io as eio
+        from lava.proc.embedded_io import spike
 
-        to_chip = eio.spike.PyToNxAdapter(shape=net.inp.shape, num_message_bits=16)
-        from_chip = eio.spike.NxToPyAdapter(shape=net.out.shape, num_message_bits=24)
+        to_chip = spike.PyToNxAdapter(shape=net.inp.shape, num_message_bits=16)
+        from_chip = spike.NxToPyAdapter(shape=net.out.shape, num_message_bits=24)
         quantize.out.connect(to_chip.inp)
         to_chip.out.connect(net.inp)
         net.out.connect(from_chip.inp)
