@@ -67,12 +67,12 @@ def read_stacks(pids: list[int], path: str | None, settle_s: float = 0.2) -> dic
 
 
 def inside_step(stack: str) -> str | None:
-    """For a stack inside a step: "run_spk, in recv (ports.py:123)", its phase and the innermost call of that
-    thread; else None."""
+    """For a stack inside a step: "run_spk (models.py:43), in recv", its phase and the call the phase is in;
+    else None."""
     for block in re.split(r"\n(?=(?:Current thread|Thread) 0x)", stack):
         frames = [m.groupdict() for m in _FRAME.finditer(block)]  # faulthandler lists the innermost first
-        phase = next((f for f in frames if f["func"] in PHASES), None)
-        if phase is not None:
-            inner = frames[0]
-            return f"{phase['func']}, in {inner['func']} ({Path(inner['file']).name}:{inner['line']})"
+        at = next((i for i, f in enumerate(frames) if f["func"] in PHASES), None)
+        if at is not None:
+            phase, called = frames[at], frames[max(at - 1, 0)]
+            return f"{phase['func']} ({Path(phase['file']).name}:{phase['line']}), in {called['func']}"
     return None

@@ -15,8 +15,7 @@ lava 0.10.0 stops a runtime cleanly only after a run that succeeded; after a fai
 - ``mark_stopped``: ``Runtime.__del__`` calls ``stop()`` again while ``_is_started`` is set, which would block
   on the dead runtime services; a runtime ended by hand is marked stopped.
 - ``actor_names``: which Lava process (or runtime service) each forked actor runs, for the runner's stall
-  message: ``SystemProcess`` keeps its ``builder`` in ``mp.Process._kwargs``, and
-  ``Runtime._executable.proc_builders`` maps each ``AbstractProcess`` to its builder.
+  message, from the order in which ``Runtime.initialize`` forks them (``Runtime._executable``'s builders).
 
 Each function accepts a runtime whose start-up failed part way (no message infrastructure yet, say) and then
 does nothing. Nothing else in the project touches a private attribute of lava-nc.
@@ -78,17 +77,25 @@ def stop_watchdog(runtime) -> None:
 
 
 def actor_names(runtime) -> dict[int, str]:
-    """``{pid: "process name (ProcessModel class)"}`` for the runtime's live actors (runtime services too)."""
+    """``{pid: "process name (ProcessModel class)"}`` for the runtime's actors (runtime services by class).
+
+    ``Runtime.initialize`` forks one actor per ``PyProcessBuilder`` of ``_executable.proc_builders``, in that
+    order, then one per runtime service builder (``_executable.runtime_service_builders``); ``mp.Process``
+    drops its arguments once started, so the order is what ties an actor to its process.
+    """
+    from lava.magma.compiler.builders.py_builder import PyProcessBuilder
+
     executable = getattr(runtime, "_executable", None)
-    by_builder = {id(b): p for p, b in getattr(executable, "proc_builders", {}).items()}
-    names = {}
-    for actor in model_processes(runtime):
-        builder = getattr(actor, "_kwargs", {}).get("builder")
-        model = getattr(builder, "proc_model", None) or getattr(builder, "rs_class", None) or type(builder)
-        proc = by_builder.get(id(builder))
-        label = getattr(model, "__name__", "?")
-        names[actor.pid] = f"{proc.name} ({label})" if proc is not None else label
-    return names
+    procs = getattr(executable, "proc_builders", None) or {}
+    services = getattr(executable, "runtime_service_builders", None) or {}
+    labels = [
+        f"{proc.name} ({builder.proc_model.__name__})"
+        for proc, builder in procs.items()
+        if isinstance(builder, PyProcessBuilder)
+    ]
+    labels += [getattr(b.rs_class, "__name__", "runtime service") for b in services.values()]
+    actors = model_processes(runtime)
+    return {a.pid: labels[i] if i < len(labels) else "?" for i, a in enumerate(actors)}
 
 
 def mark_stopped(runtime) -> None:
