@@ -39,6 +39,28 @@ if [ ! -x .venv/bin/python ] || [ ! -f "$stamp" ] || [ uv.lock -nt "$stamp" ] ||
   touch "$stamp"
 fi
 
+# lava-loihi and nxcore come from Intel (INRC members), not from the lock, and `uv sync` removes what the lock
+# does not name. NF_LOIHI_WHEELS names the folder holding Intel's wheels; they are installed without their
+# dependencies after every sync (the lock's lava-nc stays), so they survive ./nf calls. docs/loihi2_first_run.md.
+if [ -n "${NF_LOIHI_WHEELS:-}" ]; then
+  loihi_stamp=".venv/.nf-loihi"
+  shopt -s nullglob
+  wheels=("$NF_LOIHI_WHEELS"/*.whl)
+  shopt -u nullglob
+  if [ ${#wheels[@]} -eq 0 ]; then
+    echo "nf: NF_LOIHI_WHEELS=$NF_LOIHI_WHEELS holds no .whl files (Intel's lava-loihi and nxcore wheels)" >&2
+    exit 2
+  fi
+  stale=0
+  [ -f "$loihi_stamp" ] && [ ! "$stamp" -nt "$loihi_stamp" ] || stale=1
+  for w in "${wheels[@]}"; do [ "$w" -nt "$loihi_stamp" ] && stale=1; done
+  if [ "$stale" -eq 1 ]; then
+    echo "nf: installing ${#wheels[@]} wheel(s) from NF_LOIHI_WHEELS without their dependencies" >&2
+    .tools/bin/uv pip install --python .venv/bin/python --no-deps --no-index "${wheels[@]}"
+    touch "$loihi_stamp"
+  fi
+fi
+
 if [ $# -eq 0 ]; then
   echo "usage: ./nf COMMAND [ARGS...]   e.g. ./nf neuroflyer --help, ./nf pytest" >&2
   exit 2

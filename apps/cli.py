@@ -25,6 +25,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     ),
     "sweep": ("neuroflyer.apps.sweep", "the precision/operations frontier over hidden thresholds"),
     "bench": ("neuroflyer.apps.bench", "benchmarks: env, train, inference, lava"),
+    "preflight": (
+        "neuroflyer.apps.preflight",
+        "first run on a new board: ground truth, open loop, closed loop, timing and power, in stages",
+    ),
 }
 
 

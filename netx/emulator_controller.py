@@ -37,6 +37,8 @@ class EmulatorController(Controller):
         self.messages_saturated = 0
         """Host encoder: messages saturated at 16 bits since ``reset``."""
         self._enc = None
+        self.trace: list | None = None
+        """Set to a list to record each Lava step's ``(host message, output)`` on the host input path."""
 
     @classmethod
     def from_file(
@@ -82,6 +84,8 @@ class EmulatorController(Controller):
             self._enc = (act, residue)
             self.messages_saturated += n
             y = emu.step(message)
+            if self.trace is not None:
+                self.trace.append((message, y))
         return fp.dequantize_action(y, emu.meta)
 
     def episode_counts(self) -> list[dict]:

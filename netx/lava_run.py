@@ -52,6 +52,7 @@ def run_netx(
     skip_layers: int = 0,
     probe_block: int | None = None,
     input_message_bits: int = 16,
+    backend: str = "lava-cpu",
 ) -> NetxRun:
     """Feed ``data`` (*net.inp.shape, T_in) into the netx network of ``path`` for ``steps`` steps.
 
@@ -61,7 +62,10 @@ def run_netx(
 
     Args:
         probe_block: also record the messages block ``net.layers[probe_block]`` sends (e.g. the block that
-            feeds the first Dense, to check the emulator on the Dense layers).
+            feeds the first Dense, to check the emulator on the Dense layers); CPU only.
+        backend: ``lava-cpu``, or ``loihi2`` as lava-dl's hardware test runs it (``test_hdf5_nx.py``): the
+            input through ``PyToN3ConvAdapter`` (a convolutional input) or ``PyToNxAdapter`` with 16-bit
+            messages, the output through ``NxToPyAdapter`` as 24-bit words, sign-extended here.
 
     Raises:
         NetxError: the file is unusable or ``data`` has another shape than the input (before Lava starts).
@@ -72,7 +76,14 @@ def run_netx(
 
     from neuroflyer.compat import lava_dl
     from neuroflyer.lava_runtime import run_graph
-    from neuroflyer.netx.run_config import sim_config
+    from neuroflyer.netx.run_config import loihi2_config, require_backend, sim_config
+
+    require_backend(backend)
+    on_chip = backend == "loihi2"
+    if on_chip and (in_graph_delta or probe_block is not None):
+        raise NetxError(
+            "on Loihi 2 the host encodes: give --skip-layers 1 and delta-encoded input (no probe of a layer)"
+        )
 
     netx = lava_dl.import_netx()
     try:
@@ -92,17 +103,30 @@ def run_netx(
         if not np.array_equal(data, np.rint(data)):
             raise NetxError("the input holds non-integers; the fixed-point network takes integers")
         src = source.RingBuffer(data=data.astype(np.int32))
-        src.s_out.connect(port)
         out = sink.RingBuffer(shape=net.out.shape, buffer=steps)
-        net.out.connect(out.a_in)
+        if on_chip:
+            from lava.proc.embedded_io import spike
+
+            adapter = spike.PyToN3ConvAdapter if len(port.shape) > 1 else spike.PyToNxAdapter
+            to_chip = adapter(shape=port.shape, num_message_bits=16)
+            from_chip = spike.NxToPyAdapter(shape=net.out.shape, num_message_bits=24)
+            src.s_out.connect(to_chip.inp)
+            to_chip.out.connect(port)
+            net.out.connect(from_chip.inp)
+            from_chip.out.connect(out.a_in)
+        else:
+            src.s_out.connect(port)
+            net.out.connect(out.a_in)
         probe = None
         if probe_block is not None:
             probe = sink.RingBuffer(shape=net.layers[probe_block].out.shape, buffer=steps)
             net.layers[probe_block].out.connect(probe.a_in)
-        cfg = sim_config(
-            sigma_delta,
-            {source.RingBuffer: source.PySendModelFixed, sink.RingBuffer: sink.PyReceiveModelFixed},
-        )
+        rings = {source.RingBuffer: source.PySendModelFixed, sink.RingBuffer: sink.PyReceiveModelFixed}
+        if on_chip:
+            cfg = loihi2_config(steps)[0]
+            cfg.exception_proc_model_map.update(rings)  # the host's ring buffers, as on the CPU
+        else:
+            cfg = sim_config(sigma_delta, rings)
 
         def read():
             return out.data.get(), None if probe is None else probe.data.get()
@@ -110,8 +134,11 @@ def run_netx(
         (outputs, probed), timing = run_graph(net, cfg, steps, read)
     finally:
         lava_dl.close(net)
+    outputs = np.asarray(outputs).astype(np.int32)
+    if on_chip:
+        outputs = (outputs << 8) >> 8  # the chip's 24-bit words, sign-extended (lava-dl's hardware test)
     return NetxRun(
-        outputs=np.asarray(outputs).astype(np.int32),
+        outputs=outputs,
         probe=None if probed is None else np.asarray(probed).astype(np.int32),
         seconds_per_step=timing["run_s"] / steps,
     )

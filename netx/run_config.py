@@ -30,8 +30,9 @@ INPUT_PATHS = (HOST_INPUT, NETX_INPUT)
 LOIHI_MISSING = (
     "the loihi2 backend needs lava-loihi (Intel's Lava extension for Loihi 2: its compiler, the embedded I/O "
     "adapters lava.proc.embedded_io and the profilers lava.utils.loihi2_profiler), which is not installed here. "
-    "It is distributed to members of Intel's Neuromorphic Research Community (INRC); install it into this "
-    "environment on an INRC host with access to a Loihi 2 system, or fly on the CPU with --backend lava-cpu."
+    "It is distributed to members of Intel's Neuromorphic Research Community (INRC); on an INRC host with a Loihi 2 "
+    "system, point NF_LOIHI_WHEELS at the folder of Intel's lava-loihi and nxcore wheels and run ./nf again (it "
+    "installs them after every sync; docs/loihi2_first_run.md), or fly on the CPU with --backend lava-cpu."
 )
 
 
@@ -52,6 +53,12 @@ def require_backend(backend: str) -> None:
         raise ValueError(f"unknown Lava backend {backend!r}; choose one of {', '.join(LAVA_BACKENDS)}")
     if backend == "loihi2" and not loihi2_available():
         raise BackendUnavailable(LOIHI_MISSING)
+    if backend == "loihi2":
+        from neuroflyer.compat import lava
+
+        conflict = lava.loihi_conflict()
+        if conflict is not None:
+            raise BackendUnavailable(conflict)
 
 
 def check_input_path(backend: str, input_path: str) -> str:

@@ -23,14 +23,75 @@ does nothing. Nothing else in the project touches a private attribute of lava-nc
 
 from __future__ import annotations
 
-from neuroflyer.compat import require_version
+import importlib.metadata
+
+from neuroflyer.compat import UnsupportedVersion, require_version
 
 WRITTEN_FOR = "0.10.0"
 
 
+LOIHI = "lava-loihi"
+"""Intel's distribution for Loihi 2; ``./nf`` installs it from ``NF_LOIHI_WHEELS`` without its dependencies."""
+WHAT_TO_DO = (
+    "use a lava-loihi release built for lava-nc {want} (Intel's INRC download page lists which), put its wheels "
+    "in the folder NF_LOIHI_WHEELS names and run ./nf again (docs/loihi2_first_run.md); or unset NF_LOIHI_WHEELS "
+    "and fly on the CPU"
+)
+
+
+def loihi_needs() -> tuple[str, str] | None:
+    """``(lava-loihi version, the lava-nc requirement it declares)`` where lava-loihi is installed, else None."""
+    try:
+        version = importlib.metadata.version(LOIHI)
+        requires = importlib.metadata.requires(LOIHI) or []
+    except importlib.metadata.PackageNotFoundError:
+        return None
+    wanted = [r.split(";")[0].strip() for r in requires if r.replace("_", "-").lower().startswith("lava-nc")]
+    spec = wanted[0][len("lava-nc") :].strip(" ()") if wanted else ""
+    return version, spec or "any"
+
+
+def loihi_conflict(lava_nc: str | None = None) -> str | None:
+    """Why the installed lava-loihi cannot run with this lava-nc (one line saying what to do), or None."""
+    needs = loihi_needs()
+    if needs is None:
+        return None
+    version, spec = needs
+    found = lava_nc or _installed("lava-nc")
+    if spec == "any" or _satisfies(found, spec):
+        if found == WRITTEN_FOR:
+            return None
+        spec = f"{spec} (with lava-nc {found} installed)"
+    return (
+        f"lava-loihi {version} needs lava-nc {spec}, but neuroflyer runs on lava-nc {WRITTEN_FOR} exactly "
+        f"(found {found}): " + WHAT_TO_DO.format(want=WRITTEN_FOR)
+    )
+
+
 def require() -> None:
-    """Raise ``UnsupportedVersion`` unless lava-nc 0.10.0 is installed (the attributes below are its)."""
-    require_version("lava-nc", WRITTEN_FOR, "neuroflyer's Lava runtime shim")
+    """Raise ``UnsupportedVersion`` unless lava-nc 0.10.0 is installed (the attributes below are its); where
+    lava-loihi is installed, the message says which lava-nc it needs and what to do."""
+    try:
+        require_version("lava-nc", WRITTEN_FOR, "neuroflyer's Lava runtime shim")
+    except UnsupportedVersion as exc:
+        conflict = loihi_conflict()
+        raise UnsupportedVersion(conflict or str(exc)) from None
+
+
+def _installed(distribution: str) -> str:
+    try:
+        return importlib.metadata.version(distribution)
+    except importlib.metadata.PackageNotFoundError:
+        return "not installed"
+
+
+def _satisfies(version: str, spec: str) -> bool:
+    try:
+        from packaging.specifiers import SpecifierSet
+
+        return SpecifierSet(spec).contains(version, prereleases=True)
+    except Exception:  # no packaging, or a spec it cannot read: only an exact pin is understood
+        return spec.lstrip("=") == version
 
 
 def _infrastructure(runtime):
