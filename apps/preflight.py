@@ -151,9 +151,8 @@ def stage_closed_loop(args, options) -> str:
 
 def stage_timing(args, options) -> str:
     from neuroflyer.netx.loihi2 import loihi2_session
-    from neuroflyer.processes.closed_loop import fly_lava_episodes
-
     from neuroflyer.netx.validate import load_actor
+    from neuroflyer.processes.closed_loop import fly_lava_episodes
 
     meta = load_actor(args.net)[1]
     length = max(-(-args.power_steps // meta.steps_per_control), 1)
@@ -188,6 +187,6 @@ def stage_timing(args, options) -> str:
         f"time {p['run_s']:.3f} s; {figures['total_power_w']:.3f} W with the idle chips subtracted"
     )
     if chip_s > p["run_s"] * 1.05:
-        per_bin = " (it reads as per bin of %d steps)" % bins if chip_s / bins <= p["run_s"] * 1.05 else ""
+        per_bin = f" (it reads as per bin of {bins} steps)" if chip_s / bins <= p["run_s"] * 1.05 else ""
         raise StageFailed(f"{line}: more chip time than the run took{per_bin}")
     return f"pass: {timing}; power pass {line}"
