@@ -14,6 +14,7 @@ import dataclasses
 import time
 from pathlib import Path
 
+from neuroflyer.apps.lava_args import add_board_args, add_run_args, board_from_args, stall_s
 from neuroflyer.envs.config import TASKS
 from neuroflyer.netx.sigma_delta import add_argument as add_sigma_delta_argument
 
@@ -24,7 +25,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--steps", type=int, default=200, help="control steps of the episode (default 200)")
     parser.add_argument("--repeats", type=int, default=3, help="Lava episodes; the best is reported")
+    parser.add_argument(
+        "--backend",
+        choices=("lava-cpu", "loihi2"),
+        default="lava-cpu",
+        help="Lava backend (default lava-cpu)",
+    )
     add_sigma_delta_argument(parser)
+    add_run_args(parser)
+    add_board_args(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -35,19 +44,35 @@ def run(args: argparse.Namespace) -> int:
     from neuroflyer.netx.emulator_controller import EmulatorController
     from neuroflyer.processes.closed_loop import fly_lava_episodes, load_checked
 
+    from neuroflyer.netx.loihi2 import apply_host, loihi2_session
+
+    options = board_from_args(args, [args.backend])
+    bound = stall_s(args)
     path, meta = load_checked(args.net)
     cfg = dataclasses.replace(eval_env_config(args.task), episode_length=args.steps)
     k = meta.steps_per_control
-    lava = [
-        fly_lava_episodes("lava-cpu", path, cfg, [args.seed], sigma_delta=args.sigma_delta)[0]
-        for _ in range(max(args.repeats, 1))
-    ]
+    if args.backend == "loihi2":
+        apply_host(options)
+    with loihi2_session(options, profile=False):  # a timing pass
+        lava = [
+            fly_lava_episodes(
+                args.backend,
+                path,
+                cfg,
+                [args.seed],
+                sigma_delta=args.sigma_delta,
+                input_path=args.input_path,
+                stall_s=bound,
+            )[0]
+            for _ in range(max(args.repeats, 1))
+        ]
     best = min(lava, key=lambda e: e.timing["ms_per_lava_step"])
 
-    controller = EmulatorController.from_file(path, sigma_delta=args.sigma_delta)
-    emu = controller.emulator
+    controller = EmulatorController.from_file(path, sigma_delta=args.sigma_delta, input_path=args.input_path)
     t0 = time.perf_counter()
     ref = fly(controller, cfg, [args.seed])[0]
+    # The network alone, on the quantized observations into its Input block.
+    emu = EmulatorController.from_file(path, sigma_delta=args.sigma_delta, input_path="netx").emulator
     emu_loop_ms = 1e3 * (time.perf_counter() - t0) / (k * args.steps)
     x_int, _ = fp.quantize_observation(ref.observations, meta)
     emu.reset()
@@ -63,7 +88,8 @@ def run(args: argparse.Namespace) -> int:
         f"{path.name}: {args.task} seed {args.seed}, {args.steps} control steps x K={k} = {t['lava_steps']} steps"
     )
     print(
-        f"lava-cpu graph (env + quantize + SDNN + dequantize): {t['ms_per_lava_step']:.3f} ms per Lava step "
+        f"{args.backend} graph (env + quantize + SDNN + dequantize, {args.input_path} input): "
+        f"{t['ms_per_lava_step']:.3f} ms per Lava step "
         f"(best of {len(lava)}: " + ", ".join(f"{e.timing['ms_per_lava_step']:.3f}" for e in lava) + "); "
         f"compile {t['compile_s']:.2f} s, start-up {t['startup_s']:.2f} s"
     )

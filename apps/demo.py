@@ -23,25 +23,36 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--overwrite", action="store_true", help="replace a report there that the demo did not write"
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--backend",
+        choices=("lava-cpu", "loihi2"),
+        default="lava-cpu",
+        help="the SDNN's backend (default lava-cpu)",
+    )
+    from neuroflyer.apps.lava_args import add_board_args
+
+    add_board_args(parser, power=True)
 
 
 def run(args: argparse.Namespace) -> int:
     from neuroflyer.apps import evaluate
     from neuroflyer.apps.report import tables
+    from neuroflyer.apps.lava_args import board_from_args
     from neuroflyer.apps.report.store import read_manifest
-    from neuroflyer.netx.loihi2 import Loihi2Options
 
     if args.seeds < 1:
         raise evaluate.EvalError(f"--seeds must be at least 1, not {args.seeds}")
+    backends = ["torch", args.backend]
+    options = board_from_args(args, backends)
     previous = read_manifest(args.out) if args.out.is_dir() else None
     plan = evaluate.EvalPlan(
-        backends=list(BACKENDS),
+        backends=backends,
         tasks=list(TASKS),
         seeds=list(range(args.seeds)),
         out=args.out,
         overwrite=args.overwrite or (previous or {}).get("command") == "demo",
         progress=not args.no_progress,
-        loihi2=Loihi2Options(),
+        loihi2=options,
         command="demo",
     )
     evaluate.check(plan)

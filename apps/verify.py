@@ -41,6 +41,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--skip-layers", type=int, default=0, help="netx layers to skip, as netx's skip_layers (with --input)"
     )
     add_sigma_delta_argument(parser)
+    parser.add_argument(
+        "--backend",
+        choices=("lava-cpu", "loihi2"),
+        default="lava-cpu",
+        help="where netx runs (loihi2: a peer's --input with --skip-layers 1, as lava-dl's hardware test)",
+    )
+    from neuroflyer.apps.lava_args import add_board_args
+
+    add_board_args(parser)
 
 
 def input_sequence(path: Path, steps: int, seed: int) -> tuple[np.ndarray, str]:
@@ -69,13 +78,27 @@ def input_sequence(path: Path, steps: int, seed: int) -> tuple[np.ndarray, str]:
 def run(args: argparse.Namespace) -> int:
     from neuroflyer.paths import check_input_file
 
+    from neuroflyer.apps.lava_args import board_from_args
+    from neuroflyer.netx.loihi2 import apply_host, loihi2_session
+
     # A NetxError here, before Lava starts, is printed by the CLI as one line with exit status 2.
+    options = board_from_args(args, [args.backend])
     check_input_file(args.file, "netx file")
     if args.input is None:
         if args.expect is not None or args.skip_layers:
             raise NetxError("--expect and --skip-layers need --input")
+        if args.backend == "loihi2":
+            raise NetxError(
+                "verify --backend loihi2 takes a peer's --input with --skip-layers 1; for a converted actor, "
+                "run neuroflyer preflight --backend loihi2"
+            )
         return _run_generated(args)
-    return _run_peer(args)
+    if args.backend == "loihi2":
+        if not args.skip_layers:
+            raise NetxError("on Loihi 2 the host encodes: give --skip-layers 1 and the delta-encoded --input")
+        apply_host(options)
+    with loihi2_session(options, profile=False):
+        return _run_peer(args)
 
 
 def _run_generated(args: argparse.Namespace) -> int:
@@ -108,8 +131,15 @@ def _run_peer(args: argparse.Namespace) -> int:
     if not 0 <= args.skip_layers < len(types):
         raise NetxError(f"--skip-layers {args.skip_layers}: {args.file} has {len(types)} layers")
     plan = _emulator_plan(types, args.skip_layers)
+    on_chip = args.backend == "loihi2"
     lava = run_netx(
-        args.file, data, steps, args.sigma_delta, skip_layers=args.skip_layers, probe_block=plan.probe_block
+        args.file,
+        data,
+        steps,
+        args.sigma_delta,
+        skip_layers=args.skip_layers,
+        probe_block=None if on_chip else plan.probe_block,
+        backend=args.backend,
     )
     into = (
         "the first layer, as graded spikes" if args.skip_layers or types[0] != "input" else "the Delta layer"
@@ -126,6 +156,9 @@ def _run_peer(args: argparse.Namespace) -> int:
             )
         diffs.append(_largest(lava.outputs, expect))
         print(f"Lava: largest |Lava - expected| difference: {diffs[-1]} integer units")
+    if on_chip and plan.probe_block is not None:
+        print(f"emulator: not run ({plan.what.split(';')[0]}, and no layer is read back from the chip)")
+        return 0 if max(diffs, default=0) == 0 else 1
     emulated = _emulate(args, plan, data, steps, lava)
     diffs.append(_largest(emulated, lava.outputs))
     print(f"emulator: {plan.what}; largest |emulator - Lava| difference: {diffs[-1]} integer units")

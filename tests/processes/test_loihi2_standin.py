@@ -220,7 +220,18 @@ def test_fly_loihi2_without_lava_loihi_refuses_before_compiling(monkeypatch, cap
     assert len(err.splitlines()) == 1 and "needs lava-loihi" in err, err
 
 
-@pytest.mark.parametrize("command", [["fly", "--backend", "loihi2"], ["eval", "--backends", "loihi2"]])
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["fly", "--backend", "loihi2"],
+        ["eval", "--backends", "loihi2"],
+        ["verify", str(DEFAULT_NET), "--backend", "loihi2"],
+        ["bench", "lava", "--backend", "loihi2"],
+        ["demo", "--backend", "loihi2"],
+        ["preflight", "--backend", "loihi2"],
+    ],
+    ids=lambda c: c[0] if c[0] != "bench" else "bench-lava",
+)
 def test_loihi2_with_the_standin_and_no_board_refuses_naming_the_option(
     standin, monkeypatch, capsys, command
 ):
@@ -232,3 +243,24 @@ def test_loihi2_with_the_standin_and_no_board_refuses_naming_the_option(
         word in err for word in ("--partition", "--board", "--loihi-host", "PARTITION", "NXSDKHOST")
     ), err
     assert standin.calls == [], "a board was selected"
+
+
+PILOTNET_GT = Path(__file__).resolve().parents[3] / "shared" / "peer" / "lavadl_pilotnet_sdnn_gt"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(
+    not (PILOTNET_GT / "output.npy").is_file(), reason=f"{PILOTNET_GT} not found (shared/ folder)"
+)
+def test_verify_runs_lava_dls_hardware_test_through_the_standin(standin, capsys):
+    args = ["verify", str(PILOTNET_GT / "network.net"), "--input", str(PILOTNET_GT / "act0.npy")]
+    args += ["--expect", str(PILOTNET_GT / "output.npy"), "--skip-layers", "1", "--backend", "loihi2"]
+    assert main([*args, "--partition", "kp"]) == 0
+    out = capsys.readouterr().out
+    assert "Lava: largest |Lava - expected| difference: 0 integer units" in out, out
+    kinds = [type(a).__name__ for a in standin.spike.BUILT]
+    assert kinds == ["PyToN3ConvAdapter", "NxToPyAdapter"], kinds
+    assert [a.proc_params["num_message_bits"] for a in standin.spike.BUILT] == [16, 24]
+    assert standin.calls == [
+        ("slurm", {"partition": "kp", "board": None, "loihi_gen": standin.loihi.ChipGeneration.N3B3})
+    ]
