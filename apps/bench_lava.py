@@ -42,9 +42,8 @@ def run(args: argparse.Namespace) -> int:
     from neuroflyer.envs import eval_env_config, fly
     from neuroflyer.netx import fixed_point as fp
     from neuroflyer.netx.emulator_controller import EmulatorController
-    from neuroflyer.processes.closed_loop import fly_lava_episodes, load_checked
-
     from neuroflyer.netx.loihi2 import apply_host, loihi2_session
+    from neuroflyer.processes.closed_loop import fly_lava_episodes, load_checked
 
     options = board_from_args(args, [args.backend])
     bound = stall_s(args)

@@ -36,8 +36,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from neuroflyer.apps import evaluate
-    from neuroflyer.apps.report import tables
     from neuroflyer.apps.lava_args import board_from_args
+    from neuroflyer.apps.report import tables
     from neuroflyer.apps.report.store import read_manifest
 
     if args.seeds < 1:

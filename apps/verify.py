@@ -76,10 +76,9 @@ def input_sequence(path: Path, steps: int, seed: int) -> tuple[np.ndarray, str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from neuroflyer.paths import check_input_file
-
     from neuroflyer.apps.lava_args import board_from_args
     from neuroflyer.netx.loihi2 import apply_host, loihi2_session
+    from neuroflyer.paths import check_input_file
 
     # A NetxError here, before Lava starts, is printed by the CLI as one line with exit status 2.
     options = board_from_args(args, [args.backend])
