@@ -52,8 +52,8 @@ class EmulatorController(Controller):
         """A converted actor's netx file, checked as every backend checks it (``netx.validate.load_actor``).
 
         ``steps_per_control`` overrides the file's K (1 is the pipelined mode), as the Lava closed loop allows;
-        ``sigma_delta`` picks the SigmaDelta arithmetic (``neuroflyer.netx.sigma_delta``; default ``chip``, what
-        Loihi 2 computes); ``input_path`` is ``host`` (the chip's, as every Lava backend flies by default) or
+        ``sigma_delta`` picks the SigmaDelta arithmetic (``neuroflyer.netx.sigma_delta``; default ``chip``, lava
+        0.10.0's stock model, which reproduces lava-dl's hardware-test ground truth); ``input_path`` is ``host`` (the chip's, as every Lava backend flies by default) or
         ``netx`` (``neuroflyer.netx.run_config.INPUT_PATHS``).
         """
         from neuroflyer.netx.network import load_network

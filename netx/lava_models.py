@@ -2,7 +2,7 @@
 
 Select them through ``exception_proc_model_map`` (``neuroflyer.netx.run_config.sim_config`` does, for
 ``--sigma-delta corrected``); they carry the ``fixed_pt`` tag so ``Loihi2SimCfg(select_tag='fixed_pt')`` accepts
-them. The default, ``chip``, keeps lava 0.10.0's stock models: what Loihi 2 computes.
+them. The default, ``chip``, keeps lava 0.10.0's stock models (which reproduce lava-dl's hardware-test ground truth).
 """
 
 from __future__ import annotations

@@ -1,9 +1,11 @@
 """The one SigmaDelta choice: which fixed-point SigmaDelta arithmetic Lava and the emulator run.
 
-- ``chip`` (the default): lava 0.10.0's stock ``PySigmaDeltaModelFixed``. It sends ``delta >> state_exp`` and
-  forgets the bits the shift cut. lava-dl's PilotNet ground truth (``output.npy``, which lava-dl's Loihi 2
-  hardware test asserts the chip reproduces exactly) is reproduced exactly by this model and missed by the
-  other, so as far as public evidence goes it is what Loihi 2 computes.
+- ``chip`` (the default): lava 0.10.0's stock SigmaDelta model (``PySigmaDeltaModelFixed``), which reproduces
+  lava-dl's hardware-test ground truth. It sends ``delta >> state_exp`` and forgets the bits the shift cut.
+  lava-dl's PilotNet ground truth (``output.npy``, which lava-dl's 2022 Loihi 2 hardware test asserts; the test
+  is skipped without lava-loihi and no public log shows it passing) is reproduced exactly by this model and
+  missed by the other. That evidence is 9 steps of a Conv-fed network: it does not cover Dense input from the
+  host, 16-bit saturation of input messages, long runs or 24-bit wrap-around.
 - ``corrected``: ``neuroflyer.netx.lava_models.PySigmaDeltaModelFixedCorrected`` (lava PR #875, merged after
   0.10.0): the cut bits stay in the residue and are sent later, so the reconstruction does not drift. A CPU
   model only; no chip is known to run it.
@@ -23,7 +25,7 @@ CORRECTED = "corrected"
 MODELS = (CHIP, CORRECTED)
 """The SigmaDelta models one can choose."""
 DEFAULT_MODEL = CHIP
-"""What every command runs unless told otherwise: what Loihi 2 computes."""
+"""What every command runs unless told otherwise: the model that reproduces lava-dl's hardware-test ground truth."""
 
 
 def check_model(name: str) -> str:
@@ -44,6 +46,7 @@ def add_argument(parser: argparse.ArgumentParser) -> None:
         "--sigma-delta",
         choices=MODELS,
         default=DEFAULT_MODEL,
-        help="SigmaDelta arithmetic: 'chip' = lava 0.10.0's stock fixed-point model, what Loihi 2 computes "
-        "(default); 'corrected' = the drift-corrected CPU model (lava PR #875)",
+        help="SigmaDelta arithmetic: 'chip' (default) = lava 0.10.0's stock SigmaDelta model, which reproduces "
+        "lava-dl's hardware-test ground truth (not covered: Dense input from the host, 16-bit saturation, long "
+        "runs, 24-bit wrap); 'corrected' = the drift-corrected CPU model (lava PR #875)",
     )

@@ -199,8 +199,9 @@ def fly_lava_episodes(
     ``limit_violations_by_layer``): every message beyond 16 bits and state beyond 24 bits in the network,
     counted by replaying the episode through the bit-exact emulator (``netx.emulator_controller.replay_counts``).
 
-    ``sigma_delta`` is the SigmaDelta model of the CPU run (``chip``, the default, or ``corrected``); Loihi 2
-    runs its own arithmetic, which ``chip`` reproduces, so ``loihi2`` refuses ``corrected``. ``input_path`` is
+    ``sigma_delta`` is the SigmaDelta model of the CPU run (``chip``, the default: lava 0.10.0's stock model,
+    which reproduces lava-dl's hardware-test ground truth, or ``corrected``); Loihi 2 runs its own arithmetic,
+    so ``loihi2`` refuses ``corrected``. ``input_path`` is
     ``build_graph``'s (``host``, the chip's graph, by default); the episodes' ``timing`` records it.
     ``stall_s`` bounds the time without a completed Lava step (``neuroflyer.lava_runtime``'s watchdog).
 
@@ -216,7 +217,7 @@ def fly_lava_episodes(
     check_input_path(backend, input_path)
     if backend == "loihi2" and sigma_delta != CHIP:
         raise NetxError(
-            f"--sigma-delta {sigma_delta} is a CPU model; Loihi 2 runs its own arithmetic (which 'chip' reproduces)"
+            f"--sigma-delta {sigma_delta} is a CPU model; Loihi 2 runs its own arithmetic (give 'chip' or nothing)"
         )
     path, _ = load_checked(net_path)
     episodes: list[Episode] = []
