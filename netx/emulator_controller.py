@@ -53,8 +53,8 @@ class EmulatorController(Controller):
 
         ``steps_per_control`` overrides the file's K (1 is the pipelined mode), as the Lava closed loop allows;
         ``sigma_delta`` picks the SigmaDelta arithmetic (``neuroflyer.netx.sigma_delta``; default ``chip``, lava
-        0.10.0's stock model, which reproduces lava-dl's hardware-test ground truth); ``input_path`` is ``host`` (the chip's, as every Lava backend flies by default) or
-        ``netx`` (``neuroflyer.netx.run_config.INPUT_PATHS``).
+        0.10.0's stock model, which reproduces lava-dl's hardware-test ground truth); ``input_path`` is ``host``
+        (the chip's, as every Lava backend flies by default) or ``netx`` (``neuroflyer.netx.run_config``).
         """
         from neuroflyer.netx.network import load_network
         from neuroflyer.netx.validate import load_actor
