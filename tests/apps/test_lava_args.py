@@ -1,0 +1,51 @@
+"""The board-selection helper every loihi2 command shares: options, then lava-loihi's own variables, else a
+one-line refusal naming both; nothing is asked of a run that does not fly loihi2."""
+
+import argparse
+
+import pytest
+
+from neuroflyer.apps.lava_args import BoardNotSelected, add_board_args, board_from_args
+
+VARIABLES = ("PARTITION", "BOARD", "NXSDKHOST", "LOIHI_GEN")
+
+
+@pytest.fixture
+def parse(monkeypatch):
+    for name in VARIABLES:
+        monkeypatch.delenv(name, raising=False)
+    # As if lava-loihi were installed: the helper checks it before the board.
+    monkeypatch.setattr("neuroflyer.netx.run_config.loihi2_available", lambda: True)
+    monkeypatch.setattr("neuroflyer.compat.lava.loihi_conflict", lambda: None)
+    parser = argparse.ArgumentParser()
+    add_board_args(parser, power=True)
+    return parser.parse_args
+
+
+def test_no_board_is_refused_naming_options_and_variables(parse):
+    with pytest.raises(BoardNotSelected) as info:
+        board_from_args(parse([]), ["loihi2"])
+    message = str(info.value)
+    assert "\n" not in message
+    for word in ("--partition", "--board", "--loihi-host", "PARTITION", "BOARD", "NXSDKHOST"):
+        assert word in message, word
+    assert board_from_args(parse([]), ["lava-cpu", "emulator"]).partition is None  # nothing asked
+
+
+def test_options_then_variables(parse, monkeypatch):
+    options = board_from_args(parse(["--partition", "kp", "--loihi-gen", "N3C1"]), ["loihi2"])
+    assert (options.partition, options.loihi_gen, options.chips, options.power_steps) == (
+        "kp",
+        "N3C1",
+        8,
+        10_000,
+    )
+    monkeypatch.setenv("NXSDKHOST", "10.0.0.7")
+    monkeypatch.setenv("LOIHI_GEN", "N3C1")
+    options = board_from_args(parse([]), ["loihi2"])
+    assert (options.host, options.loihi_gen, options.partition) == ("10.0.0.7", "N3C1", None)
+    monkeypatch.setenv("LOIHI_GEN", "N9Z9")
+    with pytest.raises(BoardNotSelected, match=r"\$LOIHI_GEN=N9Z9 is no Loihi 2 generation"):
+        board_from_args(parse([]), ["loihi2"])
+    with pytest.raises(BoardNotSelected, match="--loihi-chips must be at least 1"):
+        board_from_args(parse(["--partition", "kp", "--loihi-chips", "0"]), ["loihi2"])
