@@ -26,7 +26,7 @@ from typing import Any, TypeVar
 
 from neuroflyer.compat import lava
 from neuroflyer.errors import NeuroflyerError
-from neuroflyer.lava_stall import inside_step, read_stacks, stack_dumps_for_forks
+from neuroflyer.lava_stall import StackDumps, inside_step
 from neuroflyer.signals import Terminated, children_die_with_parent, deferred
 
 T = TypeVar("T")
@@ -119,16 +119,17 @@ def run_graph(
 
     lava.require()
     healthy = True
+    stacks = StackDumps()
     try:
         t0 = time.perf_counter()
         executable = root.compile(run_cfg)
         t1 = time.perf_counter()
         # Held back while forking: interrupted there, lava could lose track of a child it has just forked.
-        with deferred(), children_die_with_parent(), stack_dumps_for_forks() as stacks_path:
+        with deferred(), children_die_with_parent(), stacks.inherited():
             root.create_runtime(executable=executable)
         t2 = time.perf_counter()
         root.run(condition=RunSteps(num_steps=num_steps, blocking=False))
-        _wait(root.runtime, watch=_Watch(root.runtime, progress, stall_s, stacks_path))
+        _wait(root.runtime, watch=_Watch(root.runtime, progress, stall_s, stacks))
         t3 = time.perf_counter()
         result = read()
     except BaseException as exc:
@@ -138,6 +139,7 @@ def run_graph(
         # A signal during clean-up waits for it; after a failure the run is ending anyway.
         with deferred(raise_after=healthy):
             shutdown(root, healthy)
+            stacks.close()
     timing = {
         "compile_s": t1 - t0,
         "startup_s": t2 - t1,
@@ -210,8 +212,8 @@ class _Stalled(RuntimeError):
 class _Watch:
     """The no-progress watchdog of one run: ``check()`` raises ``_Stalled`` once progress stops for ``stall_s``."""
 
-    def __init__(self, runtime, progress, stall_s, stacks_path) -> None:
-        self.runtime, self.stall_s, self.stacks_path = runtime, stall_s, stacks_path
+    def __init__(self, runtime, progress, stall_s, stacks: StackDumps) -> None:
+        self.runtime, self.stall_s, self.stacks = runtime, stall_s, stacks
         self.read = progress if progress is not None else self._cpu_ticks
         self.steps = progress is not None
         self.last, self.since = None, time.monotonic()
@@ -238,7 +240,7 @@ class _Watch:
 
     def message(self) -> str:
         names = lava.actor_names(self.runtime)
-        stacks = read_stacks(list(names), self.stacks_path)
+        stacks = self.stacks.read(list(names))
         stuck = [f"{names[pid]} in {where}" for pid, s in stacks.items() if (where := inside_step(s))]
         done = f"after Lava step {self.last}" if self.steps else "(no model process used CPU time)"
         if not stuck:

@@ -25,45 +25,47 @@ PHASES = ("run_spk", "run_pre_mgmt", "run_lrn", "run_post_mgmt", "run_async")
 _FRAME = re.compile(r'File "(?P<file>[^"]+)", line (?P<line>\d+) in (?P<func>\S+)')
 
 
-@contextmanager
-def stack_dumps_for_forks():
-    """Processes forked inside the block dump their stacks on ``DUMP_SIGNAL`` into the yielded file's path."""
-    fd, path = tempfile.mkstemp(prefix="neuroflyer-stacks-", suffix=".txt")
-    handle = os.fdopen(fd, "w")
-    try:
-        faulthandler.register(DUMP_SIGNAL, file=handle, all_threads=True, chain=False)
+class StackDumps:
+    """The file the forked processes dump their stacks into: created unlinked, so nothing is left behind; this
+    process reads it through its own descriptor until ``close``."""
+
+    def __init__(self) -> None:
+        fd, path = tempfile.mkstemp(prefix="neuroflyer-stacks-", suffix=".txt")
+        os.unlink(path)
+        self.fd = fd
+
+    @contextmanager
+    def inherited(self):
+        """Processes forked inside the block dump their stacks on ``DUMP_SIGNAL``; this one does not."""
+        faulthandler.register(DUMP_SIGNAL, file=self.fd, all_threads=True, chain=False)
         try:
-            yield path
+            yield self
         finally:
             faulthandler.unregister(DUMP_SIGNAL)
-    finally:
-        handle.close()  # the children hold their own copy of the descriptor
 
-
-def read_stacks(pids: list[int], path: str | None, settle_s: float = 0.2) -> dict[int, str]:
-    """``{pid: stack text}`` of each live process in ``pids`` (those that do not answer are left out)."""
-    out: dict[int, str] = {}
-    if path is None or not Path(path).is_file():
+    def read(self, pids: list[int], settle_s: float = 0.05) -> dict[int, str]:
+        """``{pid: stack text}`` of each live process in ``pids`` (those that do not answer are left out)."""
+        out: dict[int, str] = {}
+        for pid in pids:
+            start = size = os.fstat(self.fd).st_size
+            try:
+                os.kill(pid, DUMP_SIGNAL)
+            except OSError:
+                continue
+            deadline = time.monotonic() + 2.0
+            while time.monotonic() < deadline:
+                time.sleep(settle_s / 5)
+                now = os.fstat(self.fd).st_size
+                if now > start and now == size:
+                    break
+                size = now
+            text = os.pread(self.fd, size - start, start).decode(errors="replace")
+            if text:
+                out[pid] = text
         return out
-    for pid in pids:
-        start = os.path.getsize(path)
-        try:
-            os.kill(pid, DUMP_SIGNAL)
-        except OSError:
-            continue
-        deadline, size = time.monotonic() + 2.0, start
-        while time.monotonic() < deadline:
-            time.sleep(settle_s / 4)
-            now = os.path.getsize(path)
-            if now > start and now == size:
-                break
-            size = now
-        with open(path, errors="replace") as f:
-            f.seek(start)
-            text = f.read()
-        if text:
-            out[pid] = text
-    return out
+
+    def close(self) -> None:
+        os.close(self.fd)
 
 
 def inside_step(stack: str) -> str | None:
