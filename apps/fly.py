@@ -84,9 +84,9 @@ def _fly(args: argparse.Namespace, env_cfg):
     from neuroflyer.netx.loihi2 import apply_host, loihi2_session
     from neuroflyer.processes.backends import LAVA_BACKENDS, fly_episodes
 
-    lava = {"input_path": args.input_path, "stall_s": args.stall_s} if args.backend in LAVA_BACKENDS else {}
-    if args.backend == "emulator":
-        lava = {"input_path": args.input_path}
+    lava = {"input_path": args.input_path} if args.backend in ("emulator", *LAVA_BACKENDS) else {}
+    if args.backend in LAVA_BACKENDS:
+        lava["stall_s"] = args.stall_s
     if args.backend == "loihi2":
         apply_host(args.loihi2)
     # One episode is a timing pass: no profiler (eval's power pass attaches them).
