@@ -91,9 +91,8 @@ def _fly(args: argparse.Namespace, env_cfg):
         apply_host(args.loihi2)
     # One episode is a timing pass: no profiler (eval's power pass attaches them).
     with loihi2_session(args.loihi2, profile=False):
-        return fly_episodes(args.backend, env_cfg, [args.seed], args.policy, args.steps_per_control, **lava)[
-            0
-        ]
+        flown = fly_episodes(args.backend, env_cfg, [args.seed], args.policy, args.steps_per_control, **lava)
+    return flown[0]
 
 
 def _print(args: argparse.Namespace, episode, wall: float) -> None:
