@@ -26,6 +26,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from neuroflyer.errors import NeuroflyerError
+
 MULTI_CHIP_PARTITIONS = {"kp": 8, "kp_stack": 8, "kp_build": 8}
 """Chips per board of the partitions Intel's notebooks treat as multi-chip (lava-dl ``benchmark.ipynb``)."""
 CHIP_GENERATIONS = ("N3B2", "N3B3", "N3C1", "N3D1")
@@ -83,18 +85,36 @@ def current_session() -> tuple[Loihi2Options, bool]:
     return _SESSION.get()
 
 
+class BoardUnreachable(NeuroflyerError, RuntimeError):
+    """lava-loihi's board set-up refused; nothing was compiled."""
+
+
 def apply_host(options: Loihi2Options) -> str:
-    """Point lava-loihi at the board: an Ethernet host, or SLURM (partition or board). Returns which."""
+    """Point lava-loihi at the board: an Ethernet host, or SLURM (partition or board). Returns which.
+
+    Raises:
+        BoardUnreachable: lava's set-up refused (no SLURM controller, a board or partition that is down or
+            unknown, a host that does not answer ``ping``); the message is lava's, on one line.
+    """
     from lava.utils import loihi
 
     gen = loihi.ChipGeneration[options.loihi_gen]
     if options.host:
-        loihi.use_ethernet_host(
-            host_address=options.host, host_binary_path=options.host_binary, loihi_gen=gen
-        )
-        return "ethernet"
-    loihi.use_slurm_host(partition=options.partition, board=options.board, loihi_gen=gen)
-    return "slurm"
+        how = f"--loihi-host {options.host}"
+    else:
+        how = f"--board {options.board}" if options.board else f"--partition {options.partition}"
+    try:
+        if options.host:
+            loihi.use_ethernet_host(
+                host_address=options.host, host_binary_path=options.host_binary, loihi_gen=gen
+            )
+            return "ethernet"
+        loihi.use_slurm_host(partition=options.partition, board=options.board, loihi_gen=gen)
+        return "slurm"
+    except (ImportError, ValueError, OSError) as exc:
+        raise BoardUnreachable(
+            f"selecting the Loihi 2 board ({how}) failed: {type(exc).__name__}: {exc}"
+        ) from exc
 
 
 def execution_time_profiler(num_steps: int):

@@ -193,9 +193,10 @@ FLY = ["fly", "--backend", "lava-cpu", "--task", "undock"]
 VERIFY = ["verify", str(DEFAULT_NET), "--steps", "2000"]
 BENCH = ["bench", "lava", "--steps", "50", "--repeats", "1"]
 EVAL = ["eval", "--backends", "lava-cpu", "--seeds", "3"]
-FLY_FORKS = 12
-"""Processes the closed loop's runtime forks: its 11 model processes and runtime service (lava's actors) and
-the shared-memory manager. All alive means the run is up; fewer, that it is starting."""
+FLY_FORKS = 11
+"""Processes the closed loop's runtime forks: its 10 model processes and runtime service (lava's actors; the
+host encoder's input path has no Input block) and the shared-memory manager. All alive means the run is up;
+fewer, that it is starting."""
 VERIFY_FORKS = 11
 """The same for the netx graph ``verify`` runs (10 actors and the manager)."""
 

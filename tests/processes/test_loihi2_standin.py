@@ -70,13 +70,15 @@ def _forget_standin() -> None:
     """Drop the stand-in's modules, and the packages only it provides, as if lava-loihi had never been there."""
 
     def only_standin(module) -> bool:
-        paths = [str(getattr(module, "__file__", None) or "")] + [
-            str(p) for p in getattr(module, "__path__", [])
-        ]
-        paths = [p for p in paths if p]
+        paths = [getattr(module, "__file__", None)]
+        try:
+            paths += list(getattr(module, "__path__", None) or [])
+        except TypeError:  # not a package path
+            return False
+        paths = [str(p) for p in paths if p]
         return bool(paths) and all(p.startswith(str(STANDIN)) for p in paths)
 
-    for name in [n for n, m in list(sys.modules.items()) if only_standin(m)]:
+    for name in [n for n, m in list(sys.modules.items()) if n.startswith("lava.") and only_standin(m)]:
         del sys.modules[name]
         parent, _, child = name.rpartition(".")
         if parent in sys.modules and getattr(sys.modules[parent], child, None) is not None:
@@ -264,3 +266,14 @@ def test_verify_runs_lava_dls_hardware_test_through_the_standin(standin, capsys)
     assert standin.calls == [
         ("slurm", {"partition": "kp", "board": None, "loihi_gen": standin.loihi.ChipGeneration.N3B3})
     ]
+
+
+def test_a_board_lava_cannot_reach_is_one_line(standin, monkeypatch, capsys):
+    def no_slurm(**kwargs):
+        raise ValueError("Attempting to use SLURM for Loihi but SLURM controller is not available.")
+
+    monkeypatch.setattr(standin.loihi, "use_slurm_host", no_slurm)
+    _nothing_compiles(monkeypatch)
+    assert main(["fly", "--backend", "loihi2", "--partition", "kp"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "selecting the Loihi 2 board (--partition kp) failed" in err, err
