@@ -116,6 +116,7 @@ sys.exit(main(sys.argv[3:]))
 """
 
 
+@pytest.mark.slow  # a real neuroflyer eval in a subprocess: about 30 s on a loaded machine
 def test_a_stalled_eval_exits_2_leaves_nothing_and_keeps_the_finished_episode(tmp_path):
     script, stamp, out = tmp_path / "stalling_eval.py", tmp_path / "stalled_at", tmp_path / "eval"
     script.write_text(textwrap.dedent(STALLING_EVAL))

@@ -147,6 +147,6 @@ def test_the_lava_environment_process_flies_every_condition_as_the_emulator_does
 
     cfg = eval_env_config("random", **combined_conditions(), episode_length=30)
     lava = fly_lava_episodes("lava-cpu", DEFAULT_NET, cfg, [100003])[0]
-    batched = fly(EmulatorController.from_file(DEFAULT_NET, 2), cfg, [100002, 100003])[1]
+    batched = fly(EmulatorController.from_file(DEFAULT_NET, 2, input_path="host"), cfg, [100002, 100003])[1]
     np.testing.assert_array_equal(lava.actions, batched.actions)
     np.testing.assert_array_equal(lava.steps["qpos"], batched.steps["qpos"])

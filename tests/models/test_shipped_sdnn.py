@@ -20,5 +20,5 @@ def test_shipped_sdnn_flies_the_undock_to_its_documented_figure_in_lava():
     assert lava.success and lava.counts["sigma_delta_model"] == "chip"
     assert abs(lava.final_position_m - UNDOCK_FINAL_POSITION_M) < 5e-6
     assert abs(lava.final_orientation_deg - UNDOCK_FINAL_ORIENTATION_DEG) < 5e-4
-    emulated = fly(EmulatorController.from_file(DEFAULT_NET), cfg, [0])[0]
+    emulated = fly(EmulatorController.from_file(DEFAULT_NET, input_path="host"), cfg, [0])[0]
     np.testing.assert_array_equal(lava.actions, emulated.actions)
