@@ -17,11 +17,22 @@ from neuroflyer.netx.sigma_delta import DEFAULT_MODEL, is_corrected
 LAVA_BACKENDS = ("lava-cpu", "loihi2")
 """Backends that fly inside a Lava process graph, one robot per run."""
 
+HOST_INPUT = "host"
+"""The chip's input path, the default on every backend: the quantize process runs the Input block's Delta
+encoder on the host (16-bit messages, saturated there with the remainder carried to later steps) and netx's
+Input block is skipped (``skip_layers=1``), so the first Dense receives graded spikes from the host."""
+NETX_INPUT = "netx"
+"""The CPU-only alternative: quantized integers into netx's own Input block (its Delta neuron's ``a_in``), whose
+messages are unbounded int32. It agrees with ``host`` while no input message exceeds 16 bits."""
+INPUT_PATHS = (HOST_INPUT, NETX_INPUT)
+"""Where the observation's Delta encoding runs (``--input-path``)."""
+
 LOIHI_MISSING = (
     "the loihi2 backend needs lava-loihi (Intel's Lava extension for Loihi 2: its compiler, the embedded I/O "
     "adapters lava.proc.embedded_io and the profilers lava.utils.loihi2_profiler), which is not installed here. "
-    "It is distributed to members of Intel's Neuromorphic Research Community (INRC); install it into this "
-    "environment on an INRC host with access to a Loihi 2 system, or fly on the CPU with --backend lava-cpu."
+    "It is distributed to members of Intel's Neuromorphic Research Community (INRC); on an INRC host with a Loihi 2 "
+    "system, point NF_LOIHI_WHEELS at the folder of Intel's lava-loihi and nxcore wheels and run ./nf again (it "
+    "installs them after every sync; docs/loihi2_first_run.md), or fly on the CPU with --backend lava-cpu."
 )
 
 
@@ -42,6 +53,25 @@ def require_backend(backend: str) -> None:
         raise ValueError(f"unknown Lava backend {backend!r}; choose one of {', '.join(LAVA_BACKENDS)}")
     if backend == "loihi2" and not loihi2_available():
         raise BackendUnavailable(LOIHI_MISSING)
+    if backend == "loihi2":
+        from neuroflyer.compat import lava
+
+        conflict = lava.loihi_conflict()
+        if conflict is not None:
+            raise BackendUnavailable(conflict)
+
+
+def check_input_path(backend: str, input_path: str) -> str:
+    """``input_path`` if ``backend`` can take it (``NetxError`` names the choices otherwise)."""
+    from neuroflyer.netx.errors import NetxError
+
+    if input_path not in INPUT_PATHS:
+        raise NetxError(f"unknown input path {input_path!r}; choose one of {', '.join(INPUT_PATHS)}")
+    if backend == "loihi2" and input_path != HOST_INPUT:
+        raise NetxError(
+            f"--input-path {input_path} runs netx's Input block on the CPU; on Loihi 2 the host encodes ('host')"
+        )
+    return input_path
 
 
 def sim_config(sigma_delta: str = DEFAULT_MODEL, extra: dict | None = None):

@@ -2,13 +2,14 @@
 
 ::
 
-    policy = SdnnPolicy.load(path)       # checked as every backend checks it (netx.validate.load_actor)
+    policy = SdnnPolicy.load(path)       # checked as every backend checks it (netx.validate.load_converted)
     policy.reset()                       # a fresh episode: network state zero, the host's Lava-step clock at 0
     a = policy.act(obs)                  # one control step: encode, K Lava steps, decode (the emulator)
     chain = policy.lava_processes()      # Quantize -> netx Network -> Dequantize, connected, for a Lava graph
 
-``act`` is the bit-exact emulator (``neuroflyer.netx.emulator``), so its actions equal those of the Lava
-processes fed the same observations at the same Lava steps (the host codec's timing, ``netx.host``).
+``act`` is the bit-exact emulator (``neuroflyer.netx.emulator_controller``) on the same input path as the Lava
+processes (``host`` by default, the chip's graph: the host Delta-encodes with 16-bit messages), so its actions
+equal theirs when both are fed the same observations at the same Lava steps (the host codec's timing).
 """
 
 from __future__ import annotations
@@ -17,11 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
-from neuroflyer.netx.emulator import Emulator
+from neuroflyer.netx.emulator_controller import EmulatorController
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.host import HostCodec
 from neuroflyer.netx.metadata import SdnnMetadata
 from neuroflyer.netx.network import NetxNetwork
+from neuroflyer.netx.run_config import HOST_INPUT, check_input_path
 from neuroflyer.netx.sigma_delta import DEFAULT_MODEL, check_model
 from neuroflyer.netx.validate import check_environment, load_converted
 from neuroflyer.processes.closed_loop import SdnnChain, connect_sdnn
@@ -36,16 +38,28 @@ class SdnnPolicy:
         meta: its metadata, host codec included.
         sigma_delta: the SigmaDelta arithmetic of ``act``: ``chip`` (lava 0.10.0's stock model, the default) or
             ``corrected`` (``netx.sigma_delta``).
+        input_path: ``host`` (the chip's graph, the default) or ``netx`` (``netx.run_config.INPUT_PATHS``), for
+            ``act``, ``fly`` and ``lava_processes`` alike.
     """
 
-    def __init__(self, path: Path, net: NetxNetwork, meta: SdnnMetadata, sigma_delta: str = DEFAULT_MODEL):
+    def __init__(
+        self,
+        path: Path,
+        net: NetxNetwork,
+        meta: SdnnMetadata,
+        sigma_delta: str = DEFAULT_MODEL,
+        input_path: str = HOST_INPUT,
+    ):
         self.path, self.net, self.meta = Path(path), net, meta
         self.sigma_delta = check_model(sigma_delta)
-        self._emulator: Emulator | None = None
+        self.input_path = check_input_path("emulator", input_path)
+        self._controller: EmulatorController | None = None
         self._stepped = False
 
     @classmethod
-    def load(cls, path: str | Path | None = None, sigma_delta: str = DEFAULT_MODEL) -> SdnnPolicy:
+    def load(
+        cls, path: str | Path | None = None, sigma_delta: str = DEFAULT_MODEL, input_path: str = HOST_INPUT
+    ) -> SdnnPolicy:
         """The policy of a netx file written by ``convert``, of any sizes (None: the shipped Astrobee SDNN).
 
         Raises:
@@ -55,7 +69,7 @@ class SdnnPolicy:
 
         path = Path(path) if path is not None else DEFAULT_NET
         net, meta = load_converted(path)
-        return cls(path, net, meta, sigma_delta)
+        return cls(path, net, meta, sigma_delta, input_path)
 
     @property
     def codec(self) -> HostCodec:
@@ -76,8 +90,8 @@ class SdnnPolicy:
 
     def reset(self) -> None:
         """Start a fresh episode: the network's state as a freshly started Lava network's, the clock at 0."""
-        if self._emulator is not None:
-            self._emulator.reset()
+        if self._controller is not None:
+            self._controller.reset()
         self._stepped = False
 
     def act(self, obs: np.ndarray) -> np.ndarray:
@@ -90,8 +104,7 @@ class SdnnPolicy:
             raise NetxError(
                 f"{self.path}: act takes ({self.obs_dim},) or (B, {self.obs_dim}), got {obs.shape}"
             )
-        emulator = self._emulator_for(len(batch))
-        action = emulator.act(batch)
+        action = self._controller_for(len(batch))(batch)
         self._stepped = True
         return action[0] if single else action
 
@@ -99,15 +112,11 @@ class SdnnPolicy:
     """A policy is a controller (``neuroflyer.envs.controller``): ``fly`` calls it with (N, obs_dim)."""
 
     def episode_counts(self) -> list[dict]:
-        """Per robot since ``reset``: the SigmaDelta model and every value beyond Loihi 2's 16/24-bit widths."""
-        if self._emulator is None:
-            return []
-        limits = self._emulator.limit_violations()
-        return [
-            {"sigma_delta_model": self.sigma_delta, **limits.robot(b)} for b in range(self._emulator.batch)
-        ]
+        """Per robot since ``reset``: the SigmaDelta model, the input path and every value beyond Loihi 2's
+        16/24-bit widths."""
+        return [] if self._controller is None else self._controller.episode_counts()
 
-    def lava_processes(self, backend: str = "lava-cpu", host_delta: bool | None = None) -> SdnnChain:
+    def lava_processes(self, backend: str = "lava-cpu") -> SdnnChain:
         """The SDNN as Lava processes, Quantize -> netx ``hdf5.Network`` -> Dequantize, already connected.
 
         Connect a float observation source to ``chain.quantize.inp`` and ``chain.dequantize.out`` to where the
@@ -117,14 +126,17 @@ class SdnnPolicy:
         from neuroflyer.netx.run_config import require_backend
 
         require_backend(backend)
-        return connect_sdnn(self.path, self.codec, backend=backend, host_delta=host_delta)
+        return connect_sdnn(self.path, self.codec, backend=backend, input_path=self.input_path)
 
-    def _emulator_for(self, batch: int) -> Emulator:
-        if self._emulator is not None and self._emulator.batch == batch:
-            return self._emulator
+    def _controller_for(self, batch: int) -> EmulatorController:
+        current = None if self._controller is None else self._controller.emulator.batch
+        if current == batch:
+            return self._controller
         if self._stepped:
             raise NetxError(
-                f"{self.path}: this episode flies {self._emulator.batch} robot(s); reset() before acting for {batch}"
+                f"{self.path}: this episode flies {current} robot(s); reset() before acting for {batch}"
             )
-        self._emulator = Emulator(self.net, batch=batch, sigma_delta=self.sigma_delta, meta=self.meta)
-        return self._emulator
+        self._controller = EmulatorController.of_network(
+            self.path, self.net, self.meta, batch, self.sigma_delta, self.input_path
+        )
+        return self._controller

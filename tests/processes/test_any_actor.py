@@ -80,19 +80,16 @@ def lava_actions(path, obs: np.ndarray, host_delta: bool) -> np.ndarray:
     return np.asarray(actions)[codec.readout()]
 
 
-@pytest.mark.parametrize(
-    "host_delta",
-    [False, pytest.param(True, marks=pytest.mark.slow)],
-    ids=["in-graph-delta", "host-delta"],
-)
-def test_emulator_and_lava_fly_it_bit_for_bit(converted, host_delta):
+@pytest.mark.parametrize("input_path", ["host", pytest.param("netx", marks=pytest.mark.slow)])
+def test_emulator_and_lava_fly_it_bit_for_bit(converted, input_path):
     actor, episodes, path = converted
     obs = episodes[1, :CONTROL_STEPS]
-    policy = SdnnPolicy.load(path)
+    policy = SdnnPolicy.load(path, input_path=input_path)
     emulated = np.stack([policy.act(o) for o in obs])
-    emu = Emulator.from_file(path)
-    np.testing.assert_array_equal(emulated, np.concatenate([emu.act(o[None]) for o in obs]))
-    lava = lava_actions(path, obs, host_delta)
+    if input_path == "netx":  # the emulator's own act: the file's Input block in the network
+        emu = Emulator.from_file(path)
+        np.testing.assert_array_equal(emulated, np.concatenate([emu.act(o[None]) for o in obs]))
+    lava = lava_actions(path, obs, input_path)
     assert lava.shape == (CONTROL_STEPS, 4)
     np.testing.assert_array_equal(lava, emulated)
     with torch.no_grad():
