@@ -35,12 +35,32 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.attrs import as_bool, as_float, as_floats, as_int, shown
 from neuroflyer.netx.errors import NetxError
 
 SCHEMA_VERSION = 1
 """Version of the ``host`` subgroup's layout; a file with another is refused."""
 
 _ARRAYS = ("output_scale", "output_bias", "dither_signs")
+
+MAX_STEPS_PER_CONTROL = 64
+"""The largest K a file may ask for: a 200-step episode is then 12 800 Lava steps, minutes on ``lava-cpu``."""
+MAX_INPUT_GAIN = float(fp.INPUT_INT_LIMIT)
+"""The largest input gain: above it the 12-bit input saturates at |obs| < 1/64."""
+MAX_DITHER = 1.0
+"""The largest dither, in observation units (entries of order 1; more drowns the observation)."""
+MAX_OBS_LIMIT = 1e6
+"""The largest host saturation point, in observation units (beyond it, it never acts)."""
+
+
+def max_ramp_steps(steps_per_control: int, episode_length: int | None = None) -> int:
+    """The longest start-up ramp, in Lava steps: one episode's, K * ``episode_length`` (default: the
+    environment's)."""
+    if episode_length is None:
+        from neuroflyer.envs.config import EnvConfig
+
+        episode_length = EnvConfig().episode_length
+    return int(steps_per_control) * int(episode_length)
 
 
 @dataclass(frozen=True, eq=False)
@@ -150,30 +170,20 @@ class HostCodec:
 
     def check(self, obs_dim: int, action_dim: int, where: str = "host codec") -> None:
         """Raise ``NetxError`` unless every setting is usable for ``obs_dim`` observation entries and
-        ``action_dim`` actions."""
-        if not (_is_number(self.input_gain) and self.input_gain > 0):
-            raise NetxError(f"{where}: input_gain must be a positive number, got {self.input_gain}")
-        for name in ("output_scale", "output_bias"):
+        ``action_dim`` actions: the bounds of ``_BOUNDS``, K <= ``MAX_STEPS_PER_CONTROL``, a ramp no longer
+        than an episode (``max_ramp_steps``), positive output scales, the dither's signs in [-1, 1]."""
+        for name, (kind, low, high) in _BOUNDS.items():
             value = getattr(self, name)
-            if value.shape != (action_dim,):
-                raise NetxError(f"{where}: {name} has shape {value.shape}, expected ({action_dim},)")
-            if not np.isfinite(value).all():
-                raise NetxError(f"{where}: {name} is not finite: {value.tolist()}")
-        if (self.output_scale == 0).any():
-            raise NetxError(f"{where}: output_scale has a zero entry: {self.output_scale.tolist()}")
-        for name in ("steps_per_control", "ramp_steps", "message_bits"):
-            low = 0 if name == "ramp_steps" else 1
-            value = getattr(self, name)
-            if not _is_int(value) or value < low:
-                raise NetxError(f"{where}: {name} must be an integer >= {low}, got {value}")
-        for name in ("obs_limit", "dither"):
-            value = getattr(self, name)
-            if not (_is_number(value) and value >= 0):
-                raise NetxError(f"{where}: {name} must be a number >= 0, got {value}")
-        if self.dither_signs.shape not in ((0,), (obs_dim,)) or not np.isfinite(self.dither_signs).all():
-            raise NetxError(
-                f"{where}: dither_signs must be empty or {obs_dim} finite numbers, got {self.dither_signs.tolist()}"
-            )
+            if kind is int:
+                as_int(value, where, name, low, high)
+            elif kind is bool:
+                as_bool(value, where, name)
+            else:
+                as_float(value, where, name, low, high, above_low=name == "input_gain")
+        as_int(self.ramp_steps, where, "ramp_steps", 0, max_ramp_steps(self.steps_per_control))
+        as_floats(self.output_scale, where, "output_scale", low=np.finfo(float).tiny, sizes=(action_dim,))
+        as_floats(self.output_bias, where, "output_bias", sizes=(action_dim,))
+        as_floats(self.dither_signs, where, "dither_signs", -1.0, 1.0, sizes=(0, obs_dim))
 
     def to_attrs(self) -> dict:
         """The fields as HDF5 attributes, with ``schema_version``."""
@@ -189,8 +199,10 @@ class HostCodec:
         unknown schema version, an unknown attribute or a missing one."""
         attrs = dict(attrs)
         version = _plain(attrs.pop("schema_version", -1))
-        if version != SCHEMA_VERSION:
-            raise NetxError(f"{where}: host schema_version {version}, this code reads {SCHEMA_VERSION}")
+        if isinstance(version, np.ndarray) and version.size == 1:
+            version = version.reshape(-1)[0].item()
+        if type(version) is not int or version != SCHEMA_VERSION:
+            raise NetxError(f"{where}: host schema_version {shown(version)}, this code reads {SCHEMA_VERSION}")
         names = {f.name: f for f in dataclasses.fields(cls)}
         unknown = sorted(set(attrs) - set(names))
         if unknown:
@@ -204,20 +216,34 @@ class HostCodec:
         ]
         if missing:
             raise NetxError(f"{where}: host settings lack {missing[0]!r}")
-        return cls(**{k: (np.asarray(v) if k in _ARRAYS else _plain(v)) for k, v in attrs.items()})
+        values = {}
+        for k, v in attrs.items():
+            if k in _ARRAYS:
+                values[k] = as_floats(v, where, k)
+            elif k == "preroll":
+                values[k] = as_bool(v, where, k)
+            else:
+                kind, low, high = _BOUNDS.get(k, (int, 0, 2**62))  # ramp_steps: bounded by check()
+                if kind is int:
+                    values[k] = as_int(v, where, k, low, high)
+                else:
+                    values[k] = as_float(v, where, k, low, high, above_low=k == "input_gain")
+        if "ramp_steps" in values:  # before anything allocates or runs an episode of it
+            longest = max_ramp_steps(values.get("steps_per_control", cls.steps_per_control))
+            as_int(values["ramp_steps"], where, "ramp_steps", 0, longest)
+        return cls(**values)
+
+
+_BOUNDS = {
+    "input_gain": (float, 0.0, MAX_INPUT_GAIN),
+    "obs_limit": (float, 0.0, MAX_OBS_LIMIT),
+    "dither": (float, 0.0, MAX_DITHER),
+    "preroll": (bool, None, None),
+    "steps_per_control": (int, 1, MAX_STEPS_PER_CONTROL),
+    "message_bits": (int, 1, fp.STATE_BITS),
+}
+"""Each scalar setting's kind and bounds (``input_gain``: above the low end)."""
 
 
 def _plain(value):
     return value.item() if isinstance(value, np.generic) else value
-
-
-def _is_int(value) -> bool:
-    return isinstance(value, int | np.integer) and not isinstance(value, bool)
-
-
-def _is_number(value) -> bool:
-    return (
-        isinstance(value, int | float | np.number)
-        and not isinstance(value, bool)
-        and bool(np.isfinite(value))
-    )

@@ -9,6 +9,7 @@ rather than fly a file without part of its settings.
 from __future__ import annotations
 
 import json
+from contextlib import contextmanager
 from dataclasses import MISSING, dataclass, field
 from pathlib import Path
 
@@ -16,6 +17,7 @@ import h5py
 import numpy as np
 
 from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.attrs import as_bool, as_float, as_floats, as_int, as_json, as_str, shown
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.host import HostCodec
 from neuroflyer.netx.sigma_delta import CHIP, CORRECTED, DEFAULT_MODEL
@@ -98,11 +100,11 @@ def read_metadata(path: str | Path) -> SdnnMetadata | None:
         attrs = dict(h5[GROUP].attrs)
         groups = {name: dict(h5[GROUP][name].attrs) for name in h5[GROUP]}
     version = _plain(attrs.pop("format_version", -1))
-    if version == 1 and not groups:
+    if type(version) is int and version == 1 and not groups:
         return _from_v1(attrs, path)
-    if version != FORMAT_VERSION:
+    if type(version) is not int or version != FORMAT_VERSION:
         raise NetxError(
-            f"{path}: neuroflyer metadata format_version {version}, this code reads {FORMAT_VERSION}"
+            f"{path}: neuroflyer metadata format_version {shown(version)}, this code reads {FORMAT_VERSION}"
         )
     unknown = sorted(set(groups) - {HOST})
     if unknown or HOST not in groups:
@@ -129,13 +131,15 @@ def _from_v1(attrs: dict, path: str | Path) -> SdnnMetadata:
     (``netx.dither.DITHER_SIGNS``), the only one version 1 knew."""
     from neuroflyer.netx.dither import DITHER_SIGNS
 
+    where = f"{path}: neuroflyer metadata"
     host = {new: attrs.pop(old) for old, new in V1_HOST.items() if old in attrs}
     if "corrected_sigma_delta" in attrs and "sigma_delta_model" not in attrs:
-        attrs["sigma_delta_model"] = CORRECTED if bool(attrs.pop("corrected_sigma_delta")) else CHIP
-    obs_dim = _plain(attrs.get("obs_dim", 0))
+        corrected = as_bool(attrs.pop("corrected_sigma_delta"), where, "corrected_sigma_delta")
+        attrs["sigma_delta_model"] = CORRECTED if corrected else CHIP
+    obs_dim = as_int(attrs.get("obs_dim", 0), where, "obs_dim", 0, SIZE_MAX)
     host["dither_signs"] = DITHER_SIGNS if obs_dim == len(DITHER_SIGNS) else np.zeros(0)
     host["schema_version"] = 1
-    return _metadata(attrs, HostCodec.from_attrs(host, f"{path}: neuroflyer metadata"), path)
+    return _metadata(attrs, HostCodec.from_attrs(host, where), path)
 
 
 def _metadata(attrs: dict, codec: HostCodec, path: str | Path) -> SdnnMetadata:
@@ -145,15 +149,10 @@ def _metadata(attrs: dict, codec: HostCodec, path: str | Path) -> SdnnMetadata:
         raise NetxError(
             f"{path}: unknown neuroflyer metadata attribute {unknown[0]!r} (written by newer code?)"
         )
+    where = f"{path}: neuroflyer metadata"
     kwargs = {"codec": codec}
     for name, value in attrs.items():
-        if name == "report":
-            value = json.loads(value)
-        elif name in ("layer_scales", "hidden_thresholds"):
-            value = tuple(float(v) for v in np.atleast_1d(value))
-        else:
-            value = _plain(value)
-        kwargs[name] = value
+        kwargs[name] = _typed(name, value, where)
     missing = [
         name
         for name, f in fields.items()
@@ -164,18 +163,59 @@ def _metadata(attrs: dict, codec: HostCodec, path: str | Path) -> SdnnMetadata:
     return SdnnMetadata(**kwargs)
 
 
+SIZE_MAX = 1 << 16
+"""The most observation or action entries a file may declare."""
+THRESHOLD_MAX = fp.VTH_MANT_MAX / 64
+"""The largest threshold: its vThMant (threshold x 64) must fit the 24-bit state."""
+_TEXT = ("chip_unverified", "sigma_delta_model", "source_sha256", "source_path")
+
+
+def _typed(name: str, value, where: str):
+    """The attribute ``name``'s value as its field's type, within the bounds the file format allows."""
+    if name == "report":
+        return as_json(value, where, name)
+    if name in _TEXT:
+        return as_str(value, where, name)
+    if name == "layer_scales":
+        return tuple(as_floats(value, where, name, low=np.finfo(float).tiny).tolist())
+    if name == "hidden_thresholds":
+        return tuple(as_floats(value, where, name, 0.0, THRESHOLD_MAX).tolist())
+    if name in ("threshold", "input_threshold"):
+        return as_float(value, where, name, 0.0, THRESHOLD_MAX)
+    if name in ("obs_dim", "action_dim"):
+        return as_int(value, where, name, 1, SIZE_MAX)
+    return as_int(value, where, name, -(2**31), 2**31 - 1)  # the exponents and format_version
+
+
 def _plain(value):
     return value.item() if isinstance(value, np.generic) else value
 
 
-def open_netx(path: str | Path) -> h5py.File:
-    """Open a netx file read-only, turning h5py's errors into a ``NetxError`` that names the problem."""
+@contextmanager
+def open_netx(path: str | Path):
+    """Open a netx file read-only; h5py's errors, on opening and on every read inside the block, become a
+    ``NetxError`` that names the file and the problem (a damaged container raises many unrelated types)."""
     path = Path(path)
     if not path.is_file():
         raise NetxError(f"netx file {path} does not exist")
-    if not h5py.is_hdf5(path):
-        raise NetxError(f"{path} is not an HDF5 file (a netx network is HDF5)")
     try:
-        return h5py.File(path, "r")
-    except OSError as exc:
-        raise NetxError(f"{path} could not be opened as HDF5: {exc}") from exc
+        if not h5py.is_hdf5(path):
+            raise NetxError(f"{path} is not an HDF5 file (a netx network is HDF5)")
+        h5 = h5py.File(path, "r")
+    except (OSError, RuntimeError, ValueError) as exc:
+        raise NetxError(f"{path} could not be opened as HDF5: {_first_line(exc)}") from exc
+    try:
+        with h5:
+            yield h5
+    except NetxError:
+        raise
+    except DAMAGE as exc:
+        raise NetxError(f"{path}: damaged HDF5 container ({type(exc).__name__}: {_first_line(exc)})") from exc
+
+
+DAMAGE = (OSError, RuntimeError, KeyError, ValueError, TypeError, IndexError, OverflowError, AttributeError)
+"""What h5py and numpy raise reading a damaged file (a bad heap, a truncated dataset, an unknown type)."""
+
+
+def _first_line(exc: BaseException) -> str:
+    return (str(exc).strip().splitlines() or [""])[0][:200]

@@ -11,9 +11,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.attrs import as_int, shown
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.metadata import open_netx
 
@@ -124,7 +126,7 @@ def load_network(path: str | Path, input_message_bits: int = 16, first_layer: in
             kind = _string(_get(cfg, "type", f"{path}: layer {i}")[()])
             where = f"{path}: layer {i} ({kind})"
             if kind == "input":
-                n = int(np.prod(_get(cfg, "shape", where)[()]))
+                n = _size(_get(cfg, "shape", where)[()], where)
                 n_prev = n
                 if "neuron" in cfg:
                     neuron = _neuron(cfg["neuron"], where)
@@ -142,18 +144,25 @@ def load_network(path: str | Path, input_message_bits: int = 16, first_layer: in
                     raise NetxError(f"{where}: a dense layer without an SDNN neuron is not supported")
                 neuron = _neuron(cfg["neuron"], where)
                 w_file = _integers(_get(cfg, "weight", where)[()], f"{where}: weights")
+                if w_file.ndim not in (1, 2) or not w_file.size:
+                    raise NetxError(f"{where}: weights have shape {w_file.shape}; expected (outputs, inputs)")
                 if w_file.size and (w_file.min() < fp.WEIGHT_MIN or w_file.max() > fp.WEIGHT_MAX):
                     # netx and Lava's Dense would clip them, silently changing the network.
                     raise NetxError(
                         f"{where}: weights reach [{w_file.min()}, {w_file.max()}], beyond slayer's 8-bit range "
                         f"[{fp.WEIGHT_MIN}, {fp.WEIGHT_MAX}]; netx would clip them"
                     )
-                n_out = int(np.prod(_get(cfg, "shape", where)[()]))
-                if w_file.ndim == 1:
+                n_out = _size(_get(cfg, "shape", where)[()], where)
+                if w_file.ndim == 1 and w_file.size % n_out == 0:
                     w_file = w_file.reshape(n_out, -1)
                 if w_file.shape[0] != n_out or (n_prev is not None and w_file.shape[1] != n_prev):
                     raise NetxError(f"{where}: weight shape {w_file.shape} does not fit {n_prev} -> {n_out}")
+                for name, size in (("inFeatures", w_file.shape[1]), ("outFeatures", n_out)):
+                    if name in cfg:  # informational in netx, but a file that contradicts itself is damaged
+                        as_int(cfg[name][()], where, name, size, size)
                 bias = _integers(cfg["bias"][()], f"{where}: biases") if "bias" in cfg else None
+                if bias is not None and bias.shape not in ((), (1,), (n_out,)):
+                    raise NetxError(f"{where}: biases have shape {bias.shape}; expected ({n_out},)")
                 if bias is not None and bias.size and np.abs(bias).max() > fp.SHIFTED_INT_MAX:
                     raise NetxError(
                         f"{where}: a bias of {np.abs(bias).max()} (x64 units) does not fit the 24-bit state "
@@ -269,9 +278,13 @@ def _layer_group(h5, path):
     if "layer" not in h5:
         raise NetxError(f"{path} is HDF5 but not a netx network (no 'layer' group)")
     group = h5["layer"]
+    if not isinstance(group, h5py.Group):
+        raise NetxError(f"{path}: 'layer' is not a group of layers")
     for i in range(len(group)):
         if str(i) not in group:
             raise NetxError(f"{path}: layers are not numbered 0..{len(group) - 1} (no layer/{i})")
+        if not isinstance(group[str(i)], h5py.Group):
+            raise NetxError(f"{path}: layer/{i} is not a group of layer parameters")
     return group
 
 
@@ -283,8 +296,12 @@ def _get(cfg, name: str, where: str):
 
 def _integers(values, what: str) -> np.ndarray:
     values = np.asarray(values)
-    if not np.issubdtype(values.dtype, np.number) or not np.isfinite(values).all():
+    if values.dtype == bool or not np.issubdtype(values.dtype, np.number) or np.iscomplexobj(values):
+        raise NetxError(f"{what} are not numbers (dtype {values.dtype})")
+    if not np.isfinite(values).all():
         raise NetxError(f"{what} are not finite numbers")
+    if values.size and np.abs(values).max() > 2**62:
+        raise NetxError(f"{what} reach {np.abs(values).max():g}, beyond any integer the chip holds")
     ints = values.astype(np.int64)
     if not np.array_equal(ints, values):
         raise NetxError(f"{what} are not integers (netx would truncate them)")
@@ -293,24 +310,36 @@ def _integers(values, what: str) -> np.ndarray:
 
 def _string(value) -> str:
     if isinstance(value, np.ndarray):
-        value = value.reshape(-1)[0]
-    return value.decode("ascii") if isinstance(value, bytes) else str(value)
+        value = value.reshape(-1)[0] if value.size else ""
+    return value.decode("ascii", errors="replace") if isinstance(value, bytes) else str(value)
+
+
+SIZE_MAX = 1 << 20
+"""The most neurons one layer may declare (far above any network the emulator models)."""
+
+
+def _size(shape, where: str) -> int:
+    """The neurons of a layer's ``shape`` (positive integers)."""
+    dims = np.atleast_1d(np.asarray(shape))
+    if dims.dtype == bool or not np.issubdtype(dims.dtype, np.integer) or dims.ndim != 1 or not dims.size:
+        raise NetxError(f"{where}: shape must be positive integers, got {shown(shape)}")
+    if (dims < 1).any() or np.prod(dims.astype(float)) > SIZE_MAX:
+        raise NetxError(f"{where}: shape must be positive integers with at most {SIZE_MAX} neurons, got {shown(shape)}")
+    return int(np.prod(dims))
 
 
 def _neuron(cfg, where: str) -> dict:
+    if not isinstance(cfg, h5py.Group):
+        raise NetxError(f"{where}: 'neuron' is not a group of neuron parameters")
     kind = _string(_get(cfg, "type", f"{where}: neuron")[()])
     if kind != "SDNN":
         raise NetxError(f"{where}: neuron type {kind!r} is not an SDNN neuron")
-    vth_mant = int(cfg["vThMant"][()]) if "vThMant" in cfg else 0
-    if not 0 <= vth_mant <= fp.VTH_MANT_MAX:
-        raise NetxError(
-            f"{where}: vThMant {vth_mant} outside [0, {fp.VTH_MANT_MAX}] (the threshold must fit the 24-bit state)"
-        )
-    return {
-        "vth_mant": vth_mant,
-        "sigma_output": "sigma_output" in cfg,
-        "message_bits": int(cfg["messageBits"][()]) if "messageBits" in cfg else fp.MESSAGE_BITS,
-    }
+    # the threshold must fit the 24-bit state; messages are 1 to 24 bits wide
+    vth_mant = as_int(cfg["vThMant"][()], where, "vThMant", 0, fp.VTH_MANT_MAX) if "vThMant" in cfg else 0
+    bits = fp.MESSAGE_BITS
+    if "messageBits" in cfg:
+        bits = as_int(cfg["messageBits"][()], where, "messageBits", 1, fp.STATE_BITS)
+    return {"vth_mant": vth_mant, "sigma_output": "sigma_output" in cfg, "message_bits": bits}
 
 
 def _threshold(neuron: dict) -> dict:

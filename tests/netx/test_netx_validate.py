@@ -61,9 +61,9 @@ CASES = {
     "13_inputs": "obs_dim=13, but the environment's observation has 12 entries",
     "5_outputs": "action_dim=5, but the environment's action has 6 entries",
     "dense_without_weight": "layer 2 (dense): no 'weight' in the file",
-    "output_scale_length": "output_scale has shape (5,), expected (6,)",
-    "steps_per_control_0": "steps_per_control must be an integer >= 1, got 0",
-    "input_gain_nan": "input_gain must be a positive number, got nan",
+    "output_scale_length": "output_scale must be 6 numbers, got [1.0, 1.0, 1.0, 1.0, 1.0]",
+    "steps_per_control_0": "steps_per_control must be an integer in [1, 64], got 0",
+    "input_gain_nan": "input_gain must be a finite number in (0, 2047], got nan",
     "weight_9_bits": "weights reach [",
 }
 

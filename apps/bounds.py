@@ -1,0 +1,137 @@
+"""Bounds on every numeric option: one ``argparse`` type that refuses what the code cannot run.
+
+``number(kind, low, high, why)`` is the ``type=`` of each numeric option; a value outside [low, high], NaN,
+inf or a non-number ends the command before anything runs, in argparse's one line with exit status 2, and the
+line states the bound and where it comes from. ``numbers(...)`` is the same for a comma-separated list.
+``bound_plain_numbers(parser)`` gives options still typed ``int``/``float`` (those of shared argument groups)
+their bound from ``BY_DEST``, or the finite-number bound ``ANY_FLOAT``/``ANY_INT``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import dataclass
+
+from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.host import MAX_STEPS_PER_CONTROL, max_ramp_steps
+
+SEED_MAX = 2**32 - 1
+"""numpy's and MuJoCo's seeds are 32-bit."""
+EPISODES_MAX = 100_000
+"""Episodes of one command (per backend and task): about a day of emulator flights at a second each."""
+ITERATIONS_MAX = 100_000
+"""PPO iterations: about a day at a second each on two cores (1024 robots)."""
+BYTES_PER_ROBOT = 256 * 1024
+"""Upper estimate of one simulated robot's memory in training (MuJoCo data, rollout storage, buffers)."""
+LAVA_STEPS_MAX = 1_000_000
+"""Lava steps of one run: several hours of ``lava-cpu`` at tens of milliseconds a step."""
+
+
+@dataclass(frozen=True)
+class Number:
+    """An argparse type: ``kind`` (int or float) within [low, high]; ``why`` says where ``high`` comes from."""
+
+    kind: type
+    low: float
+    high: float
+    why: str = ""
+    above_low: bool = False
+    """The low end is excluded (``> low``, e.g. a positive scale)."""
+
+    @property
+    def __name__(self) -> str:  # argparse names the type in some messages
+        return self.kind.__name__
+
+    def describe(self) -> str:
+        what = "an integer" if self.kind is int else "a number"
+        low = f"> {self.low:g}" if self.above_low else f">= {self.low:g}"
+        high = f"<= {self.high:g}" if math.isfinite(self.high) else ""
+        bound = " and ".join(b for b in (low, high) if b)
+        return f"{what} {bound}" + (f" ({self.why})" if self.why else "")
+
+    def __call__(self, text) -> int | float:
+        value = self.parse(text)
+        if value is None:
+            raise argparse.ArgumentTypeError(f"expected {self.describe()}, got {text!r}")
+        return value
+
+    def parse(self, text) -> int | float | None:
+        """The value, or None where it is not a number in the bounds."""
+        try:
+            value = float(text)
+        except (TypeError, ValueError):
+            return None
+        if not math.isfinite(value) or value > self.high or value < self.low:
+            return None
+        if self.above_low and value == self.low:
+            return None
+        if self.kind is int:
+            if value != int(value):
+                return None
+            return int(str(text).strip()) if str(text).strip().lstrip("+-").isdigit() else int(value)
+        return value
+
+
+def number(kind: type, low: float, high: float, why: str = "", above_low: bool = False) -> Number:
+    """The ``type=`` of a numeric option (see ``Number``)."""
+    return Number(kind, low, high, why, above_low)
+
+
+def numbers(item: Number):
+    """The ``type=`` of a comma-separated list of ``item``; returns the text, checked (the command splits it)."""
+
+    def parse(text: str) -> str:
+        parts = [p.strip() for p in str(text).split(",") if p.strip()]
+        if not parts or any(item.parse(p) is None for p in parts):
+            raise argparse.ArgumentTypeError(
+                f"expected comma-separated values, each {item.describe()}, got {text!r}"
+            )
+        return text
+
+    parse.__name__ = "list"
+    return parse
+
+
+def max_robots() -> int:
+    """Robots that fit half this machine's memory at ``BYTES_PER_ROBOT`` each."""
+    import psutil
+
+    return max(1, psutil.virtual_memory().total // 2 // BYTES_PER_ROBOT)
+
+
+def cpus() -> int:
+    from neuroflyer.cpus import available_cpus
+
+    return available_cpus()
+
+
+SEED = number(int, 0, SEED_MAX, "seeds are 32-bit")
+EPISODES = number(int, 1, EPISODES_MAX, "about a day of flights")
+ITERATIONS = number(int, 1, ITERATIONS_MAX, "about a day of training")
+STEPS_PER_CONTROL = number(int, 1, MAX_STEPS_PER_CONTROL, "the reader's K limit")
+RAMP_STEPS = number(int, 0, max_ramp_steps(MAX_STEPS_PER_CONTROL), "an episode's Lava steps at the largest K")
+LAVA_STEPS = number(int, 1, LAVA_STEPS_MAX, "hours of lava-cpu")
+REPEATS = number(int, 1, 1000, "measurements a benchmark repeats")
+SCALE = number(float, 0, 1000, "a factor of the robot's nominal value", above_low=True)
+THRESHOLD = number(float, 0, fp.VTH_MANT_MAX / 64, "vThMant = 64 x threshold must fit the 24-bit state")
+ANY_INT = number(int, -(2**31), 2**31 - 1, "32-bit")
+ANY_FLOAT = number(float, -1e9, 1e9)
+
+BY_DEST = {
+    "steps_per_control": STEPS_PER_CONTROL,
+    "mass_scale": SCALE,
+    "inertia_scale": SCALE,
+    "thrust_scale": SCALE,
+}
+"""Bounds of options that shared argument groups declare with a plain ``int``/``float``."""
+
+
+def bound_plain_numbers(parser: argparse.ArgumentParser) -> None:
+    """Give every option of ``parser`` and its subparsers typed plain ``int`` or ``float`` a ``Number``."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                bound_plain_numbers(sub)
+        elif action.type in (int, float):
+            action.type = BY_DEST.get(action.dest, ANY_INT if action.type is int else ANY_FLOAT)
