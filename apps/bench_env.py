@@ -11,11 +11,20 @@ import time
 
 import numpy as np
 
+from neuroflyer.apps import bounds
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--num-envs", default="1024,4096", help="comma-separated robot counts")
-    parser.add_argument("--steps", type=int, default=100, help="control steps per measurement")
-    parser.add_argument("--repeats", type=int, default=5, help="best of this many measurements")
+    parser.add_argument(
+        "--num-envs",
+        type=bounds.numbers(bounds.ROBOTS),
+        default="1024,4096",
+        help="comma-separated robot counts",
+    )
+    parser.add_argument(
+        "--steps", type=bounds.CONTROL_STEPS, default=100, help="control steps per measurement"
+    )
+    parser.add_argument("--repeats", type=bounds.REPEATS, default=5, help="best of this many measurements")
 
 
 def _best_rates(fns, n_envs: int, steps: int, repeats: int) -> list[float]:

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from neuroflyer.apps import bounds
 from neuroflyer.netx.sigma_delta import add_argument as add_sigma_delta_argument
 
 
@@ -21,10 +22,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--net", type=Path, default=None, help="netx file (default: a synthetic actor, converted)"
     )
-    parser.add_argument("--lava-steps", type=int, default=300, help="timed Lava steps (batch 1)")
-    parser.add_argument("--batch", type=int, default=1024, help="large batch for the emulator and torch")
     parser.add_argument(
-        "--seconds", type=float, default=1.0, help="time spent per emulator/torch measurement"
+        "--lava-steps", type=bounds.LAVA_STEPS, default=300, help="timed Lava steps (batch 1)"
+    )
+    parser.add_argument(
+        "--batch", type=bounds.BATCH, default=1024, help="large batch for the emulator and torch"
+    )
+    parser.add_argument(
+        "--seconds", type=bounds.SECONDS, default=1.0, help="time spent per emulator/torch measurement"
     )
     add_sigma_delta_argument(parser)
 

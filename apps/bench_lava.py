@@ -14,6 +14,7 @@ import dataclasses
 import time
 from pathlib import Path
 
+from neuroflyer.apps import bounds
 from neuroflyer.envs.config import TASKS
 from neuroflyer.netx.sigma_delta import add_argument as add_sigma_delta_argument
 
@@ -21,9 +22,13 @@ from neuroflyer.netx.sigma_delta import add_argument as add_sigma_delta_argument
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--net", type=Path, default=None, help="netx file (default: the shipped SDNN)")
     parser.add_argument("--task", choices=TASKS, default="undock")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--steps", type=int, default=200, help="control steps of the episode (default 200)")
-    parser.add_argument("--repeats", type=int, default=3, help="Lava episodes; the best is reported")
+    parser.add_argument("--seed", type=bounds.SEED, default=0)
+    parser.add_argument(
+        "--steps", type=bounds.CONTROL_STEPS, default=200, help="control steps of the episode (default 200)"
+    )
+    parser.add_argument(
+        "--repeats", type=bounds.REPEATS, default=3, help="Lava episodes; the best is reported"
+    )
     add_sigma_delta_argument(parser)
 
 

@@ -15,13 +15,20 @@ from pathlib import Path
 
 import numpy as np
 
+from neuroflyer.apps import bounds
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--num-envs", type=int, default=1024)
+    parser.add_argument("--num-envs", type=bounds.ROBOTS, default=1024)
     parser.add_argument(
-        "--iterations", type=int, default=5, help="PPO iterations measured (after one warm-up)"
+        "--iterations", type=bounds.ITERATIONS, default=5, help="PPO iterations measured (after one warm-up)"
     )
-    parser.add_argument("--torch-threads", default="1,2", help="comma-separated thread counts to compare")
+    parser.add_argument(
+        "--torch-threads",
+        type=bounds.numbers(bounds.THREADS),
+        default="1,2",
+        help="comma-separated thread counts to compare",
+    )
 
 
 def run(args: argparse.Namespace) -> int:

@@ -14,16 +14,21 @@ import math
 from dataclasses import dataclass
 
 from neuroflyer.netx import fixed_point as fp
-from neuroflyer.netx.host import MAX_STEPS_PER_CONTROL, max_ramp_steps
+from neuroflyer.netx.host import (
+    MAX_DITHER,
+    MAX_INPUT_GAIN,
+    MAX_OBS_LIMIT,
+    MAX_STEPS_PER_CONTROL,
+    max_ramp_steps,
+)
+from neuroflyer.train.limits import BYTES_PER_ROBOT, max_num_envs
 
 SEED_MAX = 2**32 - 1
 """numpy's and MuJoCo's seeds are 32-bit."""
 EPISODES_MAX = 100_000
 """Episodes of one command (per backend and task): about a day of emulator flights at a second each."""
-ITERATIONS_MAX = 100_000
-"""PPO iterations: about a day at a second each on two cores (1024 robots)."""
-BYTES_PER_ROBOT = 256 * 1024
-"""Upper estimate of one simulated robot's memory in training (MuJoCo data, rollout storage, buffers)."""
+ITERATIONS_MAX = 10_000
+"""PPO iterations: a day or more at several seconds each on two cores (1024 robots)."""
 LAVA_STEPS_MAX = 1_000_000
 """Lava steps of one run: several hours of ``lava-cpu`` at tens of milliseconds a step."""
 
@@ -38,6 +43,8 @@ class Number:
     why: str = ""
     above_low: bool = False
     """The low end is excluded (``> low``, e.g. a positive scale)."""
+    allow_inf: bool = False
+    """``inf`` is a value (``high`` is then infinite): e.g. a limit that is ignored."""
 
     @property
     def __name__(self) -> str:  # argparse names the type in some messages
@@ -45,8 +52,9 @@ class Number:
 
     def describe(self) -> str:
         what = "an integer" if self.kind is int else "a number"
-        low = f"> {self.low:g}" if self.above_low else f">= {self.low:g}"
-        high = f"<= {self.high:g}" if math.isfinite(self.high) else ""
+        shown = (lambda v: str(int(v))) if self.kind is int else (lambda v: f"{v:g}")
+        low = f"> {shown(self.low)}" if self.above_low else f">= {shown(self.low)}"
+        high = f"<= {shown(self.high)}" if math.isfinite(self.high) else ""
         bound = " and ".join(b for b in (low, high) if b)
         return f"{what} {bound}" + (f" ({self.why})" if self.why else "")
 
@@ -62,7 +70,9 @@ class Number:
             value = float(text)
         except (TypeError, ValueError):
             return None
-        if not math.isfinite(value) or value > self.high or value < self.low:
+        if math.isnan(value) or (math.isinf(value) and not self.allow_inf):
+            return None
+        if value > self.high or value < self.low:
             return None
         if self.above_low and value == self.low:
             return None
@@ -73,31 +83,37 @@ class Number:
         return value
 
 
-def number(kind: type, low: float, high: float, why: str = "", above_low: bool = False) -> Number:
+def number(kind: type, low: float, high: float, why: str = "", above_low=False, allow_inf=False) -> Number:
     """The ``type=`` of a numeric option (see ``Number``)."""
-    return Number(kind, low, high, why, above_low)
+    return Number(kind, low, high, why, above_low, allow_inf)
 
 
-def numbers(item: Number):
-    """The ``type=`` of a comma-separated list of ``item``; returns the text, checked (the command splits it)."""
+def numbers(item: Number, count: int | None = None):
+    """The ``type=`` of a comma-separated list of ``item``: the text, checked (the command splits it), or with
+    ``count`` the tuple of exactly that many values."""
 
-    def parse(text: str) -> str:
+    def parse(text: str):
         parts = [p.strip() for p in str(text).split(",") if p.strip()]
-        if not parts or any(item.parse(p) is None for p in parts):
+        values = [item.parse(p) for p in parts]
+        if not parts or None in values or (count is not None and len(values) != count):
+            many = f"{count} " if count else ""
             raise argparse.ArgumentTypeError(
-                f"expected comma-separated values, each {item.describe()}, got {text!r}"
+                f"expected {many}comma-separated values, each {item.describe()}, got {text!r}"
             )
-        return text
+        return text if count is None else tuple(values)
 
     parse.__name__ = "list"
     return parse
 
 
-def max_robots() -> int:
-    """Robots that fit half this machine's memory at ``BYTES_PER_ROBOT`` each."""
-    import psutil
+def optional(item: Number, off=("none", "off", "0")):
+    """The ``type=`` of an option that ``none``, ``off`` or ``0`` turns off (None), else ``item``."""
 
-    return max(1, psutil.virtual_memory().total // 2 // BYTES_PER_ROBOT)
+    def parse(text: str):
+        return None if str(text).strip().lower() in off else item(text)
+
+    parse.__name__ = item.__name__
+    return parse
 
 
 def cpus() -> int:
@@ -107,6 +123,20 @@ def cpus() -> int:
 
 
 SEED = number(int, 0, SEED_MAX, "seeds are 32-bit")
+FIRST_SEED = number(int, 0, SEED_MAX - EPISODES_MAX, "the last episode's seed must stay 32-bit")
+ROBOTS = number(
+    int, 1, max_num_envs(), f"half this machine's memory at {BYTES_PER_ROBOT // 1024} KiB a robot"
+)
+THREADS = number(int, 1, cpus(), "the CPUs this process may use")
+CONTROL_STEPS = number(int, 1, 100_000, "control steps of a benchmark episode, hours of lava-cpu")
+BATCH = number(int, 1, 1 << 20, "inputs of one batch, gigabytes at the largest")
+SECONDS = number(float, 0, 3600, "an hour per measurement", above_low=True)
+CHIPS = number(int, 1, 1024, "Loihi 2 chips of one system")
+ROUNDS = number(int, 1, 1000, "DAgger rounds")
+EPOCHS = number(int, 1, 10_000, "passes per round")
+LEARNING_RATE = number(float, 0, 1, "a step above 1 diverges")
+LOSS_WEIGHT = number(float, 0, 1e6, "a loss weight")
+LAYERS = number(int, 0, 1000, "layers of a netx file")
 EPISODES = number(int, 1, EPISODES_MAX, "about a day of flights")
 ITERATIONS = number(int, 1, ITERATIONS_MAX, "about a day of training")
 STEPS_PER_CONTROL = number(int, 1, MAX_STEPS_PER_CONTROL, "the reader's K limit")
@@ -115,6 +145,13 @@ LAVA_STEPS = number(int, 1, LAVA_STEPS_MAX, "hours of lava-cpu")
 REPEATS = number(int, 1, 1000, "measurements a benchmark repeats")
 SCALE = number(float, 0, 1000, "a factor of the robot's nominal value", above_low=True)
 THRESHOLD = number(float, 0, fp.VTH_MANT_MAX / 64, "vThMant = 64 x threshold must fit the 24-bit state")
+INPUT_GAIN = number(
+    float, 0, MAX_INPUT_GAIN, "the 12-bit input saturates at |obs| < 1/64 above", above_low=True
+)
+STATE_TARGET = number(float, 0, fp.STATE_LIMIT, "the 24-bit state's limit", above_low=True)
+MESSAGE_TARGET = number(float, 0, math.inf, "inf: no limit", above_low=True, allow_inf=True)
+DITHER = number(float, 0, MAX_DITHER, "observation entries are of order 1")
+OBS_LIMIT = number(float, 0, MAX_OBS_LIMIT, "observation units", above_low=True)
 ANY_INT = number(int, -(2**31), 2**31 - 1, "32-bit")
 ANY_FLOAT = number(float, -1e9, 1e9)
 

@@ -46,23 +46,36 @@ def _requested_command(argv: list[str] | None) -> str | None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser(argv).parse_args(argv)
-    module = importlib.import_module(COMMANDS[args.command][0])
-    from neuroflyer.errors import NeuroflyerError
+    # First, before any import that takes time: from here on Ctrl-C, SIGTERM and SIGHUP end the command with
+    # one line and 130 or 128 + the signal's number, whatever it is doing (building its parser included).
     from neuroflyer.signals import Terminated, terminate_as_interrupt
 
     try:
         with terminate_as_interrupt():
-            return int(module.run(args) or 0)
-    except NeuroflyerError as exc:
-        print(f"neuroflyer {args.command}: {exc}", file=sys.stderr)
-        return 2
+            return _main(argv)
     except Terminated as exc:
         print(f"neuroflyer: stopped by {exc.name}", file=sys.stderr)
         return 128 + exc.signum
     except KeyboardInterrupt:
         print("neuroflyer: interrupted", file=sys.stderr)
         return 130
+
+
+def _main(argv: list[str] | None) -> int:
+    parser = build_parser(argv)
+    if _requested_command(argv) in COMMANDS:  # the top-level help stays free of numpy
+        from neuroflyer.apps.bounds import bound_plain_numbers
+
+        bound_plain_numbers(parser)
+    args = parser.parse_args(argv)
+    from neuroflyer.errors import NeuroflyerError
+
+    try:
+        module = importlib.import_module(COMMANDS[args.command][0])
+        return int(module.run(args) or 0)
+    except NeuroflyerError as exc:
+        print(f"neuroflyer {args.command}: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

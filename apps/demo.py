@@ -10,12 +10,16 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from neuroflyer.apps import bounds
+
 BACKENDS = ["torch", "lava-cpu"]
 TASKS = ["undock", "random"]
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--seeds", type=int, default=5, help="episodes per backend and task (default 5)")
+    parser.add_argument(
+        "--seeds", type=bounds.EPISODES, default=5, help="episodes per backend and task (default 5)"
+    )
     parser.add_argument(
         "--out", type=Path, default=Path("out/demo"), help="report directory (default out/demo)"
     )

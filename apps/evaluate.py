@@ -14,6 +14,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from neuroflyer.apps import bounds
 from neuroflyer.apps.backends import BACKENDS, LAVA_BACKENDS, SDNN_BACKENDS
 from neuroflyer.envs.config import TASKS
 from neuroflyer.errors import NeuroflyerError
@@ -32,8 +33,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help=f"comma-separated, from {','.join(BACKENDS)} (default {DEFAULT_BACKENDS})",
     )
     parser.add_argument("--tasks", default="undock,random", help=f"comma-separated, from {','.join(TASKS)}")
-    parser.add_argument("--seeds", type=int, default=10, help="episodes per (backend, task) (default 10)")
-    parser.add_argument("--seed-offset", type=int, default=0, help="first episode seed (default 0)")
+    parser.add_argument(
+        "--seeds", type=bounds.EPISODES, default=10, help="episodes per (backend, task) (default 10)"
+    )
+    parser.add_argument(
+        "--seed-offset", type=bounds.FIRST_SEED, default=0, help="first episode seed (default 0)"
+    )
     parser.add_argument(
         "--policy", type=Path, default=None, help="torch checkpoint (default: the shipped one)"
     )
@@ -75,10 +80,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     loihi.add_argument("--partition", default=None, help="SLURM partition (e.g. kp, oheogulch)")
     loihi.add_argument("--board", default=None, help="SLURM board name instead of a partition")
     loihi.add_argument("--loihi-host", default=None, help="board host address over Ethernet (no SLURM)")
-    loihi.add_argument("--loihi-chips", type=int, default=None, help="chips on the board (default: 8 on kp)")
+    loihi.add_argument(
+        "--loihi-chips", type=bounds.CHIPS, default=None, help="chips on the board (default: 8 on kp)"
+    )
     loihi.add_argument(
         "--loihi-power-steps",
-        type=int,
+        type=bounds.number(int, 0, bounds.LAVA_STEPS_MAX, "hours of power measurement"),
         default=defaults.power_steps,
         help="Lava steps of each power pass (0: none)",
     )

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from neuroflyer.apps import bounds
 from neuroflyer.apps.precision_args import add_precision_args, precision_kwargs, with_levers
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.sigma_delta import add_argument as add_sigma_delta_argument
@@ -17,14 +18,21 @@ from neuroflyer.netx.sigma_delta import add_argument as add_sigma_delta_argument
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policy", required=True, type=Path, help="rsl-rl checkpoint written by `train`")
     parser.add_argument("--out", required=True, type=Path, help="netx file to write (.net)")
-    parser.add_argument("--threshold", type=float, default=0.1, help="hidden delta threshold (default 0.1)")
     parser.add_argument(
-        "--input-threshold", type=float, default=None, help="input layer threshold (default: --threshold)"
+        "--threshold", type=bounds.THRESHOLD, default=0.1, help="hidden delta threshold (default 0.1)"
     )
-    parser.add_argument("--steps-per-control", type=int, default=4, help="Lava steps per control step")
+    parser.add_argument(
+        "--input-threshold",
+        type=bounds.THRESHOLD,
+        default=None,
+        help="input layer threshold (default: --threshold)",
+    )
+    parser.add_argument(
+        "--steps-per-control", type=bounds.STEPS_PER_CONTROL, default=4, help="Lava steps per control step"
+    )
     parser.add_argument(
         "--input-gain",
-        type=float,
+        type=bounds.INPUT_GAIN,
         default=None,
         help="fixed input gain (default: 24 with the default --obs-limit, that limit's own with another, "
         "calibrated with --plain)",
@@ -37,13 +45,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--state-target",
-        type=float,
+        type=bounds.STATE_TARGET,
         default=None,
         help="largest calibrated state (24-bit limit 32; default 30, per neuron at 0.8 of it; --plain: 24)",
     )
     parser.add_argument(
         "--message-target",
-        type=float,
+        type=bounds.MESSAGE_TARGET,
         default=7.5,
         help="largest calibrated per-step change (16-bit limit 8); 'inf' ignores the width (simulation only)",
     )
@@ -55,7 +63,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--calibration-seeds",
-        type=int,
+        type=bounds.EPISODES,
         default=400,
         help="random-goal episodes to record (default 400: with 100 the states of unseen goals rose 1.26x "
         "above the calibrated peak, with 400 1.15x)",

@@ -9,6 +9,7 @@ import dataclasses
 import os
 from pathlib import Path
 
+from neuroflyer.apps import bounds
 from neuroflyer.netx.errors import NetxError
 
 
@@ -18,37 +19,43 @@ def add_finetune_args(parser: argparse.ArgumentParser) -> None:
 
     d = FinetuneConfig()
     g = parser.add_argument_group("fine-tuning")
-    g.add_argument("--rounds", type=int, default=d.rounds, help=f"DAgger rounds (default {d.rounds})")
+    g.add_argument(
+        "--rounds", type=bounds.ROUNDS, default=d.rounds, help=f"DAgger rounds (default {d.rounds})"
+    )
     g.add_argument(
         "--episodes",
-        type=int,
+        type=bounds.EPISODES,
         default=d.episodes,
         help=f"random goals flown per round (default {d.episodes})",
     )
-    g.add_argument("--epochs", type=int, default=d.epochs, help=f"passes per round (default {d.epochs})")
-    g.add_argument("--lr", type=float, default=d.lr, help=f"weight learning rate (default {d.lr:g})")
+    g.add_argument(
+        "--epochs", type=bounds.EPOCHS, default=d.epochs, help=f"passes per round (default {d.epochs})"
+    )
+    g.add_argument(
+        "--lr", type=bounds.LEARNING_RATE, default=d.lr, help=f"weight learning rate (default {d.lr:g})"
+    )
     g.add_argument(
         "--threshold-lr",
-        type=float,
+        type=bounds.LEARNING_RATE,
         default=d.threshold_lr,
         help="learning rate of the per-layer thresholds (1/64 steps, straight through); 0 keeps them "
         f"(default {d.threshold_lr:g})",
     )
     g.add_argument(
         "--rate-penalty",
-        type=float,
+        type=bounds.LOSS_WEIGHT,
         default=d.rate_penalty,
         help=f"weight of the event-rate penalty (default {d.rate_penalty:g}: none)",
     )
     g.add_argument(
         "--tail-weight",
-        type=float,
+        type=bounds.LOSS_WEIGHT,
         default=d.tail_weight,
         help=f"extra loss weight of each episode's second half, at the goal (default {d.tail_weight:g})",
     )
     g.add_argument(
         "--finetune-seed0",
-        type=int,
+        type=bounds.FIRST_SEED,
         default=d.seed0,
         help=f"first fine-tuning episode seed (default {d.seed0})",
     )

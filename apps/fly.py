@@ -11,6 +11,7 @@ import json
 import time
 from pathlib import Path
 
+from neuroflyer.apps import bounds
 from neuroflyer.apps.backends import BACKENDS, BATCHED_BACKENDS
 from neuroflyer.apps.conditions import (
     add_condition_args,
@@ -19,13 +20,6 @@ from neuroflyer.apps.conditions import (
     conditions_from_args,
 )
 from neuroflyer.envs.config import TASKS
-
-
-def _seed(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"episode seeds are >= 0, got {value}")
-    return value
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -37,7 +31,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="torch checkpoint (torch) or netx file (SDNN backends); default: the shipped one. pd takes none",
     )
     parser.add_argument("--task", choices=TASKS, default="undock")
-    parser.add_argument("--seed", type=_seed, default=0, help="episode seed, >= 0 (fixes a random goal)")
+    parser.add_argument(
+        "--seed", type=bounds.SEED, default=0, help="episode seed, >= 0 (fixes a random goal)"
+    )
     parser.add_argument("--json", type=Path, default=None, help="write the episode, per-step errors included")
     add_steps_per_control_arg(parser)
     add_condition_args(parser)

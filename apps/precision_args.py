@@ -10,6 +10,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
+from neuroflyer.apps import bounds
+
 DEFAULTS = {
     "input_threshold": 0.0,
     "ramp_steps": 8,
@@ -73,14 +75,14 @@ def add_precision_args(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group("precision levers (defaults chosen by closed-loop measurement)")
     g.add_argument(
         "--layer-thresholds",
-        type=_thresholds,
+        type=bounds.numbers(bounds.THRESHOLD, count=2),
         default=None,
         metavar="T1,T2",
         help="threshold of each hidden layer (default: --threshold for both)",
     )
     g.add_argument(
         "--ramp-steps",
-        type=int,
+        type=bounds.RAMP_STEPS,
         default=None,
         help=f"start-up ramp over this many Lava steps, 0 for none (default {DEFAULTS['ramp_steps']})",
     )
@@ -99,7 +101,7 @@ def add_precision_args(parser: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--obs-limit",
-        type=_limit,
+        type=bounds.optional(bounds.OBS_LIMIT),
         default=argparse.SUPPRESS,
         help=f"saturate |obs| here before the input gain, which then rises to match; 'none' calibrates the "
         f"gain on the raw observations (default {DEFAULTS['obs_limit']})",
@@ -112,7 +114,7 @@ def add_precision_args(parser: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--dither",
-        type=float,
+        type=bounds.DITHER,
         default=None,
         metavar="AMP",
         help="the host's dither of the observation's rotation entries, +-AMP flipping every control step, 0 "

@@ -11,6 +11,7 @@ import json
 import time
 from pathlib import Path
 
+from neuroflyer.apps import bounds
 from neuroflyer.netx.errors import NetxError
 
 PAPER_SDNN = {"label": "paper's Loihi 2 SDNN", "median_final_cm": 40.2, "median_final_deg": 9.1}
@@ -35,6 +36,11 @@ def _points(text: str) -> list[float | tuple[float, float]]:
         raise argparse.ArgumentTypeError(
             f"a T1:T2 point needs one threshold per hidden layer (2), got {text!r}"
         )
+    flat = [t for v in values for t in (v if isinstance(v, tuple) else (v,))]
+    if any(bounds.THRESHOLD.parse(t) is None for t in flat):
+        raise argparse.ArgumentTypeError(
+            f"each threshold must be {bounds.THRESHOLD.describe()}, got {text!r}"
+        )
     return values
 
 
@@ -56,9 +62,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "(default 0,0.025,0.05,0.1,0.2,0.4)",
     )
     parser.add_argument("--finetune", action="store_true", help="also fine-tune each point")
-    parser.add_argument("--seeds", type=int, default=200, help="random goals per point (default 200)")
     parser.add_argument(
-        "--seed-offset", type=int, default=100000, help="first random-goal seed (default 100000, held out)"
+        "--seeds", type=bounds.EPISODES, default=200, help="random goals per point (default 200)"
+    )
+    parser.add_argument(
+        "--seed-offset",
+        type=bounds.FIRST_SEED,
+        default=100000,
+        help="first random-goal seed (default 100000, held out)",
     )
     parser.add_argument(
         "--no-baseline", action="store_true", help="skip the plain-conversion baseline at threshold 0.1"

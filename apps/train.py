@@ -6,18 +6,26 @@ import argparse
 import dataclasses
 from pathlib import Path
 
+from neuroflyer.apps import bounds
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--num-envs", type=int, default=None, help="robots in parallel (default 1024)")
-    parser.add_argument("--iterations", type=int, default=None, help="PPO iterations (default 400)")
     parser.add_argument(
-        "--seed", type=int, default=None, help="seed of torch and the environment (default 1)"
+        "--num-envs", type=bounds.ROBOTS, default=None, help="robots in parallel (default 1024)"
+    )
+    parser.add_argument(
+        "--iterations", type=bounds.ITERATIONS, default=None, help="PPO iterations (default 400)"
+    )
+    parser.add_argument(
+        "--seed", type=bounds.SEED, default=None, help="seed of torch and the environment (default 1)"
     )
     parser.add_argument("--out", type=Path, default=Path("runs/ppo"), help="run directory (default runs/ppo)")
     parser.add_argument("--resume", type=Path, default=None, help="continue from this checkpoint")
     parser.add_argument("--no-randomization", action="store_true", help="train on the nominal robot only")
     parser.add_argument("--no-curriculum", action="store_true", help="full goal ranges from the start")
-    parser.add_argument("--torch-threads", type=int, default=None, help="torch intra-op threads (default 2)")
+    parser.add_argument(
+        "--torch-threads", type=bounds.THREADS, default=None, help="torch intra-op threads (default 2)"
+    )
     from neuroflyer.apps.conditions import add_condition_args
 
     # Fixed conditions for every robot; training's randomisation (train.config.TRAINING_RANDOMIZATION) adds to them.

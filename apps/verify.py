@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from neuroflyer.apps import bounds
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.sigma_delta import add_argument as add_sigma_delta_argument
 
@@ -33,12 +34,17 @@ MODELLED = ("input", "dense", "flatten")
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("file", type=Path, help="netx SDNN file (.net)")
-    parser.add_argument("--steps", type=int, default=500, help="Lava time steps of a generated input (500)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the generated input sequence")
+    parser.add_argument(
+        "--steps", type=bounds.LAVA_STEPS, default=500, help="Lava time steps of a generated input (500)"
+    )
+    parser.add_argument("--seed", type=bounds.SEED, default=0, help="seed of the generated input sequence")
     parser.add_argument("--input", type=Path, default=None, help="a peer's input .npy (shape..., time)")
     parser.add_argument("--expect", type=Path, default=None, help="its expected output .npy (shape..., time)")
     parser.add_argument(
-        "--skip-layers", type=int, default=0, help="netx layers to skip, as netx's skip_layers (with --input)"
+        "--skip-layers",
+        type=bounds.LAYERS,
+        default=0,
+        help="netx layers to skip, as netx's skip_layers (with --input)",
     )
     add_sigma_delta_argument(parser)
 

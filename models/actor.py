@@ -15,14 +15,10 @@ import torch
 from torch import nn
 
 from neuroflyer.envs import ACTION_DIM, OBS_DIM
-from neuroflyer.errors import NeuroflyerError
+from neuroflyer.models.checkpoint_state import CheckpointError, check_structure
 
 HIDDEN_DIMS = (64, 64)
 ACTIVATION = "relu"
-
-
-class CheckpointError(NeuroflyerError, ValueError):
-    """A policy checkpoint that is missing, unreadable or of the wrong architecture."""
 
 
 def make_actor(hidden_dims: tuple[int, ...] = HIDDEN_DIMS) -> nn.Sequential:
@@ -94,7 +90,8 @@ def _activations(actor: nn.Module) -> list[nn.Module]:
 
 
 def read_checkpoint(path: str | Path) -> dict:
-    """The dict saved in an rsl-rl checkpoint file, or ``CheckpointError`` saying why it cannot be one."""
+    """The dict saved in an rsl-rl checkpoint file, its structure checked (``checkpoint_state``), or
+    ``CheckpointError`` saying why it cannot be one."""
     path = Path(path)
     if not path.is_file():
         what = "is a directory, not a checkpoint file" if path.is_dir() else "does not exist"
@@ -105,8 +102,7 @@ def read_checkpoint(path: str | Path) -> dict:
         raise CheckpointError(
             f"{path} is not a readable torch checkpoint ({type(exc).__name__}: {exc})"
         ) from exc
-    if not isinstance(ckpt, dict) or "model_state_dict" not in ckpt:
-        raise CheckpointError(f"{path} is not an rsl-rl checkpoint (no 'model_state_dict')")
+    check_structure(ckpt, path)  # before anything is built from it
     return ckpt
 
 
@@ -125,7 +121,8 @@ def checked_actor_state(ckpt: dict, path: str | Path) -> tuple[dict, dict]:
             f"{ACTIVATION!r}"
         )
     config = info.get("config")
-    trained = config.get("policy", {}).get("activation") if isinstance(config, dict) else None
+    policy = config.get("policy") if isinstance(config, dict) else None
+    trained = policy.get("activation") if isinstance(policy, dict) else None
     for activation in (info["activation"], trained):
         if activation not in (None, ACTIVATION):
             raise CheckpointError(

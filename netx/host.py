@@ -202,7 +202,9 @@ class HostCodec:
         if isinstance(version, np.ndarray) and version.size == 1:
             version = version.reshape(-1)[0].item()
         if type(version) is not int or version != SCHEMA_VERSION:
-            raise NetxError(f"{where}: host schema_version {shown(version)}, this code reads {SCHEMA_VERSION}")
+            raise NetxError(
+                f"{where}: host schema_version {shown(version)}, this code reads {SCHEMA_VERSION}"
+            )
         names = {f.name: f for f in dataclasses.fields(cls)}
         unknown = sorted(set(attrs) - set(names))
         if unknown:

@@ -324,7 +324,9 @@ def _size(shape, where: str) -> int:
     if dims.dtype == bool or not np.issubdtype(dims.dtype, np.integer) or dims.ndim != 1 or not dims.size:
         raise NetxError(f"{where}: shape must be positive integers, got {shown(shape)}")
     if (dims < 1).any() or np.prod(dims.astype(float)) > SIZE_MAX:
-        raise NetxError(f"{where}: shape must be positive integers with at most {SIZE_MAX} neurons, got {shown(shape)}")
+        raise NetxError(
+            f"{where}: shape must be positive integers with at most {SIZE_MAX} neurons, got {shown(shape)}"
+        )
     return int(np.prod(dims))
 
 

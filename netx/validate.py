@@ -14,7 +14,7 @@ import numpy as np
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.metadata import SdnnMetadata, read_metadata
-from neuroflyer.netx.network import DELTA, NetxNetwork, load_network, require_shape
+from neuroflyer.netx.network import DELTA, SIGMA_DELTA, NetxNetwork, load_network, require_shape
 from neuroflyer.netx.sigma_delta import MODELS
 
 
@@ -37,6 +37,16 @@ def check_metadata(net: NetxNetwork, meta: SdnnMetadata, path: str | Path) -> No
             raise NetxError(f"{where}: {name} must be a number >= 0, got {value}")
     if not np.isfinite(np.asarray(meta.layer_scales, dtype=np.float64)).all():
         raise NetxError(f"{where}: layer_scales are not finite: {list(meta.layer_scales)}")
+    hidden = sum(layer.neuron == SIGMA_DELTA for layer in net.layers)
+    if len(meta.layer_scales) != hidden:
+        raise NetxError(
+            f"{where}: layer_scales has {len(meta.layer_scales)} entries; the network has {hidden} hidden layers"
+        )
+    if meta.hidden_thresholds and len(meta.hidden_thresholds) != hidden:
+        raise NetxError(
+            f"{where}: hidden_thresholds has {len(meta.hidden_thresholds)} entries; the network has {hidden} "
+            "hidden layers"
+        )
     if (meta.spike_exp, meta.state_exp) != (fp.SPIKE_EXP, fp.STATE_EXP):
         raise NetxError(
             f"{where}: spike_exp/state_exp {meta.spike_exp}/{meta.state_exp}; this code runs "

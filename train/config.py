@@ -21,6 +21,7 @@ from neuroflyer.envs.config import (
 from neuroflyer.envs.robot import RobotConfig
 from neuroflyer.errors import NeuroflyerError
 from neuroflyer.models.actor import ACTIVATION, HIDDEN_DIMS
+from neuroflyer.train.limits import max_num_envs
 
 
 class ConfigError(NeuroflyerError, ValueError):
@@ -146,6 +147,8 @@ class TrainConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < least:
                 raise ConfigError(f"{name} must be a whole number of at least {least}, got {value!r}")
+            if value > _AT_MOST[name]():
+                raise ConfigError(f"{name} must be at most {_AT_MOST[name]()}, got {value!r}")
         actor = (self.policy.activation, tuple(self.policy.actor_hidden_dims))
         if actor != (ACTIVATION, HIDDEN_DIMS):
             raise ConfigError(
@@ -186,6 +189,16 @@ _AT_LEAST = {
     "save_interval": 1,
     "torch_threads": 1,
 }
+
+_AT_MOST = {
+    "seed": lambda: 2**32 - 1,  # numpy's and MuJoCo's seeds are 32-bit
+    "num_envs": max_num_envs,  # half this machine's memory
+    "iterations": lambda: 10**6,
+    "num_steps_per_env": lambda: 10**4,  # a rollout of 1000 s per robot
+    "save_interval": lambda: 10**6,
+    "torch_threads": lambda: 1024,
+}
+"""Upper bounds of the same counts (the command line's are tighter, ``neuroflyer.apps.bounds``)."""
 
 _NESTED = {
     "env": EnvConfig,
