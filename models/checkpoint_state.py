@@ -1,7 +1,7 @@
 """The structure of an rsl-rl checkpoint, checked before anything is built from it.
 
 A checkpoint ``neuroflyer train`` writes is a dict: ``model_state_dict`` (``std`` or ``log_std``, ``actor.*``,
-``critic.*``: float tensors, the critic a chain obs -> h1 -> ... -> 1), optionally ``optimizer_state_dict``
+``critic.*``: float tensors, the critic a chain obs -> h1 -> ... -> 1; a policy alone needs only the actor), optionally ``optimizer_state_dict``
 (Adam's ``param_groups`` and per-parameter ``state``), ``obs_norm_state_dict`` and
 ``critic_obs_norm_state_dict`` (rsl-rl's ``EmpiricalNormalization``), ``iter`` and ``infos``. Every tensor must
 be floating point, of its expected shape and finite; every hyperparameter a finite number in range. Anything
@@ -28,7 +28,8 @@ NORMALIZERS = ("obs_norm_state_dict", "critic_obs_norm_state_dict")
 
 
 def check_structure(ckpt, path) -> None:
-    """Raise ``CheckpointError`` unless ``ckpt`` (a loaded checkpoint) has the structure above."""
+    """Raise ``CheckpointError`` unless ``ckpt`` (a loaded checkpoint) has the structure above; the optimiser's
+    state, which only a resumed run reads, is ``check_optimizer``'s."""
     if not isinstance(ckpt, dict) or "model_state_dict" not in ckpt:
         raise CheckpointError(f"{path} is not an rsl-rl checkpoint (no 'model_state_dict')")
     model = ckpt["model_state_dict"]
@@ -36,8 +37,6 @@ def check_structure(ckpt, path) -> None:
     for name in NORMALIZERS:
         if ckpt.get(name) is not None:
             _check_normalizer(ckpt[name], path, name)
-    if "optimizer_state_dict" in ckpt:
-        check_optimizer(ckpt["optimizer_state_dict"], list(model.values()), path)
     if "iter" in ckpt:
         it = ckpt["iter"]
         if not _is_int(it) or not 0 <= it <= ITER_MAX:
@@ -58,16 +57,18 @@ def _check_model(model, path) -> None:
     if unknown:
         raise CheckpointError(f"{path}: model_state_dict has an unknown entry {unknown[0]!r}")
     noise = [k for k in ("std", "log_std") if k in model]
-    if len(noise) != 1:
-        raise CheckpointError(f"{path}: model_state_dict needs one of 'std' and 'log_std', found {noise}")
-    std = model[noise[0]]
-    if tuple(std.shape) != (ACTION_DIM,):
-        raise CheckpointError(
-            f"{path}: model_state_dict[{noise[0]!r}] has shape {tuple(std.shape)}, not ({ACTION_DIM},)"
-        )
-    if noise[0] == "std" and not bool((std > 0).all()):
-        raise CheckpointError(f"{path}: the action noise 'std' must be above 0, got {std.tolist()}")
-    _check_chain(model, "critic", 1, path)
+    if len(noise) > 1:
+        raise CheckpointError(f"{path}: model_state_dict has both 'std' and 'log_std'")
+    for name in noise:
+        std = model[name]
+        if tuple(std.shape) != (ACTION_DIM,):
+            raise CheckpointError(
+                f"{path}: model_state_dict[{name!r}] has shape {tuple(std.shape)}, not ({ACTION_DIM},)"
+            )
+        if name == "std" and not bool((std > 0).all()):
+            raise CheckpointError(f"{path}: the action noise 'std' must be above 0, got {std.tolist()}")
+    if any(str(k).startswith("critic.") for k in model):
+        _check_chain(model, "critic", 1, path)
 
 
 def _check_chain(model: dict, prefix: str, n_out: int, path) -> None:

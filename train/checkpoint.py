@@ -9,6 +9,7 @@ from pathlib import Path
 
 from neuroflyer.compat.rsl_rl import first_iteration
 from neuroflyer.models.actor import CheckpointError, checked_actor_state, read_checkpoint
+from neuroflyer.models.checkpoint_state import check_optimizer
 from neuroflyer.train.config import ConfigError, TrainConfig
 
 
@@ -33,6 +34,7 @@ def read_training_checkpoint(path: Path) -> TrainingCheckpoint:
     for name in ("optimizer_state_dict", "iter"):
         if name not in ckpt:
             raise CheckpointError(f"{path}: no {name!r}, so the run cannot be continued")
+    check_optimizer(ckpt["optimizer_state_dict"], list(ckpt["model_state_dict"].values()), path)
     if "config" not in block:
         raise CheckpointError(
             f"{path}: its 'neuroflyer' block has no 'config', so the run cannot be continued"

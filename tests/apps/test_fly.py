@@ -58,4 +58,4 @@ def test_bad_input_is_one_line_and_exit_2_before_flying(argv, message, capsys):
 def test_a_negative_seed_is_refused(capsys):
     with pytest.raises(SystemExit) as info:
         main(["fly", "--seed", "-1"])
-    assert info.value.code == 2 and "seeds are >= 0" in capsys.readouterr().err
+    assert info.value.code == 2 and "integer >= 0 and <= 4294967295" in capsys.readouterr().err

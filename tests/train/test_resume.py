@@ -71,7 +71,7 @@ def _bad_optimiser(ckpt, block):
         (_narrow, "not 12-64-64-6"),
         (_no_config, "has no 'config'"),
         (_unknown_key, "unknown configuration keys ['lerning_rate']"),
-        (_bad_optimiser, "its saved state does not load"),
+        (_bad_optimiser, "optimizer 'param_groups' must be a list of mappings"),
     ],
 )
 def test_bad_checkpoints_are_refused_in_one_line(tmp_path, checkpoint, capsys, edit, message):
