@@ -1,8 +1,8 @@
 """The structure of an rsl-rl checkpoint, checked before anything is built from it.
 
 A checkpoint ``neuroflyer train`` writes is a dict: ``model_state_dict`` (``std`` or ``log_std``, ``actor.*``,
-``critic.*``: float tensors, the critic a chain obs -> h1 -> ... -> 1; a policy alone needs only the actor), optionally ``optimizer_state_dict``
-(Adam's ``param_groups`` and per-parameter ``state``), ``obs_norm_state_dict`` and
+``critic.*``: float tensors, the critic a chain obs -> h1 -> ... -> 1; a policy alone needs only the actor),
+optionally ``optimizer_state_dict`` (Adam's ``param_groups`` and per-parameter ``state``), ``obs_norm_state_dict`` and
 ``critic_obs_norm_state_dict`` (rsl-rl's ``EmpiricalNormalization``), ``iter`` and ``infos``. Every tensor must
 be floating point, of its expected shape and finite; every hyperparameter a finite number in range. Anything
 else raises ``CheckpointError`` with one line naming the file, the entry and what was expected.
