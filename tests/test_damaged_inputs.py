@@ -1,0 +1,108 @@
+"""Generated damaged netx files and checkpoints (``damage``): every one is read into a usable object or refused
+with one ``NeuroflyerError`` line naming the file, in process and through the commands, within a time bound.
+
+The default run takes a spread-out sample; ``-m slow`` runs every case through the reader and a larger sample
+through the commands (``damage_matrix`` runs the full matrix of the issue's figures).
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+from damage import checkpoint_cases, netx_cases, outcome_ok, sample, v2_copy
+from damage_matrix import run_command
+
+from neuroflyer.errors import NeuroflyerError
+from neuroflyer.models.shipped import DEFAULT_NET, DEFAULT_POLICY
+
+READ_BOUND_S = 10.0
+"""The most one file's reading may take on a loaded machine (it takes milliseconds)."""
+
+
+@pytest.fixture(scope="module")
+def v2_net(tmp_path_factory):
+    return v2_copy(DEFAULT_NET, tmp_path_factory.mktemp("v2") / "v2.net")
+
+
+def _read_netx(path):
+    from neuroflyer.netx.validate import load_actor
+
+    load_actor(path)
+
+
+def _load_policy(path):
+    from neuroflyer.models.actor import load_policy
+
+    load_policy(path)
+
+
+def _read_for_resuming(path):
+    from neuroflyer.train.checkpoint import read_training_checkpoint
+
+    read_training_checkpoint(path)
+
+
+def _check_reader(read, cases, src, tmp_path) -> int:
+    refused = 0
+    for name, make in cases:
+        path = tmp_path / f"{name}.bin"
+        make(src, path)
+        t0 = time.perf_counter()
+        try:
+            read(path)
+        except NeuroflyerError as exc:
+            refused += 1
+            text = str(exc)
+            assert "\n" not in text and path.name in text, (name, text)
+        assert time.perf_counter() - t0 < READ_BOUND_S, name
+    return refused
+
+
+def test_damaged_netx_files_are_read_or_refused_in_one_line(tmp_path, v2_net):
+    v1 = sample(netx_cases(DEFAULT_NET), 50, seed=1)
+    v2 = sample(netx_cases(v2_net), 50, seed=2)
+    refused = _check_reader(_read_netx, v1, DEFAULT_NET, tmp_path) + _check_reader(
+        _read_netx, v2, v2_net, tmp_path
+    )
+    assert refused >= 70, "most damage must be caught; a reader that accepts everything fails here"
+
+
+def test_damaged_checkpoints_are_read_or_refused_in_one_line(tmp_path):
+    cases = sample(checkpoint_cases(DEFAULT_POLICY), 16, seed=3)
+    for_policy = _check_reader(_load_policy, cases, DEFAULT_POLICY, tmp_path)
+    for_resuming = _check_reader(_read_for_resuming, cases, DEFAULT_POLICY, tmp_path)
+    # a byte flip inside a tensor's data can leave a valid checkpoint; the policy alone ignores the optimiser
+    assert for_resuming >= len(cases) - 4 and for_policy >= len(cases) // 4, (for_policy, for_resuming)
+
+
+@pytest.mark.slow
+def test_every_damaged_checkpoint_is_read_or_refused(tmp_path):
+    cases = checkpoint_cases(DEFAULT_POLICY)
+    _check_reader(_load_policy, cases, DEFAULT_POLICY, tmp_path)
+    _check_reader(_read_for_resuming, cases, DEFAULT_POLICY, tmp_path)
+
+
+@pytest.mark.slow
+def test_every_damaged_netx_file_is_read_or_refused(tmp_path, v2_net):
+    _check_reader(_read_netx, netx_cases(DEFAULT_NET), DEFAULT_NET, tmp_path)
+    _check_reader(_read_netx, netx_cases(v2_net), v2_net, tmp_path)
+
+
+CLI_CASES = [
+    ("netx", "flip_32_bytes_1", ["fly", "--backend", "emulator", "--policy", "{f}"]),
+    ("netx", "layer.1.neuron.vThMant=nan", ["verify", "{f}"]),
+    ("netx2", "attr_neuroflyer.host.ramp_steps=big_int", ["fly", "--backend", "emulator", "--policy", "{f}"]),
+    ("ckpt", "model_state=str", ["export", "--policy", "{f}", "--out", "{tmp}/out.net"]),
+    ("ckpt", "optimizer_lr=nan", ["train", "--resume", "{f}", "--num-envs", "16", "--out", "{tmp}/run"]),
+]
+
+
+@pytest.mark.parametrize(("kind", "case", "argv"), CLI_CASES, ids=[c[1] for c in CLI_CASES])
+def test_the_commands_refuse_damaged_files_in_one_line(kind, case, argv, tmp_path, v2_net):
+    src = {"netx": DEFAULT_NET, "netx2": v2_net, "ckpt": DEFAULT_POLICY}[kind]
+    cases = dict(checkpoint_cases(src) if kind == "ckpt" else netx_cases(src))
+    path = tmp_path / f"{case}.bin"
+    cases[case](src, path)
+    rc, output, seconds = run_command([a.format(f=path, tmp=tmp_path) for a in argv], timeout_s=120)
+    assert rc == 2 and outcome_ok(rc, output) is None and path.name in output, output
