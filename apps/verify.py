@@ -51,10 +51,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def input_sequence(path: Path, steps: int, seed: int) -> tuple[np.ndarray, str]:
     """The integer inputs (steps, n_in) for ``path``, and a line saying what they are."""
-    from neuroflyer.netx.synthetic import episode_observations
     from neuroflyer.netx.validate import check_environment, load_any
 
-    net, meta = load_any(path)  # the check every backend makes
+    net, meta = load_any(path)  # the check every backend makes, before torch is imported
+    from neuroflyer.netx.synthetic import episode_observations
+
     rng = np.random.default_rng(seed)
     if meta is not None:
         check_environment(meta, path)  # the synthetic observations are the environment's
@@ -87,12 +88,12 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_generated(args: argparse.Namespace) -> int:
+    if args.steps < 1:
+        raise NetxError(f"--steps must be >= 1, got {args.steps}")
+    x, what = input_sequence(args.file, args.steps, args.seed)  # the file checked before Lava is imported
     from neuroflyer.netx.emulator import Emulator
     from neuroflyer.netx.lava_run import run_in_lava
 
-    if args.steps < 1:
-        raise NetxError(f"--steps must be >= 1, got {args.steps}")
-    x, what = input_sequence(args.file, args.steps, args.seed)
     emulated = Emulator.from_file(args.file, sigma_delta=args.sigma_delta).run(x)
     lava = run_in_lava(args.file, x, sigma_delta=args.sigma_delta)
     diff = _largest(emulated, lava.outputs)

@@ -199,8 +199,12 @@ def open_netx(path: str | Path):
     if not path.is_file():
         raise NetxError(f"netx file {path} does not exist")
     try:
-        if not h5py.is_hdf5(path):
-            raise NetxError(f"{path} is not an HDF5 file (a netx network is HDF5)")
+        is_hdf5 = h5py.is_hdf5(path)
+    except OSError as exc:
+        raise NetxError(f"{path} could not be read: {_first_line(exc)}") from exc
+    if not is_hdf5:
+        raise NetxError(f"{path} is not an HDF5 file (a netx network is HDF5)")
+    try:
         h5 = h5py.File(path, "r")
     except (OSError, RuntimeError, ValueError) as exc:
         raise NetxError(f"{path} could not be opened as HDF5: {_first_line(exc)}") from exc
