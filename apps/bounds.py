@@ -103,6 +103,7 @@ def numbers(item: Number, count: int | None = None):
         return text if count is None else tuple(values)
 
     parse.__name__ = "list"
+    parse.bound = item
     return parse
 
 
@@ -113,6 +114,7 @@ def optional(item: Number, off=("none", "off", "0")):
         return None if str(text).strip().lower() in off else item(text)
 
     parse.__name__ = item.__name__
+    parse.bound = item
     return parse
 
 
