@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
 
 #: subcommand -> (module implementing it, one-line help)
@@ -55,17 +56,28 @@ def _requested_command(argv: list[str] | None) -> str | None:
 def main(argv: list[str] | None = None) -> int:
     # First, before any import that takes time: from here on Ctrl-C, SIGTERM and SIGHUP end the command with
     # one line and 130 or 128 + the signal's number, whatever it is doing (building its parser included).
-    from neuroflyer.signals import Terminated, terminate_as_interrupt
+    from neuroflyer.signals import Terminated, interrupts_recorded, received, terminate_as_interrupt
 
     try:
-        with terminate_as_interrupt():
+        with terminate_as_interrupt(), interrupts_recorded():
             return _main(argv)
     except Terminated as exc:
-        print(f"neuroflyer: stopped by {exc.name}", file=sys.stderr)
-        return 128 + exc.signum
+        return _stopped(exc.signum)
     except KeyboardInterrupt:
+        return _stopped(signal.SIGINT)
+    except Exception:
+        # A signal inside a C extension's import comes out as that library's ImportError (numpy's, torch's).
+        if received() is not None:
+            return _stopped(received())
+        raise
+
+
+def _stopped(signum: int) -> int:
+    if signum == signal.SIGINT:
         print("neuroflyer: interrupted", file=sys.stderr)
-        return 130
+    else:
+        print(f"neuroflyer: stopped by {signal.Signals(signum).name}", file=sys.stderr)
+    return 128 + signum
 
 
 def _main(argv: list[str] | None) -> int:

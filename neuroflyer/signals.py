@@ -1,7 +1,8 @@
 """Stop signals: how a command is stopped, and how the processes it forks are never left behind.
 
 - ``terminate_as_interrupt``: SIGTERM and SIGHUP handled like Ctrl-C, so every command's interrupt path (save
-  what finished, stop Lava's model processes) also runs when a job scheduler or a closed terminal stops it.
+  what finished, stop Lava's model processes) also runs when a job scheduler or a closed terminal stops it;
+  ``interrupts_recorded`` and ``received`` tell a stop whose exception a library turned into another.
 - ``deferred``: a stop signal that arrives while processes are being forked or cleaned up is held back until
   that is done, then raised; dropping it (as ignoring SIGINT would) lets the run go on as if nothing happened.
 - ``children_die_with_parent``: processes forked within it are killed by the kernel when their parent dies,
@@ -37,8 +38,25 @@ class Terminated(KeyboardInterrupt):
         super().__init__(f"stopped by {self.name}")
 
 
+_received: list[int] = []
+"""Stop signals that reached a handler of this module, in order."""
+
+
+def received() -> int | None:
+    """The first stop signal (SIGINT included, under ``interrupts_recorded``) a handler here has raised, or
+    None. A signal that lands inside a C extension's import surfaces as that library's ImportError; this tells
+    the command line that the error is the signal's."""
+    return _received[0] if _received else None
+
+
 def _raise_terminated(signum, frame):
+    _received.append(signum)
     raise Terminated(signum)
+
+
+def _raise_interrupt(signum, frame):
+    _received.append(signum)
+    raise KeyboardInterrupt
 
 
 @contextmanager
@@ -53,6 +71,21 @@ def terminate_as_interrupt():
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+
+
+@contextmanager
+def interrupts_recorded():
+    """Within the block, Ctrl-C raises ``KeyboardInterrupt`` as by default, and is recorded (``received``,
+    emptied on entry)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    _received.clear()
+    previous = signal.signal(signal.SIGINT, _raise_interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 @contextmanager

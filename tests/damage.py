@@ -178,8 +178,8 @@ def netx_cases(base: Path) -> list[tuple[str, Make]]:
 
 def sample(cases: list, n: int, seed: int = 0) -> list:
     """``n`` of ``cases``, spread over the kinds of damage (every k-th after a seeded shuffle of each kind)."""
-    if n >= len(cases):
-        return list(cases)
+    if n >= len(cases) or n <= 0:
+        return list(cases) if n > 0 else []
     rng = random.Random(seed)
     order = list(cases)
     rng.shuffle(order)

@@ -139,3 +139,20 @@ def test_children_forked_inside_end_on_sigterm():
     child.terminate()
     child.join(5)
     assert child.exitcode == -signal.SIGTERM
+
+
+def test_a_stop_a_library_turns_into_another_error_is_still_reported_as_the_stop(monkeypatch, capsys):
+    from neuroflyer.apps import cli, fly
+
+    def run(args):
+        try:
+            _signal_self(signal.SIGTERM)
+        except Terminated as exc:  # what numpy does with a signal inside its C extension's import
+            raise ImportError("Importing the numpy C-extensions failed.") from exc
+
+    monkeypatch.setattr(fly, "run", run)
+    assert cli.main(["fly"]) == 143
+    assert capsys.readouterr().err.strip() == "neuroflyer: stopped by SIGTERM"
+    with pytest.raises(ImportError):  # without a signal, the error is the error
+        monkeypatch.setattr(fly, "run", lambda args: __import__("no_such_module_here"))
+        cli.main(["fly"])
