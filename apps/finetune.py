@@ -36,7 +36,7 @@ def add_finetune_args(parser: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--threshold-lr",
-        type=bounds.LEARNING_RATE,
+        type=bounds.RATE_OR_OFF,
         default=d.threshold_lr,
         help="learning rate of the per-layer thresholds (1/64 steps, straight through); 0 keeps them "
         f"(default {d.threshold_lr:g})",
