@@ -42,6 +42,72 @@ def run_command(argv: list[str], timeout_s: float = 60.0) -> tuple[int | None, s
     return rc, output, time.perf_counter() - t0
 
 
+def run_forked(argv: list[str], timeout_s: float = 60.0) -> tuple[int | None, str, float]:
+    """``neuroflyer ARGV`` as ``run_command`` does, in a process forked from this one (whose imports it
+    shares, so a refusal costs no interpreter start-up): ``main``'s exit status, or 1 and the traceback of an
+    exception it let out."""
+    import os
+    import signal
+    import traceback
+
+    t0 = time.perf_counter()
+    with tempfile.NamedTemporaryFile("w+", suffix=".log") as log:
+        pid = os.fork()
+        if pid == 0:  # the child: the command line's own process, as far as main can tell
+            os.setpgid(0, 0)
+            os.dup2(log.fileno(), 1)
+            os.dup2(log.fileno(), 2)
+            code = 1
+            try:
+                from neuroflyer.apps.cli import main
+
+                code = main(argv)
+            except SystemExit as exc:
+                code = exc.code if isinstance(exc.code, int) else 1
+            except BaseException:
+                traceback.print_exc()
+            finally:
+                sys.stdout.flush()
+                sys.stderr.flush()
+                os._exit(code if isinstance(code, int) else 1)
+        rc = None
+        while time.perf_counter() - t0 < timeout_s:
+            done, status = os.waitpid(pid, os.WNOHANG)
+            if done:
+                rc = os.waitstatus_to_exitcode(status)
+                break
+            time.sleep(0.05)
+        if rc is None:
+            os.killpg(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+        log.seek(0)
+        return rc, log.read(), time.perf_counter() - t0
+
+
+def preload() -> None:
+    """Import what the commands import, once, before forking them."""
+    import importlib
+
+    for module in (
+        "numpy",
+        "h5py",
+        "torch",
+        "mujoco",
+        "neuroflyer.apps.cli",
+        "neuroflyer.apps.fly",
+        "neuroflyer.apps.verify",
+        "neuroflyer.apps.evaluate",
+        "neuroflyer.apps.export",
+        "neuroflyer.apps.train",
+        "neuroflyer.netx.validate",
+        "neuroflyer.netx.emulator",
+        "neuroflyer.netx.lava_run",
+        "neuroflyer.models.actor",
+        "neuroflyer.train.runner",
+    ):
+        importlib.import_module(module)
+
+
 NETX_COMMANDS = {
     "fly emulator": (["fly", "--backend", "emulator", "--policy", "{f}"], 1.0),
     "verify": (["verify", "{f}", "--steps", "50"], 1.0),
@@ -85,7 +151,14 @@ def main() -> int:
     parser.add_argument("--jobs", type=int, default=2, help="runs at once")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=None, help="also write the JSON lines here")
+    parser.add_argument(
+        "--fork", action="store_true", help="fork each run from this process (shared imports)"
+    )
     args = parser.parse_args()
+    runner = run_command
+    if args.fork:
+        preload()
+        runner = run_forked
     from neuroflyer.models.shipped import DEFAULT_NET, DEFAULT_POLICY
 
     work = Path(tempfile.mkdtemp(prefix="damage-"))
@@ -115,7 +188,7 @@ def main() -> int:
 
     def one(run):
         label, name, argv = run
-        rc, output, seconds = run_command(argv, args.timeout)
+        rc, output, seconds = runner(argv, args.timeout)
         why = "no answer" if rc is None else outcome_ok(rc, output)
         return label, name, rc, why, seconds, output.strip().splitlines()[-1:] if output.strip() else []
 
