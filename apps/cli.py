@@ -7,10 +7,15 @@ fast and does not pull in torch or Lava.
 
 from __future__ import annotations
 
-import argparse
 import importlib
 import signal
 import sys
+from typing import TYPE_CHECKING
+
+from neuroflyer.signals import Terminated, interrupts_recorded, received, terminate_as_interrupt
+
+if TYPE_CHECKING:
+    import argparse
 
 #: subcommand -> (module implementing it, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -29,14 +34,15 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
-class OneLineParser(argparse.ArgumentParser):
-    """argparse's parser, whose refusal of an argument is one line (``--help`` still shows the usage)."""
-
-    def error(self, message: str):
-        self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
-
-
 def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    import argparse  # here, not at the top: main installs its signal handlers before anything is imported
+
+    class OneLineParser(argparse.ArgumentParser):
+        """argparse's parser, whose refusal of an argument is one line (``--help`` still shows the usage)."""
+
+        def error(self, message: str):
+            self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
     parser = OneLineParser(prog="neuroflyer", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     wanted = _requested_command(argv)
@@ -56,8 +62,6 @@ def _requested_command(argv: list[str] | None) -> str | None:
 def main(argv: list[str] | None = None) -> int:
     # First, before any import that takes time: from here on Ctrl-C, SIGTERM and SIGHUP end the command with
     # one line and 130 or 128 + the signal's number, whatever it is doing (building its parser included).
-    from neuroflyer.signals import Terminated, interrupts_recorded, received, terminate_as_interrupt
-
     try:
         with terminate_as_interrupt(), interrupts_recorded():
             return _main(argv)

@@ -12,7 +12,6 @@
 
 from __future__ import annotations
 
-import ctypes
 import os
 import signal
 import sys
@@ -151,6 +150,8 @@ def _install_hook() -> None:
         if _hook_installed:
             return
         if sys.platform.startswith("linux"):
+            import ctypes  # here: the command line imports this module before anything else, so it stays light
+
             libc = ctypes.CDLL(None, use_errno=True)
             _prctl = libc.prctl
             _prctl.argtypes = [ctypes.c_int, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong]
