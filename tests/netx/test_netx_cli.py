@@ -78,14 +78,14 @@ def _export(tmp_path, *extra):
 @pytest.mark.parametrize(
     ("extra", "message"),
     [
-        (["--calibration-seeds", "0"], "--calibration-seeds must be at least 1, got 0"),
-        (["--threshold", "nan"], "threshold must be a finite number >= 0, got nan"),
-        (["--threshold", "inf"], "threshold must be a finite number >= 0, got inf"),
-        (["--threshold", "100"], "threshold 100 needs vThMant 6400, beyond the 2047 a 24-bit state holds"),
-        (["--input-threshold", "-1"], "input threshold must be a finite number >= 0, got -1"),
-        (["--steps-per-control", "0"], "steps_per_control must be >= 1, got 0"),
-        (["--input-gain", "nan"], "input gain must be a positive number, got nan"),
-        (["--state-target", "40"], "state target must be in (0, 32], got 40"),
+        (["--calibration-seeds", "0"], "--calibration-seeds: expected an integer >= 1 and <= 100000"),
+        (["--threshold", "nan"], "--threshold: expected a number >= 0 and <= 31.9844"),
+        (["--threshold", "inf"], "--threshold: expected a number >= 0 and <= 31.9844"),
+        (["--threshold", "100"], "(vThMant = 64 x threshold must fit the 24-bit state), got '100'"),
+        (["--input-threshold", "-1"], "--input-threshold: expected a number >= 0"),
+        (["--steps-per-control", "0"], "--steps-per-control: expected an integer >= 1 and <= 64"),
+        (["--input-gain", "nan"], "--input-gain: expected a number > 0 and <= 2047"),
+        (["--state-target", "40"], "--state-target: expected a number > 0 and <= 32"),
         (["--out", "DIR"], "is a directory; give a file name"),
         (["--out", "FILE/x.net"], "is a file, not a directory"),
     ],
@@ -101,7 +101,11 @@ def test_export_refuses_bad_options_before_any_work(tmp_path, actor, monkeypatch
 
     monkeypatch.setattr("neuroflyer.netx.calibration.record_observations", no_calibration)
     monkeypatch.setattr("neuroflyer.models.actor.load_policy", no_calibration)
-    assert main(_export(tmp_path, *extra)) == 2
+    try:
+        code = main(_export(tmp_path, *extra))
+    except SystemExit as exc:  # refused by the option's bound (apps.bounds), in argparse
+        code = exc.code
+    assert code == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and message in err, err
     assert not (tmp_path / "a.net").exists()
