@@ -70,7 +70,8 @@ def as_floats(value, where: str, name: str, low=-math.inf, high=math.inf, sizes=
     if sizes is not None and arr.size not in sizes:
         _fail(where, name, f"{' or '.join(map(str, sizes))} numbers", value)
     if not (np.isfinite(arr).all() and (arr >= low).all() and (arr <= high).all()):
-        _fail(where, name, f"finite numbers in [{low:g}, {high:g}]", value)
+        bound = f" in [{low:g}, {high:g}]" if math.isfinite(low) or math.isfinite(high) else ""
+        _fail(where, name, f"finite numbers{bound}", value)
     return arr
 
 

@@ -224,15 +224,15 @@ class HostCodec:
                 values[k] = as_floats(v, where, k)
             elif k == "preroll":
                 values[k] = as_bool(v, where, k)
-            else:
-                kind, low, high = _BOUNDS.get(k, (int, 0, 2**62))  # ramp_steps: bounded by check()
+            elif k in _BOUNDS:
+                kind, low, high = _BOUNDS[k]
                 if kind is int:
                     values[k] = as_int(v, where, k, low, high)
                 else:
                     values[k] = as_float(v, where, k, low, high, above_low=k == "input_gain")
-        if "ramp_steps" in values:  # before anything allocates or runs an episode of it
+        if "ramp_steps" in attrs:  # bounded by K, before anything allocates or runs an episode of it
             longest = max_ramp_steps(values.get("steps_per_control", cls.steps_per_control))
-            as_int(values["ramp_steps"], where, "ramp_steps", 0, longest)
+            values["ramp_steps"] = as_int(attrs["ramp_steps"], where, "ramp_steps", 0, longest)
         return cls(**values)
 
 
