@@ -146,7 +146,7 @@ STEPS_PER_CONTROL = number(int, 1, MAX_STEPS_PER_CONTROL, "the reader's K limit"
 RAMP_STEPS = number(int, 0, max_ramp_steps(MAX_STEPS_PER_CONTROL), "an episode's Lava steps at the largest K")
 LAVA_STEPS = number(int, 1, LAVA_STEPS_MAX, "hours of lava-cpu")
 REPEATS = number(int, 1, 1000, "measurements a benchmark repeats")
-SCALE = number(float, 0, 1000, "a factor of the robot's nominal value", above_low=True)
+SCALE = number(float, 0, 1e6, "a factor of the robot's nominal value", above_low=True)
 THRESHOLD = number(float, 0, fp.VTH_MANT_MAX / 64, "vThMant = 64 x threshold must fit the 24-bit state")
 INPUT_GAIN = number(
     float, 0, MAX_INPUT_GAIN, "the 12-bit input saturates at |obs| < 1/64 above", above_low=True

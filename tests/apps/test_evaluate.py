@@ -12,7 +12,10 @@ FAST = ["--backends", "pd", "--no-progress", "--no-figures"]
 
 
 def run_eval(capsys, *args):
-    rc = main(["eval", *args])
+    try:
+        rc = main(["eval", *args])
+    except SystemExit as exc:  # refused by an option's bound (apps.bounds), in argparse
+        rc = exc.code
     err = capsys.readouterr().err.strip().splitlines()
     return rc, err
 
@@ -20,13 +23,13 @@ def run_eval(capsys, *args):
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["--seeds", "0"], "--seeds must be at least 1"),
-        (["--seeds", "-3"], "--seeds must be at least 1"),
-        (["--seed-offset", "-1"], "--seed-offset must be 0 or more"),
+        (["--seeds", "0"], "--seeds: expected an integer >= 1 and <= 100000"),
+        (["--seeds", "-3"], "--seeds: expected an integer >= 1 and <= 100000"),
+        (["--seed-offset", "-1"], "--seed-offset: expected an integer >= 0"),
         (["--tasks", "undock,dock"], "unknown task dock"),
         (["--backends", "pd,gpu"], "unknown backend gpu"),
-        (["--mass-scale", "0"], "--mass-scale must be a finite number above 0"),
-        (["--thrust-scale", "nan"], "--thrust-scale must be a finite number above 0"),
+        (["--mass-scale", "0"], "--mass-scale: expected a number > 0 and <= 1e+06"),
+        (["--thrust-scale", "nan"], "--thrust-scale: expected a number > 0 and <= 1e+06"),
         (["--backends", "pd,loihi2"], "lava-loihi"),
         (["--backends", "torch", "--policy", str(DEFAULT_NET)], "torch checkpoint"),
         (["--backends", "emulator", "--net", str(DEFAULT_POLICY)], str(DEFAULT_POLICY)),
