@@ -36,7 +36,7 @@ COMMAND_LINES = {
         "1",
     ],
     "sweep": ["sweep", "--policy", P, "--out", "{tmp}/sweep", "--seeds", "1", "--thresholds", "0.1"],
-    "bench-env": ["bench", "env", "--num-envs", "16", "--steps", "10"],
+    "bench-env": ["bench", "env", "--num-envs", "256", "--steps", "200"],
     "bench-train": ["bench", "train", "--num-envs", "16", "--iterations", "1"],
     "bench-inference": ["bench", "inference", "--lava-steps", "20", "--seconds", "0.2"],
     "bench-lava": ["bench", "lava", "--steps", "20", "--repeats", "1"],
