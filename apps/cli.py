@@ -7,10 +7,16 @@ fast and does not pull in torch or Lava.
 
 from __future__ import annotations
 
-import argparse
 import errno
 import importlib
+import signal
 import sys
+from typing import TYPE_CHECKING
+
+from neuroflyer.signals import Terminated, interrupts_recorded, received, terminate_as_interrupt
+
+if TYPE_CHECKING:
+    import argparse
 
 #: subcommand -> (module implementing it, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -38,7 +44,15 @@ _DISK_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EFBIG, errno.EIO)
 
 
 def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="neuroflyer", description=__doc__.splitlines()[0])
+    import argparse  # here, not at the top: main installs its signal handlers before anything is imported
+
+    class OneLineParser(argparse.ArgumentParser):
+        """argparse's parser, whose refusal of an argument is one line (``--help`` still shows the usage)."""
+
+        def error(self, message: str):
+            self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+    parser = OneLineParser(prog="neuroflyer", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     wanted = _requested_command(argv)
     for name, (module, help_text) in COMMANDS.items():
@@ -55,15 +69,43 @@ def _requested_command(argv: list[str] | None) -> str | None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser(argv).parse_args(argv)
-    module = importlib.import_module(COMMANDS[args.command][0])
+    # First, before any import that takes time: from here on Ctrl-C, SIGTERM and SIGHUP end the command with
+    # one line and 130 or 128 + the signal's number, whatever it is doing (building its parser included).
+    try:
+        with terminate_as_interrupt(), interrupts_recorded():
+            return _main(argv)
+    except Terminated as exc:
+        return _stopped(exc.signum)
+    except KeyboardInterrupt:
+        return _stopped(signal.SIGINT)
+    except Exception:
+        # A signal inside a C extension's import comes out as that library's ImportError (numpy's, torch's).
+        if received() is not None:
+            return _stopped(received())
+        raise
+
+
+def _stopped(signum: int) -> int:
+    if signum == signal.SIGINT:
+        print("neuroflyer: interrupted", file=sys.stderr)
+    else:
+        print(f"neuroflyer: stopped by {signal.Signals(signum).name}", file=sys.stderr)
+    return 128 + signum
+
+
+def _main(argv: list[str] | None) -> int:
+    parser = build_parser(argv)
+    if _requested_command(argv) in COMMANDS:  # the top-level help stays free of numpy
+        from neuroflyer.apps.bounds import bound_plain_numbers
+
+        bound_plain_numbers(parser)
+    args = parser.parse_args(argv)
     from neuroflyer.errors import NeuroflyerError
     from neuroflyer.folder_lock import release_all
-    from neuroflyer.signals import Terminated, terminate_as_interrupt
 
     try:
-        with terminate_as_interrupt():
-            return int(module.run(args) or 0)
+        module = importlib.import_module(COMMANDS[args.command][0])
+        return int(module.run(args) or 0)
     except NeuroflyerError as exc:
         print(f"neuroflyer {args.command}: {exc}", file=sys.stderr)
         return 2
@@ -74,12 +116,6 @@ def main(argv: list[str] | None = None) -> int:
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"neuroflyer {args.command}: cannot write {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
-    except Terminated as exc:
-        print(f"neuroflyer: stopped by {exc.name}", file=sys.stderr)
-        return 128 + exc.signum
-    except KeyboardInterrupt:
-        print("neuroflyer: interrupted", file=sys.stderr)
-        return 130
     finally:
         release_all()  # the folders this command locked (neuroflyer.folder_lock)
 

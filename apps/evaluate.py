@@ -14,6 +14,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from neuroflyer.apps import bounds
 from neuroflyer.envs.config import TASKS
 from neuroflyer.errors import NeuroflyerError
 from neuroflyer.lava_runtime import STALL_TIMEOUT_S
@@ -33,8 +34,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help=f"comma-separated, from {','.join(BACKENDS)} (default {DEFAULT_BACKENDS})",
     )
     parser.add_argument("--tasks", default="undock,random", help=f"comma-separated, from {','.join(TASKS)}")
-    parser.add_argument("--seeds", type=int, default=10, help="episodes per (backend, task) (default 10)")
-    parser.add_argument("--seed-offset", type=int, default=0, help="first episode seed (default 0)")
+    parser.add_argument(
+        "--seeds", type=bounds.EPISODES, default=10, help="episodes per (backend, task) (default 10)"
+    )
+    parser.add_argument(
+        "--seed-offset", type=bounds.FIRST_SEED, default=0, help="first episode seed (default 0)"
+    )
     parser.add_argument(
         "--policy", type=Path, default=None, help="torch checkpoint (default: the shipped one)"
     )

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 
+from neuroflyer.apps import bounds
 from neuroflyer.netx.recipe import DEFAULT, PLAIN, ConversionRecipe
 
 NO_LIMIT = "none"
@@ -15,34 +16,40 @@ NO_LIMIT = "none"
 
 
 def _thresholds(text: str) -> tuple[float, ...]:
-    try:
-        values = tuple(float(v) for v in text.split(",") if v.strip())
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from exc
-    if not values:
-        raise argparse.ArgumentTypeError(f"expected one threshold per hidden layer, got {text!r}")
-    return values
+    """One threshold per hidden layer, each within ``bounds.THRESHOLD``."""
+    return tuple(float(v) for v in bounds.numbers(bounds.THRESHOLD)(text).split(",") if v.strip())
+
+
+_thresholds.bound = bounds.THRESHOLD
 
 
 def _limit(text: str) -> float | str:
-    return NO_LIMIT if text.lower() in ("none", "off", "0") else float(text)
+    value = bounds.optional(bounds.OBS_LIMIT)(text)
+    return NO_LIMIT if value is None else value
+
+
+_limit.bound = bounds.OBS_LIMIT
 
 
 def add_recipe_args(parser: argparse.ArgumentParser) -> None:
     """One option per recipe field a user tunes; help gives ``DEFAULT``'s value."""
     d = DEFAULT
-    parser.add_argument("--threshold", type=float, help=f"hidden delta threshold (default {d.threshold})")
+    parser.add_argument(
+        "--threshold", type=bounds.THRESHOLD, help=f"hidden delta threshold (default {d.threshold})"
+    )
     parser.add_argument(
         "--input-threshold",
-        type=float,
+        type=bounds.THRESHOLD,
         help=f"input layer threshold (default {d.input_threshold}: every change is sent; --plain: --threshold)",
     )
     parser.add_argument(
-        "--steps-per-control", type=int, help=f"Lava steps per control step (default {d.steps_per_control})"
+        "--steps-per-control",
+        type=bounds.STEPS_PER_CONTROL,
+        help=f"Lava steps per control step (default {d.steps_per_control})",
     )
     parser.add_argument(
         "--input-gain",
-        type=float,
+        type=bounds.INPUT_GAIN,
         help=f"fixed input gain (default {d.input_gain:g} with the default --obs-limit, that limit's own with "
         "another, calibrated with --plain)",
     )
@@ -62,19 +69,19 @@ def add_recipe_args(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--state-target",
-        type=float,
+        type=bounds.STATE_TARGET,
         help=f"largest calibrated state (24-bit limit 32; default {d.state_target:g}, per neuron at "
         f"{d.neuron_margin} of it; --plain: {PLAIN.state_target:g})",
     )
     parser.add_argument(
         "--message-target",
-        type=float,
+        type=bounds.MESSAGE_TARGET,
         help=f"largest calibrated per-step change (16-bit limit 8; default {d.message_target}); 'inf' ignores "
         "the width (simulation only)",
     )
     parser.add_argument(
         "--calibration-seeds",
-        type=int,
+        type=bounds.EPISODES,
         help=f"random-goal episodes to record (default {d.calibration_seeds})",
     )
     g = parser.add_argument_group("precision levers (defaults chosen by closed-loop measurement)")
@@ -86,7 +93,7 @@ def add_recipe_args(parser: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--ramp-steps",
-        type=int,
+        type=bounds.RAMP_STEPS,
         help=f"start-up ramp over this many Lava steps, 0 for none (default {d.ramp_steps})",
     )
     g.add_argument(
@@ -113,7 +120,7 @@ def add_recipe_args(parser: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--dither",
-        type=float,
+        type=bounds.DITHER,
         metavar="AMP",
         help="the host's dither of the observation's rotation entries, +-AMP flipping every control step, 0 "
         "for none (default 0.0035 at vThMant 6, in proportion to the largest hidden vThMant)",

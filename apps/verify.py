@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from neuroflyer.apps import bounds
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.sigma_delta import add_argument as add_sigma_delta_argument
 
@@ -33,12 +34,17 @@ MODELLED = ("input", "dense", "flatten")
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("file", type=Path, help="netx SDNN file (.net)")
-    parser.add_argument("--steps", type=int, default=500, help="Lava time steps of a generated input (500)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the generated input sequence")
+    parser.add_argument(
+        "--steps", type=bounds.LAVA_STEPS, default=500, help="Lava time steps of a generated input (500)"
+    )
+    parser.add_argument("--seed", type=bounds.SEED, default=0, help="seed of the generated input sequence")
     parser.add_argument("--input", type=Path, default=None, help="a peer's input .npy (shape..., time)")
     parser.add_argument("--expect", type=Path, default=None, help="its expected output .npy (shape..., time)")
     parser.add_argument(
-        "--skip-layers", type=int, default=0, help="netx layers to skip, as netx's skip_layers (with --input)"
+        "--skip-layers",
+        type=bounds.LAYERS,
+        default=0,
+        help="netx layers to skip, as netx's skip_layers (with --input)",
     )
     add_sigma_delta_argument(parser)
     parser.add_argument(
@@ -54,10 +60,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def input_sequence(path: Path, steps: int, seed: int) -> tuple[np.ndarray, str]:
     """The integer inputs (steps, n_in) for ``path``, and a line saying what they are."""
-    from neuroflyer.netx.synthetic import episode_observations
     from neuroflyer.netx.validate import check_environment, load_any
 
-    net, meta = load_any(path)  # the check every backend makes
+    net, meta = load_any(path)  # the check every backend makes, before torch is imported
+    from neuroflyer.netx.synthetic import episode_observations
+
     rng = np.random.default_rng(seed)
     if meta is not None:
         check_environment(meta, path)  # the synthetic observations are the environment's
@@ -103,12 +110,12 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_generated(args: argparse.Namespace) -> int:
+    if args.steps < 1:
+        raise NetxError(f"--steps must be >= 1, got {args.steps}")
+    x, what = input_sequence(args.file, args.steps, args.seed)  # the file checked before Lava is imported
     from neuroflyer.netx.emulator import Emulator
     from neuroflyer.netx.lava_run import run_in_lava
 
-    if args.steps < 1:
-        raise NetxError(f"--steps must be >= 1, got {args.steps}")
-    x, what = input_sequence(args.file, args.steps, args.seed)
     emulated = Emulator.from_file(args.file, sigma_delta=args.sigma_delta).run(x)
     lava = run_in_lava(args.file, x, sigma_delta=args.sigma_delta)
     diff = _largest(emulated, lava.outputs)
