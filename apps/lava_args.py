@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import os
 
+from neuroflyer.apps import bounds
 from neuroflyer.errors import NeuroflyerError
 
 BOARD_VARIABLES = {"partition": "PARTITION", "board": "BOARD", "host": "NXSDKHOST"}
@@ -46,11 +47,13 @@ def add_board_args(parser: argparse.ArgumentParser, power: bool = False) -> None
     g.add_argument(
         "--loihi-host", default=None, help="board host over Ethernet, no SLURM (default $NXSDKHOST)"
     )
-    g.add_argument("--loihi-chips", type=int, default=None, help="chips on the board (default: 8 on kp)")
+    g.add_argument(
+        "--loihi-chips", type=bounds.CHIPS, default=None, help="chips on the board (default: 8 on kp)"
+    )
     if power:
         g.add_argument(
             "--loihi-power-steps",
-            type=int,
+            type=bounds.number(int, 0, bounds.LAVA_STEPS_MAX, "hours of power measurement"),
             default=Loihi2Options().power_steps,
             help="Lava steps of each power pass (default 10000; 0: none)",
         )
@@ -71,7 +74,7 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--stall-timeout",
-        type=float,
+        type=bounds.SECONDS,
         default=STALL_TIMEOUT_S,
         metavar="S",
         help=f"end a Lava run when no step completes for S seconds (default {STALL_TIMEOUT_S:g}; 0: never)",

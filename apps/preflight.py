@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from neuroflyer.apps import bounds
 from neuroflyer.apps.lava_args import add_board_args, add_run_args, board_from_args, stall_s
 
 PEER_FILES = ("network.net", "act0.npy", "output.npy")
@@ -38,11 +39,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--backend", choices=("loihi2", "lava-cpu"), default="loihi2")
     parser.add_argument("--peer", type=Path, default=None, help="lava-dl's PilotNet SDNN test data (stage 1)")
     parser.add_argument("--net", type=Path, default=None, help="netx file of stages 2-4 (default: shipped)")
-    parser.add_argument("--steps", type=int, default=60, help="control steps of stages 2 and 3 (default 60)")
     parser.add_argument(
-        "--power-steps", type=int, default=2000, help="Lava steps of stage 4's passes (default 2000)"
+        "--steps", type=bounds.CONTROL_STEPS, default=60, help="control steps of stages 2 and 3 (default 60)"
     )
-    parser.add_argument("--seed", type=int, default=0, help="episode seed")
+    parser.add_argument(
+        "--power-steps",
+        type=bounds.LAVA_STEPS,
+        default=2000,
+        help="Lava steps of stage 4's passes (default 2000)",
+    )
+    parser.add_argument("--seed", type=bounds.SEED, default=0, help="episode seed")
     add_run_args(parser)
     add_board_args(parser)
 

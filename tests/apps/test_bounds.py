@@ -11,6 +11,7 @@ import pytest
 
 from neuroflyer.apps import bounds
 from neuroflyer.apps.cli import COMMANDS, build_parser
+from neuroflyer.apps.precision_args import NO_LIMIT
 
 ABSURD = ("0", "-1", "nan", "inf", "1e20", "many")
 REQUIRED = {"export": ["--policy", "p.pt", "--out", "o.net"], "verify": ["f.net"]}
@@ -75,7 +76,7 @@ def test_absurd_values_are_refused_in_one_line_or_parse_within_the_bound(value, 
         accepted.append(action.option_strings[0])
         items = parsed if isinstance(parsed, tuple) else [parsed]
         for item in items:
-            if item is None:  # an "off" value (--obs-limit 0)
+            if item is None or item == NO_LIMIT:  # an "off" value (--obs-limit 0)
                 continue
             number = float(item) if not isinstance(item, str) else float(item.split(",")[0])
             assert bound.low <= number <= bound.high and not math.isnan(number), (action.option_strings, item)
