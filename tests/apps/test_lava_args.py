@@ -47,5 +47,5 @@ def test_options_then_variables(parse, monkeypatch):
     monkeypatch.setenv("LOIHI_GEN", "N9Z9")
     with pytest.raises(BoardNotSelected, match=r"\$LOIHI_GEN=N9Z9 is no Loihi 2 generation"):
         board_from_args(parse([]), ["loihi2"])
-    with pytest.raises(BoardNotSelected, match="--loihi-chips must be at least 1"):
-        board_from_args(parse(["--partition", "kp", "--loihi-chips", "0"]), ["loihi2"])
+    with pytest.raises(SystemExit):  # refused by the option's bound (apps.bounds.CHIPS) before any board
+        parse(["--partition", "kp", "--loihi-chips", "0"])

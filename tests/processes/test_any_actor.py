@@ -59,15 +59,15 @@ def test_the_shape_comes_from_the_actor_and_no_astrobee_dither(converted):
         load_actor(path)  # it runs anywhere but in the Astrobee environment
 
 
-def lava_actions(path, obs: np.ndarray, host_delta: bool) -> np.ndarray:
+def lava_actions(path, obs: np.ndarray, input_path: str) -> np.ndarray:
     """Actions of the policy's Lava processes (Quantize -> netx -> Dequantize) on ``obs`` (one row per control
     step), each read at its control step's last Lava step."""
-    policy = SdnnPolicy.load(path)
+    policy = SdnnPolicy.load(path, input_path=input_path)
     codec = policy.codec
     per_step = np.repeat(obs, codec.steps_per_control, axis=0)
     per_step = np.concatenate([np.repeat(obs[:1], codec.preroll_steps, axis=0), per_step])
     steps = len(per_step)
-    chain = policy.lava_processes(host_delta=host_delta)
+    chain = policy.lava_processes()
     try:
         src = source.RingBuffer(data=per_step.T.copy())
         out = sink.RingBuffer(shape=(policy.action_dim,), buffer=steps)
