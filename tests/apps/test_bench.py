@@ -66,3 +66,16 @@ def test_benches_leave_torch_threads_as_they_found_them(capsys):
     before = torch.get_num_threads()
     assert main(["bench", "train", "--num-envs", "32", "--iterations", "1", "--torch-threads", "1"]) == 0
     assert torch.get_num_threads() == before
+
+
+def test_publish_keeps_one_section_per_benchmark_in_their_order(tmp_path):
+    from neuroflyer.apps.bench import publish_section
+
+    page = tmp_path / "benchmarks.md"
+    publish_section(page, "lava", "bench lava", "2.0 ms per Lava step")
+    publish_section(page, "env", "bench env", "ratio 0.78")
+    publish_section(page, "lava", "bench lava --steps 50", "1.9 ms per Lava step")
+    text = page.read_text()
+    assert text.count("## bench lava") == 1 and "1.9 ms per Lava step" in text and "2.0 ms" not in text
+    assert text.index("## bench env") < text.index("## bench lava")  # BENCHES order, not publication order
+    assert "`neuroflyer bench lava --steps 50`" in text
