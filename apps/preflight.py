@@ -161,7 +161,7 @@ def stage_timing(args, options) -> str:
     from neuroflyer.processes.closed_loop import fly_lava_episodes
 
     meta = load_actor(args.net)[1]
-    length = max(-(-args.power_steps // meta.steps_per_control), 1)
+    length = max(-(-args.power_steps // meta.codec.steps_per_control), 1)
     cfg, _, _ = _emulator_flight(args, 1)
     cfg = dataclasses.replace(cfg, episode_length=length)
     t0 = time.perf_counter()
