@@ -104,6 +104,10 @@ class SdnnPolicy:
             raise NetxError(
                 f"{self.path}: act takes ({self.obs_dim},) or (B, {self.obs_dim}), got {obs.shape}"
             )
+        if not np.isfinite(batch).all():  # the Lava quantize process refuses these too
+            raise NetxError(
+                f"{self.path}: act takes finite observations, got {batch[~np.isfinite(batch)][:3]}"
+            )
         action = self._controller_for(len(batch))(batch)
         self._stepped = True
         return action[0] if single else action

@@ -48,6 +48,8 @@ def test_bad_input_is_one_clear_error(tmp_path):
     policy = nf.SdnnPolicy.load()
     with pytest.raises(NetxError, match=r"act takes \(12,\)"):
         policy.act(np.zeros(5))
+    with pytest.raises(NetxError, match="finite observations"):
+        policy.act(np.full(12, np.nan))
     with pytest.raises(NetxError, match="does not exist"):
         nf.SdnnPolicy.load(tmp_path / "missing.net")
     with pytest.raises(EnvError, match="task"):
