@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     with contextlib.redirect_stdout(_Tee(sys.stdout, printed)):
         status = bench.run(args)
     if status == 0:
-        publish_section(args.publish, args.bench, " ".join(sys.argv[1:]), printed.getvalue())
+        publish_section(args.publish, args.bench, " ".join(args.argv), printed.getvalue())
     return status
 
 

@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from neuroflyer.apps import bounds
-from neuroflyer.apps.lava_args import add_board_args, add_run_args, board_from_args, stall_s
+from neuroflyer.apps.lava_args import add_backend_arg, add_board_args, add_run_args, board_from_args, stall_s
 from neuroflyer.envs.config import TASKS
 from neuroflyer.netx.sigma_delta import add_argument as add_sigma_delta_argument
 
@@ -30,12 +30,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--repeats", type=bounds.REPEATS, default=3, help="Lava episodes; the best is reported"
     )
-    parser.add_argument(
-        "--backend",
-        choices=("lava-cpu", "loihi2"),
-        default="lava-cpu",
-        help="Lava backend (default lava-cpu)",
-    )
+    add_backend_arg(parser, "Lava backend (default lava-cpu)")
     add_sigma_delta_argument(parser)
     add_run_args(parser)
     add_board_args(parser)

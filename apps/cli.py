@@ -100,6 +100,7 @@ def _main(argv: list[str] | None) -> int:
 
         bound_plain_numbers(parser)
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # the command line as given, for records
     from neuroflyer.errors import NeuroflyerError
     from neuroflyer.folder_lock import release_all
 

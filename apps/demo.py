@@ -30,14 +30,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     from neuroflyer.paths import add_package_data_flag
 
     add_package_data_flag(parser)
-    parser.add_argument(
-        "--backend",
-        choices=("lava-cpu", "loihi2"),
-        default="lava-cpu",
-        help="the SDNN's backend (default lava-cpu)",
-    )
-    from neuroflyer.apps.lava_args import add_board_args
+    from neuroflyer.apps.lava_args import add_backend_arg, add_board_args
 
+    add_backend_arg(parser, "the SDNN's backend (default lava-cpu)")
     add_board_args(parser, power=True)
 
 

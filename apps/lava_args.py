@@ -28,6 +28,13 @@ class BoardNotSelected(NeuroflyerError, ValueError):
     """A loihi2 run without a board; the message names the options and variables that select one."""
 
 
+def add_backend_arg(parser: argparse.ArgumentParser, help_text: str, default: str = "lava-cpu") -> None:
+    """``--backend``, one of the Lava backends (``netx.run_config.LAVA_BACKENDS``)."""
+    from neuroflyer.netx.run_config import LAVA_BACKENDS
+
+    parser.add_argument("--backend", choices=LAVA_BACKENDS, default=default, help=help_text)
+
+
 def add_board_args(parser: argparse.ArgumentParser, power: bool = False) -> None:
     """``--loihi-gen``, ``--partition``, ``--board``, ``--loihi-host`` and ``--loihi-chips`` (and, with ``power``,
     ``--loihi-power-steps``) in one group."""

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from neuroflyer.apps import bounds
-from neuroflyer.apps.lava_args import add_board_args, add_run_args, board_from_args, stall_s
+from neuroflyer.apps.lava_args import add_backend_arg, add_board_args, add_run_args, board_from_args, stall_s
 
 PEER_FILES = ("network.net", "act0.npy", "output.npy")
 """lava-dl's ``tests/lava/lib/dl/netx/gts/pilotnet_sdnn`` files stage 1 reads."""
@@ -36,7 +36,7 @@ class StageFailed(Exception):
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--backend", choices=("loihi2", "lava-cpu"), default="loihi2")
+    add_backend_arg(parser, "the backend under test (default loihi2)", default="loihi2")
     parser.add_argument("--peer", type=Path, default=None, help="lava-dl's PilotNet SDNN test data (stage 1)")
     parser.add_argument("--net", type=Path, default=None, help="netx file of stages 2-4 (default: shipped)")
     parser.add_argument(

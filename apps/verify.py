@@ -47,13 +47,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="netx layers to skip, as netx's skip_layers (with --input)",
     )
     add_sigma_delta_argument(parser)
-    parser.add_argument(
-        "--backend",
-        choices=("lava-cpu", "loihi2"),
-        default="lava-cpu",
-        help="where netx runs (loihi2: a peer's --input with --skip-layers 1, as lava-dl's hardware test)",
+    from neuroflyer.apps.lava_args import add_backend_arg, add_board_args
+
+    add_backend_arg(
+        parser, "where netx runs (loihi2: a peer's --input with --skip-layers 1, as lava-dl's hardware test)"
     )
-    from neuroflyer.apps.lava_args import add_board_args
 
     add_board_args(parser)
 
