@@ -27,6 +27,17 @@ messages are unbounded int32. It agrees with ``host`` while no input message exc
 INPUT_PATHS = (HOST_INPUT, NETX_INPUT)
 """Where the observation's Delta encoding runs (``--input-path``)."""
 
+ONE_PROCESS = "one-process"
+"""The CPU default: the SDNN process (``neuroflyer.processes.sdnn``) runs the whole network in one OS process,
+its fixed-point ``PyLoihiProcessModel`` stepping the bit-exact emulator (``neuroflyer.netx.emulator``)."""
+NETX_MODELS = "netx"
+"""The reference: the SDNN process expands into lava-dl's ``netx.hdf5.Network``, whose blocks run lava's own
+fixed-point CPU models, one OS process per Dense and per neuron layer; what Loihi 2 always runs (on its cores)."""
+SDNN_MODELS = (ONE_PROCESS, NETX_MODELS)
+"""The SDNN process's models one can choose (``--sdnn-model``)."""
+DEFAULT_SDNN_MODEL = ONE_PROCESS
+"""What ``lava-cpu`` runs unless told otherwise."""
+
 LOIHI_MISSING = (
     "the loihi2 backend needs lava-loihi (Intel's Lava extension for Loihi 2: its compiler, the embedded I/O "
     "adapters lava.proc.embedded_io and the profilers lava.utils.loihi2_profiler), which is not installed here. "
@@ -74,13 +85,40 @@ def check_input_path(backend: str, input_path: str) -> str:
     return input_path
 
 
-def sim_config(sigma_delta: str = DEFAULT_MODEL, extra: dict | None = None):
-    """``Loihi2SimCfg`` on the fixed-point CPU models, with the SigmaDelta model chosen by name.
+def check_sdnn_model(backend: str, sdnn_model: str) -> str:
+    """``sdnn_model`` if ``backend`` can run it (``NetxError`` in one line otherwise): Loihi 2 runs netx's blocks."""
+    from neuroflyer.netx.errors import NetxError
+
+    if sdnn_model not in SDNN_MODELS:
+        raise NetxError(f"unknown SDNN model {sdnn_model!r}; choose one of {', '.join(SDNN_MODELS)}")
+    if backend == "loihi2" and sdnn_model != NETX_MODELS:
+        raise NetxError(
+            f"--sdnn-model {sdnn_model} is a CPU model; on Loihi 2 the SDNN expands into netx's blocks ('netx')"
+        )
+    return sdnn_model
+
+
+def default_sdnn_model(backend: str) -> str:
+    """The SDNN model ``backend`` runs unless told otherwise: ``one-process`` on the CPU, ``netx`` on Loihi 2."""
+    return NETX_MODELS if backend == "loihi2" else DEFAULT_SDNN_MODEL
+
+
+def sim_config(
+    sigma_delta: str = DEFAULT_MODEL, extra: dict | None = None, sdnn_model: str = DEFAULT_SDNN_MODEL
+):
+    """``Loihi2SimCfg`` on the fixed-point CPU models, with the SigmaDelta and SDNN models chosen by name.
+
+    Lava 0.10.0's ``select`` takes, for a process with several models, the ``SubProcessModel`` when
+    ``select_sub_proc_model`` is set and it has exactly one, else the first ``PyProcessModel`` with the
+    ``select_tag``. The SDNN process has one of each (``neuroflyer.processes.sdnn.models``); every other process
+    here has either one model or no ``SubProcessModel``, so the flag decides the SDNN's model and nothing else.
 
     Args:
         sigma_delta: ``chip`` keeps lava 0.10.0's stock ``PySigmaDeltaModelFixed``; ``corrected`` selects
             ``PySigmaDeltaModelFixedCorrected`` (lava PR #875, merged after 0.10.0) for ``SigmaDelta``.
         extra: more ``{Process class: ProcessModel class}`` exceptions (ring buffers, injectors, ...).
+        sdnn_model: ``one-process`` (the emulator in one ``PyLoihiProcessModel``) or ``netx`` (the expansion into
+            netx's blocks and lava's CPU models, the reference); ``SDNN_MODELS``.
     """
     from lava.magma.core.run_configs import Loihi2SimCfg
     from lava.proc.sdn.process import SigmaDelta
@@ -91,7 +129,11 @@ def sim_config(sigma_delta: str = DEFAULT_MODEL, extra: dict | None = None):
 
         exceptions[SigmaDelta] = PySigmaDeltaModelFixedCorrected
     exceptions.update(extra or {})
-    return Loihi2SimCfg(select_tag="fixed_pt", exception_proc_model_map=exceptions)
+    return Loihi2SimCfg(
+        select_tag="fixed_pt",
+        select_sub_proc_model=check_sdnn_model("lava-cpu", sdnn_model) == NETX_MODELS,
+        exception_proc_model_map=exceptions,
+    )
 
 
 @dataclass
@@ -116,6 +158,9 @@ class Loihi2Profilers:
 
 def loihi2_config(num_steps: int):
     """``Loihi2HwCfg``, with lava-loihi's power and execution-time profilers unless this is a timing pass.
+
+    ``select_sub_proc_model`` is set, so the SDNN process expands into netx's blocks (``sim_config`` says how
+    lava 0.10.0 selects), which lava-loihi maps onto neurocores; its one-process CPU model never runs there.
 
     The options (board, chips) and whether to profile come from ``neuroflyer.netx.loihi2``'s session
     (default: profilers on). Written against lava-loihi's documented interface (the lava-dl netx hardware

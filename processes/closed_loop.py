@@ -13,7 +13,10 @@ the host (16-bit messages, the remainder carried; ``netx.run_config.HOST_INPUT``
 block, so ``lava-cpu``, ``loihi2`` and the emulator take one input path. ``input_path="netx"`` keeps the
 in-graph Delta neuron of netx's Input block on the CPU (unbounded int32 messages) as a named alternative.
 
-The SDNN is the netx file loaded by lava-dl's ``netx.hdf5.Network``. Timing is the environment process's
+The SDNN is one process, ``neuroflyer.processes.sdnn.process.Sdnn``, built from the netx file: on the CPU by
+default its one-process model runs the whole network (``--sdnn-model one-process``), else it expands into
+lava-dl's ``netx.hdf5.Network`` (``netx``, the reference, and always on Loihi 2;
+``neuroflyer.netx.run_config.SDNN_MODELS``). Timing is the environment process's
 (``neuroflyer.processes.mujoco_env.process.MujocoEnv``): K = ``steps_per_control`` Lava steps per control step
 with the observation held, the last step's output applied, the network's state kept across control steps; the
 emulator's ``act`` follows the same contract, which is why the two closed loops agree bit for bit.
@@ -40,6 +43,8 @@ from neuroflyer.netx.network import load_network
 from neuroflyer.netx.run_config import (
     HOST_INPUT,
     check_input_path,
+    check_sdnn_model,
+    default_sdnn_model,
     loihi2_config,
     require_backend,
     sim_config,
@@ -58,7 +63,7 @@ class LavaGraph:
     quantize: object
     """``Quantize``."""
     net: object
-    """lava-dl ``netx.hdf5.Network``."""
+    """``Sdnn`` (``neuroflyer.processes.sdnn``)."""
     dequantize: object
     """``Dequantize``."""
     meta: SdnnMetadata
@@ -106,6 +111,7 @@ def build_graph(
     input_path: str = HOST_INPUT,
     record_path: str | None = None,
     progress_path: str | None = None,
+    sigma_delta: str = DEFAULT_MODEL,
 ) -> LavaGraph:
     """Build and connect the closed-loop graph (nothing is compiled or started).
 
@@ -120,6 +126,7 @@ def build_graph(
             block's Delta neuron (``netx.run_config.INPUT_PATHS``).
         record_path: passed to ``MujocoEnv`` (the per-step record that survives a failure).
         progress_path: passed to ``MujocoEnv`` (the Lava step it completed last, for the runner's watchdog).
+        sigma_delta: the SigmaDelta model of the SDNN's one-process model (``connect_sdnn``).
     """
     require_backend(backend)
     check_input_path(backend, input_path)
@@ -137,7 +144,7 @@ def build_graph(
         progress_path=progress_path,
         preroll_steps=preroll,
     )
-    sdnn = connect_sdnn(path, codec, backend=backend, input_path=input_path)
+    sdnn = connect_sdnn(path, codec, backend=backend, input_path=input_path, sigma_delta=sigma_delta)
     env.obs_out.connect(sdnn.quantize.inp)
     sdnn.dequantize.out.connect(env.act_in)
     return LavaGraph(env, sdnn.quantize, sdnn.net, sdnn.dequantize, meta, k, sdnn.adapters, preroll)
@@ -145,29 +152,38 @@ def build_graph(
 
 @dataclass
 class SdnnChain:
-    """Quantize -> the netx network -> Dequantize, connected; ``quantize.inp`` and ``dequantize.out`` are free."""
+    """Quantize -> the SDNN process -> Dequantize, connected; ``quantize.inp`` and ``dequantize.out`` are free."""
 
     quantize: object
     """``Quantize``: float observations in (``inp``)."""
     net: object
-    """lava-dl ``netx.hdf5.Network``."""
+    """``Sdnn`` (``neuroflyer.processes.sdnn``): its model is the run configuration's choice."""
     dequantize: object
     """``Dequantize``: float actions out (``out``)."""
     adapters: list = field(default_factory=list)
     """Embedded I/O adapters between host and chip (loihi2 only)."""
 
 
-def connect_sdnn(path: Path, codec, *, backend: str = "lava-cpu", input_path: str = HOST_INPUT) -> SdnnChain:
+def connect_sdnn(
+    path: Path,
+    codec,
+    *,
+    backend: str = "lava-cpu",
+    input_path: str = HOST_INPUT,
+    sigma_delta: str = DEFAULT_MODEL,
+) -> SdnnChain:
     """Build the SDNN's three processes from a checked netx file and its host codec, and connect them.
 
     ``input_path`` ``host`` (the chip's graph, the default) runs the Input layer's Delta encoding in the
     quantize process, with 16-bit messages, and skips netx's Input block; ``netx`` (CPU only) feeds the
     quantized observation into the Input block. On Loihi 2 the embedded I/O adapters sit between host and chip,
-    and the output's unsigned 24-bit words are sign-extended by the dequantize process.
+    and the output's unsigned 24-bit words are sign-extended by the dequantize process. ``sigma_delta`` is the
+    SigmaDelta model of the SDNN's one-process model (``Sdnn``); which of its models runs is the run
+    configuration's choice (``netx.run_config.sim_config``'s ``sdnn_model``, ``loihi2_config``).
     """
-    from neuroflyer.compat import lava_dl
     from neuroflyer.processes.dequantize.process import Dequantize
     from neuroflyer.processes.quantize.process import Quantize
+    from neuroflyer.processes.sdnn.process import Sdnn
 
     on_chip = backend == "loihi2"
     host_delta = check_input_path(backend, input_path) == HOST_INPUT
@@ -176,8 +192,8 @@ def connect_sdnn(path: Path, codec, *, backend: str = "lava-cpu", input_path: st
         codec=codec, shape=(network.n_in,), delta_encode=host_delta, vth=network.layers[0].vth
     )
     dequantize = Dequantize(codec=codec, sign_extend=on_chip)
-    # skip_layers=1 drops the Input block; netx then gives the first Dense 16-bit graded input messages.
-    net = lava_dl.import_netx().hdf5.Network(net_config=str(path), skip_layers=1 if host_delta else 0)
+    # skip_layers=1 drops the Input block; the first Dense then takes the host's 16-bit graded messages.
+    net = Sdnn(net_config=path, skip_layers=1 if host_delta else 0, sigma_delta=sigma_delta)
     adapters = []
     if on_chip:
         from lava.proc.embedded_io import spike
@@ -190,7 +206,7 @@ def connect_sdnn(path: Path, codec, *, backend: str = "lava-cpu", input_path: st
         from_chip.out.connect(dequantize.inp)
         adapters = [to_chip, from_chip]
     else:
-        quantize.out.connect(net.inp if host_delta else lava_dl.delta_input(net))
+        quantize.out.connect(net.inp)
         net.out.connect(dequantize.inp)
     return SdnnChain(quantize, net, dequantize, adapters)
 
@@ -205,6 +221,7 @@ def fly_lava_episodes(
     input_path: str = HOST_INPUT,
     sigma_delta: str = DEFAULT_MODEL,
     stall_s: float | None = STALL_TIMEOUT_S,
+    sdnn_model: str | None = None,
 ) -> list[Episode]:
     """Fly one episode per seed in Lava, ``env_cfg.episode_length`` control steps each, a fresh network each.
 
@@ -220,17 +237,20 @@ def fly_lava_episodes(
     so ``loihi2`` refuses ``corrected``. ``input_path`` is
     ``build_graph``'s (``host``, the chip's graph, by default); the episodes' ``timing`` records it.
     ``stall_s`` bounds the time without a completed Lava step (``neuroflyer.lava_runtime``'s watchdog).
+    ``sdnn_model`` is the SDNN process's model (``netx.run_config.SDNN_MODELS``; None: ``one-process`` on
+    ``lava-cpu``, ``netx`` on ``loihi2``, the only one there); the episodes' ``timing`` records it.
 
     Raises:
         ValueError / BackendUnavailable: unknown backend, or loihi2 without lava-loihi (before anything builds).
-        NetxError: the netx file is unusable (``neuroflyer.netx.validate``), an unknown SigmaDelta model or
-            input path.
+        NetxError: the netx file is unusable (``neuroflyer.netx.validate``), an unknown SigmaDelta model, SDNN
+            model or input path, or a CPU-only one on ``loihi2``.
         LavaRunError: a model process failed or stalled (``LavaStalled``); ``.episodes`` holds what was flown.
         LavaInterrupted: the run was interrupted; ``.episodes`` holds what was flown.
     """
     require_backend(backend)
     check_model(sigma_delta)
     check_input_path(backend, input_path)
+    sdnn_model = check_sdnn_model(backend, sdnn_model or default_sdnn_model(backend))
     if backend == "loihi2" and sigma_delta != CHIP:
         raise NetxError(
             f"--sigma-delta {sigma_delta} is a CPU model; Loihi 2 runs its own arithmetic (give 'chip' or nothing)"
@@ -240,7 +260,15 @@ def fly_lava_episodes(
     for seed in seeds:
         try:
             episode = fly_lava_episode(
-                backend, path, env_cfg, int(seed), steps_per_control, input_path, sigma_delta, stall_s
+                backend,
+                path,
+                env_cfg,
+                int(seed),
+                steps_per_control,
+                input_path,
+                sigma_delta,
+                stall_s,
+                sdnn_model,
             )
         except (LavaRunError, LavaInterrupted) as exc:
             exc.episodes = [*episodes, *([exc.partial] if exc.partial is not None else [])]
@@ -264,8 +292,10 @@ def fly_lava_episode(
     input_path: str = HOST_INPUT,
     sigma_delta: str = DEFAULT_MODEL,
     stall_s: float | None = STALL_TIMEOUT_S,
+    sdnn_model: str | None = None,
 ) -> Episode:
     """One episode of ``fly_lava_episodes``."""
+    sdnn_model = check_sdnn_model(backend, sdnn_model or default_sdnn_model(backend))
     # Named after this process: a run killed by SIGKILL leaves it behind, and the next run removes it.
     with run_tempdir("neuroflyer-lava-") as tmp:
         record_path = str(tmp / "record.npy")
@@ -281,12 +311,13 @@ def fly_lava_episode(
             input_path=input_path,
             record_path=record_path,
             progress_path=progress_path,
+            sigma_delta=sigma_delta,
         )
         profilers = None
         if backend == "loihi2":
             run_cfg, profilers = loihi2_config(graph.num_steps)
         else:
-            run_cfg = sim_config(sigma_delta)
+            run_cfg = sim_config(sigma_delta, sdnn_model=sdnn_model)
 
         def read() -> Episode:
             return read_record(record_path, env_cfg.task.name, seed, env_cfg.control_dt)
@@ -319,6 +350,7 @@ def fly_lava_episode(
         **timing,
         "sigma_delta_model": sigma_delta,
         "input_path": input_path,
+        "sdnn_model": sdnn_model,
         "steps_per_control": graph.steps_per_control,
         **(profilers.summary() if profilers is not None else {}),
     }

@@ -3,6 +3,10 @@
 - ``delta_input``: netx leaves the Input block's own ``inp`` port unconnected ("the input must be handled
   through neuron's bias"), so an observation reaches the in-graph Delta encoder only through the block's
   neuron, ``net.in_layer.neuron.a_in``. With ``skip_layers=1`` (host Delta, as on the chip) ``net.inp`` works.
+- ``leaf_processes``: netx's block models register no sub-processes; a top-level ``Network`` works because the
+  compiler's traversal of the connections finds its Dense and neuron processes before any model is chosen.
+  A ``Network`` built inside a ``SubProcessModel`` (``neuroflyer.processes.sdnn``) is not traversed, so that
+  model registers the blocks' own processes (``neuron``, ``synapse``, ... of each of ``net.layers``) itself.
 - ``close``: ``Network`` never closes the HDF5 file it reads; left open, the file cannot be rewritten in-process.
 - ``import_netx``: importing lava-dl prints two lines that mean nothing to a user of this project (torch's
   "No CUDA runtime is found" and slayer's missing Prophesee toolbox). Only those are dropped; anything else
@@ -60,6 +64,18 @@ def _quiet(line: str) -> bool:
 def delta_input(net):
     """The port an in-graph Delta (Input block) network takes its ``x * 2**6`` integers on."""
     return net.in_layer.neuron.a_in
+
+
+def leaf_processes(net) -> dict:
+    """``{name: process}``: the processes netx's blocks hold (their neuron and synapses), block by block."""
+    from lava.magma.core.process.process import AbstractProcess
+
+    found = {}
+    for i, block in enumerate(net.layers):
+        for name, value in vars(block).items():
+            if isinstance(value, AbstractProcess) and value is not net:  # ``process``: the block's parent
+                found[f"block{i}_{name}"] = value
+    return found
 
 
 def close(net) -> None:

@@ -1,0 +1,61 @@
+"""The SDNN process's two models: the whole network in one CPU process, and netx's blocks (the chip's)."""
+
+from __future__ import annotations
+
+import numpy as np
+from lava.magma.core.decorator import implements, requires, tag
+from lava.magma.core.model.py.model import PyLoihiProcessModel
+from lava.magma.core.model.py.ports import PyInPort, PyOutPort
+from lava.magma.core.model.py.type import LavaPyType
+from lava.magma.core.model.sub.model import AbstractSubProcessModel
+from lava.magma.core.resources import CPU
+from lava.magma.core.sync.protocols.loihi_protocol import LoihiProtocol
+
+from neuroflyer.processes.sdnn.process import Sdnn
+
+
+@implements(proc=Sdnn, protocol=LoihiProtocol)
+@requires(CPU)
+@tag("fixed_pt")
+class PySdnnModel(PyLoihiProcessModel):
+    """Every block of the network in this one OS process: each Lava step is one ``Emulator.step`` (batch 1),
+    the bit-exact arithmetic of lava 0.10.0's ``fixed_pt`` models of netx's blocks. Activity and limit counts
+    are off here; the closed loop replays them (``netx.emulator_controller.replay_counts``)."""
+
+    inp: PyInPort = LavaPyType(PyInPort.VEC_DENSE, np.int32, precision=24)
+    out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, np.int32, precision=24)
+
+    def __init__(self, proc_params) -> None:
+        super().__init__(proc_params)
+        from neuroflyer.netx.emulator import Emulator
+        from neuroflyer.netx.network import load_network
+
+        net = load_network(proc_params["net_config"], first_layer=proc_params["skip_layers"])
+        self.emulator = Emulator(
+            net, batch=1, sigma_delta=proc_params["sigma_delta"], counting=False, check_limits=False
+        )
+
+    def run_spk(self) -> None:
+        self.out.send(self.emulator.step(self.inp.recv()[None])[0])
+
+
+@implements(proc=Sdnn, protocol=LoihiProtocol)
+class SdnnNetxModel(AbstractSubProcessModel):
+    """lava-dl's ``netx.hdf5.Network(net_config, skip_layers)``: one Dense and one neuron process per layer,
+    which lava's CPU models run under ``Loihi2SimCfg`` and lava-loihi maps onto neurocores under ``Loihi2HwCfg``.
+    ``inp`` feeds ``net.inp`` (the first Dense) or, with the Input block kept, that block's Delta neuron (netx
+    leaves the block's own port unconnected; ``neuroflyer.compat.lava_dl.delta_input``). The blocks' Dense and
+    neuron processes are this model's sub-processes (``neuroflyer.compat.lava_dl.leaf_processes``)."""
+
+    def __init__(self, proc: Sdnn) -> None:
+        from neuroflyer.compat import lava_dl
+        from neuroflyer.netx.network import has_delta_input
+
+        path, skip = proc.proc_params["net_config"], proc.proc_params["skip_layers"]
+        self.net = lava_dl.import_netx().hdf5.Network(net_config=path, skip_layers=skip)
+        proc.inp.connect(
+            lava_dl.delta_input(self.net) if skip == 0 and has_delta_input(path) else self.net.inp
+        )
+        self.net.out.connect(proc.out)
+        for name, leaf in lava_dl.leaf_processes(self.net).items():
+            setattr(self, name, leaf)  # the compiler finds sub-processes among the model's attributes
