@@ -16,7 +16,7 @@ BENCHES = {
     "env": "vectorised environment vs raw mujoco.rollout",
     "train": "PPO collection and update throughput",
     "inference": "emulator vs Lava vs torch per inference",
-    "lava": "wall time per Lava step of the closed-loop graph",
+    "lava": "wall time per Lava step of the closed-loop graph, one-process SDNN vs netx blocks vs Lava floor",
 }
 
 

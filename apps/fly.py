@@ -18,9 +18,16 @@ from neuroflyer.apps.condition_flags import (
     check_steps_per_control,
     conditions_from_args,
 )
-from neuroflyer.apps.lava_args import add_board_args, add_run_args, board_from_args, stall_s
+from neuroflyer.apps.lava_args import (
+    add_board_args,
+    add_run_args,
+    add_sdnn_model_arg,
+    board_from_args,
+    sdnn_model,
+    stall_s,
+)
 from neuroflyer.envs.config import TASKS
-from neuroflyer.processes.backends import BACKENDS
+from neuroflyer.processes.backends import BACKENDS, LAVA_BACKENDS
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -42,6 +49,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     add_steps_per_control_arg(parser)
     add_condition_args(parser)
     add_run_args(parser)
+    add_sdnn_model_arg(parser)
     add_board_args(parser)
 
 
@@ -55,6 +63,10 @@ def run(args: argparse.Namespace) -> int:
     # Before anything else: a loihi2 run without lava-loihi or without a board is refused here.
     args.loihi2 = board_from_args(args, [args.backend])
     args.stall_s = stall_s(args)
+    if args.backend in LAVA_BACKENDS:
+        args.sdnn = sdnn_model(args, args.backend)
+    elif args.sdnn_model is not None:
+        raise NeuroflyerError(f"--sdnn-model chooses a Lava backend's SDNN model; {args.backend} has none")
     if args.policy is not None:
         check_input_file(args.policy, "--policy")
     if args.json is not None:
@@ -90,11 +102,12 @@ def _policy_file(args: argparse.Namespace) -> Path | None:
 
 def _fly(args: argparse.Namespace, env_cfg):
     from neuroflyer.netx.loihi2 import apply_host, loihi2_session
-    from neuroflyer.processes.backends import LAVA_BACKENDS, fly_episodes
+    from neuroflyer.processes.backends import fly_episodes
 
     lava = {"input_path": args.input_path} if args.backend in ("emulator", *LAVA_BACKENDS) else {}
     if args.backend in LAVA_BACKENDS:
         lava["stall_s"] = args.stall_s
+        lava["sdnn_model"] = args.sdnn
     if args.backend == "loihi2":
         apply_host(args.loihi2)
     # One episode is a timing pass: no profiler (eval's power pass attaches them).
@@ -118,7 +131,8 @@ def _print(args: argparse.Namespace, episode, wall: float) -> None:
     if timing:
         print(
             f"Lava: {timing['ms_per_lava_step']:.3f} ms per Lava step x {timing['steps_per_control']} steps per "
-            f"control step; compile {timing['compile_s']:.2f} s, start-up {timing['startup_s']:.2f} s"
+            f"control step (SDNN model {timing['sdnn_model']}); compile {timing['compile_s']:.2f} s, start-up "
+            f"{timing['startup_s']:.2f} s"
         )
 
 

@@ -1,5 +1,6 @@
 """The options every command that runs a Lava backend shares: the board of the ``loihi2`` backend
-(``--loihi-gen``, ``--partition``, ``--board``, ``--loihi-host``), the input path and the watchdog's bound.
+(``--loihi-gen``, ``--partition``, ``--board``, ``--loihi-host``), the input path and the watchdog's bound,
+and the SDNN process's model (``--sdnn-model``, ``add_sdnn_model_arg``).
 
 ``fly``, ``eval``, ``verify``, ``bench lava``, ``demo`` and ``preflight`` add them with ``add_board_args`` (and
 ``add_run_args``) and read them back with ``board_from_args``, which refuses a ``loihi2`` run in one line when
@@ -86,6 +87,27 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
         metavar="S",
         help=f"end a Lava run when no step completes for S seconds (default {STALL_TIMEOUT_S:g}; 0: never)",
     )
+
+
+def add_sdnn_model_arg(parser: argparse.ArgumentParser) -> None:
+    """``--sdnn-model {one-process,netx}`` (``netx.run_config.SDNN_MODELS``); default: the backend's own."""
+    from neuroflyer.netx.run_config import DEFAULT_SDNN_MODEL, NETX_MODELS, SDNN_MODELS
+
+    parser.add_argument(
+        "--sdnn-model",
+        choices=SDNN_MODELS,
+        default=None,
+        help=f"the SDNN process's model on lava-cpu: {DEFAULT_SDNN_MODEL} (default: the whole network in one "
+        f"process, the bit-exact emulator) or {NETX_MODELS} (netx's blocks on lava's CPU models, one process per "
+        f"layer: the reference); loihi2 always runs netx's blocks",
+    )
+
+
+def sdnn_model(args: argparse.Namespace, backend: str) -> str:
+    """``--sdnn-model`` for ``backend``, checked (``NetxError`` in one line for a CPU model on ``loihi2``)."""
+    from neuroflyer.netx.run_config import check_sdnn_model, default_sdnn_model
+
+    return check_sdnn_model(backend, getattr(args, "sdnn_model", None) or default_sdnn_model(backend))
 
 
 def stall_s(args: argparse.Namespace) -> float | None:
