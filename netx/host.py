@@ -129,6 +129,13 @@ class HostCodec:
         flip = 1.0 - 2.0 * (np.asarray(control_step) % 2)
         return float(self.dither) * np.asarray(flip, dtype=np.float64)[..., None] * self.dither_signs
 
+    def encode_key(self, t: int) -> tuple[int, float]:
+        """What ``encode`` reads of a 1-based Lava step ``t`` besides the observation: the dither's sign
+        (-1)**c (0 without a dither) and the ramp factor. Two steps with equal keys encode one observation alike,
+        so an encoding may be reused while the observation is held (the quantize process does)."""
+        dithered = bool(self.dither) and bool(self.dither_signs.size)
+        return (1 - 2 * int(self.control_step(t) % 2)) if dithered else 0, float(self.ramp(t))
+
     def encode(self, obs: np.ndarray, t: int | np.ndarray) -> tuple[np.ndarray, int]:
         """Float observations (..., n) at 1-based Lava step(s) ``t`` -> (int32 a_in integers, entries saturated).
 

@@ -17,7 +17,8 @@ from neuroflyer.processes.dequantize.process import Dequantize
 @implements(proc=Dequantize, protocol=LoihiProtocol)
 @requires(CPU)
 class PyDequantizeModel(PyLoihiProcessModel):
-    """Untagged, so it is selected under any ``select_tag``."""
+    """Untagged, so it is selected under any ``select_tag``. An output equal to the last step's decodes to the
+    same action and counts (the decoding holds no state), so it is decoded once."""
 
     inp: PyInPort = LavaPyType(PyInPort.VEC_DENSE, np.int32, precision=24)
     out: PyOutPort = LavaPyType(PyOutPort.VEC_DENSE, float)
@@ -28,10 +29,17 @@ class PyDequantizeModel(PyLoihiProcessModel):
         super().__init__(proc_params)
         self.codec = proc_params["codec"]
         self.chip_words = proc_params["sign_extend"]
+        self._key, self._last = None, None
 
     def run_spk(self) -> None:
-        y = fp.output_to_float(self.inp.recv(), chip_words=self.chip_words)
-        self.overflow[0] += int(np.count_nonzero((y < -fp.STATE_LIMIT) | (y >= fp.STATE_LIMIT)))
-        action = self.codec.action(y)
-        self.saturated[0] += int(np.count_nonzero(np.abs(action) >= 1.0))
+        y_int = self.inp.recv()
+        key = y_int.tobytes()
+        if key != self._key:
+            y = fp.output_to_float(y_int, chip_words=self.chip_words)
+            overflow = int(np.count_nonzero((y < -fp.STATE_LIMIT) | (y >= fp.STATE_LIMIT)))
+            action = self.codec.action(y)
+            self._key, self._last = key, (action, overflow, int(np.count_nonzero(np.abs(action) >= 1.0)))
+        action, overflow, saturated = self._last
+        self.overflow[0] += overflow
+        self.saturated[0] += saturated
         self.out.send(action)

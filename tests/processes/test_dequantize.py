@@ -47,3 +47,27 @@ def test_dequantize_cpu_and_loihi_words():
         0,
     ], f"{counts=} (saturated, overflow on CPU, overflow after sign extension)"
     assert n_clipped > 0
+
+
+def test_a_held_output_decodes_and_counts_at_every_step():
+    """The model decodes an output equal to the last step's once; actions and counts are still per step."""
+    rng = np.random.default_rng(3)
+    rows = rng.integers(-(1 << 21), 1 << 21, size=(3, 6)).astype(np.int32)
+    rows[1, 2] = 1 << 24  # beyond 24 bits: one overflow per step it is held
+    y = np.repeat(rows, [2, 3, 1], axis=0)
+    steps = len(y)
+    src = source.RingBuffer(data=y.T.copy())
+    codec = HostCodec(input_gain=1.0, output_scale=SCALE, output_bias=BIAS)
+    proc = Dequantize(codec=codec)
+    out = sink.RingBuffer(shape=(6,), buffer=steps)
+    src.s_out.connect(proc.inp)
+    proc.out.connect(out.a_in)
+    extra = {source.RingBuffer: source.PySendModelFixed, sink.RingBuffer: sink.PyReceiveModelFloat}
+    try:
+        src.run(condition=RunSteps(num_steps=steps), run_cfg=sim_config(extra=extra))
+        got, counts = out.data.get().T, [int(proc.saturated.get()[0]), int(proc.overflow.get()[0])]
+    finally:
+        src.stop()
+    want = codec.decode(y)
+    np.testing.assert_array_equal(got, want)
+    assert counts == [int(np.count_nonzero(np.abs(want) >= 1.0)), 3] and counts[0] > 3, counts

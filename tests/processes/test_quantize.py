@@ -131,3 +131,46 @@ def test_the_ramp_follows_the_saturation_and_the_pre_roll_is_control_step_0():
     np.testing.assert_array_equal(got, host.encode(obs, t)[0])
     # The first step carries a quarter of the saturated observation, not of the raw one.
     assert np.abs(got[0]).max() == round(LIMIT * GAIN * 64 / ramp)
+
+
+def test_a_held_observation_encodes_as_the_codec_does_at_every_step():
+    """The model reuses an unchanged encoding and skips a silent Delta step; both must leave every message and
+    count as the codec computes them step by step (held for K steps, with a dither, a ramp and saturation)."""
+    k, steps = 4, 28
+    rng = np.random.default_rng(4)
+    held = np.cumsum(rng.normal(scale=0.05, size=(steps // k, 12)), axis=0)
+    held[2, 3], held[4, 0] = 12.0, -12.0  # saturated at the 12-bit input, and messages beyond 16 bits
+    obs = np.repeat(held, k, axis=0)
+    host = codec(dither=DITHER, dither_signs=DITHER_SIGNS, steps_per_control=k, ramp_steps=6)
+    src = source.RingBuffer(data=obs.T.copy())
+    plain = Quantize(codec=host, shape=(12,))
+    delta = Quantize(codec=host, shape=(12,), delta_encode=True, vth=VTH)
+    outs = [sink.RingBuffer(shape=(12,), buffer=steps) for _ in range(2)]
+    for proc, out in zip((plain, delta), outs, strict=True):
+        src.s_out.connect(proc.inp)
+        proc.out.connect(out.a_in)
+    extra = {source.RingBuffer: source.PySendModelFloat, sink.RingBuffer: sink.PyReceiveModelFixed}
+    try:
+        src.run(condition=RunSteps(num_steps=steps), run_cfg=sim_config(extra=extra))
+        got_plain, got_delta = (out.data.get().T for out in outs)
+        counts = [int(p.saturated.get()[0]) for p in (plain, delta)] + [
+            int(delta.messages_saturated.get()[0])
+        ]
+        state = delta.act.get(), delta.residue.get()
+    finally:
+        src.stop()
+    act, residue = np.zeros(12, np.int32), np.zeros(12, np.int32)
+    want_q, want_m, n_sat, n_msg = [], [], 0, 0
+    for t, x in enumerate(obs, start=1):
+        q, n = host.encode(x, t)
+        m, act, residue, nm = host.delta_encode(q, act, residue, VTH)
+        want_q.append(q)
+        want_m.append(m)
+        n_sat, n_msg = n_sat + n, n_msg + nm
+    np.testing.assert_array_equal(got_plain, np.array(want_q))
+    np.testing.assert_array_equal(got_delta, np.array(want_m))
+    assert counts == [n_sat, n_sat, n_msg] and n_sat > 0 and n_msg > 0, counts
+    np.testing.assert_array_equal(state[0], act)
+    np.testing.assert_array_equal(state[1], residue)
+    silent = np.all(np.array(want_m)[1:] == 0, axis=1) & np.all(obs[1:] == obs[:-1], axis=1)
+    assert silent.any() and (residue != 0).any(), "held silent steps with a residue below the threshold"
