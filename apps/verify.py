@@ -1,16 +1,20 @@
-"""``neuroflyer verify``: the emulator against netx in Lava, and both against a peer's ground truth.
+"""``neuroflyer verify``: the emulator and the one-process SDNN against netx in Lava, and all against a peer's
+ground truth.
 
-Two modes:
+The one-process SDNN is the SDNN process's CPU model (``neuroflyer.processes.sdnn``, ``--sdnn-model
+one-process``) run in Lava; netx in Lava is netx's own blocks on lava's CPU models (``--sdnn-model netx``, the
+reference). Two modes:
 
-- ``neuroflyer verify FILE [--steps N --seed S]``: one generated input sequence through the emulator and
-  through netx in Lava; they must agree to the last integer.
+- ``neuroflyer verify FILE [--steps N --seed S]``: one generated input sequence through the emulator, the
+  one-process SDNN and netx in Lava; they must agree to the last integer.
 - ``neuroflyer verify FILE --input X.npy [--expect Y.npy] [--skip-layers 1]``: a peer's input, in lava-dl's
   layout (the input's neuron shape, then time; it cycles if shorter than the run), run for as many steps as
   ``Y.npy`` has (the output's shape, then time). ``--skip-layers 1`` drops the Input block and feeds the first
   layer ``X`` as graded spikes, as lava-dl's Loihi 2 test does with ``act0.npy``. It prints the largest integer
   difference in Lava and in the emulator. The emulator models Input, Dense, SigmaDelta and Sigma layers; on a
   file with layers it does not model (PilotNet's convolutions) it runs the Dense layers after them, fed with
-  the messages Lava's last unmodelled layer sent, and says so.
+  the messages Lava's last unmodelled layer sent, and says so; so does the one-process SDNN (an ``Sdnn`` of
+  those layers, fed the same messages). On ``loihi2`` neither CPU model runs where a layer must be read back.
 
 Exit status 0 when every difference is 0, 1 otherwise, 2 for an unusable file or input.
 """
@@ -113,14 +117,17 @@ def _run_generated(args: argparse.Namespace) -> int:
     x, what = input_sequence(args.file, args.steps, args.seed)  # the file checked before Lava is imported
     from neuroflyer.netx.emulator import Emulator
     from neuroflyer.netx.lava_run import run_in_lava
+    from neuroflyer.processes.sdnn_run import run_sdnn
 
     emulated = Emulator.from_file(args.file, sigma_delta=args.sigma_delta).run(x)
     lava = run_in_lava(args.file, x, sigma_delta=args.sigma_delta)
-    diff = _largest(emulated, lava.outputs)
+    one = run_sdnn(args.file, x, sigma_delta=args.sigma_delta)
+    diff, diff_one = _largest(emulated, lava.outputs), _largest(one, lava.outputs)
     print(f"{args.file}: {args.steps} steps, {what}; SigmaDelta model {args.sigma_delta}")
     print(f"output range [{lava.outputs.min()}, {lava.outputs.max()}] (integer units)")
     print(f"largest |emulator - Lava| difference: {diff} integer units")
-    return 0 if diff == 0 else 1
+    print(f"one-process SDNN: largest |one-process - Lava| difference: {diff_one} integer units")
+    return 0 if diff == diff_one == 0 else 1
 
 
 def _run_peer(args: argparse.Namespace) -> int:
@@ -165,12 +172,24 @@ def _run_peer(args: argparse.Namespace) -> int:
     if on_chip and plan.probe_block is not None:
         print(f"emulator: not run ({plan.what.split(';')[0]}, and no layer is read back from the chip)")
         return 0 if max(diffs, default=0) == 0 else 1
-    emulated = _emulate(args, plan, data, steps, lava)
+    x = _emulator_input(plan, data, steps, lava)
+    emulated = _emulate(args, plan, x, lava)
     diffs.append(_largest(emulated, lava.outputs))
     print(f"emulator: {plan.what}; largest |emulator - Lava| difference: {diffs[-1]} integer units")
     if expect is not None:
         diffs.append(_largest(emulated, expect))
         print(f"emulator: largest |emulator - expected| difference: {diffs[-1]} integer units")
+    if not on_chip:
+        from neuroflyer.processes.sdnn_run import run_sdnn
+
+        one = run_sdnn(args.file, x, plan.first_layer, args.sigma_delta).T.reshape(lava.outputs.shape)
+        diffs.append(_largest(one, lava.outputs))
+        print(
+            f"one-process SDNN: the same layers; largest |one-process - Lava| difference: {diffs[-1]} integer units"
+        )
+        if expect is not None:
+            diffs.append(_largest(one, expect))
+            print(f"one-process SDNN: largest |one-process - expected| difference: {diffs[-1]} integer units")
     return 0 if max(diffs) == 0 else 1
 
 
@@ -201,19 +220,23 @@ def _emulator_plan(types: list[str], skip: int) -> _Plan:
     return _Plan(first, len(blocks) - 1, what)
 
 
-def _emulate(args: argparse.Namespace, plan: _Plan, data: np.ndarray, steps: int, lava) -> np.ndarray:
-    """The emulator's outputs (*out_shape, T) over the part of the network ``plan`` names."""
+def _emulator_input(plan: _Plan, data: np.ndarray, steps: int, lava) -> np.ndarray:
+    """The (T, n_in) integers into the part of the network ``plan`` names: ``data``, or what Lava's probed
+    layer sent."""
+    if plan.probe_block is None:
+        x = data.reshape(-1, data.shape[-1])  # inputs are flat here: the network has no convolutions
+        return np.stack([x[:, t % x.shape[1]] for t in range(steps)])
+    probe = lava.probe
+    # netx flattens a block's (x, y, f) output for the next Dense with transpose([2, 1, 0]).flatten().
+    return np.stack([np.asarray(probe[..., t]).T.reshape(-1) for t in range(steps)])
+
+
+def _emulate(args: argparse.Namespace, plan: _Plan, x: np.ndarray, lava) -> np.ndarray:
+    """The emulator's outputs (*out_shape, T) over the part of the network ``plan`` names, fed ``x``."""
     from neuroflyer.netx.emulator import Emulator
     from neuroflyer.netx.network import load_network
 
     net = load_network(args.file, first_layer=plan.first_layer)
-    if plan.probe_block is None:
-        x = data.reshape(-1, data.shape[-1])  # inputs are flat here: the network has no convolutions
-        x = np.stack([x[:, t % x.shape[1]] for t in range(steps)])
-    else:
-        probe = lava.probe
-        # netx flattens a block's (x, y, f) output for the next Dense with transpose([2, 1, 0]).flatten().
-        x = np.stack([np.asarray(probe[..., t]).T.reshape(-1) for t in range(steps)])
     out = Emulator(net, sigma_delta=args.sigma_delta, check_limits=False).run(x)  # (T, n_out)
     return out.T.reshape(lava.outputs.shape)
 

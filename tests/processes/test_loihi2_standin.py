@@ -36,7 +36,8 @@ CHIP_MODELS = Counter(
         ("Dequantize", "PyDequantizeModel"): 1,
     }
 )
-"""(process, model) pairs ``Loihi2HwCfg`` must choose: the host's Python models, the chip's neurocore models."""
+"""(process, model) pairs ``Loihi2HwCfg`` must choose: the host's Python models, the chip's neurocore models (the
+SDNN process expanded into netx's blocks, so no ``Sdnn`` model of its own)."""
 
 
 @pytest.fixture
@@ -133,9 +134,12 @@ def check_loihi2_path(standin) -> None:
             },
         ),
     ], "stage 3: board set-up"
-    # 4. The model each process is given.
+    # 4. The model each process is given: the SDNN process expands into netx's blocks, on neurocore models.
     executable = graph.env.compile(timing_cfg)
     chosen = Counter((type(p).__name__, b.proc_model.__name__) for p, b in executable.proc_builders.items())
+    assert type(graph.net).__name__ == "Sdnn", "stage 4: the SDNN process"
+    ran = getattr(graph.net.model_class, "__name__", None)
+    assert ran == "SdnnNetxModel", f"stage 4: the SDNN process on the chip ran {ran}, not netx's blocks"
     assert chosen == CHIP_MODELS, f"stage 4: model selection {sorted(chosen.items())}"
     # 5. The closed loop through the adapters, bit for bit as lava-cpu.
     with loihi2_session(Loihi2Options(partition="kp"), profile=False):
@@ -180,6 +184,20 @@ def _python_models_first(standin, monkeypatch):
     monkeypatch.setattr(standin.rc.Loihi2HwCfg, "_order_according_to_resources", order)
 
 
+def _one_process_sdnn_on_the_chip(standin, monkeypatch):
+    from neuroflyer.processes.sdnn.models import PySdnnModel
+    from neuroflyer.processes.sdnn.process import Sdnn
+
+    real = loihi2_config
+
+    def one_process(num_steps):
+        cfg, profilers = real(num_steps)
+        cfg.exception_proc_model_map[Sdnn] = PySdnnModel  # the CPU model, on the chip's configuration
+        return cfg, profilers
+
+    monkeypatch.setattr(sys.modules[__name__], "loihi2_config", one_process)
+
+
 def _no_sign_extension(standin, monkeypatch):
     from neuroflyer.netx import fixed_point
 
@@ -190,6 +208,7 @@ FAULTS = {
     "adapter-message-bits": (_wider_input_messages, "stage 1"),
     "run-config-flag": (_no_sub_process_models, "stage 2: select_sub_proc_model"),
     "model-selection": (_python_models_first, "stage 4: model selection"),
+    "one-process-sdnn-on-the-chip": (_one_process_sdnn_on_the_chip, "stage 4: the SDNN process on the chip"),
     "no-sign-extension": (_no_sign_extension, "stage 5"),
 }
 
