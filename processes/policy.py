@@ -5,7 +5,7 @@
     policy = SdnnPolicy.load(path)       # checked as every backend checks it (netx.validate.load_converted)
     policy.reset()                       # a fresh episode: network state zero, the host's Lava-step clock at 0
     a = policy.act(obs)                  # one control step: encode, K Lava steps, decode (the emulator)
-    chain = policy.lava_processes()      # Quantize -> netx Network -> Dequantize, connected, for a Lava graph
+    chain = policy.lava_processes()      # Quantize -> Sdnn -> Dequantize, connected, for a Lava graph
 
 ``act`` is the bit-exact emulator (``neuroflyer.netx.emulator_controller``) on the same input path as the Lava
 processes (``host`` by default, the chip's graph: the host Delta-encodes with 16-bit messages), so its actions
@@ -121,16 +121,20 @@ class SdnnPolicy:
         return [] if self._controller is None else self._controller.episode_counts()
 
     def lava_processes(self, backend: str = "lava-cpu") -> SdnnChain:
-        """The SDNN as Lava processes, Quantize -> netx ``hdf5.Network`` -> Dequantize, already connected.
+        """The SDNN as Lava processes, Quantize -> ``Sdnn`` -> Dequantize, already connected.
 
         Connect a float observation source to ``chain.quantize.inp`` and ``chain.dequantize.out`` to where the
         actions go; feed the observation for K Lava steps per control step and read the last one's action, as
-        ``neuroflyer.processes.closed_loop`` does. Nothing is compiled or started.
+        ``neuroflyer.processes.closed_loop`` does. Nothing is compiled or started. Run it under
+        ``neuroflyer.netx.run_config.sim_config(sigma_delta, sdnn_model=...)`` (the SDNN in one process by
+        default, or netx's blocks) or ``loihi2_config`` (netx's blocks on the chip).
         """
         from neuroflyer.netx.run_config import require_backend
 
         require_backend(backend)
-        return connect_sdnn(self.path, self.codec, backend=backend, input_path=self.input_path)
+        return connect_sdnn(
+            self.path, self.codec, backend=backend, input_path=self.input_path, sigma_delta=self.sigma_delta
+        )
 
     def _controller_for(self, batch: int) -> EmulatorController:
         current = None if self._controller is None else self._controller.emulator.batch

@@ -53,6 +53,7 @@ class SdnnNetxModel(AbstractSubProcessModel):
 
         path, skip = proc.proc_params["net_config"], proc.proc_params["skip_layers"]
         self.net = lava_dl.import_netx().hdf5.Network(net_config=path, skip_layers=skip)
+        lava_dl.close(self.net)  # every block holds its parameters now; an open file could not be rewritten
         proc.inp.connect(
             lava_dl.delta_input(self.net) if skip == 0 and has_delta_input(path) else self.net.inp
         )

@@ -54,10 +54,35 @@ def test_bench_train_reports_collection_and_update(capsys):
     assert "bare environment" in out and re.search(r"collection [\d,]+ steps/s .* update [\d,]+ steps/s", out)
 
 
-def test_bench_lava_checks_parity_with_the_emulator(capsys):
+def _ms(out: str, start: str) -> float:
+    line = next(line for line in out.splitlines() if line.startswith(start))
+    return float(re.search(r": ([\d.]+) ms per Lava step", line).group(1))
+
+
+def test_bench_lava_times_both_sdnn_graphs_and_the_floor_and_checks_their_parity(capsys):
     assert main(["bench", "lava", "--steps", "10", "--repeats", "1"]) == 0
     out = capsys.readouterr().out
-    assert "ms per Lava step" in out and "actions identical to the emulator closed loop: yes" in out
+    one = _ms(out, "lava-cpu graph, SDNN one-process")
+    netx = _ms(out, "lava-cpu graph, SDNN netx")
+    ring = _ms(out, "ring of 4 trivial Python processes")
+    ratios = re.search(r"one-process / netx graph: ([\d.]+) .*one-process / ring of 4: ([\d.]+)", out)
+    assert ratios, out
+    assert float(ratios.group(1)) == pytest.approx(one / netx, abs=0.006)
+    assert float(ratios.group(2)) == pytest.approx(one / ring, abs=0.006)
+    assert "actions of the one-process and netx graphs identical: yes" in out
+    assert "actions identical to the emulator closed loop: yes" in out
+
+
+def test_bench_lava_fails_when_the_graphs_fly_differently(capsys, monkeypatch):
+    from neuroflyer.processes.sdnn.models import PySdnnModel
+
+    def off_by_one(self):  # the forked model process inherits it
+        self.out.send(self.emulator.step(self.inp.recv()[None])[0] + 1000)
+
+    monkeypatch.setattr(PySdnnModel, "run_spk", off_by_one)
+    assert main(["bench", "lava", "--steps", "3", "--repeats", "1"]) == 1
+    out = capsys.readouterr().out
+    assert "actions of the one-process and netx graphs identical: NO" in out
 
 
 def test_benches_leave_torch_threads_as_they_found_them(capsys):

@@ -8,7 +8,6 @@ import torch
 from lava.proc.io import sink, source
 from torch import nn
 
-from neuroflyer.compat import lava_dl
 from neuroflyer.lava_runtime import run_graph
 from neuroflyer.netx.emulator import Emulator
 from neuroflyer.netx.errors import NetxError
@@ -59,8 +58,8 @@ def test_the_shape_comes_from_the_actor_and_no_astrobee_dither(converted):
         load_actor(path)  # it runs anywhere but in the Astrobee environment
 
 
-def lava_actions(path, obs: np.ndarray, input_path: str) -> np.ndarray:
-    """Actions of the policy's Lava processes (Quantize -> netx -> Dequantize) on ``obs`` (one row per control
+def lava_actions(path, obs: np.ndarray, input_path: str, sdnn_model: str = "one-process") -> np.ndarray:
+    """Actions of the policy's Lava processes (Quantize -> Sdnn -> Dequantize) on ``obs`` (one row per control
     step), each read at its control step's last Lava step."""
     policy = SdnnPolicy.load(path, input_path=input_path)
     codec = policy.codec
@@ -68,15 +67,14 @@ def lava_actions(path, obs: np.ndarray, input_path: str) -> np.ndarray:
     per_step = np.concatenate([np.repeat(obs[:1], codec.preroll_steps, axis=0), per_step])
     steps = len(per_step)
     chain = policy.lava_processes()
-    try:
-        src = source.RingBuffer(data=per_step.T.copy())
-        out = sink.RingBuffer(shape=(policy.action_dim,), buffer=steps)
-        src.s_out.connect(chain.quantize.inp)
-        chain.dequantize.out.connect(out.a_in)
-        extra = {source.RingBuffer: source.PySendModelFloat, sink.RingBuffer: sink.PyReceiveModelFloat}
-        actions, _ = run_graph(src, sim_config(extra=extra), steps, lambda: out.data.get().T)
-    finally:
-        lava_dl.close(chain.net)
+    src = source.RingBuffer(data=per_step.T.copy())
+    out = sink.RingBuffer(shape=(policy.action_dim,), buffer=steps)
+    src.s_out.connect(chain.quantize.inp)
+    chain.dequantize.out.connect(out.a_in)
+    extra = {source.RingBuffer: source.PySendModelFloat, sink.RingBuffer: sink.PyReceiveModelFloat}
+    actions, _ = run_graph(
+        src, sim_config(extra=extra, sdnn_model=sdnn_model), steps, lambda: out.data.get().T
+    )
     return np.asarray(actions)[codec.readout()]
 
 
@@ -89,9 +87,10 @@ def test_emulator_and_lava_fly_it_bit_for_bit(converted, input_path):
     if input_path == "netx":  # the emulator's own act: the file's Input block in the network
         emu = Emulator.from_file(path)
         np.testing.assert_array_equal(emulated, np.concatenate([emu.act(o[None]) for o in obs]))
-    lava = lava_actions(path, obs, input_path)
-    assert lava.shape == (CONTROL_STEPS, 4)
-    np.testing.assert_array_equal(lava, emulated)
+    for sdnn_model in ("one-process", "netx"):  # the SDNN process's CPU model and netx's blocks
+        lava = lava_actions(path, obs, input_path, sdnn_model)
+        assert lava.shape == (CONTROL_STEPS, 4)
+        np.testing.assert_array_equal(lava, emulated, err_msg=sdnn_model)
     with torch.no_grad():
         ann = np.clip(actor(torch.as_tensor(obs, dtype=torch.float32)).double().numpy(), -1, 1)
     assert np.ptp(emulated, axis=0).min() > 0.01, "the actions should follow the observations"
