@@ -60,4 +60,6 @@ def test_one_process_flies_as_netx_does_on_20_held_out_seeds(task):
         f"{task}: 20 held-out seeds, one-process {middle - start:.0f} s, netx {time.perf_counter() - middle:.0f} s"
     )
     assert_same_flights(one, netx)
-    assert len({e.actions.tobytes() for e in one}) == 20, "each seed flies its own episode"
+    assert min(np.ptp(e.actions) for e in one) > 0.01, "a constant action would make the comparison vacuous"
+    # The undock's goal is fixed; each random seed draws its own goal, so its episode is its own.
+    assert len({e.actions.tobytes() for e in one}) == (20 if task == "random" else 1)
