@@ -111,16 +111,20 @@ class HostCodec:
         k = int(self.steps_per_control)
         return slice(self.preroll_steps + k - 1, None, k)
 
-    def control_step(self, t: int | np.ndarray) -> np.ndarray:
-        """The 0-based control step of 1-based Lava step(s) ``t``."""
+    def control_step(self, t: int | np.ndarray) -> int | np.ndarray:
+        """The 0-based control step of 1-based Lava step(s) ``t`` (an int for an int: the quantize process asks
+        every Lava step)."""
+        if isinstance(t, int | np.integer):
+            return max(int(t) - 1 - self.preroll_steps, 0) // int(self.steps_per_control)
         return np.maximum(np.asarray(t) - 1 - self.preroll_steps, 0) // int(self.steps_per_control)
 
     def ramp(self, t: int | np.ndarray) -> float | np.ndarray:
         """min(1, t / R) at 1-based Lava step(s) ``t`` (1 everywhere without a ramp)."""
+        if not np.ndim(t):
+            return min(1.0, float(t) / float(self.ramp_steps)) if self.ramp_steps > 0 else 1.0
         if self.ramp_steps <= 0:
-            return np.ones_like(np.asarray(t, dtype=np.float64)) if np.ndim(t) else 1.0
-        f = np.minimum(1.0, np.asarray(t, dtype=np.float64) / float(self.ramp_steps))
-        return f if np.ndim(t) else float(f)
+            return np.ones_like(np.asarray(t, dtype=np.float64))
+        return np.minimum(1.0, np.asarray(t, dtype=np.float64) / float(self.ramp_steps))
 
     def dither_offset(self, control_step: int | np.ndarray) -> np.ndarray | float:
         """dither * (-1)**c * dither_signs at 0-based control step(s) c, shape (..., n); 0 without a dither."""
@@ -134,7 +138,7 @@ class HostCodec:
         (-1)**c (0 without a dither) and the ramp factor. Two steps with equal keys encode one observation alike,
         so an encoding may be reused while the observation is held (the quantize process does)."""
         dithered = bool(self.dither) and bool(self.dither_signs.size)
-        return (1 - 2 * int(self.control_step(t) % 2)) if dithered else 0, float(self.ramp(t))
+        return (1 - 2 * (self.control_step(int(t)) % 2)) if dithered else 0, self.ramp(int(t))
 
     def encode(self, obs: np.ndarray, t: int | np.ndarray) -> tuple[np.ndarray, int]:
         """Float observations (..., n) at 1-based Lava step(s) ``t`` -> (int32 a_in integers, entries saturated).

@@ -67,6 +67,7 @@ class PyQuantizeModel(PyLoihiProcessModel):
         self.out.send(message)
 
     def _silent(self) -> bool:
-        """No residue entry would be sent: every |residue| < vth, or zero (vth = 0 sends any nonzero one)."""
-        r = self.residue
-        return not np.any((np.abs(r) >= self.vth) & (r != 0))
+        """No residue entry would be sent: every |residue| < vth, or, with vth = 0, every residue zero."""
+        if self.vth > 0:
+            return bool(np.abs(self.residue).max() < self.vth)
+        return not self.residue.any()
