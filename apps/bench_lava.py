@@ -7,7 +7,9 @@ both models of the SDNN process in the same run, their repeats interleaved (``--
 ``netx.run_config.SDNN_MODELS``): ``one-process`` (the whole network in one process: four processes in all) and
 ``netx`` (netx's blocks, one process per Dense and per neuron layer). The floor is a ring of four trivial
 Python processes passing a 12-vector (``neuroflyer.processes.ring``), as many Lava steps, best of as many
-repeats. Printed ratios: one-process / netx graph, and one-process / the ring.
+repeats; beside it a ring of as many processes as the netx graph has, the floor under that graph. Printed
+ratios: one-process / netx graph, one-process / the ring of four, and ring of four / the netx graph's ring (no
+four-process graph can beat that ratio on the machine at the time).
 
 In the same run the emulator flies the same episode (``fly``), and its time per Lava step is reported twice: the
 network alone, replaying the episode's quantized observations, and the whole emulator closed loop divided by
@@ -71,7 +73,8 @@ def run(args: argparse.Namespace) -> int:
     if on_chip:
         apply_host(options)
     flown: dict[str, list] = {m: [] for m in models}
-    ring: list[float] = []
+    n_netx = netx_graph_processes(path, args.input_path)
+    ring: dict[int, list[float]] = {RING_SIZE: [], n_netx: []}
     with loihi2_session(options, profile=False):  # a timing pass
         for _ in range(max(args.repeats, 1)):  # interleaved, so that a slow spell of the machine hits all
             for model in models:
@@ -87,7 +90,8 @@ def run(args: argparse.Namespace) -> int:
                 )[0]
                 flown[model].append(episode)
             if not on_chip:
-                ring.append(ring_ms_per_step(RING_SIZE, episode.timing["lava_steps"], bound))
+                for size, times in ring.items():
+                    times.append(ring_ms_per_step(size, episode.timing["lava_steps"], bound))
     best = {m: min(e, key=lambda e: e.timing["ms_per_lava_step"]) for m, e in flown.items()}
 
     controller = EmulatorController.from_file(path, sigma_delta=args.sigma_delta, input_path=args.input_path)
@@ -112,7 +116,8 @@ def run(args: argparse.Namespace) -> int:
     )
     what = {
         ONE_PROCESS: "SDNN one-process (env + quantize + SDNN + dequantize: 4 processes)",
-        NETX_MODELS: "SDNN netx (env + quantize + netx's blocks, one process per Dense and neuron layer + dequantize)",
+        NETX_MODELS: f"SDNN netx (env + quantize + netx's blocks, a process per Dense and neuron layer + dequantize: "
+        f"{n_netx} processes)",
     }
     for model in models:
         e, times = best[model], [f"{e.timing['ms_per_lava_step']:.3f}" for e in flown[model]]
@@ -121,15 +126,18 @@ def run(args: argparse.Namespace) -> int:
             f"(best of {len(times)}: {', '.join(times)}); compile {e.timing['compile_s']:.2f} s, start-up "
             f"{e.timing['startup_s']:.2f} s"
         )
-    if ring:
+    if not on_chip:
         one, netx = (best[m].timing["ms_per_lava_step"] for m in (ONE_PROCESS, NETX_MODELS))
-        print(
-            f"ring of {RING_SIZE} trivial Python processes passing a 12-vector (Lava's floor for {RING_SIZE}): "
-            f"{min(ring):.3f} ms per Lava step (best of {len(ring)}: {', '.join(f'{r:.3f}' for r in ring)})"
-        )
+        for size, times in ring.items():
+            print(
+                f"ring of {size} trivial Python processes passing a 12-vector (Lava's floor for {size}): "
+                f"{min(times):.3f} ms per Lava step (best of {len(times)}: {', '.join(f'{r:.3f}' for r in times)})"
+            )
+        floor, floor_netx = min(ring[RING_SIZE]), min(ring[n_netx])
         print(
             f"one-process / netx graph: {one / netx:.2f} (target <= {TARGET_NETX}); one-process / ring of "
-            f"{RING_SIZE}: {one / min(ring):.2f} (target <= {TARGET_FLOOR})"
+            f"{RING_SIZE}: {one / floor:.2f} (target <= {TARGET_FLOOR}); ring of {RING_SIZE} / ring of {n_netx}: "
+            f"{floor / floor_netx:.2f}"
         )
     print(
         f"emulator, batch 1: {emu_net_ms:.4f} ms per Lava step (network only), {emu_loop_ms:.4f} ms per Lava "
@@ -150,6 +158,16 @@ def run(args: argparse.Namespace) -> int:
         print(f"actions of the one-process and netx graphs identical: {'yes' if same_graphs else 'NO'}")
     print(f"actions identical to the emulator closed loop: {'yes' if same_emulator else 'NO'}")
     return 0 if same_graphs and same_emulator else 1
+
+
+def netx_graph_processes(path: Path, input_path: str) -> int:
+    """Model processes of the closed loop with netx's blocks: environment, quantize and dequantize, and per block
+    of the file a Dense and a neuron process (the Input block, kept on the ``netx`` input path, a neuron only)."""
+    from neuroflyer.netx.network import DELTA, load_network
+    from neuroflyer.netx.run_config import HOST_INPUT
+
+    layers = load_network(path, first_layer=1 if input_path == HOST_INPUT else 0).layers
+    return 3 + sum(1 if layer.neuron == DELTA else 2 for layer in layers)
 
 
 def ring_ms_per_step(size: int, steps: int, stall: float | None = None) -> float:

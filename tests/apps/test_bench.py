@@ -65,10 +65,17 @@ def test_bench_lava_times_both_sdnn_graphs_and_the_floor_and_checks_their_parity
     one = _ms(out, "lava-cpu graph, SDNN one-process")
     netx = _ms(out, "lava-cpu graph, SDNN netx")
     ring = _ms(out, "ring of 4 trivial Python processes")
-    ratios = re.search(r"one-process / netx graph: ([\d.]+) .*one-process / ring of 4: ([\d.]+)", out)
+    ring_netx = _ms(
+        out, "ring of 9 trivial Python processes"
+    )  # env, quantize, 3 x (Dense, neuron), dequantize
+    ratios = re.search(
+        r"one-process / netx graph: ([\d.]+) .*one-process / ring of 4: ([\d.]+) .*ring of 4 / ring of 9: ([\d.]+)",
+        out,
+    )
     assert ratios, out
     assert float(ratios.group(1)) == pytest.approx(one / netx, abs=0.006)
     assert float(ratios.group(2)) == pytest.approx(one / ring, abs=0.006)
+    assert float(ratios.group(3)) == pytest.approx(ring / ring_netx, abs=0.006)
     assert "actions of the one-process and netx graphs identical: yes" in out
     assert "actions identical to the emulator closed loop: yes" in out
 
