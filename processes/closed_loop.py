@@ -2,9 +2,9 @@
 
 ::
 
-    MujocoEnv.obs_out -> Quantize.inp   Quantize.out -> net.inp                          (lava-cpu, host input)
+    MujocoEnv.obs_out -> Quantize.inp   Quantize.out -> net.inp                          (lava-cpu)
                                         Quantize.out -> PyToNxAdapter -> net.inp         (loihi2)
-                                        Quantize.out -> the Input block's Delta neuron   (lava-cpu, netx input)
+    net (Sdnn): its first Dense (host input), or the Input block's Delta neuron (lava-cpu, netx input)
     net.out -> Dequantize.inp  (loihi2: net.out -> NxToPyAdapter -> Dequantize.inp)
     Dequantize.out -> MujocoEnv.act_in
 
