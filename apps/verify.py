@@ -14,7 +14,8 @@ reference). Two modes:
   difference in Lava and in the emulator. The emulator models Input, Dense, SigmaDelta and Sigma layers; on a
   file with layers it does not model (PilotNet's convolutions) it runs the Dense layers after them, fed with
   the messages Lava's last unmodelled layer sent, and says so; so does the one-process SDNN (an ``Sdnn`` of
-  those layers, fed the same messages). On ``loihi2`` neither CPU model runs where a layer must be read back.
+  those layers, fed the same messages). On ``loihi2`` the one-process SDNN, a CPU model, is not run, nor the
+  emulator where it would need a layer read back from the chip.
 
 Exit status 0 when every difference is 0, 1 otherwise, 2 for an unusable file or input.
 """

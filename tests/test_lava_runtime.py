@@ -196,12 +196,12 @@ FLY = ["fly", "--backend", "lava-cpu", "--task", "undock"]
 VERIFY = ["verify", str(DEFAULT_NET), "--steps", "2000"]
 BENCH = ["bench", "lava", "--steps", "50", "--repeats", "1"]
 EVAL = ["eval", "--backends", "lava-cpu", "--seeds", "3"]
-FLY_FORKS = 11
-"""Processes the closed loop's runtime forks: its 10 model processes and runtime service (lava's actors; the
-host encoder's input path has no Input block) and the shared-memory manager. All alive means the run is up;
-fewer, that it is starting."""
+FLY_FORKS = 6
+"""Processes the closed loop's runtime forks: its 4 model processes (environment, quantize, the SDNN in one
+process, dequantize) and runtime service (lava's actors) and the shared-memory manager. All alive means the run
+is up; fewer, that it is starting."""
 VERIFY_FORKS = 11
-"""The same for the netx graph ``verify`` runs (10 actors and the manager)."""
+"""The same for the netx graph ``verify`` runs first (10 actors and the manager)."""
 
 SIGNALS = [signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGKILL]
 
