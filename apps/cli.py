@@ -31,6 +31,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "convert an actor and fine-tune the SDNN on the chip's arithmetic",
     ),
     "sweep": ("neuroflyer.apps.sweep", "the precision/operations frontier over hidden thresholds"),
+    "study": (
+        "neuroflyer.apps.study",
+        "train, convert and evaluate over several training seeds; Table I and the stress table as mean ± SD",
+    ),
     "bench": ("neuroflyer.apps.bench", "benchmarks: env, train, inference, lava"),
     "preflight": (
         "neuroflyer.apps.preflight",
