@@ -130,6 +130,7 @@ ROBOTS = number(
     int, 1, max_num_envs(), f"half this machine's memory at {BYTES_PER_ROBOT // 1024} KiB a robot"
 )
 THREADS = number(int, 1, cpus(), "the CPUs this process may use")
+WORKERS = number(int, 1, cpus(), "one worker per CPU this process may use; more would share cores")
 CONTROL_STEPS = number(int, 1, 100_000, "control steps of a benchmark episode, hours of lava-cpu")
 BATCH = number(int, 1, 1 << 20, "inputs of one batch, gigabytes at the largest")
 SECONDS = number(float, 0, 3600, "an hour per measurement", above_low=True)

@@ -34,6 +34,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
     add_backend_arg(parser, "the SDNN's backend (default lava-cpu)")
     add_board_args(parser, power=True)
+    from neuroflyer.apps.worker_args import add_worker_args
+
+    add_worker_args(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -41,10 +44,12 @@ def run(args: argparse.Namespace) -> int:
     from neuroflyer.apps.lava_args import board_from_args
     from neuroflyer.apps.report import tables
     from neuroflyer.apps.report.store import read_manifest
+    from neuroflyer.apps.worker_args import plan_from_args
 
     if args.seeds < 1:
         raise evaluate.EvalError(f"--seeds must be at least 1, not {args.seeds}")
     backends = ["torch", args.backend]
+    workers = plan_from_args(args, backends)
     options = board_from_args(args, backends)
     previous = read_manifest(args.out) if args.out.is_dir() else None
     plan = evaluate.EvalPlan(
@@ -57,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
         loihi2=options,
         command="demo",
         allow_package_data=args.allow_package_data,
+        workers=workers,
     )
     evaluate.check(plan)
     results = evaluate.execute(plan)

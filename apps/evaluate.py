@@ -19,6 +19,7 @@ from neuroflyer.envs.config import TASKS
 from neuroflyer.errors import NeuroflyerError
 from neuroflyer.lava_runtime import STALL_TIMEOUT_S
 from neuroflyer.processes.backends import BACKENDS, LAVA_BACKENDS, SDNN_BACKENDS
+from neuroflyer.workers import WorkerPlan
 
 DEFAULT_BACKENDS = "torch,emulator,lava-cpu"
 
@@ -78,6 +79,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
     add_run_args(parser)
     add_board_args(parser, power=True)
+    from neuroflyer.apps.worker_args import add_worker_args
+
+    add_worker_args(parser)
 
 
 @dataclass
@@ -104,6 +108,7 @@ class EvalPlan:
     allow_package_data: bool = False
     input_path: str = "host"
     stall_s: float | None = STALL_TIMEOUT_S
+    workers: WorkerPlan = field(default_factory=WorkerPlan)
 
     def config(self) -> dict:
         return {
@@ -147,6 +152,7 @@ def split(value: str, allowed: tuple[str, ...], what: str) -> list[str]:
 def plan_from_args(args: argparse.Namespace) -> EvalPlan:
     from neuroflyer.apps.condition_flags import check_steps_per_control, conditions_from_args
     from neuroflyer.apps.lava_args import board_from_args, stall_s
+    from neuroflyer.apps.worker_args import plan_from_args as workers_from_args
 
     if args.seeds < 1:
         raise EvalError(f"--seeds must be at least 1, not {args.seeds}")
@@ -155,6 +161,7 @@ def plan_from_args(args: argparse.Namespace) -> EvalPlan:
     if args.loihi_power_steps < 0 or (args.loihi_chips is not None and args.loihi_chips < 1):
         raise EvalError("--loihi-power-steps must be 0 or more and --loihi-chips at least 1")
     backends = split(args.backends, BACKENDS, "backend")
+    workers = workers_from_args(args, [] if args.report_only else backends)
     loihi2 = board_from_args(args, [] if args.report_only else backends)
     conditions = conditions_from_args(args)
     k = check_steps_per_control(args.steps_per_control, backends, args.net, conditions)
@@ -178,6 +185,7 @@ def plan_from_args(args: argparse.Namespace) -> EvalPlan:
         loihi2=loihi2,
         input_path=args.input_path,
         stall_s=stall_s(args),
+        workers=workers,
     )
 
 
@@ -276,7 +284,7 @@ def execute(plan: EvalPlan) -> list[dict]:
             stall_s=plan.stall_s,
         )
         try:
-            fly_jobs(jobs, options, log, done, progress=plan.progress)
+            fly_jobs(jobs, options, log, done, progress=plan.progress, plan=plan.workers)
         except BaseException:
             records = log.read()
             if records:
@@ -331,7 +339,7 @@ def run(args: argparse.Namespace) -> int:
             check_output(folder / "stress.md", "--publish", TEXT, inputs, allow)
         out.mkdir(parents=True, exist_ok=True)
         lock_folder(out, "--out")
-        return run_from_args(args, plan.backends, plan.seeds, plan.tasks)
+        return run_from_args(args, plan.backends, plan.seeds, plan.tasks, plan.workers)
     check(plan)
     results = execute(plan)
     print_summary(results, plan.out)

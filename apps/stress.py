@@ -5,12 +5,15 @@ rendered: ``stress.json`` holds every row's statistics and episodes, ``stress.md
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from neuroflyer import atomic
+from neuroflyer.envs import EnvConfig
 from neuroflyer.envs.stress import run_suite
+from neuroflyer.workers import WorkerPlan
 
 
 def fly_suite(
@@ -22,14 +25,19 @@ def fly_suite(
     steps_per_control: int | None = None,
     progress=print,
     episode_length: int | None = None,
+    workers: WorkerPlan | None = None,
 ) -> dict:
-    """The suite flown by ``backends`` (the torch checkpoint ``policy``, the netx file ``net``; None: shipped)."""
-    from neuroflyer.processes.backends import fly_episodes
+    """The suite flown by ``backends`` (the torch checkpoint ``policy``, the netx file ``net``; None: shipped).
+
+    With ``workers`` (``neuroflyer.workers``) every flight is flown first on them, a Lava backend's one unit
+    per seed, a batched backend's whole seed list one unit (one batch, as serially), then the rows are built
+    from them in the serial order; a progress bar counts the units meanwhile."""
 
     def fly_case(backend, env_cfg, case_seeds):
-        path = policy if backend == "torch" else net
-        return fly_episodes(backend, env_cfg, case_seeds, path, steps_per_control)
+        return fly_stress_unit(StressUnit(backend, env_cfg, list(case_seeds), policy, net, steps_per_control))
 
+    if workers is not None and (workers.workers > 1 or workers.ray is not None):
+        fly_case = _flown_on(workers, backends, seeds, tasks, policy, net, steps_per_control, episode_length)
     result = run_suite(fly_case, backends, seeds, tasks, progress=progress, episode_length=episode_length)
     return {
         **result,
@@ -37,6 +45,67 @@ def fly_suite(
         "policy": str(policy) if policy else None,
         "net": str(net) if net else None,
     }
+
+
+@dataclass
+class StressUnit:
+    """One flight of the suite: one backend's episodes of one row and task."""
+
+    backend: str
+    env_cfg: EnvConfig
+    seeds: list[int]
+    policy: Path | None
+    net: Path | None
+    steps_per_control: int | None
+
+    def __str__(self) -> str:
+        return f"{self.backend} {self.env_cfg.task.name} seeds {self.seeds[0]}-{self.seeds[-1]}"
+
+
+def fly_stress_unit(unit: StressUnit) -> list:
+    """The unit's episodes, with one torch thread whatever ``--workers`` (``flights.fly_unit`` says why)."""
+    from neuroflyer.models.threads import torch_threads
+    from neuroflyer.processes.backends import fly_episodes
+
+    path = unit.policy if unit.backend == "torch" else unit.net
+    with torch_threads(1):
+        return fly_episodes(unit.backend, unit.env_cfg, unit.seeds, path, unit.steps_per_control)
+
+
+def _flown_on(plan, backends, seeds, tasks, policy, net, k, episode_length):
+    """A ``fly_case`` handing back, call by call, the flights ``run_units`` flew beforehand on ``plan``."""
+    import sys
+    from collections import deque
+
+    from tqdm import tqdm
+
+    from neuroflyer.envs.stress import suite_flights
+    from neuroflyer.processes.backends import BATCHED_BACKENDS
+    from neuroflyer.workers import run_units
+
+    flights = suite_flights(backends, tasks, episode_length=episode_length)
+    units, owner = [], []
+    for i, (backend, env_cfg) in enumerate(flights):
+        split = [list(seeds)] if backend in BATCHED_BACKENDS else [[s] for s in seeds]
+        units += [StressUnit(backend, env_cfg, part, policy, net, k) for part in split]
+        owner += [i] * len(split)
+    flown = [[] for _ in flights]
+    with tqdm(total=len(units), unit="flight", file=sys.stderr, desc="stress suite") as bar:
+        run_units(
+            fly_stress_unit,
+            units,
+            plan,
+            on_result=lambda j, episodes: flown[owner[j]].extend(episodes),
+            progress=lambda done, total: bar.update(done - bar.n),
+        )
+    queue = deque(zip(flights, flown, strict=True))
+
+    def fly_case(backend, env_cfg, case_seeds):
+        (want_backend, want_cfg), episodes = queue.popleft()
+        assert (backend, env_cfg) == (want_backend, want_cfg), "the suite's flights came out of order"
+        return episodes
+
+    return fly_case
 
 
 # ------------------------------------------------------------------------------------------------ the table
@@ -98,7 +167,7 @@ def _jsonable(value):
     raise TypeError(f"{type(value).__name__} is not JSON serialisable")
 
 
-def run_from_args(args, backends: list[str], seeds: list[int], tasks: list[str]) -> int:
+def run_from_args(args, backends: list[str], seeds: list[int], tasks: list[str], workers=None) -> int:
     """``neuroflyer eval --stress``: the suite for the chosen backends, written into ``--out``."""
     import sys
 
@@ -108,7 +177,9 @@ def run_from_args(args, backends: list[str], seeds: list[int], tasks: list[str])
     if given:
         raise ConditionError(f"--stress sets every row's conditions itself; leave out {', '.join(given)}")
     k = check_steps_per_control(getattr(args, "steps_per_control", None), backends, args.net)
-    result = fly_suite(backends, seeds, tuple(tasks), policy=args.policy, net=args.net, steps_per_control=k)
+    result = fly_suite(
+        backends, seeds, tuple(tasks), policy=args.policy, net=args.net, steps_per_control=k, workers=workers
+    )
     json_path, md_path = write(result, args.out)
     print(md_path.read_text())
     print(f"wrote {json_path} and {md_path}", file=sys.stderr)

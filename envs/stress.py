@@ -162,7 +162,7 @@ def run_suite(
             everything = []
             t0 = time.perf_counter()
             for task in tasks:
-                env_cfg = eval_env_config(task, episode_length=episode_length, **case.overrides)
+                env_cfg = case_env(case, task, episode_length)
                 episodes = fly_case(backend, env_cfg, list(seeds))
                 everything += episodes
                 row["tasks"][task] = {**row_stats(episodes), "episodes": [e.summary() for e in episodes]}
@@ -182,6 +182,23 @@ def run_suite(
         "seeds": [int(s) for s in seeds],
         "rows": rows,
     }
+
+
+def case_env(case: Case, task: str, episode_length: int | None = None) -> EnvConfig:
+    """The evaluation settings of one row's task."""
+    return eval_env_config(task, episode_length=episode_length, **case.overrides)
+
+
+def suite_flights(
+    backends: list[str],
+    tasks: tuple[str, ...] = ("undock", "random"),
+    cases: list[Case] | None = None,
+    episode_length: int | None = None,
+) -> list[tuple[str, EnvConfig]]:
+    """``(backend, env_cfg)`` of every ``fly_case`` call ``run_suite`` makes, in its order (to fly them all
+    beforehand, on workers, and hand them to ``run_suite`` in turn)."""
+    cases = cases if cases is not None else suite()
+    return [(b, case_env(c, t, episode_length)) for c in cases for b in backends for t in tasks]
 
 
 def figure_check(case: Case, row: dict) -> dict | None:

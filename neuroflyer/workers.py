@@ -189,11 +189,12 @@ class _Pool:
     def _start(self) -> None:
         # Forked from this thread, with the death signal armed (run_units returns only after stopping them);
         # a stop signal during the forks is held back until every worker is known.
+        method = mp.get_start_method(allow_none=True)
         with deferred(), children_die_with_parent():
             for _ in range(self.count):
                 here, there = _FORK.Pipe()
                 process = _FORK.Process(
-                    target=_worker_main, args=(there, self.fn, self.units), name="neuroflyer-worker"
+                    target=_worker_main, args=(there, self.fn, self.units, method), name="neuroflyer-worker"
                 )
                 process.start()
                 there.close()
@@ -292,8 +293,11 @@ class _Failure:
 
 
 # ------------------------------------------------------------------------------------------ in the worker
-def _worker_main(conn, fn, units) -> None:
+def _worker_main(conn, fn, units, start_method: str | None) -> None:
     """Run the units whose indices arrive on ``conn`` until ``None`` comes, or SIGTERM (``Terminated``)."""
+    # multiprocessing forces a forked child's global start method to 'fork'; the caller's (often unset) is
+    # put back, or Lava's import, which sets it, fails with "context has already been set".
+    mp.set_start_method(start_method, force=True)
     # SIGINT and SIGHUP stay ignored (children_die_with_parent): the caller gets them and stops us.
     signal.signal(signal.SIGTERM, _terminated)
     one_thread_each()

@@ -29,6 +29,7 @@ from neuroflyer.envs import EnvConfig
 from neuroflyer.lava_runtime import STALL_TIMEOUT_S
 from neuroflyer.netx.loihi2 import Loihi2Options
 from neuroflyer.processes.backends import BATCHED_BACKENDS, SDNN_BACKENDS
+from neuroflyer.workers import WorkerPlan, run_units
 
 SERIES = ("position_error_m", "orientation_error_deg", "position_error_xyz_m", "orientation_error_xyz_deg")
 """Per-step fields of the episode record kept in every record (what the figures and trajectories.npz need)."""
@@ -74,10 +75,17 @@ class FlightOptions:
     """Where the SDNN backends Delta-encode the observation (``netx.run_config.INPUT_PATHS``)."""
     stall_s: float | None = STALL_TIMEOUT_S
     """The Lava runs' no-progress bound in seconds (``neuroflyer.lava_runtime``'s watchdog; None: off)."""
+    measure_energy: bool = True
+    """Read an energy meter where one works (off: every energy figure is the estimate)."""
 
 
 def fly_jobs(
-    jobs: list[FlightJob], options: FlightOptions, log=None, done=frozenset(), progress: bool = True
+    jobs: list[FlightJob],
+    options: FlightOptions,
+    log=None,
+    done=frozenset(),
+    progress: bool = True,
+    plan: WorkerPlan | None = None,
 ):
     """Fly every job's seeds whose key is not in ``done``; return the new records (also appended to ``log``).
 
@@ -87,6 +95,10 @@ def fly_jobs(
         log: an ``EpisodeLog`` (or anything with ``append(records)``); None keeps the records in memory only.
         done: ``store.episode_key`` values of episodes already recorded (``--resume``); they are skipped.
         progress: draw a tqdm progress bar on stderr.
+        plan: where the units fly (``neuroflyer.workers``; None: here, serially). A unit is one episode of a
+            Lava backend or one chunk of a batched backend's seeds (``FlightOptions.chunk``, the same chunks
+            as a serial run: the torch actor's float rounding depends on the batch size); records are appended
+            in the serial order whatever order the units finish in.
 
     Raises:
         KeyboardInterrupt, SimulationDiverged, LavaRunError: after appending what had been flown.
@@ -98,43 +110,93 @@ def fly_jobs(
     # tqdm's default lock is a multiprocessing one, which fixes multiprocessing's start method before Lava
     # sets its own ('fork') and so breaks Lava's import; a thread lock serves one process as well.
     tqdm.set_lock(threading.RLock())
+    plan = plan or WorkerPlan()
+    if plan.workers > 1 or plan.ray is not None:
+        # A package meter measures every worker at once; the energy of one episode is then an estimate.
+        options = dataclasses.replace(options, measure_energy=False)
     todo = [
         (job, [s for s in job.seeds if (job.backend, job.task, job.label, int(s)) not in done])
         for job in jobs
     ]
-    bar = tqdm(total=sum(len(s) for _, s in todo), unit="episode", file=sys.stderr, disable=not progress)
-    flight = _Flight(options, log, bar)
+    units = [FlightUnit(job, chunk, options) for job, seeds in todo for chunk in _chunks(job, seeds, options)]
+    bar = tqdm(total=sum(len(u.seeds) for u in units), unit="episode", file=sys.stderr, disable=not progress)
+    records: list[dict] = []
+
+    def keep(new: list[dict], finished: int = 0) -> None:
+        if log is not None:
+            log.append(new)
+        records.extend(r for r in new if r["complete"])
+        bar.update(finished)
+
+    def deliver(index: int, new: list[dict]) -> None:
+        keep(new, len(units[index].seeds))
+        if index + 1 < len(units):
+            bar.set_description(units[index + 1].description)
+
+    if units:
+        bar.set_description(units[0].description)
     try:
-        for job, seeds in todo:
-            if seeds:
-                bar.set_description(f"{job.backend} {job.task}{' ' + job.label if job.label else ''}")
-                flight.fly(job, seeds)
+        run_units(fly_unit, units, plan, on_result=deliver)
+    except BaseException as exc:
+        keep(getattr(exc, "records", []))  # the failed unit's episodes, complete and partial
+        raise
     finally:
         bar.close()
-    return flight.records
+    return records
+
+
+def _chunks(job: FlightJob, seeds: list[int], options: FlightOptions) -> list[list[int]]:
+    if job.backend in BATCHED_BACKENDS:
+        return [seeds[i : i + options.chunk] for i in range(0, len(seeds), options.chunk)]
+    return [[int(s)] for s in seeds]
+
+
+@dataclass
+class FlightUnit:
+    """One unit of ``fly_jobs``: a chunk of a batched backend's seeds, or one seed of a Lava backend."""
+
+    job: FlightJob
+    seeds: list[int]
+    options: FlightOptions
+
+    @property
+    def description(self) -> str:
+        return f"{self.job.backend} {self.job.task}{' ' + self.job.label if self.job.label else ''}"
+
+    def __str__(self) -> str:
+        seeds = f"seed {self.seeds[0]}" if len(self.seeds) == 1 else f"seeds {self.seeds[0]}-{self.seeds[-1]}"
+        return f"{self.description} {seeds}"
+
+
+_flight: tuple[FlightOptions, _Flight] | None = None
+"""This process's flight, kept across units of the same options (the actor, meters, idle power found once)."""
+
+
+def fly_unit(unit: FlightUnit) -> list[dict]:
+    """The records of one unit; on failure its exception carries ``records``, those it flew.
+
+    One torch thread, here as on a worker: the torch actor's float rounding depends on its thread count, and
+    a run's episodes must not depend on ``--workers``."""
+    from neuroflyer.models.threads import torch_threads
+
+    global _flight
+    if _flight is None or _flight[0] != unit.options:
+        _flight = (unit.options, _Flight(unit.options))
+    with torch_threads(1):
+        return _flight[1].fly(unit.job, unit.seeds)
 
 
 class _Flight:
-    def __init__(self, options: FlightOptions, log, bar):
-        self.options, self.log, self.bar = options, log, bar
-        self.records: list[dict] = []
+    def __init__(self, options: FlightOptions):
+        self.options = options
         self._actor = None
         self._meters: dict = {}
         self._idle_w: dict = {}
 
-    def keep(self, records: list[dict], finished: int = 0) -> None:
-        if self.log is not None:
-            self.log.append(records)
-        self.records += [r for r in records if r["complete"]]
-        self.bar.update(finished)
-
-    def fly(self, job: FlightJob, seeds: list[int]) -> None:
+    def fly(self, job: FlightJob, seeds: list[int]) -> list[dict]:
         if job.backend in BATCHED_BACKENDS:
-            for start in range(0, len(seeds), self.options.chunk):
-                self._fly_batched(job, seeds[start : start + self.options.chunk])
-        else:
-            for seed in seeds:
-                self._fly_lava(job, int(seed))
+            return self._fly_batched(job, seeds)
+        return self._fly_lava(job, int(seeds[0]))
 
     # ------------------------------------------------------------------ batched backends
     def controller(self, backend: str, batch: int, env_cfg: EnvConfig):
@@ -168,7 +230,7 @@ class _Flight:
         try:
             episodes = fly(controller, job.env_cfg, seeds)
         except SimulationDiverged as exc:
-            self.keep([episode_record(job, e) for e in exc.episodes])
+            exc.records = [episode_record(job, e) for e in exc.episodes]
             raise
         perfs = [{} for _ in episodes]
         if self.options.timing_pass:
@@ -190,14 +252,14 @@ class _Flight:
             if "latency_ms_per_inference" in perf and job.backend == "emulator":
                 perf["ms_per_lava_step"] = perf["latency_ms_per_inference"] / k
             records.append(self._finish(job, episode, perf, k))
-        self.keep(records, len(seeds))
+        return records
 
     @staticmethod
     def _k(controller) -> int:
         return int(controller.emulator.meta.codec.steps_per_control)
 
     # ------------------------------------------------------------------ Lava backends
-    def _fly_lava(self, job: FlightJob, seed: int) -> None:
+    def _fly_lava(self, job: FlightJob, seed: int) -> list[dict]:
         from neuroflyer.lava_runtime import LavaInterrupted, LavaRunError
         from neuroflyer.netx.loihi2 import loihi2_session
         from neuroflyer.processes.closed_loop import fly_lava_episodes
@@ -215,7 +277,7 @@ class _Flight:
                     **self.lava_options(),
                 )[0]
         except (LavaRunError, LavaInterrupted) as exc:
-            self.keep([episode_record(job, e) for e in getattr(exc, "episodes", [])])
+            exc.records = [episode_record(job, e) for e in getattr(exc, "episodes", [])]
             raise
         wall = time.perf_counter() - t0
         t = episode.timing
@@ -245,7 +307,7 @@ class _Flight:
 
             perf.update(measured_energy(extra["loihi2"], k) or {})
         perf["latency_ms_per_inference"] = perf["ms_per_lava_step"] * k
-        self.keep([self._finish(job, episode, perf, k, extra)], 1)
+        return [self._finish(job, episode, perf, k, extra)]
 
     def lava_options(self) -> dict:
         """``fly_lava_episodes``'s input path and watchdog bound."""
@@ -253,6 +315,8 @@ class _Flight:
 
     def meter(self, device: str):
         """The energy meter for ``device`` (None where there is none), found once per run."""
+        if not self.options.measure_energy:
+            return None
         if device not in self._meters:
             from neuroflyer.apps.report.meters import find_meter
 

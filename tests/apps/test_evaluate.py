@@ -89,7 +89,8 @@ def test_ctrl_c_keeps_what_finished_and_resume_flies_the_rest(capsys, tmp_path, 
 
     monkeypatch.setattr(flights._Flight, "_fly_batched", fly_then_interrupt)
     out = tmp_path / "out"
-    rc, err = run_eval(capsys, *FAST, "--seeds", "2", "--out", str(out))
+    serial = ["--workers", "1"]  # the patched flights run in this process (parallel stops: test_workers_cli)
+    rc, err = run_eval(capsys, *FAST, *serial, "--seeds", "2", "--out", str(out))
     assert rc == 130 and any("finished episode(s)" in line for line in err)
     results = json.loads((out / "results.json").read_text())["results"]
     assert [(r["task"], r["num_episodes"]) for r in results] == [("undock", 2)]
@@ -101,7 +102,7 @@ def test_ctrl_c_keeps_what_finished_and_resume_flies_the_rest(capsys, tmp_path, 
         "_fly_batched",
         lambda self, job, seeds: calls.append(job.task) or original(self, job, seeds),
     )
-    rc, _ = run_eval(capsys, *FAST, "--seeds", "2", "--out", str(out), "--resume")
+    rc, _ = run_eval(capsys, *FAST, *serial, "--seeds", "2", "--out", str(out), "--resume")
     assert rc == 0 and calls == ["random"]  # undock's two episodes were already there
     results = json.loads((out / "results.json").read_text())["results"]
     assert [(r["task"], r["num_episodes"]) for r in results] == [("undock", 2), ("random", 2)]
