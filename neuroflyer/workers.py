@@ -39,7 +39,8 @@ class WorkerPlan:
     """Where ``run_units`` runs its units."""
 
     workers: int = 1
-    """Worker processes (on Ray: tasks in flight at once); 1 runs the units here, serially, with no pool."""
+    """Worker processes; 1 runs the units here, serially, with no pool. On Ray: the CPUs of the local cluster
+    it starts (a joined cluster's own CPUs bound how many units run at once)."""
     ray: str | None = None
     """None: no Ray. ``""`` or ``"local"``: start a local Ray cluster of ``workers`` CPUs for the run and shut
     it down after. Anything else: the address of a running Ray cluster to join (``ray.init(address=...)``)."""

@@ -7,7 +7,9 @@ latency and throughput, its operation counts and its energy (measured where a me
 
 The batched backends fly their seeds in chunks (so the progress bar moves and finished chunks are kept),
 then each episode's observations go through a batch-1 timing pass (``timing``). The Lava backends fly one
-episode per run; loihi2 adds a profiled power pass per seed (``loihi2``).
+episode per run; loihi2 adds a profiled power pass per seed (``loihi2``). Chunks and Lava episodes are the
+units ``neuroflyer.workers`` flies in parallel; on several workers no energy meter is read (one meter sees
+every worker) and the timing pass shares the cores, so latencies there are those of a loaded machine.
 
 A flight that stops (Ctrl-C, SIGTERM, a diverged simulation, a failed Lava run) first appends what it has,
 complete episodes as they are and the interrupted ones marked partial, then re-raises.
