@@ -7,9 +7,8 @@ latency and throughput, its operation counts and its energy (measured where a me
 
 The batched backends fly their seeds in chunks (so the progress bar moves and finished chunks are kept),
 then each episode's observations go through a batch-1 timing pass (``timing``). The Lava backends fly one
-episode per run; loihi2 adds a profiled power pass per seed (``loihi2``). Chunks and Lava episodes are the
-units ``neuroflyer.workers`` flies in parallel; on several workers no energy meter is read (one meter sees
-every worker) and the timing pass shares the cores, so latencies there are those of a loaded machine.
+episode per run; loihi2 adds a profiled power pass per seed (``loihi2``). On several workers no energy meter
+is read (it sees every worker) and the timing pass shares the cores with them.
 
 A flight that stops (Ctrl-C, SIGTERM, a diverged simulation, a failed Lava run) first appends what it has,
 complete episodes as they are and the interrupted ones marked partial, then re-raises.
@@ -135,8 +134,7 @@ def fly_jobs(
         if index + 1 < len(units):
             bar.set_description(units[index + 1].description)
 
-    if units:
-        bar.set_description(units[0].description)
+    bar.set_description(units[0].description if units else "")
     try:
         run_units(fly_unit, units, plan, on_result=deliver)
     except BaseException as exc:
@@ -190,10 +188,7 @@ def fly_unit(unit: FlightUnit) -> list[dict]:
 
 class _Flight:
     def __init__(self, options: FlightOptions):
-        self.options = options
-        self._actor = None
-        self._meters: dict = {}
-        self._idle_w: dict = {}
+        self.options, self._actor, self._meters, self._idle_w = options, None, {}, {}
 
     def fly(self, job: FlightJob, seeds: list[int]) -> list[dict]:
         if job.backend in BATCHED_BACKENDS:
