@@ -11,6 +11,9 @@ Ray stays optional: without it, a plan that asks for it is refused in one line n
 from __future__ import annotations
 
 import logging
+import signal
+import threading
+from contextlib import contextmanager
 
 from neuroflyer.workers import Ordered, WorkerPlan, WorkersError, name_unit, one_thread_each
 
@@ -41,25 +44,37 @@ def _call(fn, unit):
 def run_ray_units(fn, units: list, plan: WorkerPlan, on_result=None, progress=None) -> list:
     """``run_units`` for a plan with ``ray`` set (see ``neuroflyer.workers.run_units``)."""
     ray = require_ray()
-    local = plan.ray in LOCAL
-    if ray.is_initialized():
-        started = False  # a caller (a notebook, a study) already joined a cluster: use it, leave it up
-    elif local:
-        ray.init(
-            num_cpus=plan.workers,
-            include_dashboard=False,
-            log_to_driver=False,
-            logging_level=logging.ERROR,
-        )
-        started = True
-    else:
-        ray.init(address=plan.ray, log_to_driver=False, logging_level=logging.ERROR)
-        started = True
+    started = not ray.is_initialized()  # else a caller (a notebook, a study) joined a cluster: leave it up
+    if started:
+        options = {"log_to_driver": False, "logging_level": logging.ERROR}
+        if plan.ray in LOCAL:
+            options.update(num_cpus=plan.workers, include_dashboard=False)
+        else:
+            options.update(address=plan.ray)
+        with _own_signal_handlers():
+            ray.init(**options)
     try:
         return _run(ray, fn, units, on_result, progress)
     finally:
         if started:
-            ray.shutdown()
+            with _own_signal_handlers():
+                ray.shutdown()
+
+
+@contextmanager
+def _own_signal_handlers():
+    """Put back the stop signals' handlers after the block: ``ray.init`` installs a SIGTERM handler of its own
+    (and never removes it), which would replace the command line's (``signals.terminate_as_interrupt``)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    saved = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    try:
+        yield
+    finally:
+        for sig, handler in saved.items():
+            if handler is not None:
+                signal.signal(sig, handler)
 
 
 def _run(ray, fn, units: list, on_result, progress) -> list:

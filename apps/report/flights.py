@@ -5,8 +5,8 @@ can call it with any list of ``FlightJob`` (other dynamics, other labels) and ag
 (``neuroflyer.apps.report.aggregate``). Each record holds the episode's metrics, its per-step errors, its
 latency and throughput, its operation counts and its energy (measured where a meter exists, else estimated).
 
-The batched backends fly their seeds in chunks (so the progress bar moves and finished chunks are kept),
-then each episode's observations go through a batch-1 timing pass (``timing``). The Lava backends fly one
+The batched backends fly their seeds in chunks (the progress bar moves, finished chunks are kept), then
+each episode's observations go through a batch-1 timing pass (``timing``). The Lava backends fly one
 episode per run; loihi2 adds a profiled power pass per seed (``loihi2``). On several workers no energy meter
 is read (it sees every worker) and the timing pass shares the cores with them.
 
@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 import time
+import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -119,7 +120,8 @@ def fly_jobs(
         (job, [s for s in job.seeds if (job.backend, job.task, job.label, int(s)) not in done])
         for job in jobs
     ]
-    units = [FlightUnit(job, chunk, options) for job, seeds in todo for chunk in _chunks(job, seeds, options)]
+    run = uuid.uuid4().hex  # this call's flights share an actor and meters; another call's do not
+    units = [FlightUnit(job, c, options, run) for job, seeds in todo for c in _chunks(job, seeds, options)]
     bar = tqdm(total=sum(len(u.seeds) for u in units), unit="episode", file=sys.stderr, disable=not progress)
     records: list[dict] = []
 
@@ -146,9 +148,8 @@ def fly_jobs(
 
 
 def _chunks(job: FlightJob, seeds: list[int], options: FlightOptions) -> list[list[int]]:
-    if job.backend in BATCHED_BACKENDS:
-        return [seeds[i : i + options.chunk] for i in range(0, len(seeds), options.chunk)]
-    return [[int(s)] for s in seeds]
+    size = options.chunk if job.backend in BATCHED_BACKENDS else 1
+    return [[int(s) for s in seeds[i : i + size]] for i in range(0, len(seeds), size)]
 
 
 @dataclass
@@ -158,6 +159,8 @@ class FlightUnit:
     job: FlightJob
     seeds: list[int]
     options: FlightOptions
+    run: str = ""
+    """Names the ``fly_jobs`` call (the actor, meters and idle power are found once per call and process)."""
 
     @property
     def description(self) -> str:
@@ -168,8 +171,8 @@ class FlightUnit:
         return f"{self.description} {seeds}"
 
 
-_flight: tuple[FlightOptions, _Flight] | None = None
-"""This process's flight, kept across units of the same options (the actor, meters, idle power found once)."""
+_flight: tuple[str, _Flight] | None = None
+"""This process's flight, kept across the units of one ``fly_jobs`` call (``FlightUnit.run``)."""
 
 
 def fly_unit(unit: FlightUnit) -> list[dict]:
@@ -180,8 +183,8 @@ def fly_unit(unit: FlightUnit) -> list[dict]:
     from neuroflyer.models.threads import torch_threads
 
     global _flight
-    if _flight is None or _flight[0] != unit.options:
-        _flight = (unit.options, _Flight(unit.options))
+    if _flight is None or _flight[0] != unit.run:
+        _flight = (unit.run, _Flight(unit.options))
     with torch_threads(1):
         return _flight[1].fly(unit.job, unit.seeds)
 
@@ -203,14 +206,8 @@ class _Flight:
             from neuroflyer.models.actor import ActorController
 
             return ActorController(self.actor(), self.options.device)
-        return make_controller(
-            backend,
-            self.options.net,
-            batch,
-            env_cfg,
-            self.options.steps_per_control,
-            input_path=self.options.input_path,
-        )
+        o = self.options
+        return make_controller(backend, o.net, batch, env_cfg, o.steps_per_control, input_path=o.input_path)
 
     def actor(self):
         if self._actor is None:
