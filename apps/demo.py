@@ -30,9 +30,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     from neuroflyer.paths import add_package_data_flag
 
     add_package_data_flag(parser)
-    from neuroflyer.apps.lava_args import add_backend_arg, add_board_args
+    from neuroflyer.apps.lava_args import add_backend_arg, add_board_args, add_sdnn_model_arg
 
     add_backend_arg(parser, "the SDNN's backend (default lava-cpu)")
+    add_sdnn_model_arg(parser)
     add_board_args(parser, power=True)
     from neuroflyer.apps.worker_args import add_worker_args
 
@@ -63,6 +64,7 @@ def run(args: argparse.Namespace) -> int:
         command="demo",
         allow_package_data=args.allow_package_data,
         workers=workers,
+        sdnn_model=evaluate.checked_sdnn_model(args, backends),
     )
     evaluate.check(plan)
     results = evaluate.execute(plan)

@@ -75,9 +75,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="fly the stress suite instead (neuroflyer.envs.stress): --out/stress.json, stress.md",
     )
-    from neuroflyer.apps.lava_args import add_board_args, add_run_args
+    from neuroflyer.apps.lava_args import add_board_args, add_run_args, add_sdnn_model_arg
 
     add_run_args(parser)
+    add_sdnn_model_arg(parser)
     add_board_args(parser, power=True)
     from neuroflyer.apps.worker_args import add_worker_args
 
@@ -107,6 +108,7 @@ class EvalPlan:
     steps_per_control: int | None = None
     allow_package_data: bool = False
     input_path: str = "host"
+    sdnn_model: str | None = None
     stall_s: float | None = STALL_TIMEOUT_S
     workers: WorkerPlan = field(default_factory=WorkerPlan)
 
@@ -122,6 +124,7 @@ class EvalPlan:
             "device": self.device,
             "steps_per_control": self.steps_per_control,
             "input_path": self.input_path,
+            "sdnn_model": self.sdnn_model,
             "loihi2": self.loihi2.as_dict() if "loihi2" in self.backends else None,
             "files": self.files(),
         }
@@ -184,9 +187,20 @@ def plan_from_args(args: argparse.Namespace) -> EvalPlan:
         allow_package_data=args.allow_package_data,
         loihi2=loihi2,
         input_path=args.input_path,
+        sdnn_model=checked_sdnn_model(args, backends),
         stall_s=stall_s(args),
         workers=workers,
     )
+
+
+def checked_sdnn_model(args: argparse.Namespace, backends: list[str]) -> str | None:
+    """``--sdnn-model``, checked against every Lava backend of the run (None: each backend's own)."""
+    from neuroflyer.apps.lava_args import sdnn_model
+
+    for backend in backends:
+        if backend in LAVA_BACKENDS:
+            sdnn_model(args, backend)
+    return getattr(args, "sdnn_model", None)
 
 
 def check(plan: EvalPlan) -> None:
@@ -281,6 +295,7 @@ def execute(plan: EvalPlan) -> list[dict]:
             loihi2=plan.loihi2,
             steps_per_control=plan.steps_per_control,
             input_path=plan.input_path,
+            sdnn_model=plan.sdnn_model,
             stall_s=plan.stall_s,
         )
         try:

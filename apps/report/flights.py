@@ -75,6 +75,8 @@ class FlightOptions:
     """Episodes per job (its first seeds) whose SDNN synaptic ops are kept per Lava step, for the figure."""
     input_path: str = "host"
     """Where the SDNN backends Delta-encode the observation (``netx.run_config.INPUT_PATHS``)."""
+    sdnn_model: str | None = None
+    """The SDNN process's model on the Lava backends (``netx.run_config.SDNN_MODELS``; None: the backend's own)."""
     stall_s: float | None = STALL_TIMEOUT_S
     """The Lava runs' no-progress bound in seconds (``neuroflyer.lava_runtime``'s watchdog; None: off)."""
     measure_energy: bool = True
@@ -304,8 +306,9 @@ class _Flight:
         return [self._finish(job, episode, perf, k, extra)]
 
     def lava_options(self) -> dict:
-        """``fly_lava_episodes``'s input path and watchdog bound."""
-        return {"input_path": self.options.input_path, "stall_s": self.options.stall_s}
+        """``fly_lava_episodes``'s input path, SDNN model and watchdog bound."""
+        o = self.options
+        return {"input_path": o.input_path, "sdnn_model": o.sdnn_model, "stall_s": o.stall_s}
 
     def meter(self, device: str):
         """The energy meter for ``device`` (None where there is none), found once per run."""

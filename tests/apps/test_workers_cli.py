@@ -106,9 +106,9 @@ def test_ray_asked_for_without_ray_is_one_line_and_exit_2(tmp_path, capsys, monk
 
 # ------------------------------------------------------------------------------- stops and --resume
 LAVA_EVAL = ["eval", "--backends", "lava-cpu", "--tasks", "undock", "--seeds", "4", "--workers", "2"]
-BOTH_RUNNING = 2 + 2 * 11
-"""Forked processes once both workers' Lava runs are up: the two workers, each run's 10 model processes and
-runtime service, and its shared-memory manager (``test_lava_runtime.FLY_FORKS``)."""
+BOTH_RUNNING = 2 + 2 * 6
+"""Forked processes once both workers' Lava runs are up: the two workers and each run's forks
+(``test_lava_runtime.FLY_FORKS``: its model processes, runtime service and shared-memory manager)."""
 
 
 def _stopped(tmp_path, signum):
