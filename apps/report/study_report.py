@@ -58,9 +58,10 @@ def _eval_values(results: dict) -> dict:
         key = f"{r['backend']}/{r['task']}"
         values = {m: r[m]["mean"] for _, m in TABLE1_COLUMNS}
         values.update({f"median_{m}": r[m]["median"] for m in FINAL_LIMIT})
-        synops, macs = r.get("synops_per_inference"), r.get("dense_macs_per_inference")
+        # As eval prints it: the SDNN's synaptic operations per Lava step against the dense network's MACs.
+        synops, macs = r.get("synops_per_lava_step"), r.get("dense_macs_per_inference")
         if synops and macs:
-            values["synops_fraction"] = synops["mean"] / macs["mean"]
+            values["synops_fraction"] = synops["median"] / macs["median"]
         out[key] = values
     return out
 
@@ -146,7 +147,7 @@ def _per_seed_table(result: dict) -> list[str]:
     head = ["seed"]
     for task in TASKS:
         head += [f"ANN {task}", f"SDNN {task}"]
-    head += ["SDNN synops / dense MACs", "within 0.1 cm, 0.1 deg"]
+    head += ["SDNN synops per Lava step / dense MACs", "within 0.1 cm, 0.1 deg"]
     lines = [
         "**Median final error on the held-out goals, per training seed (cm, deg)**",
         "",

@@ -94,6 +94,9 @@ def _results(final_cm: dict, seeds: list[int]) -> dict:
             r["final_position_m"] = {"mean": cm / 100, "median": cm / 100}
             r["final_position_m_axis_mean"] = {"mean": cm / 300, "median": cm / 300}
             r["final_orientation_deg_axis_mean"] = {"mean": cm / 6, "median": cm / 6}
+            if backend == "emulator":
+                r["synops_per_lava_step"] = {"mean": 600.0, "median": 525.0}
+                r["dense_macs_per_inference"] = {"mean": 5248.0, "median": 5248.0}
             rows.append(r)
     return {"config": {"seeds": seeds}, "results": rows}
 
@@ -138,6 +141,7 @@ def test_the_report_gives_mean_and_sd_over_seeds_and_names_a_seed_whose_sdnn_mis
     text = (tmp_path / "report" / "study.md").read_text()
     assert "seed 3 random (final_position_m, final_orientation_deg)" in text
     assert "| shipped (seed 1) |" in text and "(study_finals.png)" in text
+    assert "| 10.0 % |" in text  # 525 synops per Lava step against the dense network's 5248 MACs
     assert {p.name for p in paths} == {"study.md", "study_finals.png", "study.json"}
 
 
