@@ -1,6 +1,9 @@
 """``neuroflyer sweep``: the precision/operations frontier, one point per hidden threshold (converted, and with
 ``--finetune`` also fine-tuned), flown closed loop by the bit-exact emulator; writes ``DIR/frontier.json`` and
 ``DIR/frontier.png`` (final error against synaptic operations), with the baselines beside them.
+
+Each point (the plain baseline one of them) is a unit of ``neuroflyer.workers``: converted, fine-tuned and
+flown on ``--workers`` processes or Ray tasks, its .net written by the unit, the frontier in the serial order.
 """
 
 from __future__ import annotations
@@ -9,10 +12,15 @@ import argparse
 import dataclasses
 import json
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from neuroflyer.apps import bounds
 from neuroflyer.netx.errors import NetxError
+
+if TYPE_CHECKING:
+    import numpy as np
 
 PAPER_SDNN = {"label": "paper's Loihi 2 SDNN", "median_final_cm": 40.2, "median_final_deg": 9.1}
 """Stewart et al.'s SDNN on Loihi 2 (random goals); no operation count is published."""
@@ -52,6 +60,7 @@ def _name(t: float | tuple[float, float] | list[float]) -> str:
 def configure(parser: argparse.ArgumentParser) -> None:
     from neuroflyer.apps import export
     from neuroflyer.apps.finetune import add_finetune_args
+    from neuroflyer.apps.worker_args import add_worker_args
 
     export.configure(parser)  # --policy, --out (here a directory) and the conversion options and levers
     parser.add_argument(
@@ -75,22 +84,99 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--no-baseline", action="store_true", help="skip the plain-conversion baseline at threshold 0.1"
     )
     add_finetune_args(parser)
+    add_worker_args(parser)
+
+
+@dataclass(frozen=True)
+class SweepInputs:
+    """What every point of one sweep shares."""
+
+    policy: Any
+    """The loaded policy (``models.actor.load_policy``): its float actor, path and sha256."""
+    obs: np.ndarray
+    """Calibration observations, one row per observation (12 columns)."""
+    seeds: list[int]
+    """The random-goal seeds each point flies."""
+    sigma_delta: str
+    """The SigmaDelta model each point is converted for and flown with."""
+    reference: dict
+    """The float actor's episodes per task on the same seeds (``frontier.ann_episodes``): the RMSE reference."""
+
+
+@dataclass(frozen=True)
+class SweepPoint:
+    """One unit of the sweep: ``config``'s conversion (fine-tuned with ``finetune`` where given) written to
+    ``path``, then flown closed loop by the emulator."""
+
+    label: str
+    """The point's name in the frontier and the log."""
+    path: Path
+    """Where the point's .net goes (inside ``--out``)."""
+    threshold: float | list[float]
+    """The hidden threshold as written to frontier.json (a per-layer pair as a list)."""
+    config: Any
+    """The conversion recipe (``netx.recipe``), checked."""
+    finetune: Any | None
+    """The ``FinetuneConfig``, or None for the converted file alone."""
+    inputs: SweepInputs
+
+    def __str__(self) -> str:
+        return self.label
+
+
+def fly_point(unit: SweepPoint) -> tuple[dict, float]:
+    """The point's frontier entry and the seconds it took; its file is complete under ``unit.path`` after.
+
+    One torch thread, here as on a worker: the conversion's calibration pass rounds by torch's thread count,
+    and a point's file and figures must not depend on ``--workers``."""
+    from neuroflyer.apps.finetune import convert_and_finetune
+    from neuroflyer.atomic import atomic_path
+    from neuroflyer.models.threads import torch_threads
+    from neuroflyer.netx.convert import convert_actor
+    from neuroflyer.netx.frontier import evaluate_file
+    from neuroflyer.netx.network import SIGMA_DELTA, load_network
+
+    t0 = time.perf_counter()
+    inputs, policy = unit.inputs, unit.inputs.policy
+    with torch_threads(1):
+        if unit.finetune is None:
+            with atomic_path(
+                unit.path
+            ) as tmp:  # a stopped sweep leaves no half-converted file under its name
+                convert_actor(policy.actor, inputs.obs, tmp, unit.config, policy.sha256, str(policy.path))
+        else:
+            convert_and_finetune(
+                policy, inputs.obs, unit.config, unit.finetune, unit.path, progress=lambda s: None
+            )
+        point = {
+            "label": unit.label,
+            "file": str(unit.path),
+            "threshold": unit.threshold,
+            "finetuned": unit.finetune is not None,
+        }
+        # From the file: fine-tuning with --threshold-lr may have moved them.
+        point["vth_mant"] = [
+            layer.vth_mant for layer in load_network(unit.path).layers if layer.neuron == SIGMA_DELTA
+        ]
+        point.update(evaluate_file(unit.path, inputs.seeds, inputs.sigma_delta, inputs.reference))
+    return point, time.perf_counter() - t0
 
 
 def run(args: argparse.Namespace) -> int:
     from neuroflyer.apps import export
-    from neuroflyer.apps.finetune import convert_and_finetune, finetune_config, model_of
+    from neuroflyer.apps.finetune import finetune_config, model_of
+    from neuroflyer.apps.worker_args import plan_from_args
     from neuroflyer.atomic import atomic_path, write_text
     from neuroflyer.folder_lock import check_free, lock_folder
     from neuroflyer.models.actor import load_policy
-    from neuroflyer.netx.convert import convert_actor
-    from neuroflyer.netx.frontier import ann_episodes, evaluate_file, pose_metrics
-    from neuroflyer.netx.network import SIGMA_DELTA, load_network
+    from neuroflyer.netx.frontier import ann_episodes, pose_metrics
     from neuroflyer.netx.recipe import without_levers
     from neuroflyer.paths import check_output
+    from neuroflyer.workers import run_units
 
     if args.seeds < 1:
         raise NetxError(f"--seeds must be at least 1, got {args.seeds}")
+    workers = plan_from_args(args)
     check_free(args.out, "--out")
     inputs = export.input_files(args)
     out_dir = check_output(
@@ -110,44 +196,38 @@ def run(args: argparse.Namespace) -> int:
     seeds = list(range(args.seed_offset, args.seed_offset + args.seeds))
     reference = ann_episodes(policy.actor, seeds)
     ann = {task: pose_metrics(eps) for task, eps in reference.items()}
-    points = []
-
-    def add(label: str, path: Path, threshold: float, finetuned: bool) -> None:
-        t0 = time.perf_counter()
-        point = {"label": label, "file": str(path), "threshold": threshold, "finetuned": finetuned}
-        # From the file: fine-tuning with --threshold-lr may have moved them.
-        point["vth_mant"] = [
-            layer.vth_mant for layer in load_network(path).layers if layer.neuron == SIGMA_DELTA
-        ]
-        point.update(evaluate_file(path, seeds, model, reference))
-        points.append(point)
-        r, u = point["random"], point["undock"]
-        print(
-            f"{label:>22}: random {r['median_final_cm']:.3f} cm {r['median_final_deg']:.3f} deg "
-            f"ok {100 * r['success_rate']:.1f} %, undock {u['median_final_cm']:.3f} cm "
-            f"{u['median_final_deg']:.3f} deg, synops {100 * point['synops_fraction']:.1f} %, "
-            f"violations {point['limit_violations']}, vThMant {point['vth_mant']} ({time.perf_counter() - t0:.0f} s)",
-            flush=True,
-        )
-
+    shared = SweepInputs(policy, obs, seeds, model, reference)
+    units = []
     if not args.no_baseline:
         plain = without_levers(base).replace(threshold=0.1, layer_thresholds=None)
-        path = out_dir / "plain_t0.1.net"
-        with atomic_path(path) as tmp:  # a stopped sweep leaves no half-converted file under a point's name
-            convert_actor(policy.actor, obs, tmp, plain, policy.sha256, str(policy.path))
-        add("plain conversion 0.1", path, 0.1, False)
+        units.append(SweepPoint("plain conversion 0.1", out_dir / "plain_t0.1.net", 0.1, plain, None, shared))
     for t in args.thresholds:
         layers = t if isinstance(t, tuple) else None
         config = dataclasses.replace(base, threshold=layers[0] if layers else t, layer_thresholds=layers)
         config.check()
+        threshold = list(t) if layers else t
         path = out_dir / f"sdnn_t{_name(t)}.net"
-        with atomic_path(path) as tmp:
-            convert_actor(policy.actor, obs, tmp, config, policy.sha256, str(policy.path))
-        add(f"levers {_name(t)}", path, list(t) if layers else t, False)
+        units.append(SweepPoint(f"levers {_name(t)}", path, threshold, config, None, shared))
         if ft_cfg is not None:
             ft_path = out_dir / f"sdnn_t{_name(t)}_finetuned.net"
-            convert_and_finetune(policy, obs, config, ft_cfg, ft_path, progress=lambda s: None)
-            add(f"levers + finetune {_name(t)}", ft_path, list(t) if layers else t, True)
+            units.append(
+                SweepPoint(f"levers + finetune {_name(t)}", ft_path, threshold, config, ft_cfg, shared)
+            )
+    points = []
+
+    def add(index: int, result: tuple[dict, float]) -> None:
+        point, seconds = result
+        points.append(point)
+        r, u = point["random"], point["undock"]
+        print(
+            f"{point['label']:>22}: random {r['median_final_cm']:.3f} cm {r['median_final_deg']:.3f} deg "
+            f"ok {100 * r['success_rate']:.1f} %, undock {u['median_final_cm']:.3f} cm "
+            f"{u['median_final_deg']:.3f} deg, synops {100 * point['synops_fraction']:.1f} %, "
+            f"violations {point['limit_violations']}, vThMant {point['vth_mant']} ({seconds:.0f} s)",
+            flush=True,
+        )
+
+    run_units(fly_point, units, workers, on_result=add)
     result = {
         "policy": str(policy.path),
         "policy_sha256": policy.sha256,

@@ -2,6 +2,7 @@
 operation counts grow as the threshold falls."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -68,3 +69,72 @@ def test_sweep_refuses_a_file_as_its_directory(tmp_path, capsys):
     target.write_text("x")
     assert main(["sweep", "--policy", str(DEFAULT_POLICY), "--out", str(target)]) == 2
     assert "not a directory" in capsys.readouterr().err
+
+
+def _datasets(folder) -> dict:
+    """Every dataset of every .net in ``folder``, by (file name, dataset path)."""
+    import h5py
+
+    found = {}
+    for path in sorted(folder.glob("*.net")):
+        with h5py.File(path, "r") as f:
+
+            def keep(name, obj, file=path.name):
+                if isinstance(obj, h5py.Dataset):
+                    found[file, name] = obj[()]
+
+            f.visititems(keep)
+    return found
+
+
+def test_two_workers_write_the_serial_frontier_and_files(tmp_path, calibration, capsys):
+    """One unit per point, the baseline one of them: on 2 workers the same frontier.json (its order and
+    figures) and the same .net files, under the same names, as on 1."""
+    from same_results import strip_timing
+
+    runs = {}
+    for workers in ("1", "2"):
+        out = tmp_path / f"workers{workers}"
+        rc = main(
+            [
+                *("sweep", "--policy", str(DEFAULT_POLICY), "--out", str(out)),
+                *("--calibration-obs", str(calibration), "--thresholds", "0.4,0:0.1"),
+                *("--seeds", "2", "--seed-offset", "300000", "--workers", workers),
+            ]
+        )
+        assert rc == 0, capsys.readouterr().err
+        result = strip_timing(json.loads((out / "frontier.json").read_text()))
+        for point in result["points"]:
+            assert Path(point.pop("file")).parent == out
+        runs[workers] = result, _datasets(out)
+    (serial, serial_files), (parallel, parallel_files) = runs["1"], runs["2"]
+    assert [p["label"] for p in parallel["points"]] == ["plain conversion 0.1", "levers 0.4", "levers 0:0.1"]
+    assert parallel == serial
+    names = {name for name, _ in serial_files}
+    assert names == {"plain_t0.1.net", "sdnn_t0.4.net", "sdnn_t0:0.1.net"}
+    assert parallel_files.keys() == serial_files.keys()
+    for key, value in serial_files.items():
+        np.testing.assert_array_equal(parallel_files[key], value, err_msg=str(key))
+
+
+def test_sigterm_of_a_parallel_sweep_leaves_no_worker_nor_partial_file(tmp_path, calibration):
+    """Stopped while both workers convert and fly: no process left, exit 128 + SIGTERM, and in ``--out``
+    only finished points' files under their own names (no temporary, no frontier of a part of the sweep)."""
+    import signal
+
+    from lava_probe import probe
+
+    out = tmp_path / "frontier"
+    args = [
+        *("sweep", "--policy", str(DEFAULT_POLICY), "--out", str(out), "--calibration-obs", str(calibration)),
+        *("--thresholds", "0.4,0.2,0.1,0.05,0.025,0", "--seeds", "20", "--seed-offset", "300000"),
+        *("--workers", "2"),
+    ]
+    result = probe(args, signal.SIGTERM, tmp_path, children=2, delay_s=1.0)
+    assert result.forked_at_signal >= 2, "not mid-run"
+    assert result.left == [], f"left running: {result.left}\n{result.output}"
+    assert result.returncode == 128 + signal.SIGTERM, result.output
+    assert "Traceback" not in result.output, result.output
+    names = {"plain_t0.1.net", *(f"sdnn_t{t}.net" for t in ("0.4", "0.2", "0.1", "0.05", "0.025", "0"))}
+    left = {p.name for p in out.iterdir()} - {".neuroflyer.lock"}
+    assert left < names, left
