@@ -127,7 +127,7 @@ class SweepPoint:
 def fly_point(unit: SweepPoint) -> tuple[dict, float]:
     """The point's frontier entry and the seconds it took; its file is complete under ``unit.path`` after.
 
-    One torch thread, here as on a worker: the conversion's calibration pass rounds by torch's thread count,
+    One torch thread, here as on a worker: torch may round the conversion's calibration pass by its thread count,
     and a point's file and figures must not depend on ``--workers``."""
     from neuroflyer.apps.finetune import convert_and_finetune
     from neuroflyer.atomic import atomic_path

@@ -87,9 +87,9 @@ def _datasets(folder) -> dict:
     return found
 
 
-def test_two_workers_write_the_serial_frontier_and_files(tmp_path, calibration, capsys):
-    """One unit per point, the baseline one of them: on 2 workers the same frontier.json (its order and
-    figures) and the same .net files, under the same names, as on 1."""
+def _serial_and_parallel(tmp_path, calibration, capsys, options: list[str]) -> tuple[dict, dict]:
+    """The sweep of ``options`` on 1 and on 2 workers; asserts they wrote the same frontier.json (wall-clock
+    figures apart) and the same .net datasets under the same names; the 2-worker frontier and file names."""
     from same_results import strip_timing
 
     runs = {}
@@ -98,7 +98,7 @@ def test_two_workers_write_the_serial_frontier_and_files(tmp_path, calibration, 
         rc = main(
             [
                 *("sweep", "--policy", str(DEFAULT_POLICY), "--out", str(out)),
-                *("--calibration-obs", str(calibration), "--thresholds", "0.4,0:0.1"),
+                *("--calibration-obs", str(calibration), *options),
                 *("--seeds", "2", "--seed-offset", "300000", "--workers", workers),
             ]
         )
@@ -108,13 +108,32 @@ def test_two_workers_write_the_serial_frontier_and_files(tmp_path, calibration, 
             assert Path(point.pop("file")).parent == out
         runs[workers] = result, _datasets(out)
     (serial, serial_files), (parallel, parallel_files) = runs["1"], runs["2"]
-    assert [p["label"] for p in parallel["points"]] == ["plain conversion 0.1", "levers 0.4", "levers 0:0.1"]
     assert parallel == serial
-    names = {name for name, _ in serial_files}
-    assert names == {"plain_t0.1.net", "sdnn_t0.4.net", "sdnn_t0:0.1.net"}
     assert parallel_files.keys() == serial_files.keys()
     for key, value in serial_files.items():
         np.testing.assert_array_equal(parallel_files[key], value, err_msg=str(key))
+    return parallel, {name for name, _ in parallel_files}
+
+
+def test_two_workers_write_the_serial_frontier_and_files(tmp_path, calibration, capsys):
+    """One unit per point, the baseline one of them: on 2 workers the same frontier.json (its order and
+    figures) and the same .net files, under the same names, as on 1."""
+    result, names = _serial_and_parallel(tmp_path, calibration, capsys, ["--thresholds", "0.4,0:0.1"])
+    assert [p["label"] for p in result["points"]] == ["plain conversion 0.1", "levers 0.4", "levers 0:0.1"]
+    assert names == {"plain_t0.1.net", "sdnn_t0.4.net", "sdnn_t0:0.1.net"}
+
+
+@pytest.mark.slow  # about 100 s here: two fine-tunings on each side
+def test_two_workers_fine_tune_the_serial_files(tmp_path, calibration, capsys):
+    """The fine-tuned point is a unit of its own (converting again, then training with its seeded DAgger)."""
+    options = [
+        *("--thresholds", "0.1", "--no-baseline", "--finetune"),
+        *("--rounds", "1", "--episodes", "2", "--epochs", "1"),
+    ]
+    result, names = _serial_and_parallel(tmp_path, calibration, capsys, options)
+    assert [p["label"] for p in result["points"]] == ["levers 0.1", "levers + finetune 0.1"]
+    assert [p["finetuned"] for p in result["points"]] == [False, True]
+    assert names == {"sdnn_t0.1.net", "sdnn_t0.1_finetuned.net"}
 
 
 def test_sigterm_of_a_parallel_sweep_leaves_no_worker_nor_partial_file(tmp_path, calibration):
