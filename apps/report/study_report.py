@@ -186,7 +186,8 @@ def _per_seed_table(result: dict) -> list[str]:
 
 
 def _final(values: dict) -> str:
-    return f"{100 * values['median_final_position_m']:.3f}, {values['median_final_orientation_deg']:.3f}"
+    cm, deg = 100 * values["median_final_position_m"], values["median_final_orientation_deg"]
+    return ", ".join(f"{v:.3f}" if v >= 0.0005 else "< 0.001" for v in (cm, deg))
 
 
 def _stress_table(result: dict) -> list[str]:
@@ -210,7 +211,7 @@ def _stress_table(result: dict) -> list[str]:
         cells = [
             title,
             backend,
-            f"{100 * s['mean']:.1f} ± {100 * s['sd']:.1f} % ({100 * s['min']:.0f} %)",
+            f"{100 * s['mean']:.1f} ± {100 * s['sd']:.1f} % (min {100 * s['min']:.1f} %)",
             mean_sd(100 * p["mean"], 100 * p["sd"]),
             mean_sd(d["mean"], d["sd"]),
         ]
