@@ -119,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _describe(plan) -> str:
     if plan.ray is not None:
-        return f"as Ray tasks on {plan.ray or 'a local cluster'}"
+        return f"as Ray tasks on {'a local cluster' if plan.ray in ('', 'local') else plan.ray}"
     return f"{plan.workers} at a time" if plan.workers > 1 else "one at a time, here"
 
 
