@@ -175,8 +175,8 @@ def test_an_output_that_is_a_file_is_refused(tmp_path, capsys):
 def test_a_small_study_runs_on_two_workers_and_resumes_only_what_is_missing_on_ray(tmp_path, capsys):
     out = tmp_path / "study"
     argv = ["study", "--train-seeds", "5,6", "--num-envs", "64", "--iterations", "3", "--eval-seeds", "2"]
-    argv += ["--stress-seeds", "1", "--no-shipped", "--workers", "2", "--out", str(out)]
-    assert main(argv) == 0
+    argv += ["--stress-seeds", "1", "--no-shipped", "--out", str(out)]
+    assert main([*argv, "--workers", "2"]) == 0
     first = json.loads((out / "study.json").read_text())
     assert first["seeds"] == ["5", "6"] and not first["missing"]
     markers = sorted(p.relative_to(out) for p in out.glob("seed-*/done/*.json"))
@@ -184,8 +184,7 @@ def test_a_small_study_runs_on_two_workers_and_resumes_only_what_is_missing_on_r
     capsys.readouterr()
     stress = out / "seed-6" / "done" / "stress.json"
     stress.unlink()
-    ray = [a for a in argv if a not in ("--workers", "2")] + ["--ray"]  # the missing unit as a Ray task
-    assert main(ray) == 0
+    assert main([*argv, "--ray"]) == 0  # the missing unit as a Ray task
     err = capsys.readouterr().err
     assert "1 of 8 units to run (as Ray tasks on a local cluster)" in err
     assert json.loads((out / "study.json").read_text()) == first  # the same flights, the same figures
