@@ -11,7 +11,6 @@ last checkpoint; a marker that names another command line is refused (the folder
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import os
@@ -271,7 +270,3 @@ def last_line(path: Path) -> str:
     """The log's last line, for progress (long lines shortened)."""
     line = _tail(path, 1)
     return line if len(line) <= 140 else line[:137] + "..."
-
-
-def with_threads(units: list[Unit], threads: int) -> list[Unit]:
-    return [dataclasses.replace(u, threads=threads) for u in units]
