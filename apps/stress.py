@@ -5,7 +5,7 @@ rendered: ``stress.json`` holds every row's statistics and episodes, ``stress.md
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -26,18 +26,27 @@ def fly_suite(
     progress=print,
     episode_length: int | None = None,
     workers: WorkerPlan | None = None,
+    lava_options: dict | None = None,
 ) -> dict:
     """The suite flown by ``backends`` (the torch checkpoint ``policy``, the netx file ``net``; None: shipped).
+
+    ``lava_options`` go to every flight (``processes.backends.fly_episodes``: the input path, the SDNN model and
+    the watchdog bound of the Lava backends; the emulator takes the input path).
 
     With ``workers`` (``neuroflyer.workers``) every flight is flown first on them, a Lava backend's one unit
     per seed, a batched backend's whole seed list one unit (one batch, as serially), then the rows are built
     from them in the serial order; a progress bar counts the units meanwhile."""
 
+    options = dict(lava_options or {})
+
     def fly_case(backend, env_cfg, case_seeds):
-        return fly_stress_unit(StressUnit(backend, env_cfg, list(case_seeds), policy, net, steps_per_control))
+        unit = StressUnit(backend, env_cfg, list(case_seeds), policy, net, steps_per_control, options)
+        return fly_stress_unit(unit)
 
     if workers is not None and (workers.workers > 1 or workers.ray is not None):
-        fly_case = _flown_on(workers, backends, seeds, tasks, policy, net, steps_per_control, episode_length)
+        fly_case = _flown_on(
+            workers, backends, seeds, tasks, policy, net, steps_per_control, episode_length, options
+        )
     result = run_suite(fly_case, backends, seeds, tasks, progress=progress, episode_length=episode_length)
     return {
         **result,
@@ -57,6 +66,8 @@ class StressUnit:
     policy: Path | None
     net: Path | None
     steps_per_control: int | None
+    lava_options: dict = field(default_factory=dict)
+    """``fly_suite``'s ``lava_options``."""
 
     def __str__(self) -> str:
         return f"{self.backend} {self.env_cfg.task.name} seeds {self.seeds[0]}-{self.seeds[-1]}"
@@ -69,10 +80,12 @@ def fly_stress_unit(unit: StressUnit) -> list:
 
     path = unit.policy if unit.backend == "torch" else unit.net
     with torch_threads(1):
-        return fly_episodes(unit.backend, unit.env_cfg, unit.seeds, path, unit.steps_per_control)
+        return fly_episodes(
+            unit.backend, unit.env_cfg, unit.seeds, path, unit.steps_per_control, **unit.lava_options
+        )
 
 
-def _flown_on(plan, backends, seeds, tasks, policy, net, k, episode_length):
+def _flown_on(plan, backends, seeds, tasks, policy, net, k, episode_length, options):
     """A ``fly_case`` handing back, call by call, the flights ``run_units`` flew beforehand on ``plan``."""
     import sys
     from collections import deque
@@ -87,7 +100,7 @@ def _flown_on(plan, backends, seeds, tasks, policy, net, k, episode_length):
     units, owner = [], []
     for i, (backend, env_cfg) in enumerate(flights):
         split = [list(seeds)] if backend in BATCHED_BACKENDS else [[s] for s in seeds]
-        units += [StressUnit(backend, env_cfg, part, policy, net, k) for part in split]
+        units += [StressUnit(backend, env_cfg, part, policy, net, k, options) for part in split]
         owner += [i] * len(split)
     flown = [[] for _ in flights]
     with tqdm(total=len(units), unit="flight", file=sys.stderr, desc="stress suite") as bar:
@@ -176,9 +189,24 @@ def run_from_args(args, backends: list[str], seeds: list[int], tasks: list[str],
     given = sorted(conditions_from_args(args))
     if given:
         raise ConditionError(f"--stress sets every row's conditions itself; leave out {', '.join(given)}")
+    from neuroflyer.apps.evaluate import checked_sdnn_model
+    from neuroflyer.apps.lava_args import stall_s
+
     k = check_steps_per_control(getattr(args, "steps_per_control", None), backends, args.net)
+    options = {
+        "input_path": args.input_path,
+        "sdnn_model": checked_sdnn_model(args, backends),
+        "stall_s": stall_s(args),
+    }
     result = fly_suite(
-        backends, seeds, tuple(tasks), policy=args.policy, net=args.net, steps_per_control=k, workers=workers
+        backends,
+        seeds,
+        tuple(tasks),
+        policy=args.policy,
+        net=args.net,
+        steps_per_control=k,
+        workers=workers,
+        lava_options=options,
     )
     json_path, md_path = write(result, args.out)
     print(md_path.read_text())

@@ -21,3 +21,19 @@ def test_the_table_has_every_row(tmp_path):
     # The conditions reached the flights: the noisy row does not end where the nominal one does.
     by_case = {r["case"]: r["tasks"]["random"]["final_position_m"]["median"] for r in saved["rows"]}
     assert by_case["obs_noise_x1"] != by_case["nominal"]
+
+
+def test_the_lava_options_reach_every_flight(monkeypatch):
+    import neuroflyer.processes.backends as backends
+
+    seen = []
+
+    def fly_episodes(backend, env_cfg, seeds, path, k, **options):
+        seen.append(options)
+        return backends_fly(backend, env_cfg, seeds, path, k, **options)
+
+    backends_fly = backends.fly_episodes
+    monkeypatch.setattr(backends, "fly_episodes", fly_episodes)
+    options = {"input_path": "netx", "sdnn_model": "netx", "stall_s": 5.0}
+    fly_suite(["pd"], [100000], tasks=("random",), progress=None, episode_length=5, lava_options=options)
+    assert len(seen) == len(suite()) and all(s == options for s in seen)
