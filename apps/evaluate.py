@@ -129,10 +129,14 @@ class EvalPlan:
             "files": self.files(),
         }
 
+    def lava_options(self) -> dict:
+        """What every Lava flight takes (``processes.backends.fly_episodes``): input path, SDNN model, watchdog."""
+        return {"input_path": self.input_path, "sdnn_model": self.sdnn_model, "stall_s": self.stall_s}
+
     def files(self) -> dict:
         """The files flown, each with its sha256: the netx file (SDNN backends) and the checkpoint (torch)."""
-        from neuroflyer.models.actor import file_sha256
         from neuroflyer.models.shipped import DEFAULT_NET, DEFAULT_POLICY, display_path
+        from neuroflyer.paths import file_sha256
 
         out = {}
         for key, path, used in (
@@ -354,7 +358,7 @@ def run(args: argparse.Namespace) -> int:
             check_output(folder / "stress.md", "--publish", TEXT, inputs, allow)
         out.mkdir(parents=True, exist_ok=True)
         lock_folder(out, "--out")
-        return run_from_args(args, plan.backends, plan.seeds, plan.tasks, plan.workers)
+        return run_from_args(args, plan.backends, plan.seeds, plan.tasks, plan.workers, plan.lava_options())
     check(plan)
     results = execute(plan)
     print_summary(results, plan.out)

@@ -180,7 +180,9 @@ def _jsonable(value):
     raise TypeError(f"{type(value).__name__} is not JSON serialisable")
 
 
-def run_from_args(args, backends: list[str], seeds: list[int], tasks: list[str], workers=None) -> int:
+def run_from_args(
+    args, backends: list[str], seeds: list[int], tasks: list[str], workers=None, lava_options=None
+) -> int:
     """``neuroflyer eval --stress``: the suite for the chosen backends, written into ``--out``."""
     import sys
 
@@ -189,15 +191,7 @@ def run_from_args(args, backends: list[str], seeds: list[int], tasks: list[str],
     given = sorted(conditions_from_args(args))
     if given:
         raise ConditionError(f"--stress sets every row's conditions itself; leave out {', '.join(given)}")
-    from neuroflyer.apps.evaluate import checked_sdnn_model
-    from neuroflyer.apps.lava_args import stall_s
-
     k = check_steps_per_control(getattr(args, "steps_per_control", None), backends, args.net)
-    options = {
-        "input_path": args.input_path,
-        "sdnn_model": checked_sdnn_model(args, backends),
-        "stall_s": stall_s(args),
-    }
     result = fly_suite(
         backends,
         seeds,
@@ -206,7 +200,7 @@ def run_from_args(args, backends: list[str], seeds: list[int], tasks: list[str],
         net=args.net,
         steps_per_control=k,
         workers=workers,
-        lava_options=options,
+        lava_options=lava_options,
     )
     json_path, md_path = write(result, args.out)
     print(md_path.read_text())

@@ -82,8 +82,7 @@ def run(args: argparse.Namespace) -> int:
     plan = plan_from_args(args)
     out.mkdir(parents=True, exist_ok=True)
     lock_folder(out, "study folder (--out)")  # one study per folder; each unit locks its own subfolder too
-    workers = max(plan.workers, 1)
-    threads = max(1, bounds.cpus() // workers) if plan.ray is None else 1
+    threads = max(1, bounds.cpus() // plan.workers) if plan.ray is None else 1
     settings = StudySettings(
         out=out,
         num_envs=args.num_envs,

@@ -11,7 +11,6 @@ last checkpoint; a marker that names another command line is refused (the folder
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import re
@@ -24,6 +23,8 @@ from pathlib import Path
 
 from neuroflyer import atomic
 from neuroflyer.errors import NeuroflyerError
+from neuroflyer.paths import file_sha256
+from neuroflyer.signals import exec_dies_with_parent
 
 STAGES = ("train", "export", "eval", "stress")
 """The stages of one training seed, in order; each needs the one before (eval and stress need export)."""
@@ -140,15 +141,7 @@ def is_done(unit: Unit) -> bool:
             f"this study would run it; give a new --out"
         )
     digests = record.get("outputs") or {}
-    return all(Path(p).is_file() and digests.get(p) == sha256(p) for p in unit.outputs)
-
-
-def sha256(path: str | Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
+    return all(Path(p).is_file() and digests.get(p) == file_sha256(p) for p in unit.outputs)
 
 
 # ------------------------------------------------------------------------------------------------ running
@@ -169,7 +162,7 @@ def run_unit(unit: Unit) -> dict:
     missing = [p for p in unit.outputs if not Path(p).is_file()]
     if missing:
         raise StudyError(f"{unit.name}: finished without writing {', '.join(missing)}; see {unit.log}")
-    record = {"argv": list(unit.argv), "outputs": {p: sha256(p) for p in unit.outputs}, "ran": commands}
+    record = {"argv": list(unit.argv), "outputs": {p: file_sha256(p) for p in unit.outputs}, "ran": commands}
     unit.marker.parent.mkdir(parents=True, exist_ok=True)
     atomic.write_text(unit.marker, json.dumps(record, indent=2))
     return {"unit": unit.name, "seconds": time.perf_counter() - t0, "commands": commands}
@@ -229,7 +222,7 @@ def _run(argv: list[str], unit: Unit) -> int:
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,
             env=env,
-            preexec_fn=_die_with_parent,
+            preexec_fn=exec_dies_with_parent(),
         )
         try:
             return proc.wait()
@@ -248,14 +241,6 @@ def _stop(proc: subprocess.Popen, timeout_s: float = 30.0) -> None:
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
-
-
-def _die_with_parent() -> None:
-    # In the child before exec: SIGTERM when the process that started it dies, even by SIGKILL (Linux).
-    if sys.platform.startswith("linux"):
-        import ctypes
-
-        ctypes.CDLL(None).prctl(1, int(signal.SIGTERM), 0, 0, 0)  # PR_SET_PDEATHSIG
 
 
 def _tail(path: Path, n: int) -> str:

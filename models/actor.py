@@ -6,7 +6,6 @@ SigmaDelta layer and the last ``Linear`` onto the Sigma output layer.
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -16,6 +15,7 @@ from torch import nn
 
 from neuroflyer.envs import ACTION_DIM, OBS_DIM, Controller
 from neuroflyer.models.checkpoint_state import CheckpointError, check_structure
+from neuroflyer.paths import file_sha256
 
 HIDDEN_DIMS = (64, 64)
 ACTIVATION = "relu"
@@ -43,10 +43,6 @@ class LoadedPolicy:
     """Hash of the checkpoint file, written into exported netx files to tie them to their source."""
     info: dict = field(default_factory=dict)
     """The ``neuroflyer`` block saved with the checkpoint (architecture, training command, seed, ...)."""
-
-
-def file_sha256(path: str | Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def fold_normalizer(actor: nn.Sequential, mean: torch.Tensor, std: torch.Tensor) -> None:

@@ -32,11 +32,10 @@ from neuroflyer.errors import NeuroflyerError
 from neuroflyer.models.actor import (
     CheckpointError,
     checked_actor_state,
-    file_sha256,
     make_actor,
     read_checkpoint,
 )
-from neuroflyer.paths import TORCH, add_package_data_flag, check_output
+from neuroflyer.paths import TORCH, add_package_data_flag, check_output, file_sha256
 
 LAST_BIAS = "actor.4.bias"
 """The output layer's bias in rsl-rl's ``ActorCritic`` state dict (actor: Linear, ReLU, Linear, ReLU, Linear)."""

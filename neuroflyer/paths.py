@@ -8,6 +8,7 @@ suffix), and one inside the installed package's data (``models/policies/``) unle
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
 import os
 import tempfile
@@ -67,6 +68,15 @@ def _check_parent(path: Path, what: str) -> None:
         raise OutputPathError(f"{what} {path}: {ancestor} is a file, not a directory")
     if not os.access(ancestor, os.W_OK | os.X_OK):
         raise OutputPathError(f"{what} {path}: cannot create it in {ancestor} (not writable)")
+
+
+def file_sha256(path: str | Path) -> str:
+    """The file's sha256, hex; read in blocks, so a large file is never held whole."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def check_input_file(path: str | Path, what: str) -> Path:

@@ -144,22 +144,44 @@ def _after_fork_in_child() -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
+def _load_prctl() -> None:
+    global _prctl
+    if _prctl is None and sys.platform.startswith("linux"):
+        import ctypes  # here: the command line imports this module before anything else, so it stays light
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        _prctl = libc.prctl
+        _prctl.argtypes = [ctypes.c_int, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong]
+
+
 def _install_hook() -> None:
-    global _hook_installed, _prctl
+    global _hook_installed
     with _hook_lock:
         if _hook_installed:
             return
-        if sys.platform.startswith("linux"):
-            import ctypes  # here: the command line imports this module before anything else, so it stays light
-
-            libc = ctypes.CDLL(None, use_errno=True)
-            _prctl = libc.prctl
-            _prctl.argtypes = [ctypes.c_int, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong]
+        _load_prctl()
         # os.register_at_fork has no way to unregister, so the hook stays and acts only for threads in
         # the block. Only os.fork runs it (multiprocessing's fork start method); a spawned or exec'd process
         # such as the resource tracker, which must outlive us to unlink shared memory, is not touched.
         os.register_at_fork(after_in_child=_after_fork_in_child)
         _hook_installed = True
+
+
+def exec_dies_with_parent(signum: int = signal.SIGTERM):
+    """A ``preexec_fn`` for ``subprocess.Popen``: the program started gets ``signum`` when the thread that
+    started it ends, its process killed by SIGKILL included (Linux; elsewhere it does nothing), and exits at once
+    if that process died before the signal was armed. SIGTERM by default, so that a ``neuroflyer`` command
+    saves what it finished. libc's prctl is loaded here, in the parent."""
+    _load_prctl()
+    prctl, parent = _prctl, os.getpid()
+
+    def arm() -> None:
+        if prctl is not None:
+            prctl(PR_SET_PDEATHSIG, int(signum), 0, 0, 0)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    return arm
 
 
 @contextmanager

@@ -104,15 +104,10 @@ def run_units(
 
 
 def _run_here(fn, units, on_result, progress) -> list:
-    results = []
+    ordered = Ordered(len(units), on_result, progress)
     for index, unit in enumerate(units):
-        result = fn(unit)
-        results.append(result)
-        if on_result is not None:
-            on_result(index, result)
-        if progress is not None:
-            progress(index + 1, len(units))
-    return results
+        ordered.add(index, fn(unit))
+    return ordered.results
 
 
 def name_unit(exc: BaseException, unit, index: int, total: int) -> BaseException:

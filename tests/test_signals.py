@@ -156,3 +156,34 @@ def test_a_stop_a_library_turns_into_another_error_is_still_reported_as_the_stop
     with pytest.raises(ImportError):  # without a signal, the error is the error
         monkeypatch.setattr(fly, "run", lambda args: __import__("no_such_module_here"))
         cli.main(["fly"])
+
+
+EXEC_PARENT = textwrap.dedent(
+    """
+    import subprocess, sys, time
+    from neuroflyer.signals import exec_dies_with_parent
+
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"], preexec_fn=exec_dies_with_parent())
+    print(child.pid, flush=True)
+    time.sleep(60)
+    """
+)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_a_program_started_with_exec_dies_with_parent_ends_with_a_sigkilled_parent(tmp_path):
+    script = tmp_path / "parent.py"
+    script.write_text(EXEC_PARENT)
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
+    child = None
+    try:
+        child = psutil.Process(int(proc.stdout.readline()))
+        assert child.is_running()
+        proc.kill()
+        proc.wait(10)
+        child.wait(5)  # raises TimeoutExpired if the program outlived the process that started it
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        if child is not None and child.is_running():
+            child.kill()

@@ -6,8 +6,8 @@ import json
 import pytest
 
 from neuroflyer.apps.cli import main
-from neuroflyer.models.actor import file_sha256
 from neuroflyer.models.shipped import DEFAULT_NET, DEFAULT_POLICY
+from neuroflyer.paths import file_sha256
 
 FAST = ["--backends", "pd", "--no-progress", "--no-figures"]
 

@@ -14,9 +14,9 @@ from neuroflyer.apps.study_units import (
     StudySettings,
     _commands,
     is_done,
-    sha256,
     units_of,
 )
+from neuroflyer.paths import file_sha256
 
 
 def test_a_seed_runs_the_shipped_training_command_then_the_default_recipe(tmp_path):
@@ -73,7 +73,7 @@ def test_done_means_the_same_command_and_unchanged_outputs(tmp_path):
     net.parent.mkdir(parents=True)
     net.write_bytes(b"network")
     unit.marker.parent.mkdir(parents=True)
-    unit.marker.write_text(json.dumps({"argv": list(unit.argv), "outputs": {str(net): sha256(net)}}))
+    unit.marker.write_text(json.dumps({"argv": list(unit.argv), "outputs": {str(net): file_sha256(net)}}))
     assert is_done(unit)
     net.write_bytes(b"another network")
     assert not is_done(unit)
