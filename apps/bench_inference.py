@@ -63,7 +63,7 @@ def _run(args: argparse.Namespace) -> int:
     from neuroflyer.netx.lava_run import run_in_lava
     from neuroflyer.netx.recipe import PLAIN
     from neuroflyer.netx.synthetic import episode_observations, scaled_random_actor
-    from neuroflyer.netx.validate import load_actor
+    from neuroflyer.netx.validate import load_astrobee_sdnn
 
     actor = scaled_random_actor(0)
     with tempfile.TemporaryDirectory() as tmp:
@@ -77,7 +77,7 @@ def _run(args: argparse.Namespace) -> int:
                 PLAIN.replace(sigma_delta=args.sigma_delta),
             )
         try:
-            _, meta = load_actor(path)  # a converted actor, 12 -> 6, with metadata
+            _, meta = load_astrobee_sdnn(path)  # a converted actor, 12 -> 6, with metadata
         except NetxError as exc:
             print(f"neuroflyer bench inference: {exc}")
             return 2

@@ -8,8 +8,8 @@ both models of the SDNN process in the same run, their repeats interleaved (``--
 ``netx`` (netx's blocks, one process per Dense and per neuron layer). The floor is a ring of four trivial
 Python processes passing a 12-vector (``neuroflyer.processes.ring``), as many Lava steps, best of as many
 repeats; beside it a ring of as many processes as the netx graph has, the floor under that graph. Printed
-ratios: one-process / netx graph, one-process / the ring of four, and ring of four / the netx graph's ring (no
-four-process graph can beat that ratio on the machine at the time).
+ratios, all measured in the run: one-process / netx graph, one-process / the ring of four, and the floor's own
+ratio, ring of four / the netx graph's ring (no four-process graph can beat it on the machine at the time).
 
 In the same run the emulator flies the same episode (``fly``), and its time per Lava step is reported twice: the
 network alone, replaying the episode's quantized observations, and the whole emulator closed loop divided by
@@ -32,10 +32,6 @@ from neuroflyer.netx.sigma_delta import add_argument as add_sigma_delta_argument
 
 RING_SIZE = 4
 """Processes of the floor's ring: as many as the design card's graph (environment, quantize, SDNN, dequantize)."""
-TARGET_NETX = 0.4
-"""Target: the one-process graph's time per Lava step at most this fraction of the netx graph's."""
-TARGET_FLOOR = 2.5
-"""Target: the one-process graph's time per Lava step at most this multiple of the ring's."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -135,9 +131,9 @@ def run(args: argparse.Namespace) -> int:
             )
         floor, floor_netx = min(ring[RING_SIZE]), min(ring[n_netx])
         print(
-            f"one-process / netx graph: {one / netx:.2f} (target <= {TARGET_NETX}); one-process / ring of "
-            f"{RING_SIZE}: {one / floor:.2f} (target <= {TARGET_FLOOR}); ring of {RING_SIZE} / ring of {n_netx}: "
-            f"{floor / floor_netx:.2f}"
+            f"one-process / netx graph: {one / netx:.2f}; one-process / ring of {RING_SIZE}: {one / floor:.2f}; "
+            f"the floor's own ratio, ring of {RING_SIZE} / ring of {n_netx}: {floor / floor_netx:.2f} (no graph of "
+            f"{RING_SIZE} processes beats it against the netx graph)"
         )
     print(
         f"emulator, batch 1: {emu_net_ms:.4f} ms per Lava step (network only), {emu_loop_ms:.4f} ms per Lava "

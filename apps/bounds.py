@@ -13,6 +13,7 @@ import argparse
 import math
 from dataclasses import dataclass
 
+from neuroflyer.envs.seeds import SEED_MAX
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.host import (
     MAX_DITHER,
@@ -23,8 +24,6 @@ from neuroflyer.netx.host import (
 )
 from neuroflyer.train.limits import BYTES_PER_ROBOT, max_num_envs
 
-SEED_MAX = 2**32 - 1
-"""numpy's and MuJoCo's seeds are 32-bit."""
 EPISODES_MAX = 100_000
 """Episodes of one command (per backend and task): about a day of emulator flights at a second each."""
 ITERATIONS_MAX = 10_000

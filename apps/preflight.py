@@ -157,10 +157,10 @@ def stage_closed_loop(args, options) -> str:
 
 def stage_timing(args, options) -> str:
     from neuroflyer.netx.loihi2 import loihi2_session
-    from neuroflyer.netx.validate import load_actor
+    from neuroflyer.netx.validate import load_astrobee_sdnn
     from neuroflyer.processes.closed_loop import fly_lava_episodes
 
-    meta = load_actor(args.net)[1]
+    meta = load_astrobee_sdnn(args.net)[1]
     length = max(-(-args.power_steps // meta.codec.steps_per_control), 1)
     cfg, _, _ = _emulator_flight(args, 1)
     cfg = dataclasses.replace(cfg, episode_length=length)

@@ -166,7 +166,7 @@ class AstrobeeEnv:
 
     # ------------------------------------------------------------------ dynamics
     def step(self, action: np.ndarray) -> StepResult:
-        action = self._check_action(action)
+        action = np.clip(self.check_action(action), -1.0, 1.0)
         blew_up = self._simulate(action)
         self.step_count += 1
         # Views into the state arrays: after an auto-reset below they already hold the new episodes' start.
@@ -211,15 +211,23 @@ class AstrobeeEnv:
             obs[blew_up] = 0.0
         return StepResult(obs, reward, terminated, truncated, info)
 
-    def _check_action(self, action: np.ndarray) -> np.ndarray:
-        action = np.asarray(action, dtype=np.float64)
+    def check_action(self, action: np.ndarray) -> np.ndarray:
+        """``action`` as a float64 (num_envs, nu) array (unclipped); ``EnvError`` unless it is one of finite
+        real numbers (a complex action would lose its imaginary part, a string would not convert)."""
+        try:
+            array = np.asarray(action)
+        except (TypeError, ValueError) as exc:  # ragged nested lists
+            raise EnvError(f"action is not an array of numbers: {exc}") from None
+        if array.dtype.kind not in "biuf":
+            raise EnvError(f"action must be real numbers, got {array.dtype} values")
         expected = (self.num_envs, self.nominal.nu)
-        if action.shape != expected:
-            raise EnvError(f"action has shape {action.shape}, expected {expected}")
-        bad = ~np.isfinite(action).all(axis=1)
+        if array.shape != expected:
+            raise EnvError(f"action has shape {array.shape}, expected {expected}")
+        array = array.astype(np.float64, copy=False)
+        bad = ~np.isfinite(array).all(axis=1)
         if bad.any():
             raise EnvError(f"non-finite action for robot(s) {np.flatnonzero(bad)[:10].tolist()}")
-        return np.clip(action, -1.0, 1.0)
+        return array
 
     def _simulate(self, action: np.ndarray) -> np.ndarray:
         """Advance one control step; returns which robots' simulation diverged during it."""

@@ -9,13 +9,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from neuroflyer.envs.robot import HALF_SIZE_M, RobotConfig
-from neuroflyer.errors import NeuroflyerError
+from neuroflyer.errors import ConfigError
 
 TASKS = ("undock", "random")
-
-
-class ConfigError(NeuroflyerError, ValueError):
-    """An environment setting that cannot be flown (a negative delay, noise or lag, a malformed vector, ...)."""
+MAX_EPISODE_LENGTH = 100_000
+"""Control steps of the longest episode (2.8 h at 10 Hz): a record of 32 MB per robot, hours of ``lava-cpu``.
+Checked before anything is allocated for it."""
 
 
 @dataclass(frozen=True)
@@ -205,9 +204,14 @@ class EnvConfig:
 
     def __post_init__(self):
         length = self.episode_length
-        if isinstance(length, bool) or not isinstance(length, int | np.integer) or length < 1:
+        if (
+            isinstance(length, bool)
+            or not isinstance(length, int | np.integer)
+            or not 1 <= length <= MAX_EPISODE_LENGTH
+        ):
             raise ConfigError(
-                f"episode_length must be a whole number of at least 1, got {self.episode_length!r}"
+                f"episode_length must be a whole number from 1 to {MAX_EPISODE_LENGTH} control steps, got "
+                f"{self.episode_length!r}"
             )
         delay = self.action_delay
         if isinstance(delay, bool) or not isinstance(delay, int | np.integer) or delay < 0:

@@ -30,6 +30,7 @@ from neuroflyer.envs.controller import Controller
 from neuroflyer.envs.mdp.observations import OBS_DIM, orientation_error_body
 from neuroflyer.envs.mdp.terminations import at_goal
 from neuroflyer.envs.robot import ACTION_DIM
+from neuroflyer.envs.seeds import check_seeds
 
 STEP_DTYPE = np.dtype(
     [
@@ -227,7 +228,7 @@ class EpisodeRecorder:
         if env_cfg.auto_reset:
             raise ValueError("an evaluation episode needs auto_reset=False (see eval_env_config)")
         self.cfg = env_cfg
-        self.seeds = [int(s) for s in seeds]
+        self.seeds = check_seeds(seeds)
         self.length = int(steps or env_cfg.episode_length)
         self.env = AstrobeeEnv(env_cfg, num_envs=len(self.seeds))
         self.obs = self.env.reset(seeds=self.seeds)
@@ -251,6 +252,7 @@ class EpisodeRecorder:
         if self.done:
             raise EnvError(f"the episode is over: all {self.length} control steps are recorded")
         env, row = self.env, self.record[self.t]
+        action = env.check_action(action)  # before the record takes it: one line, not numpy's broadcast error
         row["observation"], row["action"] = self.obs, action
         result = env.step(action)
         state = env.robot_state()

@@ -50,16 +50,16 @@ class EmulatorController(Controller):
         sigma_delta: str = DEFAULT_MODEL,
         input_path: str = NETX_INPUT,
     ) -> EmulatorController:
-        """A converted actor's netx file, checked as every backend checks it (``netx.validate.load_actor``).
+        """A converted actor's netx file, checked as every backend checks it (``netx.validate.load_astrobee_sdnn``).
 
         ``steps_per_control`` overrides the file's K (1 is the pipelined mode), as the Lava closed loop allows;
         ``sigma_delta`` picks the SigmaDelta arithmetic (``neuroflyer.netx.sigma_delta``; default ``chip``, lava
         0.10.0's stock model, which reproduces lava-dl's hardware-test ground truth); ``input_path`` is ``host``
         (the chip's, as every Lava backend flies by default) or ``netx`` (``neuroflyer.netx.run_config``).
         """
-        from neuroflyer.netx.validate import load_actor
+        from neuroflyer.netx.validate import load_astrobee_sdnn
 
-        net, meta = load_actor(net_path)
+        net, meta = load_astrobee_sdnn(net_path)
         if steps_per_control is not None:
             meta = dataclasses.replace(meta, codec=meta.codec.replace(steps_per_control=steps_per_control))
         return cls.of_network(net_path, net, meta, batch, sigma_delta, input_path)

@@ -59,9 +59,11 @@ def loihi2_available() -> bool:
 
 
 def require_backend(backend: str) -> None:
-    """Raise unless ``backend`` can run here: ``ValueError`` for an unknown name, ``BackendUnavailable`` else."""
+    """Raise unless ``backend`` can run here: ``NetxError`` for an unknown name, ``BackendUnavailable`` else."""
+    from neuroflyer.netx.errors import NetxError
+
     if backend not in LAVA_BACKENDS:
-        raise ValueError(f"unknown Lava backend {backend!r}; choose one of {', '.join(LAVA_BACKENDS)}")
+        raise NetxError(f"unknown Lava backend {backend!r}; choose one of {', '.join(LAVA_BACKENDS)}")
     if backend == "loihi2" and not loihi2_available():
         raise BackendUnavailable(LOIHI_MISSING)
     if backend == "loihi2":

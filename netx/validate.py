@@ -97,9 +97,10 @@ def load_converted(path: str | Path) -> tuple[NetxNetwork, SdnnMetadata]:
     return net, meta
 
 
-def load_actor(path: str | Path) -> tuple[NetxNetwork, SdnnMetadata]:
-    """A converted actor's file, checked for flying in the Astrobee environment (``load_converted``, and
-    the environment's observation and action sizes)."""
+def load_astrobee_sdnn(path: str | Path) -> tuple[NetxNetwork, SdnnMetadata]:
+    """A converted actor's SDNN file checked for flying in the Astrobee environment: its network and metadata
+    (``load_converted``, and the environment's observation and action sizes). The torch actor's checkpoint is
+    ``neuroflyer.models.actor.load_actor``'s."""
     from neuroflyer.envs import ACTION_DIM, OBS_DIM
 
     if read_metadata(path) is None:

@@ -50,7 +50,7 @@ from neuroflyer.netx.run_config import (
     sim_config,
 )
 from neuroflyer.netx.sigma_delta import CHIP, DEFAULT_MODEL, check_model
-from neuroflyer.netx.validate import load_actor
+from neuroflyer.netx.validate import load_astrobee_sdnn
 from neuroflyer.tempdirs import run_tempdir
 
 
@@ -88,10 +88,10 @@ class LavaGraph:
 def load_checked(net_path: str | Path | None) -> tuple[Path, SdnnMetadata]:
     """Validate a netx file for the closed loop before any Lava process exists (``NetxError`` if unusable).
 
-    The check is ``neuroflyer.netx.validate.load_actor``, the one every backend and ``verify`` use.
+    The check is ``neuroflyer.netx.validate.load_astrobee_sdnn``, the one every backend and ``verify`` use.
     """
     path = path_of(net_path)
-    return path, load_actor(path)[1]
+    return path, load_astrobee_sdnn(path)[1]
 
 
 def path_of(net_path: str | Path | None) -> Path:

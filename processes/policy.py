@@ -5,6 +5,7 @@
     policy = SdnnPolicy.load(path)       # checked as every backend checks it (netx.validate.load_converted)
     policy.reset()                       # a fresh episode: network state zero, the host's Lava-step clock at 0
     a = policy.act(obs)                  # one control step: encode, K Lava steps, decode (the emulator)
+    policy.activity()                    # per layer since reset: graded spikes and synaptic operations
     chain = policy.lava_processes()      # Quantize -> Sdnn -> Dequantize, connected, for a Lava graph
 
 ``act`` is the bit-exact emulator (``neuroflyer.netx.emulator_controller``) on the same input path as the Lava
@@ -19,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from neuroflyer.netx.emulator_controller import EmulatorController
+from neuroflyer.netx.emulator_counts import Counts
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.host import HostCodec
 from neuroflyer.netx.metadata import SdnnMetadata
@@ -97,12 +99,12 @@ class SdnnPolicy:
     def act(self, obs: np.ndarray) -> np.ndarray:
         """One control step for one robot, (obs_dim,) -> (action_dim,), or for B at once, (B, obs_dim) ->
         (B, action_dim). State carries over between calls until ``reset``; B is fixed within an episode."""
-        obs = np.asarray(obs, dtype=np.float64)
+        obs = self._real(obs)
         single = obs.ndim == 1
         batch = obs[None] if single else obs
-        if batch.ndim != 2 or batch.shape[1] != self.obs_dim:
+        if batch.ndim != 2 or batch.shape[1] != self.obs_dim or not len(batch):
             raise NetxError(
-                f"{self.path}: act takes ({self.obs_dim},) or (B, {self.obs_dim}), got {obs.shape}"
+                f"{self.path}: act takes ({self.obs_dim},) or (B, {self.obs_dim}) with B >= 1, got {obs.shape}"
             )
         if not np.isfinite(batch).all():  # the Lava quantize process refuses these too
             raise NetxError(
@@ -120,6 +122,33 @@ class SdnnPolicy:
         16/24-bit widths."""
         return [] if self._controller is None else self._controller.episode_counts()
 
+    def activity(self) -> Counts:
+        """Per layer since ``reset``: graded spikes sent and synaptic operations per inference (one Lava step of
+        the network for one robot), beside a dense evaluation's multiply-accumulates (``netx.emulator_counts``).
+
+        Raises:
+            NetxError: nothing was computed since ``reset``.
+        """
+        if self._controller is None or not self._stepped:
+            raise NetxError(f"{self.path}: no activity yet; act() first")
+        return self._controller.emulator.counts()
+
+    def fresh(self) -> SdnnPolicy:
+        """A policy of the same file and settings at the start of an episode, sharing this one's network and
+        metadata (read only); this one's episode is left as it is."""
+        return type(self)(self.path, self.net, self.meta, self.sigma_delta, self.input_path)
+
+    def __repr__(self) -> str:
+        sizes = "-".join(str(n) for n in (self.net.n_in, *(layer.n_out for layer in self.net.layers[1:])))
+        if self._stepped:
+            episode = f"mid-episode, {self._controller.emulator.batch} robot(s)"
+        else:
+            episode = "fresh episode"
+        return (
+            f"SdnnPolicy({str(self.path)!r}, {sizes}, K={self.codec.steps_per_control}, "
+            f"input_path={self.input_path!r}, sigma_delta={self.sigma_delta!r}; {episode})"
+        )
+
     def lava_processes(self, backend: str = "lava-cpu") -> SdnnChain:
         """The SDNN as Lava processes, Quantize -> ``Sdnn`` -> Dequantize, already connected.
 
@@ -131,10 +160,20 @@ class SdnnPolicy:
         """
         from neuroflyer.netx.run_config import require_backend
 
-        require_backend(backend)
+        require_backend(backend)  # NetxError names the backends
         return connect_sdnn(
             self.path, self.codec, backend=backend, input_path=self.input_path, sigma_delta=self.sigma_delta
         )
+
+    def _real(self, obs) -> np.ndarray:
+        """``obs`` as float64, refused (``NetxError``) where the cast would lose or invent something."""
+        try:
+            array = np.asarray(obs)
+        except (TypeError, ValueError) as exc:  # ragged nested lists
+            raise NetxError(f"{self.path}: act takes an array of numbers: {exc}") from None
+        if array.dtype.kind not in "biuf":  # a complex observation would lose its imaginary part
+            raise NetxError(f"{self.path}: act takes real numbers, got {array.dtype} values")
+        return array.astype(np.float64, copy=False)
 
     def _controller_for(self, batch: int) -> EmulatorController:
         current = None if self._controller is None else self._controller.emulator.batch

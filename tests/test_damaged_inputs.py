@@ -26,9 +26,9 @@ def v2_net(tmp_path_factory):
 
 
 def _read_netx(path):
-    from neuroflyer.netx.validate import load_actor
+    from neuroflyer.netx.validate import load_astrobee_sdnn
 
-    load_actor(path)
+    load_astrobee_sdnn(path)
 
 
 def _load_policy(path):

@@ -19,14 +19,9 @@ from neuroflyer.envs.config import (
     TaskConfig,
 )
 from neuroflyer.envs.robot import RobotConfig
-from neuroflyer.errors import NeuroflyerError
+from neuroflyer.errors import ConfigError
 from neuroflyer.models.actor import ACTIVATION, HIDDEN_DIMS
 from neuroflyer.train.limits import max_num_envs
-
-
-class ConfigError(NeuroflyerError, ValueError):
-    """A training configuration that cannot run, or cannot be read back."""
-
 
 TRAINING_RANDOMIZATION = RandomizationConfig(
     enabled=True,

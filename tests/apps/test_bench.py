@@ -69,10 +69,12 @@ def test_bench_lava_times_both_sdnn_graphs_and_the_floor_and_checks_their_parity
         out, "ring of 9 trivial Python processes"
     )  # env, quantize, 3 x (Dense, neuron), dequantize
     ratios = re.search(
-        r"one-process / netx graph: ([\d.]+) .*one-process / ring of 4: ([\d.]+) .*ring of 4 / ring of 9: ([\d.]+)",
+        r"one-process / netx graph: ([\d.]+); one-process / ring of 4: ([\d.]+); "
+        r"the floor's own ratio, ring of 4 / ring of 9: ([\d.]+) ",
         out,
     )
     assert ratios, out
+    assert "target" not in out  # measured ratios only, no goals from an issue
     assert float(ratios.group(1)) == pytest.approx(one / netx, abs=0.006)
     assert float(ratios.group(2)) == pytest.approx(one / ring, abs=0.006)
     assert float(ratios.group(3)) == pytest.approx(ring / ring_netx, abs=0.006)

@@ -11,10 +11,10 @@ import pytest
 from neuroflyer.envs import AstrobeeEnv, EnvConfig, RandomizationConfig, eval_env_config
 from neuroflyer.envs.actuation import ASTROBEE_ACTUATOR_TAU_S
 from neuroflyer.envs.conditions import VELOCITY_NOISE_PER_S
-from neuroflyer.envs.config import ConfigError
 from neuroflyer.envs.episode import EpisodeRecorder, fly
 from neuroflyer.envs.robot import INERTIA_KGM2, ISS_COM_OFFSET_M, MASS_KG, MAX_FORCE_N, RobotConfig, mjcf
 from neuroflyer.envs.stress import combined_conditions
+from neuroflyer.errors import ConfigError
 from neuroflyer.models.pd import PDController
 
 ZERO_CONDITIONS = dict(

@@ -10,7 +10,7 @@ from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.metadata import GROUP, read_metadata
 from neuroflyer.netx.recipe import PLAIN
 from neuroflyer.netx.rescale import choose_scales, scaled_float_actions
-from neuroflyer.netx.validate import load_actor
+from neuroflyer.netx.validate import load_astrobee_sdnn
 
 
 def test_export_round_trip_netx_loads_the_file(exported):
@@ -38,7 +38,7 @@ def test_export_round_trip_netx_loads_the_file(exported):
     assert meta.codec.steps_per_control == 4 and meta.threshold == 6 / 64 and meta.input_threshold == 6 / 64
     np.testing.assert_allclose(meta.codec.output_scale, exported.scales.output)
     assert meta.report["open_loop_action_error"] and meta.report["layers"][1]["name"] == "dense1"
-    net_desc, meta2 = load_actor(exported.path)
+    net_desc, meta2 = load_astrobee_sdnn(exported.path)
     assert meta2.codec.input_gain == meta.codec.input_gain and net_desc.n_in == 12
 
 

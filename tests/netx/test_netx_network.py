@@ -11,7 +11,7 @@ from neuroflyer.netx.network import (
     load_network,
     netx_optimize_weight_bits,
 )
-from neuroflyer.netx.validate import load_actor
+from neuroflyer.netx.validate import load_astrobee_sdnn
 
 
 def test_optimize_weight_bits_matches_netx():
@@ -67,7 +67,7 @@ def test_other_shape_is_refused_where_ours_is_required(tmp_path):
     net = load_network(path)
     assert (net.n_in, net.n_out) == (13, 5)
     with pytest.raises(NetxError, match="13 inputs and 5 outputs; expected 12 -> 6"):
-        load_actor(path)
+        load_astrobee_sdnn(path)
 
 
 def test_unsupported_layer_type_is_named(tmp_path):

@@ -15,7 +15,7 @@ from neuroflyer.netx.metadata import read_metadata
 from neuroflyer.netx.network import load_network
 from neuroflyer.netx.recipe import convert
 from neuroflyer.netx.run_config import sim_config
-from neuroflyer.netx.validate import load_actor
+from neuroflyer.netx.validate import load_astrobee_sdnn
 from neuroflyer.processes.policy import SdnnPolicy
 
 SIZES = (8, 32, 32, 32, 4)
@@ -55,7 +55,7 @@ def test_the_shape_comes_from_the_actor_and_no_astrobee_dither(converted):
     )  # Astrobee's signs fit 12 entries only
     assert meta.codec.preroll_steps == 8 and meta.codec.input_gain == 24.0  # the default recipe's host side
     with pytest.raises(NetxError, match="the environment's observation has 12 entries"):
-        load_actor(path)  # it runs anywhere but in the Astrobee environment
+        load_astrobee_sdnn(path)  # it runs anywhere but in the Astrobee environment
 
 
 def lava_actions(path, obs: np.ndarray, input_path: str, sdnn_model: str = "one-process") -> np.ndarray:

@@ -68,3 +68,56 @@ def test_fly_flies_a_policy_as_the_emulator_backend_does():
     for a, b in zip(mine, theirs, strict=True):
         np.testing.assert_array_equal(a.actions, b.actions)
         assert a.counts["limit_violations"] == b.counts["limit_violations"]
+
+
+@pytest.mark.parametrize(
+    "obs, message",
+    [
+        (np.zeros((0, 12)), r"with B >= 1, got \(0, 12\)"),
+        (np.zeros(12) + 1e-3j, "act takes real numbers, got complex128"),  # the imaginary part would be lost
+        (["0.1"] * 12, "act takes real numbers, got <U3"),
+        ([[0.0] * 12, [0.0] * 11], "act takes an array of numbers"),
+        (None, "act takes real numbers, got object"),
+    ],
+)
+def test_observations_act_cannot_use_are_one_netx_line(obs, message):
+    policy = nf.SdnnPolicy.load()
+    with pytest.raises(NetxError, match=message) as info:
+        policy.act(obs)
+    assert "\n" not in str(info.value)
+    assert policy.act(np.zeros(12)).shape == (6,), "a refused call must not start the episode"
+
+
+def test_an_unknown_lava_backend_is_one_netx_line():
+    with pytest.raises(NetxError, match="unknown Lava backend 'bogus'; choose one of lava-cpu, loihi2"):
+        nf.SdnnPolicy.load().lava_processes("bogus")
+
+
+def test_repr_names_the_file_sizes_codec_and_episode(observations):
+    policy = nf.SdnnPolicy.load(input_path="netx")
+    fresh = repr(policy)
+    assert fresh == (
+        f"SdnnPolicy({str(nf.SHIPPED_SDNN)!r}, 12-64-64-6, K={policy.codec.steps_per_control}, "
+        "input_path='netx', sigma_delta='chip'; fresh episode)"
+    )
+    policy.act(observations[:3])
+    assert repr(policy).endswith("; mid-episode, 3 robot(s))")
+    policy.reset()
+    assert repr(policy) == fresh
+
+
+def test_activity_is_the_emulators_counts_since_reset(observations):
+    policy = nf.SdnnPolicy.load()
+    with pytest.raises(NetxError, match="act"):
+        policy.activity()
+    for o in observations[:10]:
+        policy.act(o)
+    mine = policy.activity()
+    reference = EmulatorController.from_file(nf.SHIPPED_SDNN, input_path="host")
+    reference.reset()
+    for o in observations[:10]:
+        reference(o[None])
+    theirs = reference.emulator.counts()
+    assert mine.names == theirs.names == ["dense1", "dense2", "output"]
+    np.testing.assert_array_equal(mine.synops, theirs.synops)
+    assert 0 < mine.synops_fraction < 1  # sparse, and not silent

@@ -25,7 +25,8 @@ def test_bad_values_exit_2_with_one_line_and_write_nothing(tmp_path, capsys, arg
 
 
 def test_a_saved_config_beyond_the_bounds_is_refused_too():
-    from neuroflyer.train.config import ConfigError, TrainConfig
+    from neuroflyer.errors import ConfigError
+    from neuroflyer.train.config import TrainConfig
     from neuroflyer.train.limits import max_num_envs
 
     with pytest.raises(ConfigError, match=f"num_envs must be at most {max_num_envs()}"):

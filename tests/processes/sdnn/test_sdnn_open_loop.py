@@ -12,7 +12,7 @@ from neuroflyer.models.shipped import DEFAULT_NET
 from neuroflyer.netx.emulator import Emulator
 from neuroflyer.netx.network import load_network
 from neuroflyer.netx.synthetic import episode_observations
-from neuroflyer.netx.validate import load_actor
+from neuroflyer.netx.validate import load_astrobee_sdnn
 from neuroflyer.processes.sdnn_run import run_sdnn
 
 PILOTNET_GT = Path(__file__).resolve().parents[4] / "shared" / "peer" / "lavadl_pilotnet_sdnn_gt"
@@ -24,7 +24,7 @@ needs_pilotnet_gt = pytest.mark.skipif(
 def inputs(skip_layers: int, steps: int = 60) -> np.ndarray:
     """Held, quantized observations into the Input block (skip 0), or sparse 16-bit graded spikes (skip 1)."""
     if skip_layers == 0:
-        codec = load_actor(DEFAULT_NET)[1].codec
+        codec = load_astrobee_sdnn(DEFAULT_NET)[1].codec
         obs = episode_observations(3, steps // 12, seed=5, limit=2.0)
         return codec.quantize(np.repeat(obs, 4, axis=0)[:steps])[0]
     rng = np.random.default_rng(6)
