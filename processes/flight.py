@@ -24,7 +24,7 @@ from neuroflyer.envs import EnvConfig, EnvError, Episode, eval_env_config
 from neuroflyer.envs import fly as fly_batched
 from neuroflyer.envs.config import MAX_EPISODE_LENGTH, TASKS
 from neuroflyer.envs.seeds import HELD_OUT_SEED0, check_seeds
-from neuroflyer.processes.backends import BACKENDS, LAVA_BACKENDS
+from neuroflyer.processes.backends import BACKENDS, BATCHED_BACKENDS, LAVA_BACKENDS
 from neuroflyer.processes.policy import SdnnPolicy
 
 NOT_CONDITIONS = ("task", "episode_length", "auto_reset", "randomization")
@@ -64,7 +64,7 @@ def fly(
         raise EnvError(f"task {task!r} is unknown; choose one of {', '.join(TASKS)}")
     if backend is not None and backend not in BACKENDS:
         raise EnvError(
-            f"backend {backend!r}: fly flies in this process (None, pd, torch, emulator) or in "
+            f"backend {backend!r}: fly flies in this process (None, {', '.join(BATCHED_BACKENDS)}) or in "
             f"{', '.join(LAVA_BACKENDS)}"
         )
     seeds = check_seeds(seeds)
