@@ -26,7 +26,13 @@ import time
 from pathlib import Path
 
 from neuroflyer.apps import bounds
-from neuroflyer.apps.lava_args import add_backend_arg, add_board_args, add_run_args, board_from_args, stall_s
+from neuroflyer.apps.lava_args import (
+    add_backend_arg,
+    add_board_args,
+    add_run_args,
+    board_from_args,
+    lava_options,
+)
 from neuroflyer.envs.config import TASKS
 from neuroflyer.netx.sigma_delta import add_argument as add_sigma_delta_argument
 
@@ -61,11 +67,13 @@ def run(args: argparse.Namespace) -> int:
     from neuroflyer.netx.emulator_controller import EmulatorController
     from neuroflyer.netx.loihi2 import apply_host, loihi2_session
     from neuroflyer.netx.run_config import NETX_MODELS, ONE_PROCESS
-    from neuroflyer.processes.closed_loop import fly_lava_episodes, load_checked
+    from neuroflyer.processes.closed_loop import fly_lava_episodes, load_flown
 
     options = board_from_args(args, [args.backend])
-    bound = stall_s(args)
-    path, meta = load_checked(args.net)
+    run_options = lava_options(args, [args.backend])
+    bound = run_options.stall_s
+    flown_file = load_flown(args.net)
+    path, meta = flown_file.path, flown_file.meta
     cfg = dataclasses.replace(eval_env_config(args.task), episode_length=args.steps)
     k = meta.codec.steps_per_control
     on_chip = args.backend == "loihi2"
@@ -78,16 +86,8 @@ def run(args: argparse.Namespace) -> int:
     with loihi2_session(options, profile=False):  # a timing pass
         for _ in range(max(args.repeats, 1)):  # interleaved, so that a slow spell of the machine hits all
             for model in models:
-                episode = fly_lava_episodes(
-                    args.backend,
-                    path,
-                    cfg,
-                    [args.seed],
-                    sigma_delta=args.sigma_delta,
-                    input_path=args.input_path,
-                    stall_s=bound,
-                    sdnn_model=model,
-                )[0]
+                lava = dataclasses.replace(run_options, sdnn_model=model)
+                episode = fly_lava_episodes(lava, flown_file, cfg, [args.seed])[0]
                 flown[model].append(episode)
             if not on_chip:
                 for size, times in ring.items():

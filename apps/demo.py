@@ -42,7 +42,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from neuroflyer.apps import evaluate
-    from neuroflyer.apps.lava_args import board_from_args
+    from neuroflyer.apps.lava_args import board_from_args, lava_options
     from neuroflyer.apps.report import tables
     from neuroflyer.apps.report.store import read_manifest
     from neuroflyer.apps.worker_args import plan_from_args
@@ -64,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
         command="demo",
         allow_package_data=args.allow_package_data,
         workers=workers,
-        sdnn_model=evaluate.checked_sdnn_model(args, backends),
+        lava=lava_options(args, backends),
     )
     evaluate.check(plan)
     results = evaluate.execute(plan)

@@ -17,7 +17,7 @@ from pathlib import Path
 from neuroflyer.apps import bounds
 from neuroflyer.envs.config import TASKS
 from neuroflyer.errors import NeuroflyerError
-from neuroflyer.lava_runtime import STALL_TIMEOUT_S
+from neuroflyer.netx.run_config import LavaOptions
 from neuroflyer.processes.backends import BACKENDS, LAVA_BACKENDS, SDNN_BACKENDS
 from neuroflyer.workers import WorkerPlan
 
@@ -107,9 +107,9 @@ class EvalPlan:
     command: str = "eval"
     steps_per_control: int | None = None
     allow_package_data: bool = False
-    input_path: str = "host"
-    sdnn_model: str | None = None
-    stall_s: float | None = STALL_TIMEOUT_S
+    lava: LavaOptions = field(default_factory=LavaOptions)
+    """The Lava run options (``--input-path``, ``--sdnn-model``, ``--stall-timeout``), checked for every Lava
+    backend of the run; each flies them ``on`` itself, the emulator takes the input path."""
     workers: WorkerPlan = field(default_factory=WorkerPlan)
 
     def config(self) -> dict:
@@ -123,15 +123,11 @@ class EvalPlan:
             "net": str(self.net) if self.net else None,
             "device": self.device,
             "steps_per_control": self.steps_per_control,
-            "input_path": self.input_path,
-            "sdnn_model": self.sdnn_model,
+            "input_path": self.lava.input_path,
+            "sdnn_model": self.lava.sdnn_model,
             "loihi2": self.loihi2.as_dict() if "loihi2" in self.backends else None,
             "files": self.files(),
         }
-
-    def lava_options(self) -> dict:
-        """What every Lava flight takes (``processes.backends.fly_episodes``): input path, SDNN model, watchdog."""
-        return {"input_path": self.input_path, "sdnn_model": self.sdnn_model, "stall_s": self.stall_s}
 
     def files(self) -> dict:
         """The files flown, each with its sha256: the netx file (SDNN backends) and the checkpoint (torch)."""
@@ -158,7 +154,7 @@ def split(value: str, allowed: tuple[str, ...], what: str) -> list[str]:
 
 def plan_from_args(args: argparse.Namespace) -> EvalPlan:
     from neuroflyer.apps.condition_flags import check_steps_per_control, conditions_from_args
-    from neuroflyer.apps.lava_args import board_from_args, stall_s
+    from neuroflyer.apps.lava_args import board_from_args, lava_options
     from neuroflyer.apps.worker_args import plan_from_args as workers_from_args
 
     if args.seeds < 1:
@@ -190,21 +186,9 @@ def plan_from_args(args: argparse.Namespace) -> EvalPlan:
         figures=not args.no_figures,
         allow_package_data=args.allow_package_data,
         loihi2=loihi2,
-        input_path=args.input_path,
-        sdnn_model=checked_sdnn_model(args, backends),
-        stall_s=stall_s(args),
+        lava=lava_options(args, backends),
         workers=workers,
     )
-
-
-def checked_sdnn_model(args: argparse.Namespace, backends: list[str]) -> str | None:
-    """``--sdnn-model``, checked against every Lava backend of the run (None: each backend's own)."""
-    from neuroflyer.apps.lava_args import sdnn_model
-
-    for backend in backends:
-        if backend in LAVA_BACKENDS:
-            sdnn_model(args, backend)
-    return getattr(args, "sdnn_model", None)
 
 
 def check(plan: EvalPlan) -> None:
@@ -298,9 +282,7 @@ def execute(plan: EvalPlan) -> list[dict]:
             device=plan.device,
             loihi2=plan.loihi2,
             steps_per_control=plan.steps_per_control,
-            input_path=plan.input_path,
-            sdnn_model=plan.sdnn_model,
-            stall_s=plan.stall_s,
+            lava=plan.lava,
         )
         try:
             fly_jobs(jobs, options, log, done, progress=plan.progress, plan=plan.workers)
@@ -358,7 +340,7 @@ def run(args: argparse.Namespace) -> int:
             check_output(folder / "stress.md", "--publish", TEXT, inputs, allow)
         out.mkdir(parents=True, exist_ok=True)
         lock_folder(out, "--out")
-        return run_from_args(args, plan.backends, plan.seeds, plan.tasks, plan.workers, plan.lava_options())
+        return run_from_args(args, plan.backends, plan.seeds, plan.tasks, plan.workers, plan.lava)
     check(plan)
     results = execute(plan)
     print_summary(results, plan.out)

@@ -23,8 +23,7 @@ from neuroflyer.apps.lava_args import (
     add_run_args,
     add_sdnn_model_arg,
     board_from_args,
-    sdnn_model,
-    stall_s,
+    lava_options,
 )
 from neuroflyer.envs.config import TASKS
 from neuroflyer.processes.backends import BACKENDS, LAVA_BACKENDS
@@ -62,10 +61,8 @@ def run(args: argparse.Namespace) -> int:
         raise NeuroflyerError("the pd backend is a fixed control law and takes no --policy")
     # Before anything else: a loihi2 run without lava-loihi or without a board is refused here.
     args.loihi2 = board_from_args(args, [args.backend])
-    args.stall_s = stall_s(args)
-    if args.backend in LAVA_BACKENDS:
-        args.sdnn = sdnn_model(args, args.backend)
-    elif args.sdnn_model is not None:
+    args.lava = lava_options(args, [args.backend])
+    if args.backend not in LAVA_BACKENDS and args.sdnn_model is not None:
         raise NeuroflyerError(f"--sdnn-model chooses a Lava backend's SDNN model; {args.backend} has none")
     if args.policy is not None:
         check_input_file(args.policy, "--policy")
@@ -104,15 +101,13 @@ def _fly(args: argparse.Namespace, env_cfg):
     from neuroflyer.netx.loihi2 import apply_host, loihi2_session
     from neuroflyer.processes.backends import fly_episodes
 
-    lava = {"input_path": args.input_path} if args.backend in ("emulator", *LAVA_BACKENDS) else {}
-    if args.backend in LAVA_BACKENDS:
-        lava["stall_s"] = args.stall_s
-        lava["sdnn_model"] = args.sdnn
     if args.backend == "loihi2":
         apply_host(args.loihi2)
     # One episode is a timing pass: no profiler (eval's power pass attaches them).
     with loihi2_session(args.loihi2, profile=False):
-        flown = fly_episodes(args.backend, env_cfg, [args.seed], args.policy, args.steps_per_control, **lava)
+        flown = fly_episodes(
+            args.backend, env_cfg, [args.seed], args.policy, args.steps_per_control, args.lava
+        )
     return flown[0]
 
 

@@ -3,7 +3,8 @@
 and the SDNN process's model (``--sdnn-model``, ``add_sdnn_model_arg``).
 
 ``fly``, ``eval``, ``verify``, ``bench lava``, ``demo`` and ``preflight`` add them with ``add_board_args`` (and
-``add_run_args``) and read them back with ``board_from_args``, which refuses a ``loihi2`` run in one line when
+``add_run_args``) and read them back with ``lava_options`` (one ``netx.run_config.LavaOptions``) and
+``board_from_args``, which refuses a ``loihi2`` run in one line when
 lava-loihi is missing (``netx.run_config.LOIHI_MISSING``) or no board is named, by option or by the variables
 lava-loihi itself reads (``PARTITION``, ``BOARD``, ``NXSDKHOST``, ``LOIHI_GEN``).
 """
@@ -103,11 +104,25 @@ def add_sdnn_model_arg(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def sdnn_model(args: argparse.Namespace, backend: str) -> str:
-    """``--sdnn-model`` for ``backend``, checked (``NetxError`` in one line for a CPU model on ``loihi2``)."""
-    from neuroflyer.netx.run_config import check_sdnn_model, default_sdnn_model
+def lava_options(args: argparse.Namespace, backends=("lava-cpu",)):
+    """The Lava run options of the command line, one ``netx.run_config.LavaOptions``: ``--input-path``,
+    ``--sdnn-model``, ``--stall-timeout`` and ``--sigma-delta`` where the command has them (else the defaults),
+    checked for every Lava backend among ``backends`` (``NetxError`` in one line); those of the first of them
+    (``lava-cpu`` where none is). Every command that flies Lava (``fly``, ``eval`` and ``--stress``, ``demo``,
+    ``preflight``, ``bench lava``, the study's commands) reads them here, and ``LavaOptions.on`` moves them to
+    another backend."""
+    from neuroflyer.lava_runtime import STALL_TIMEOUT_S
+    from neuroflyer.netx.run_config import HOST_INPUT, LAVA_BACKENDS, LavaOptions
+    from neuroflyer.netx.sigma_delta import DEFAULT_MODEL
 
-    return check_sdnn_model(backend, getattr(args, "sdnn_model", None) or default_sdnn_model(backend))
+    given = {
+        "sigma_delta": getattr(args, "sigma_delta", None) or DEFAULT_MODEL,
+        "input_path": getattr(args, "input_path", None) or HOST_INPUT,
+        "sdnn_model": getattr(args, "sdnn_model", None),
+        "stall_s": stall_s(args) if hasattr(args, "stall_timeout") else STALL_TIMEOUT_S,
+    }
+    checked = [LavaOptions(backend=b, **given) for b in backends if b in LAVA_BACKENDS]
+    return checked[0] if checked else LavaOptions(**given)
 
 
 def stall_s(args: argparse.Namespace) -> float | None:

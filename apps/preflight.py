@@ -25,7 +25,13 @@ from pathlib import Path
 import numpy as np
 
 from neuroflyer.apps import bounds
-from neuroflyer.apps.lava_args import add_backend_arg, add_board_args, add_run_args, board_from_args, stall_s
+from neuroflyer.apps.lava_args import (
+    add_backend_arg,
+    add_board_args,
+    add_run_args,
+    board_from_args,
+    lava_options,
+)
 
 PEER_FILES = ("network.net", "act0.npy", "output.npy")
 """lava-dl's ``tests/lava/lib/dl/netx/gts/pilotnet_sdnn`` files stage 1 reads."""
@@ -61,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     if args.steps < 1 or args.power_steps < 1:
         raise NeuroflyerError("--steps and --power-steps must be at least 1")
     options = board_from_args(args, [args.backend])
-    args.stall_s = stall_s(args)
+    args.lava = lava_options(args, [args.backend])
     if args.peer is not None:
         missing = [f for f in PEER_FILES if not (args.peer / f).is_file()]
         if missing:
@@ -141,9 +147,7 @@ def stage_closed_loop(args, options) -> str:
     from neuroflyer.processes.closed_loop import fly_lava_episodes
 
     cfg, ref, _ = _emulator_flight(args, args.steps)
-    lava = fly_lava_episodes(
-        args.backend, args.net, cfg, [args.seed], input_path=args.input_path, stall_s=args.stall_s
-    )[0]
+    lava = fly_lava_episodes(args.lava, args.net, cfg, [args.seed])[0]
     diff = float(np.abs(lava.actions - ref.actions).max())
     bad = np.flatnonzero(np.any(lava.actions != ref.actions, axis=1))
     numbers = (
@@ -165,7 +169,7 @@ def stage_timing(args, options) -> str:
     cfg, _, _ = _emulator_flight(args, 1)
     cfg = dataclasses.replace(cfg, episode_length=length)
     t0 = time.perf_counter()
-    episode = fly_lava_episodes(args.backend, args.net, cfg, [args.seed], input_path=args.input_path)[0]
+    episode = fly_lava_episodes(args.lava, args.net, cfg, [args.seed])[0]
     wall = time.perf_counter() - t0
     t = episode.timing
     steps, run_s, per_step_ms = t["lava_steps"], t["run_s"], t["ms_per_lava_step"]
@@ -181,7 +185,7 @@ def stage_timing(args, options) -> str:
     if args.backend != "loihi2":
         return f"pass: {timing}; no power pass on lava-cpu (no profiler: the timing part only)"
     with loihi2_session(options, profile=True):
-        power = fly_lava_episodes("loihi2", args.net, cfg, [args.seed], input_path=args.input_path)[0]
+        power = fly_lava_episodes(args.lava, args.net, cfg, [args.seed])[0]
     figures, p = power.timing.get("loihi2", {}), power.timing
     avg_us = figures.get("chip_us_per_step")
     if avg_us is None or figures.get("total_power_w") is None:

@@ -13,6 +13,7 @@ import numpy as np
 from neuroflyer import atomic
 from neuroflyer.envs import EnvConfig
 from neuroflyer.envs.stress import run_suite
+from neuroflyer.netx.run_config import LavaOptions
 from neuroflyer.workers import WorkerPlan
 
 
@@ -26,18 +27,19 @@ def fly_suite(
     progress=print,
     episode_length: int | None = None,
     workers: WorkerPlan | None = None,
-    lava_options: dict | None = None,
+    lava: LavaOptions | None = None,
 ) -> dict:
     """The suite flown by ``backends`` (the torch checkpoint ``policy``, the netx file ``net``; None: shipped).
 
-    ``lava_options`` go to every flight (``processes.backends.fly_episodes``: the input path, the SDNN model and
-    the watchdog bound of the Lava backends; the emulator takes the input path).
+    ``lava`` (``netx.run_config.LavaOptions``; None: the defaults) go to every flight
+    (``processes.backends.fly_episodes``: the Lava backends fly them on themselves; the emulator takes the input
+    path).
 
     With ``workers`` (``neuroflyer.workers``) every flight is flown first on them, a Lava backend's one unit
     per seed, a batched backend's whole seed list one unit (one batch, as serially), then the rows are built
     from them in the serial order; a progress bar counts the units meanwhile."""
 
-    options = dict(lava_options or {})
+    options = LavaOptions() if lava is None else lava
 
     def fly_case(backend, env_cfg, case_seeds):
         unit = StressUnit(backend, env_cfg, list(case_seeds), policy, net, steps_per_control, options)
@@ -66,8 +68,8 @@ class StressUnit:
     policy: Path | None
     net: Path | None
     steps_per_control: int | None
-    lava_options: dict = field(default_factory=dict)
-    """``fly_suite``'s ``lava_options``."""
+    lava: LavaOptions = field(default_factory=LavaOptions)
+    """``fly_suite``'s Lava run options."""
 
     def __str__(self) -> str:
         return f"{self.backend} {self.env_cfg.task.name} seeds {self.seeds[0]}-{self.seeds[-1]}"
@@ -80,9 +82,7 @@ def fly_stress_unit(unit: StressUnit) -> list:
 
     path = unit.policy if unit.backend == "torch" else unit.net
     with torch_threads(1):
-        return fly_episodes(
-            unit.backend, unit.env_cfg, unit.seeds, path, unit.steps_per_control, **unit.lava_options
-        )
+        return fly_episodes(unit.backend, unit.env_cfg, unit.seeds, path, unit.steps_per_control, unit.lava)
 
 
 def _flown_on(plan, backends, seeds, tasks, policy, net, k, episode_length, options):
@@ -181,7 +181,7 @@ def _jsonable(value):
 
 
 def run_from_args(
-    args, backends: list[str], seeds: list[int], tasks: list[str], workers=None, lava_options=None
+    args, backends: list[str], seeds: list[int], tasks: list[str], workers=None, lava=None
 ) -> int:
     """``neuroflyer eval --stress``: the suite for the chosen backends, written into ``--out``."""
     import sys
@@ -200,7 +200,7 @@ def run_from_args(
         net=args.net,
         steps_per_control=k,
         workers=workers,
-        lava_options=lava_options,
+        lava=lava,
     )
     json_path, md_path = write(result, args.out)
     print(md_path.read_text())

@@ -10,12 +10,11 @@ else raises ``CheckpointError`` with one line naming the file, the entry and wha
 
 from __future__ import annotations
 
-import math
-
 import torch
 
 from neuroflyer.envs import ACTION_DIM, OBS_DIM
 from neuroflyer.errors import NeuroflyerError
+from neuroflyer.numbers import is_int, is_number
 
 
 class CheckpointError(NeuroflyerError, ValueError):
@@ -39,7 +38,7 @@ def check_structure(ckpt, path) -> None:
             _check_normalizer(ckpt[name], path, name)
     if "iter" in ckpt:
         it = ckpt["iter"]
-        if not _is_int(it) or not 0 <= it <= ITER_MAX:
+        if not is_int(it) or not 0 <= it <= ITER_MAX:
             raise CheckpointError(f"{path}: 'iter' must be an integer in [0, {ITER_MAX}], got {_shown(it)}")
     infos = ckpt.get("infos")
     if infos is not None and not isinstance(infos, dict):
@@ -119,7 +118,7 @@ def _check_normalizer(state, path, name: str) -> None:
     if "count" in state:
         count = state["count"]
         count = count.item() if isinstance(count, torch.Tensor) and count.numel() == 1 else count
-        if not _is_number(count) or count < 0:
+        if not is_number(count) or count < 0:
             raise CheckpointError(f"{path}: {name}['count'] must be a number >= 0, got {_shown(count)}")
 
 
@@ -135,7 +134,7 @@ def check_optimizer(opt, params: list, path) -> None:
     indices = []
     for g in groups:
         ids = g.get("params")
-        if not isinstance(ids, list) or not all(_is_int(i) for i in ids):
+        if not isinstance(ids, list) or not all(is_int(i) for i in ids):
             raise CheckpointError(f"{path}: an optimizer group's 'params' must be a list of indices")
         indices += ids
         _number_in(g.get("lr"), 0.0, 1.0, path, "optimizer lr", above_low=True)
@@ -151,7 +150,7 @@ def check_optimizer(opt, params: list, path) -> None:
             f"{path}: the optimizer's groups cover parameters {sorted(indices)[:20]}; the model has {len(params)}"
         )
     for index, state in opt["state"].items():
-        if not _is_int(index) or not 0 <= index < len(params) or not isinstance(state, dict):
+        if not is_int(index) or not 0 <= index < len(params) or not isinstance(state, dict):
             raise CheckpointError(
                 f"{path}: optimizer state entry {_shown(index)} is not one of the model's parameters"
             )
@@ -159,7 +158,7 @@ def check_optimizer(opt, params: list, path) -> None:
             where = f"optimizer state[{index}][{key!r}]"
             if key == "step":
                 step = value.item() if isinstance(value, torch.Tensor) and value.numel() == 1 else value
-                if not _is_number(step) or step < 0:
+                if not is_number(step) or step < 0:
                     raise CheckpointError(f"{path}: {where} must be a number >= 0, got {_shown(value)}")
                 continue
             tensor = _tensor(value, path, where)
@@ -182,19 +181,11 @@ def _tensor(value, path, where: str) -> torch.Tensor:
 
 
 def _number_in(value, low, high, path, what: str, above_low=False, high_open=False) -> None:
-    ok = _is_number(value) and (value > low if above_low else value >= low)
+    ok = is_number(value) and (value > low if above_low else value >= low)
     ok = ok and (value < high if high_open else value <= high)
     if not ok:
         bound = f"{'(' if above_low else '['}{low:g}, {high:g}{')' if high_open else ']'}"
         raise CheckpointError(f"{path}: {what} must be a finite number in {bound}, got {_shown(value)}")
-
-
-def _is_int(value) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _is_number(value) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def _shown(value) -> str:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -26,10 +27,14 @@ def _fail(where: str, name: str, expected: str, value):
     raise NetxError(f"{where}: {name} must be {expected}, got {shown(value)}")
 
 
-def _scalar(value):
+def scalar(value):
+    """A 1-element array or numpy scalar as the plain Python value it holds; anything else as it is."""
     if isinstance(value, np.ndarray) and value.size == 1:
         value = value.reshape(())[()]
     return value.item() if isinstance(value, np.generic) else value
+
+
+_scalar = scalar
 
 
 def as_int(value, where: str, name: str, low: int, high: int) -> int:
@@ -98,3 +103,28 @@ def as_json(value, where: str, name: str) -> dict:
     if not isinstance(data, dict):
         _fail(where, name, "a JSON object", value)
     return data
+
+
+@dataclass(frozen=True)
+class Bound:
+    """One scalar setting's kind and range: the one description the codec, the file reader and the recipe
+    check a value against (``read``)."""
+
+    kind: type
+    """``int``, ``float`` or ``bool``."""
+    low: float = -math.inf
+    """The smallest value (ints and floats)."""
+    high: float = math.inf
+    """The largest value (ints and floats)."""
+    above_low: bool = False
+    """Floats: the value must exceed ``low`` rather than reach it."""
+
+    def read(self, value, where: str, name: str, high: float | None = None):
+        """``value`` as a plain ``kind`` within the bounds (``high``, if given, replaces ``self.high``), or
+        ``NetxError`` naming ``where`` and ``name``."""
+        top = self.high if high is None else high
+        if self.kind is bool:
+            return as_bool(value, where, name)
+        if self.kind is int:
+            return as_int(value, where, name, int(self.low), int(top))
+        return as_float(value, where, name, self.low, top, above_low=self.above_low)

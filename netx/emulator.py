@@ -260,11 +260,12 @@ class Emulator:
         if self.meta is None:
             raise NetxError(f"{self.net.path}: no neuroflyer metadata, so observations cannot be quantized")
         codec = self.meta.codec
+        clock = codec.clock
         first = self._episode_steps.min() == 0
-        if first and codec.preroll_steps and self._episode_steps.max():
+        if first and clock.preroll_steps and self._episode_steps.max():
             raise NetxError(f"{self.net.path}: a pre-rolled start-up ramp needs every robot reset together")
         x_step, n_sat = None, 0
-        for _ in range(codec.steps_of_control(first)):
+        for _ in range(clock.steps_of_control(first)):
             self._episode_steps += 1
             # Within a control step the input changes only while the ramp rises.
             if x_step is None or self._episode_steps.min() <= codec.ramp_steps:

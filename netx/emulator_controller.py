@@ -18,7 +18,7 @@ import numpy as np
 from neuroflyer.envs.controller import Controller
 from neuroflyer.netx.emulator import Emulator
 from neuroflyer.netx.metadata import SdnnMetadata
-from neuroflyer.netx.network import NetxNetwork, load_network
+from neuroflyer.netx.network import NetxNetwork
 from neuroflyer.netx.run_config import HOST_INPUT, NETX_INPUT, check_input_path
 from neuroflyer.netx.sigma_delta import DEFAULT_MODEL
 
@@ -78,7 +78,7 @@ class EmulatorController(Controller):
         host_vth = None
         if check_input_path("emulator", input_path) == HOST_INPUT:
             host_vth = int(net.layers[0].vth)
-            net = load_network(net_path, first_layer=1)  # the Dense layers, fed by the host's messages
+            net = net.without_input()  # the Dense layers, fed by the host's messages
         return cls(Emulator(net, batch=batch, sigma_delta=sigma_delta, meta=meta), host_vth)
 
     def reset(self) -> None:
@@ -116,14 +116,21 @@ def replay_counts(
     steps_per_control: int,
     sigma_delta: str = DEFAULT_MODEL,
     input_path: str = NETX_INPUT,
+    loaded: tuple[NetxNetwork, SdnnMetadata] | None = None,
 ) -> dict:
     """The emulator's ``episode_counts`` of one robot for an episode flown elsewhere (a Lava run).
 
     The episode's observations go through ``act``, which feeds the network exactly what the Lava closed loop
     fed it (the two are bit-exact), so the counts are those of the network inside that run, hidden layers
-    included, which no host process sees.
+    included, which no host process sees. ``loaded``: the file's network and metadata, already read and
+    checked (None: read here).
     """
-    controller = EmulatorController.from_file(net_path, 1, steps_per_control, sigma_delta, input_path)
+    if loaded is None:
+        controller = EmulatorController.from_file(net_path, 1, steps_per_control, sigma_delta, input_path)
+    else:
+        net, meta = loaded
+        meta = dataclasses.replace(meta, codec=meta.codec.replace(steps_per_control=steps_per_control))
+        controller = EmulatorController.of_network(net_path, net, meta, 1, sigma_delta, input_path)
     for obs in np.asarray(observations):
         controller(obs[None])
     return controller.episode_counts()[0]

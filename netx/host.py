@@ -2,7 +2,7 @@
 
 The chip runs the network; the host turns float observations into the input layer's integers and the output
 layer's integers back into actions. Per Lava step t = 1, 2, ... of an episode (K = ``steps_per_control``,
-R = ``ramp_steps``, P = ``preroll_steps``: R when pre-rolled, else 0)::
+R = ``ramp_steps``, P: R when pre-rolled, else 0; the clock of K and P is ``ControlClock``, ``codec.clock``)::
 
     c = max(t - 1 - P, 0) // K                  # the control step t belongs to (the pre-roll's are step 0)
     x = obs + dither * (-1)**c * dither_signs   # the dither, flipping every control step
@@ -31,12 +31,14 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
 from neuroflyer.netx import fixed_point as fp
-from neuroflyer.netx.attrs import as_bool, as_float, as_floats, as_int, shown
+from neuroflyer.netx.attrs import Bound, as_floats, scalar, shown
 from neuroflyer.netx.errors import NetxError
+from neuroflyer.numbers import is_int, is_number  # noqa: F401  (the codec's users import them from here)
 
 SCHEMA_VERSION = 1
 """Version of the ``host`` subgroup's layout; a file with another is refused."""
@@ -61,6 +63,69 @@ def max_ramp_steps(steps_per_control: int, episode_length: int | None = None) ->
 
         episode_length = EnvConfig().episode_length
     return int(steps_per_control) * int(episode_length)
+
+
+@dataclass(frozen=True)
+class ControlClock:
+    """The one control-step clock: K Lava steps per control step, after P pre-roll steps.
+
+    Lava steps t = 1, 2, ... of an episode, control steps c = 0, 1, ...::
+
+        c(t)       = max(t - 1 - P, 0) // K     # the control step whose observation step t feeds
+        read(c)    = P + K (c + 1)              # the Lava step whose output is control step c's action
+        steps(n)   = P + K n                    # Lava steps of an episode of n control steps
+
+    The host codec (``HostCodec.clock``), the emulator, the Lava processes, the closed loop and the fine-tuning
+    model all ask it; nothing else works these out.
+    """
+
+    steps_per_control: int = 4
+    """K, Lava steps per control step (>= 1); the observation is held for all of them, the last one's output
+    read."""
+    preroll_steps: int = 0
+    """P, Lava steps before the first control step's K (the start-up ramp's, pre-rolled); 0: none."""
+
+    def __post_init__(self) -> None:
+        k, p = self.steps_per_control, self.preroll_steps
+        if not (is_int(k) and k >= 1 and is_int(p) and p >= 0):
+            raise NetxError(f"a control clock needs K >= 1 and a pre-roll >= 0 (integers), got K={k}, P={p}")
+        object.__setattr__(self, "steps_per_control", int(k))
+        object.__setattr__(self, "preroll_steps", int(p))
+
+    def episode_steps(self, control_steps: int) -> int:
+        """Lava steps of an episode of ``control_steps`` control steps: P + K * control_steps."""
+        return self.preroll_steps + self.steps_per_control * int(control_steps)
+
+    def steps_of_control(self, first: bool) -> int:
+        """Lava steps of one control step: K, and P more for an episode's first."""
+        return self.steps_per_control + (self.preroll_steps if first else 0)
+
+    def read_step(self, control_step: int) -> int:
+        """The 1-based Lava step whose output is 0-based control step ``control_step``'s action."""
+        return self.preroll_steps + self.steps_per_control * (int(control_step) + 1)
+
+    def readout(self) -> slice:
+        """The 0-based Lava steps whose output is a control step's action, as a slice of an episode's steps."""
+        return slice(self.preroll_steps + self.steps_per_control - 1, None, self.steps_per_control)
+
+    def is_readout(self, t: int) -> bool:
+        """Whether 1-based Lava step ``t`` is a control step's last, the one whose output is applied."""
+        t = int(t) - self.preroll_steps
+        return t > 0 and t % self.steps_per_control == 0
+
+    def control_step(self, t: int | np.ndarray) -> int | np.ndarray:
+        """The 0-based control step of 1-based Lava step(s) ``t`` (an int for an int: the quantize process asks
+        every Lava step)."""
+        if isinstance(t, int | np.integer):
+            return max(int(t) - 1 - self.preroll_steps, 0) // self.steps_per_control
+        return np.maximum(np.asarray(t) - 1 - self.preroll_steps, 0) // self.steps_per_control
+
+    def hold(self, per_control: np.ndarray, axis: int = 0) -> np.ndarray:
+        """Values per control step along ``axis`` -> per Lava step, as the host feeds them: each held K steps,
+        the first's P more before them (length P + K * n)."""
+        held = np.repeat(np.asarray(per_control), self.steps_per_control, axis=axis)
+        first = np.take(held, [0] * self.preroll_steps, axis=axis)
+        return np.concatenate([first, held], axis=axis)
 
 
 @dataclass(frozen=True, eq=False)
@@ -93,30 +158,13 @@ class HostCodec:
         for name in _ARRAYS:
             object.__setattr__(self, name, np.atleast_1d(np.asarray(getattr(self, name), dtype=np.float64)))
 
-    @property
-    def preroll_steps(self) -> int:
-        """P, Lava steps fed before the first control step: the ramp's where it is pre-rolled, else 0."""
-        return int(self.ramp_steps) if self.preroll else 0
-
-    def episode_steps(self, control_steps: int) -> int:
-        """Lava steps of an episode of ``control_steps`` control steps: P + K * control_steps."""
-        return self.preroll_steps + int(self.steps_per_control) * int(control_steps)
-
-    def steps_of_control(self, first: bool) -> int:
-        """Lava steps of one control step: K, and P more for an episode's first."""
-        return int(self.steps_per_control) + (self.preroll_steps if first else 0)
-
-    def readout(self) -> slice:
-        """The 0-based Lava steps whose output is a control step's action, as a slice of an episode's steps."""
-        k = int(self.steps_per_control)
-        return slice(self.preroll_steps + k - 1, None, k)
-
-    def control_step(self, t: int | np.ndarray) -> int | np.ndarray:
-        """The 0-based control step of 1-based Lava step(s) ``t`` (an int for an int: the quantize process asks
-        every Lava step)."""
-        if isinstance(t, int | np.integer):
-            return max(int(t) - 1 - self.preroll_steps, 0) // int(self.steps_per_control)
-        return np.maximum(np.asarray(t) - 1 - self.preroll_steps, 0) // int(self.steps_per_control)
+    @cached_property
+    def clock(self) -> ControlClock:
+        """The control-step clock of these settings: K = ``steps_per_control``, P = ``ramp_steps`` where
+        pre-rolled, else 0 (``NetxError`` for settings no clock has; ``check`` says more)."""
+        return ControlClock(
+            scalar(self.steps_per_control), scalar(self.ramp_steps) if scalar(self.preroll) else 0
+        )
 
     def ramp(self, t: int | np.ndarray) -> float | np.ndarray:
         """min(1, t / R) at 1-based Lava step(s) ``t`` (1 everywhere without a ramp)."""
@@ -138,7 +186,7 @@ class HostCodec:
         (-1)**c (0 without a dither) and the ramp factor. Two steps with equal keys encode one observation alike,
         so an encoding may be reused while the observation is held (the quantize process does)."""
         dithered = bool(self.dither) and bool(self.dither_signs.size)
-        return (1 - 2 * (self.control_step(int(t)) % 2)) if dithered else 0, self.ramp(int(t))
+        return (1 - 2 * (self.clock.control_step(int(t)) % 2)) if dithered else 0, self.ramp(int(t))
 
     def encode(self, obs: np.ndarray, t: int | np.ndarray) -> tuple[np.ndarray, int]:
         """Float observations (..., n) at 1-based Lava step(s) ``t`` -> (int32 a_in integers, entries saturated).
@@ -147,7 +195,7 @@ class HostCodec:
         """
         x = np.asarray(obs, dtype=np.float64)
         if self.dither:
-            x = x + self.dither_offset(self.control_step(t))
+            x = x + self.dither_offset(self.clock.control_step(t))
         ramp = self.ramp(t)
         return self.quantize(x, ramp[..., None] if np.ndim(ramp) else ramp)
 
@@ -181,17 +229,10 @@ class HostCodec:
 
     def check(self, obs_dim: int, action_dim: int, where: str = "host codec") -> None:
         """Raise ``NetxError`` unless every setting is usable for ``obs_dim`` observation entries and
-        ``action_dim`` actions: the bounds of ``_BOUNDS``, K <= ``MAX_STEPS_PER_CONTROL``, a ramp no longer
-        than an episode (``max_ramp_steps``), positive output scales, the dither's signs in [-1, 1]."""
-        for name, (kind, low, high) in _BOUNDS.items():
-            value = getattr(self, name)
-            if kind is int:
-                as_int(value, where, name, low, high)
-            elif kind is bool:
-                as_bool(value, where, name)
-            else:
-                as_float(value, where, name, low, high, above_low=name == "input_gain")
-        as_int(self.ramp_steps, where, "ramp_steps", 0, max_ramp_steps(self.steps_per_control))
+        ``action_dim`` actions: each scalar within ``BOUNDS`` (``check_setting``: K <= ``MAX_STEPS_PER_CONTROL``,
+        a ramp no longer than an episode, ...), positive output scales, the dither's signs in [-1, 1]."""
+        for name in BOUNDS:
+            check_setting(name, getattr(self, name), where, self.steps_per_control)
         as_floats(self.output_scale, where, "output_scale", low=np.finfo(float).tiny, sizes=(action_dim,))
         as_floats(self.output_bias, where, "output_bias", sizes=(action_dim,))
         as_floats(self.dither_signs, where, "dither_signs", -1.0, 1.0, sizes=(0, obs_dim))
@@ -209,9 +250,7 @@ class HostCodec:
         """The codec of a ``host`` subgroup's attributes; ``NetxError`` naming ``where`` and the field for an
         unknown schema version, an unknown attribute or a missing one."""
         attrs = dict(attrs)
-        version = _plain(attrs.pop("schema_version", -1))
-        if isinstance(version, np.ndarray) and version.size == 1:
-            version = version.reshape(-1)[0].item()
+        version = scalar(attrs.pop("schema_version", -1))
         if type(version) is not int or version != SCHEMA_VERSION:
             raise NetxError(
                 f"{where}: host schema_version {shown(version)}, this code reads {SCHEMA_VERSION}"
@@ -229,48 +268,36 @@ class HostCodec:
         ]
         if missing:
             raise NetxError(f"{where}: host settings lack {missing[0]!r}")
-        values = {}
-        for k, v in attrs.items():
-            if k in _ARRAYS:
-                values[k] = as_floats(v, where, k)
-            elif k == "preroll":
-                values[k] = as_bool(v, where, k)
-            elif k in _BOUNDS:
-                kind, low, high = _BOUNDS[k]
-                if kind is int:
-                    values[k] = as_int(v, where, k, low, high)
-                else:
-                    values[k] = as_float(v, where, k, low, high, above_low=k == "input_gain")
-        if "ramp_steps" in attrs:  # bounded by K, before anything allocates or runs an episode of it
-            longest = max_ramp_steps(values.get("steps_per_control", cls.steps_per_control))
-            values["ramp_steps"] = as_int(attrs["ramp_steps"], where, "ramp_steps", 0, longest)
+        values = {k: as_floats(attrs[k], where, k) for k in _ARRAYS if k in attrs}
+        k = check_setting("steps_per_control", attrs.get("steps_per_control", cls.steps_per_control), where)
+        # K first: it bounds the ramp, checked before anything allocates or runs an episode of it.
+        values.update({n: check_setting(n, attrs[n], where, k) for n in BOUNDS if n in attrs})
         return cls(**values)
 
 
-_BOUNDS = {
-    "input_gain": (float, 0.0, MAX_INPUT_GAIN),
-    "obs_limit": (float, 0.0, MAX_OBS_LIMIT),
-    "dither": (float, 0.0, MAX_DITHER),
-    "preroll": (bool, None, None),
-    "steps_per_control": (int, 1, MAX_STEPS_PER_CONTROL),
-    "message_bits": (int, 1, fp.STATE_BITS),
+BOUNDS = {
+    "input_gain": Bound(float, 0.0, MAX_INPUT_GAIN, above_low=True),
+    "obs_limit": Bound(float, 0.0, MAX_OBS_LIMIT),
+    "dither": Bound(float, 0.0, MAX_DITHER),
+    "preroll": Bound(bool),
+    "steps_per_control": Bound(int, 1, MAX_STEPS_PER_CONTROL),
+    "ramp_steps": Bound(int, 0),
+    "message_bits": Bound(int, 1, fp.STATE_BITS),
 }
-"""Each scalar setting's kind and bounds (``input_gain``: above the low end)."""
+"""The one table of each scalar host setting's kind and bounds: the codec (``check``), the file reader
+(``from_attrs``) and the conversion recipe (``ConversionRecipe.check``) read values through it
+(``check_setting``). The ramp's upper end is an episode's Lava steps at K (``max_ramp_steps``)."""
 
 
-def _plain(value):
-    return value.item() if isinstance(value, np.generic) else value
-
-
-def is_int(value) -> bool:
-    """An integer, not a bool."""
-    return isinstance(value, int | np.integer) and not isinstance(value, bool)
-
-
-def is_number(value) -> bool:
-    """A finite int or float, not a bool."""
-    return (
-        isinstance(value, int | float | np.number)
-        and not isinstance(value, bool)
-        and bool(np.isfinite(value))
+def check_setting(name: str, value, where: str, steps_per_control=None):
+    """``value`` as host setting ``name``'s kind within ``BOUNDS`` (the ramp's bounded by K =
+    ``steps_per_control``, default the codec's), or ``NetxError`` naming ``where`` and the field."""
+    bound = BOUNDS[name]
+    if name != "ramp_steps":
+        return bound.read(value, where, name)
+    k = BOUNDS["steps_per_control"].read(
+        HostCodec.steps_per_control if steps_per_control is None else steps_per_control,
+        where,
+        "steps_per_control",
     )
+    return bound.read(value, where, name, high=max_ramp_steps(k))

@@ -9,7 +9,7 @@ rather than fly a file without part of its settings.
 from __future__ import annotations
 
 import json
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import MISSING, dataclass, field
 from pathlib import Path
 
@@ -17,7 +17,7 @@ import h5py
 import numpy as np
 
 from neuroflyer.netx import fixed_point as fp
-from neuroflyer.netx.attrs import as_bool, as_float, as_floats, as_int, as_json, as_str, shown
+from neuroflyer.netx.attrs import Bound, as_bool, as_floats, as_int, as_json, as_str, scalar, shown
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.host import HostCodec
 from neuroflyer.netx.sigma_delta import CHIP, CORRECTED, DEFAULT_MODEL
@@ -87,19 +87,20 @@ def write_metadata(h5: h5py.File, meta: SdnnMetadata) -> None:
             g.attrs[name] = value
 
 
-def read_metadata(path: str | Path) -> SdnnMetadata | None:
-    """The metadata of a netx file, or None for a netx file that has none (e.g. one lava-dl wrote).
+def read_metadata(path: str | Path, *, h5: h5py.File | None = None) -> SdnnMetadata | None:
+    """The metadata of a netx file, or None for a netx file that has none (e.g. one lava-dl wrote); ``h5``: the
+    file already open (``open_netx``; None: opened here).
 
     Raises:
         NetxError: the file is missing or is not HDF5, or its metadata has a version, an attribute or a
             subgroup this code does not know, or lacks a field (one line naming the file and the field).
     """
-    with open_netx(path) as h5:
+    with open_netx(path) if h5 is None else nullcontext(h5) as h5:
         if GROUP not in h5:
             return None
         attrs = dict(h5[GROUP].attrs)
         groups = {name: dict(h5[GROUP][name].attrs) for name in h5[GROUP]}
-    version = _plain(attrs.pop("format_version", -1))
+    version = scalar(attrs.pop("format_version", -1))
     if type(version) is int and version == 1 and not groups:
         return _from_v1(attrs, path)
     if type(version) is not int or version != FORMAT_VERSION:
@@ -170,6 +171,23 @@ THRESHOLD_MAX = fp.VTH_MANT_MAX / 64
 _TEXT = ("chip_unverified", "sigma_delta_model", "source_sha256", "source_path")
 
 
+BOUNDS = {
+    "threshold": Bound(float, 0.0, THRESHOLD_MAX),
+    "input_threshold": Bound(float, 0.0, THRESHOLD_MAX),
+    "obs_dim": Bound(int, 1, SIZE_MAX),
+    "action_dim": Bound(int, 1, SIZE_MAX),
+}
+"""The metadata's scalar fields with bounds of their own (the host's are ``netx.host.BOUNDS``); the reader
+(``read_metadata``) and the check (``netx.validate.check_metadata``) read them through it. The other integers
+(the exponents, ``format_version``) are int32."""
+_INT32 = Bound(int, -(2**31), 2**31 - 1)
+
+
+def check_field(name: str, value, where: str):
+    """``value`` as the numeric field ``name``'s kind within ``BOUNDS``, or ``NetxError`` naming the field."""
+    return BOUNDS.get(name, _INT32).read(value, where, name)
+
+
 def _typed(name: str, value, where: str):
     """The attribute ``name``'s value as its field's type, within the bounds the file format allows."""
     if name == "report":
@@ -180,15 +198,7 @@ def _typed(name: str, value, where: str):
         return tuple(as_floats(value, where, name, low=np.finfo(float).tiny).tolist())
     if name == "hidden_thresholds":
         return tuple(as_floats(value, where, name, 0.0, THRESHOLD_MAX).tolist())
-    if name in ("threshold", "input_threshold"):
-        return as_float(value, where, name, 0.0, THRESHOLD_MAX)
-    if name in ("obs_dim", "action_dim"):
-        return as_int(value, where, name, 1, SIZE_MAX)
-    return as_int(value, where, name, -(2**31), 2**31 - 1)  # the exponents and format_version
-
-
-def _plain(value):
-    return value.item() if isinstance(value, np.generic) else value
+    return check_field(name, value, where)
 
 
 @contextmanager

@@ -8,6 +8,7 @@ usable on any netx SDNN, such as lava-dl's PilotNet.
 
 from __future__ import annotations
 
+from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -70,6 +71,16 @@ class NetxNetwork:
         """True when inputs go to a Delta neuron's ``a_in`` (ints x * 2**6), False for a Dense (spikes)."""
         return self.layers[0].neuron == DELTA
 
+    def without_input(self) -> NetxNetwork:
+        """The network after its Input (Delta) block, exactly as ``load_network(path, first_layer=1)`` reads it:
+        the Dense blocks, the first taking graded messages (what netx builds with ``skip_layers=1``). Shares the
+        arrays; read from what is held, not from the file again."""
+        if not self.input_is_delta or len(self.layers) < 2:
+            raise NetxError(f"{self.path}: layer 0 is not an Input (Delta) block followed by a Dense block")
+        first = Layer(**vars(self.layers[1]))
+        first.graded_input = True  # load_network's input_message_bits (16) for a first layer that is a Dense
+        return NetxNetwork(layers=[first, *self.layers[2:]], path=self.path)
+
     def with_thresholds(self, vth_mant: int | None = None, input_vth_mant: int | None = None) -> NetxNetwork:
         """A copy with other thresholds (for the report's threshold-0 comparison); weights are shared."""
         shift = fp.SPIKE_EXP + fp.STATE_EXP
@@ -100,7 +111,9 @@ def has_delta_input(path: str | Path) -> bool:
         return _string(_get(first, "type", f"{path}: layer 0")[()]) == "input" and "neuron" in first
 
 
-def load_network(path: str | Path, input_message_bits: int = 16, first_layer: int = 0) -> NetxNetwork:
+def load_network(
+    path: str | Path, input_message_bits: int = 16, first_layer: int = 0, *, h5: h5py.File | None = None
+) -> NetxNetwork:
     """Read a netx SDNN file.
 
     Args:
@@ -110,13 +123,14 @@ def load_network(path: str | Path, input_message_bits: int = 16, first_layer: in
         first_layer: read the file's layers from this index on (a flatten there is skipped): the part of a
             network the emulator models, e.g. the Dense layers after PilotNet's convolutions, fed with the
             messages of the layer before.
+        h5: the file already open (``open_netx``), so that one opening reads it all; None: opened here.
 
     Raises:
         NetxError: missing or non-HDF5 file, no ``layer`` group, a layer the SDNN emulator does not model, a
             Dense without weights, weights beyond slayer's 8 bits or not integers, a bias or threshold beyond
             the 24-bit state.
     """
-    with open_netx(path) as h5:
+    with open_netx(path) if h5 is None else nullcontext(h5) as h5:
         group = _layer_group(h5, path)
         layers: list[Layer] = []
         message_bits = input_message_bits

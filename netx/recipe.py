@@ -27,7 +27,7 @@ from torch import nn
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.dither import DITHER_SIGNS, default_dither
 from neuroflyer.netx.errors import NetxError
-from neuroflyer.netx.host import HostCodec
+from neuroflyer.netx.host import HostCodec, check_setting
 from neuroflyer.netx.rescale import ScaleLimits
 from neuroflyer.netx.sigma_delta import DEFAULT_MODEL, check_model
 
@@ -144,16 +144,17 @@ class ConversionRecipe:
             threshold_mant(t, "layer threshold")
         if self.input_threshold is not None:
             threshold_mant(self.input_threshold, "input threshold")
-        for name, low in (("calibration_seeds", 1), ("steps_per_control", 1), ("ramp_steps", 0)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
-                raise NetxError(f"{name.replace('_', ' ')} must be an integer >= {low}, got {value}")
+        value = self.calibration_seeds
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+            raise NetxError(f"calibration seeds must be an integer >= 1, got {value}")
+        # The fields the host codec bounds, against its own table (netx.host.BOUNDS).
+        for name in ("steps_per_control", "ramp_steps", "preroll", "dither", "input_gain"):
+            if getattr(self, name) is not None:
+                check_setting(name, getattr(self, name), "recipe", self.steps_per_control)
         for name in ("obs_limit", "input_gain", "max_input_gain", "neuron_margin", "state_target"):
             value = getattr(self, name)
             if value is not None and not (np.isfinite(value) and value > 0):
                 raise NetxError(f"{name.replace('_', ' ')} must be a positive number, got {value}")
-        if self.dither is not None and not (np.isfinite(self.dither) and self.dither >= 0):
-            raise NetxError(f"dither must be a number >= 0, got {self.dither}")
         if self.state_target > fp.STATE_LIMIT:
             raise NetxError(f"state target must be in (0, {fp.STATE_LIMIT:g}], got {self.state_target}")
         if not self.message_target > 0:  # inf is allowed: it ignores the message width (simulation only)

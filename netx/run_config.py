@@ -8,11 +8,14 @@ process is built or compiled.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any
 
 from neuroflyer.errors import NeuroflyerError
-from neuroflyer.netx.sigma_delta import DEFAULT_MODEL, is_corrected
+from neuroflyer.lava_runtime import STALL_TIMEOUT_S
+from neuroflyer.netx.sigma_delta import CHIP, DEFAULT_MODEL, check_model, is_corrected
 
 LAVA_BACKENDS = ("lava-cpu", "loihi2")
 """Backends that fly inside a Lava process graph, one robot per run."""
@@ -49,6 +52,89 @@ LOIHI_MISSING = (
 
 class BackendUnavailable(NeuroflyerError, RuntimeError):
     """A backend that cannot run in this installation; the message says what to install."""
+
+
+@dataclass(frozen=True)
+class LavaOptions:
+    """How a Lava flight of a netx SDNN runs: every option of the run, checked together once, when made.
+
+    ``nf.fly``, ``fly``, ``eval`` (and ``--stress``), ``demo``, ``sweep``, the study's commands and the workers'
+    units all hand one of these to ``neuroflyer.processes.closed_loop.fly_lava_episodes``; ``on(backend)`` is
+    the same options for another backend (checked again).
+
+    Raises:
+        NetxError: an unknown backend, SigmaDelta model, input path or SDNN model, a CPU-only one on
+            ``loihi2``, or a watchdog bound that is not a positive number of seconds.
+    """
+
+    backend: str = "lava-cpu"
+    """``lava-cpu`` or ``loihi2`` (``LAVA_BACKENDS``); whether it can run here is ``require_backend``'s."""
+    sigma_delta: str = DEFAULT_MODEL
+    """The SigmaDelta arithmetic of the CPU run (``netx.sigma_delta``: ``chip``, lava 0.10.0's stock model, or
+    ``corrected``); Loihi 2 runs its own, so ``loihi2`` takes ``chip`` only."""
+    input_path: str = HOST_INPUT
+    """``host`` (the chip's graph: the host Delta-encodes, 16-bit messages) or ``netx`` (CPU only: netx's
+    Input block); ``INPUT_PATHS``."""
+    sdnn_model: str | None = None
+    """The SDNN process's model (``SDNN_MODELS``); None: the backend's own (``default_sdnn_model``: one-process
+    on ``lava-cpu``, netx on ``loihi2``). ``model`` is the one that runs."""
+    stall_s: float | None = STALL_TIMEOUT_S
+    """The watchdog's bound in seconds without a completed Lava step (``neuroflyer.lava_runtime``); None: off."""
+
+    def __post_init__(self) -> None:
+        from neuroflyer.netx.errors import NetxError
+
+        if self.backend not in LAVA_BACKENDS:
+            raise NetxError(
+                f"unknown Lava backend {self.backend!r}; choose one of {', '.join(LAVA_BACKENDS)}"
+            )
+        check_model(self.sigma_delta)
+        check_input_path(self.backend, self.input_path)
+        check_sdnn_model(self.backend, self.model)
+        if self.backend == "loihi2" and self.sigma_delta != CHIP:
+            raise NetxError(
+                f"--sigma-delta {self.sigma_delta} is a CPU model; Loihi 2 runs its own arithmetic (give 'chip' "
+                "or nothing)"
+            )
+        stall = self.stall_s
+        if stall is not None and not (
+            isinstance(stall, int | float)
+            and not isinstance(stall, bool)
+            and math.isfinite(stall)
+            and stall > 0
+        ):
+            raise NetxError(
+                f"the stall timeout must be a positive number of seconds or None (off), got {stall!r}"
+            )
+
+    @property
+    def model(self) -> str:
+        """The SDNN process's model that runs: ``sdnn_model``, or the backend's own."""
+        return self.sdnn_model or default_sdnn_model(self.backend)
+
+    def on(self, backend: str) -> LavaOptions:
+        """These options for ``backend`` (checked for it)."""
+        return dataclasses.replace(self, backend=backend)
+
+    def run_config(self, num_steps: int):
+        """``(run_cfg, Loihi2Profilers or None)`` of a run of ``num_steps`` Lava steps: ``loihi2_config`` on
+        ``loihi2``, else ``sim_config`` of the SigmaDelta and SDNN models."""
+        if self.backend == "loihi2":
+            return loihi2_config(num_steps)
+        return sim_config(self.sigma_delta, sdnn_model=self.model), None
+
+    def timing(self) -> dict:
+        """What an episode's ``timing`` records of the options."""
+        return {
+            "sigma_delta_model": self.sigma_delta,
+            "input_path": self.input_path,
+            "sdnn_model": self.model,
+        }
+
+
+def lava_options(backend: LavaOptions | str = "lava-cpu") -> LavaOptions:
+    """``backend`` if it is ``LavaOptions``, else the default options on the backend it names."""
+    return backend if isinstance(backend, LavaOptions) else LavaOptions(backend=backend)
 
 
 def loihi2_available() -> bool:

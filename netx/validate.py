@@ -13,8 +13,7 @@ import numpy as np
 
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.errors import NetxError
-from neuroflyer.netx.host import is_int, is_number
-from neuroflyer.netx.metadata import SdnnMetadata, read_metadata
+from neuroflyer.netx.metadata import SdnnMetadata, check_field, open_netx, read_metadata
 from neuroflyer.netx.network import DELTA, SIGMA_DELTA, NetxNetwork, load_network, require_shape
 from neuroflyer.netx.sigma_delta import MODELS
 
@@ -28,14 +27,11 @@ def check_metadata(net: NetxNetwork, meta: SdnnMetadata, path: str | Path) -> No
     """
     where = f"{path}: neuroflyer metadata"
     for name in ("obs_dim", "action_dim"):
-        if not is_int(getattr(meta, name)) or getattr(meta, name) < 1:
-            raise NetxError(f"{where}: {name} must be an integer >= 1, got {getattr(meta, name)}")
+        check_field(name, getattr(meta, name), where)
     require_shape(net, meta.obs_dim, meta.action_dim)
     meta.codec.check(meta.obs_dim, meta.action_dim, where)
     for name in ("threshold", "input_threshold"):
-        value = getattr(meta, name)
-        if not (is_number(value) and value >= 0):
-            raise NetxError(f"{where}: {name} must be a number >= 0, got {value}")
+        check_field(name, getattr(meta, name), where)
     if not np.isfinite(np.asarray(meta.layer_scales, dtype=np.float64)).all():
         raise NetxError(f"{where}: layer_scales are not finite: {list(meta.layer_scales)}")
     hidden = sum(layer.neuron == SIGMA_DELTA for layer in net.layers)
@@ -70,10 +66,23 @@ def check_environment(meta: SdnnMetadata, path: str | Path) -> None:
             )
 
 
+def read_file(path: str | Path, metadata_first: bool = False) -> tuple[NetxNetwork, SdnnMetadata | None]:
+    """The network and the metadata (None where it has none) of a netx file, unchecked, read in one opening;
+    ``metadata_first``: the metadata's errors take precedence over the network's."""
+    with open_netx(path) as h5:
+        if metadata_first:
+            meta = read_metadata(path, h5=h5)
+            return load_network(path, h5=h5), meta
+        net = load_network(path, h5=h5)
+        return net, read_metadata(path, h5=h5)
+
+
 def load_any(path: str | Path) -> tuple[NetxNetwork, SdnnMetadata | None]:
     """Any netx SDNN file the emulator models: its network, and its metadata (checked) where it has some."""
-    net = load_network(path)
-    meta = read_metadata(path)
+    return _checked(*read_file(path), path)
+
+
+def _checked(net: NetxNetwork, meta: SdnnMetadata | None, path) -> tuple[NetxNetwork, SdnnMetadata | None]:
     if meta is not None:
         check_metadata(net, meta, path)
     return net, meta
@@ -86,7 +95,10 @@ def load_converted(path: str | Path) -> tuple[NetxNetwork, SdnnMetadata]:
         NetxError: missing, non-HDF5 or unsupported file, no neuroflyer metadata, metadata that does not fit
             the network, or a first layer that is not the Input (Delta) block.
     """
-    net, meta = load_any(path)
+    return _converted(*load_any(path), path)
+
+
+def _converted(net: NetxNetwork, meta: SdnnMetadata | None, path) -> tuple[NetxNetwork, SdnnMetadata]:
     if meta is None:
         raise NetxError(
             f"{path}: no neuroflyer metadata (input gain, output scale and bias); export the file with "
@@ -102,8 +114,9 @@ def load_actor(path: str | Path) -> tuple[NetxNetwork, SdnnMetadata]:
     the environment's observation and action sizes)."""
     from neuroflyer.envs import ACTION_DIM, OBS_DIM
 
-    if read_metadata(path) is None:
-        require_shape(load_network(path), OBS_DIM, ACTION_DIM)  # the more telling complaint, where it applies
-    net, meta = load_converted(path)
+    net, meta = read_file(path, metadata_first=True)  # one opening of the file
+    if meta is None:
+        require_shape(net, OBS_DIM, ACTION_DIM)  # the more telling complaint, where it applies
+    net, meta = _converted(*_checked(net, meta, path), path)
     check_environment(meta, path)
     return net, meta

@@ -11,7 +11,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from neuroflyer.netx.run_config import HOST_INPUT, LAVA_BACKENDS
+from neuroflyer.netx.run_config import HOST_INPUT, LAVA_BACKENDS, LavaOptions
 
 if TYPE_CHECKING:  # the command line reads the names without loading MuJoCo
     from neuroflyer.envs import Controller, EnvConfig, Episode
@@ -76,29 +76,23 @@ def fly_episodes(
     seeds: Sequence[int],
     path: str | Path | None = None,
     steps_per_control: int | None = None,
-    **lava_options,
+    options: LavaOptions | None = None,
 ) -> list[Episode]:
     """One episode per seed with any backend (``path`` and ``steps_per_control`` as ``make_controller``'s).
 
-    ``lava_options`` go to ``closed_loop.fly_lava_episodes`` (``input_path``, ``stall_s``) on a Lava backend; the
-    emulator takes ``input_path``.
+    ``options`` (``netx.run_config.LavaOptions``; None: the defaults) are a Lava backend's, flown on ``backend``
+    (``LavaOptions.on``) by ``closed_loop.fly_lava_episodes``; the emulator takes their input path.
 
     Raises what ``neuroflyer.envs.fly`` or ``closed_loop.fly_lava_episodes`` raise, with the episodes flown.
     """
+    options = LavaOptions() if options is None else options
     if backend in BATCHED_BACKENDS:
         from neuroflyer.envs import fly
 
         controller = make_controller(
-            backend,
-            path,
-            len(seeds),
-            env_cfg,
-            steps_per_control,
-            input_path=lava_options.get("input_path", HOST_INPUT),
+            backend, path, len(seeds), env_cfg, steps_per_control, input_path=options.input_path
         )
         return fly(controller, env_cfg, list(seeds))
     from neuroflyer.processes.closed_loop import fly_lava_episodes
 
-    return fly_lava_episodes(
-        backend, path, env_cfg, seeds, steps_per_control=steps_per_control, **lava_options
-    )
+    return fly_lava_episodes(options.on(backend), path, env_cfg, seeds, steps_per_control=steps_per_control)

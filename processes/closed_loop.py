@@ -36,20 +36,11 @@ import numpy as np
 
 from neuroflyer.envs import EnvConfig
 from neuroflyer.envs.episode import Episode, new_record_file, read_record
-from neuroflyer.lava_runtime import STALL_TIMEOUT_S, LavaInterrupted, LavaRunError, run_graph
-from neuroflyer.netx.errors import NetxError
+from neuroflyer.lava_runtime import LavaInterrupted, LavaRunError, run_graph
+from neuroflyer.netx.host import ControlClock
 from neuroflyer.netx.metadata import SdnnMetadata
-from neuroflyer.netx.network import load_network
-from neuroflyer.netx.run_config import (
-    HOST_INPUT,
-    check_input_path,
-    check_sdnn_model,
-    default_sdnn_model,
-    loihi2_config,
-    require_backend,
-    sim_config,
-)
-from neuroflyer.netx.sigma_delta import CHIP, DEFAULT_MODEL, check_model
+from neuroflyer.netx.network import NetxNetwork, load_network
+from neuroflyer.netx.run_config import HOST_INPUT, LavaOptions, lava_options, require_backend
 from neuroflyer.netx.validate import load_actor
 from neuroflyer.tempdirs import run_tempdir
 
@@ -68,12 +59,10 @@ class LavaGraph:
     """``Dequantize``."""
     meta: SdnnMetadata
     """The netx file's metadata."""
-    steps_per_control: int
-    """K, Lava steps per control step."""
+    clock: ControlClock
+    """K Lava steps per control step after P pre-roll steps (the flight's codec's, ``netx.host``)."""
     adapters: list = field(default_factory=list)
     """Embedded I/O adapters between host and chip (loihi2 only)."""
-    preroll_steps: int = 0
-    """Lava steps before the first control step (``netx.host``)."""
 
     @property
     def episode_length(self) -> int:
@@ -81,17 +70,39 @@ class LavaGraph:
 
     @property
     def num_steps(self) -> int:
-        """Lava steps of the whole episode."""
-        return self.preroll_steps + self.steps_per_control * self.episode_length
+        """Lava steps of the whole episode (the clock's)."""
+        return self.clock.episode_steps(self.episode_length)
+
+
+@dataclass(frozen=True)
+class Flown:
+    """A netx file the closed loop flies, read and checked once (``load_flown``); what every part of the flight
+    takes instead of reading the file again."""
+
+    path: Path
+    """The file (netx's own blocks read it, for ``--sdnn-model netx`` and on Loihi 2)."""
+    net: NetxNetwork
+    """Its network (``netx.network.load_network``)."""
+    meta: SdnnMetadata
+    """Its metadata (the host codec)."""
+
+
+def load_flown(net_path: str | Path | None) -> Flown:
+    """Read and validate a netx file for the closed loop before any Lava process exists (``NetxError`` if
+    unusable): ``neuroflyer.netx.validate.load_actor``, the check every backend and ``verify`` use."""
+    path = path_of(net_path)
+    return Flown(path, *load_actor(path))
 
 
 def load_checked(net_path: str | Path | None) -> tuple[Path, SdnnMetadata]:
-    """Validate a netx file for the closed loop before any Lava process exists (``NetxError`` if unusable).
+    """``load_flown``'s file and metadata."""
+    flown = load_flown(net_path)
+    return flown.path, flown.meta
 
-    The check is ``neuroflyer.netx.validate.load_actor``, the one every backend and ``verify`` use.
-    """
-    path = path_of(net_path)
-    return path, load_actor(path)[1]
+
+def flown_of(net: str | Path | Flown | None) -> Flown:
+    """``net`` if already read, else ``load_flown(net)``."""
+    return net if isinstance(net, Flown) else load_flown(net)
 
 
 def path_of(net_path: str | Path | None) -> Path:
@@ -102,52 +113,48 @@ def path_of(net_path: str | Path | None) -> Path:
 
 
 def build_graph(
-    net_path: str | Path | None,
+    net: str | Path | Flown | None,
     env_cfg: EnvConfig,
     seed: int,
+    options: LavaOptions | str = "lava-cpu",
     *,
-    backend: str = "lava-cpu",
     steps_per_control: int | None = None,
-    input_path: str = HOST_INPUT,
     record_path: str | None = None,
     progress_path: str | None = None,
-    sigma_delta: str = DEFAULT_MODEL,
 ) -> LavaGraph:
     """Build and connect the closed-loop graph (nothing is compiled or started).
 
     Args:
-        net_path: netx file with the project's metadata; None means the shipped ``DEFAULT_NET``.
+        net: netx file with the project's metadata (None: the shipped ``DEFAULT_NET``), or one already read
+            (``load_flown``).
         env_cfg: environment settings (task, episode length, dynamics scales, ...).
         seed: episode seed.
-        backend: ``lava-cpu`` or ``loihi2`` (refused here when lava-loihi is missing).
+        options: the run's options (``netx.run_config.LavaOptions``; a backend's name: its defaults); the
+            backend is refused here when it cannot run (``require_backend``). The input path: ``host`` (the
+            chip's graph): the quantize process Delta-encodes with 16-bit messages and netx's Input block is
+            skipped; ``netx`` (CPU only): quantized integers into the Input block's Delta neuron.
         steps_per_control: K; None takes the file's ``steps_per_control``. 1 is the pipelined mode.
-        input_path: ``host`` (default; the chip's graph): the quantize process Delta-encodes with 16-bit
-            messages and netx's Input block is skipped; ``netx`` (CPU only): quantized integers into the Input
-            block's Delta neuron (``netx.run_config.INPUT_PATHS``).
         record_path: passed to ``MujocoEnv`` (the per-step record that survives a failure).
         progress_path: passed to ``MujocoEnv`` (the Lava step it completed last, for the runner's watchdog).
-        sigma_delta: the SigmaDelta model of the SDNN's one-process model (``connect_sdnn``).
     """
-    require_backend(backend)
-    check_input_path(backend, input_path)
-    path, meta = load_checked(net_path)
+    options = lava_options(options)
+    require_backend(options.backend)
+    flown = flown_of(net)
     from neuroflyer.processes.mujoco_env.process import MujocoEnv
 
+    meta = flown.meta
     codec = meta.codec.replace(steps_per_control=int(steps_per_control or meta.codec.steps_per_control))
-    k = codec.steps_per_control
-    preroll = codec.preroll_steps
     env = MujocoEnv(
         seed=seed,
-        steps_per_control=k,
+        clock=codec.clock,
         env_cfg=env_cfg,
         record_path=record_path,
         progress_path=progress_path,
-        preroll_steps=preroll,
     )
-    sdnn = connect_sdnn(path, codec, backend=backend, input_path=input_path, sigma_delta=sigma_delta)
+    sdnn = connect_sdnn(flown.path, codec, options, network=flown.net)
     env.obs_out.connect(sdnn.quantize.inp)
     sdnn.dequantize.out.connect(env.act_in)
-    return LavaGraph(env, sdnn.quantize, sdnn.net, sdnn.dequantize, meta, k, sdnn.adapters, preroll)
+    return LavaGraph(env, sdnn.quantize, sdnn.net, sdnn.dequantize, meta, codec.clock, sdnn.adapters)
 
 
 @dataclass
@@ -167,33 +174,39 @@ class SdnnChain:
 def connect_sdnn(
     path: Path,
     codec,
+    options: LavaOptions | str = "lava-cpu",
     *,
-    backend: str = "lava-cpu",
-    input_path: str = HOST_INPUT,
-    sigma_delta: str = DEFAULT_MODEL,
+    network: NetxNetwork | None = None,
 ) -> SdnnChain:
     """Build the SDNN's three processes from a checked netx file and its host codec, and connect them.
 
-    ``input_path`` ``host`` (the chip's graph, the default) runs the Input layer's Delta encoding in the
-    quantize process, with 16-bit messages, and skips netx's Input block; ``netx`` (CPU only) feeds the
-    quantized observation into the Input block. On Loihi 2 the embedded I/O adapters sit between host and chip,
-    and the output's unsigned 24-bit words are sign-extended by the dequantize process. ``sigma_delta`` is the
-    SigmaDelta model of the SDNN's one-process model (``Sdnn``); which of its models runs is the run
-    configuration's choice (``netx.run_config.sim_config``'s ``sdnn_model``, ``loihi2_config``).
+    The input path of ``options`` (``netx.run_config.LavaOptions``): ``host`` (the chip's graph, the default)
+    runs the Input layer's Delta encoding in the quantize process, with 16-bit messages, and skips netx's Input
+    block; ``netx`` (CPU only) feeds the quantized observation into the Input block. On Loihi 2 the embedded I/O
+    adapters sit between host and chip, and the output's unsigned 24-bit words are sign-extended by the
+    dequantize process. Its ``sigma_delta`` is the SigmaDelta model of the SDNN's one-process model (``Sdnn``);
+    which of its models runs is the run configuration's choice (``LavaOptions.run_config``). ``network`` is the
+    file's network where it is already read (None: read here).
     """
     from neuroflyer.processes.dequantize.process import Dequantize
     from neuroflyer.processes.quantize.process import Quantize
     from neuroflyer.processes.sdnn.process import Sdnn
 
-    on_chip = backend == "loihi2"
-    host_delta = check_input_path(backend, input_path) == HOST_INPUT
-    network = load_network(path)
+    options = lava_options(options)
+    on_chip = options.backend == "loihi2"
+    host_delta = options.input_path == HOST_INPUT
+    network = load_network(path) if network is None else network
     quantize = Quantize(
         codec=codec, shape=(network.n_in,), delta_encode=host_delta, vth=network.layers[0].vth
     )
     dequantize = Dequantize(codec=codec, sign_extend=on_chip)
     # skip_layers=1 drops the Input block; the first Dense then takes the host's 16-bit graded messages.
-    net = Sdnn(net_config=path, skip_layers=1 if host_delta else 0, sigma_delta=sigma_delta)
+    net = Sdnn(
+        net_config=path,
+        skip_layers=1 if host_delta else 0,
+        sigma_delta=options.sigma_delta,
+        network=network.without_input() if host_delta else network,
+    )
     adapters = []
     if on_chip:
         from lava.proc.embedded_io import spike
@@ -212,64 +225,43 @@ def connect_sdnn(
 
 
 def fly_lava_episodes(
-    backend: str,
-    net_path: str | Path | None,
+    options: LavaOptions | str,
+    net: str | Path | Flown | None,
     env_cfg: EnvConfig,
     seeds: Sequence[int],
     progress: Callable[[str], None] | None = None,
     steps_per_control: int | None = None,
-    input_path: str = HOST_INPUT,
-    sigma_delta: str = DEFAULT_MODEL,
-    stall_s: float | None = STALL_TIMEOUT_S,
-    sdnn_model: str | None = None,
 ) -> list[Episode]:
     """Fly one episode per seed in Lava, ``env_cfg.episode_length`` control steps each, a fresh network each.
 
-    Each episode is one ``run(RunSteps(K * episode_length))`` call. The returned episodes carry ``timing``
-    (compile, start-up and run seconds, wall ms per Lava step, profiler figures on Loihi 2, the SigmaDelta
-    model) and ``counts``: saturated observation and action entries, 24-bit overflows of the output, input
-    messages the host Delta encoder saturated at 16 bits, ``sigma_delta_model``, and ``limit_violations`` (with
-    ``limit_violations_by_layer``): every message beyond 16 bits and state beyond 24 bits in the network,
-    counted by replaying the episode through the bit-exact emulator (``netx.emulator_controller.replay_counts``).
+    Each episode is one ``run(RunSteps(P + K * episode_length))`` call (the codec's ``ControlClock``). The
+    returned episodes carry ``timing`` (compile, start-up and run seconds, wall ms per Lava step, profiler
+    figures on Loihi 2, the options' SigmaDelta model, input path and SDNN model) and ``counts``: saturated
+    observation and action entries, 24-bit overflows of the output, input messages the host Delta encoder
+    saturated at 16 bits, ``sigma_delta_model``, and ``limit_violations`` (with ``limit_violations_by_layer``):
+    every message beyond 16 bits and state beyond 24 bits in the network, counted by replaying the episode
+    through the bit-exact emulator (``netx.emulator_controller.replay_counts``).
 
-    ``sigma_delta`` is the SigmaDelta model of the CPU run (``chip``, the default: lava 0.10.0's stock model,
-    which reproduces lava-dl's hardware-test ground truth, or ``corrected``); Loihi 2 runs its own arithmetic,
-    so ``loihi2`` refuses ``corrected``. ``input_path`` is
-    ``build_graph``'s (``host``, the chip's graph, by default); the episodes' ``timing`` records it.
-    ``stall_s`` bounds the time without a completed Lava step (``neuroflyer.lava_runtime``'s watchdog).
-    ``sdnn_model`` is the SDNN process's model (``netx.run_config.SDNN_MODELS``; None: ``one-process`` on
-    ``lava-cpu``, ``netx`` on ``loihi2``, the only one there); the episodes' ``timing`` records it.
+    ``options`` are the run's (``netx.run_config.LavaOptions``, checked when made; a backend's name: its
+    defaults): the backend, the SigmaDelta model of the CPU run (``chip``, lava 0.10.0's stock model, or
+    ``corrected``; Loihi 2 runs its own arithmetic), the input path (``host``, the chip's graph, by default),
+    the SDNN process's model and the watchdog's bound (``neuroflyer.lava_runtime``). ``net`` is the file, or
+    one already read (``load_flown``; ``SdnnPolicy`` passes what it holds): the parent process reads it once.
 
     Raises:
-        ValueError / BackendUnavailable: unknown backend, or loihi2 without lava-loihi (before anything builds).
-        NetxError: the netx file is unusable (``neuroflyer.netx.validate``), an unknown SigmaDelta model, SDNN
-            model or input path, or a CPU-only one on ``loihi2``.
+        NetxError: unknown or unusable options (before anything builds), or an unusable netx file
+            (``neuroflyer.netx.validate``).
+        BackendUnavailable: loihi2 without lava-loihi (before anything builds).
         LavaRunError: a model process failed or stalled (``LavaStalled``); ``.episodes`` holds what was flown.
         LavaInterrupted: the run was interrupted; ``.episodes`` holds what was flown.
     """
-    require_backend(backend)
-    check_model(sigma_delta)
-    check_input_path(backend, input_path)
-    sdnn_model = check_sdnn_model(backend, sdnn_model or default_sdnn_model(backend))
-    if backend == "loihi2" and sigma_delta != CHIP:
-        raise NetxError(
-            f"--sigma-delta {sigma_delta} is a CPU model; Loihi 2 runs its own arithmetic (give 'chip' or nothing)"
-        )
-    path, _ = load_checked(net_path)
+    options = lava_options(options)
+    require_backend(options.backend)
+    flown = flown_of(net)
     episodes: list[Episode] = []
     for seed in seeds:
         try:
-            episode = fly_lava_episode(
-                backend,
-                path,
-                env_cfg,
-                int(seed),
-                steps_per_control,
-                input_path,
-                sigma_delta,
-                stall_s,
-                sdnn_model,
-            )
+            episode = fly_lava_episode(options, flown, env_cfg, int(seed), steps_per_control)
         except (LavaRunError, LavaInterrupted) as exc:
             exc.episodes = [*episodes, *([exc.partial] if exc.partial is not None else [])]
             raise
@@ -277,25 +269,20 @@ def fly_lava_episodes(
         if progress is not None:
             t = episode.timing
             progress(
-                f"{backend} {env_cfg.task.name} seed {seed}: final {100 * episode.final_position_m:.3f} cm, "
-                f"{episode.final_orientation_deg:.3f} deg ({t['ms_per_lava_step']:.2f} ms per Lava step)"
+                f"{options.backend} {env_cfg.task.name} seed {seed}: final {100 * episode.final_position_m:.3f} "
+                f"cm, {episode.final_orientation_deg:.3f} deg ({t['ms_per_lava_step']:.2f} ms per Lava step)"
             )
     return episodes
 
 
 def fly_lava_episode(
-    backend: str,
-    net_path: str | Path | None,
+    options: LavaOptions,
+    flown: Flown,
     env_cfg: EnvConfig,
     seed: int,
     steps_per_control: int | None = None,
-    input_path: str = HOST_INPUT,
-    sigma_delta: str = DEFAULT_MODEL,
-    stall_s: float | None = STALL_TIMEOUT_S,
-    sdnn_model: str | None = None,
 ) -> Episode:
-    """One episode of ``fly_lava_episodes``."""
-    sdnn_model = check_sdnn_model(backend, sdnn_model or default_sdnn_model(backend))
+    """One episode of ``fly_lava_episodes``, of a file already read."""
     # Named after this process: a run killed by SIGKILL leaves it behind, and the next run removes it.
     with run_tempdir("neuroflyer-lava-") as tmp:
         record_path = str(tmp / "record.npy")
@@ -303,21 +290,15 @@ def fly_lava_episode(
         progress_path = str(Path(tmp) / "progress.npy")
         new_progress_file(progress_path)
         graph = build_graph(
-            net_path,
+            flown,
             env_cfg,
             seed,
-            backend=backend,
+            options,
             steps_per_control=steps_per_control,
-            input_path=input_path,
             record_path=record_path,
             progress_path=progress_path,
-            sigma_delta=sigma_delta,
         )
-        profilers = None
-        if backend == "loihi2":
-            run_cfg, profilers = loihi2_config(graph.num_steps)
-        else:
-            run_cfg = sim_config(sigma_delta, sdnn_model=sdnn_model)
+        run_cfg, profilers = options.run_config(graph.num_steps)
 
         def read() -> Episode:
             return read_record(record_path, env_cfg.task.name, seed, env_cfg.control_dt)
@@ -329,7 +310,7 @@ def fly_lava_episode(
                 graph.num_steps,
                 lambda: read_counts(graph),
                 progress=lambda: read_progress(progress_path),
-                stall_s=stall_s,
+                stall_s=options.stall_s,
             )
         except (LavaRunError, LavaInterrupted) as exc:
             exc.partial = read()
@@ -342,16 +323,15 @@ def fly_lava_episode(
         episode = read()
     from neuroflyer.netx.emulator_controller import replay_counts
 
+    k = graph.clock.steps_per_control
     replayed = replay_counts(
-        path_of(net_path), episode.observations, graph.steps_per_control, sigma_delta, input_path
+        flown.path, episode.observations, k, options.sigma_delta, options.input_path, (flown.net, flown.meta)
     )
     episode.counts = {**counts, **replayed}
     episode.timing = {
         **timing,
-        "sigma_delta_model": sigma_delta,
-        "input_path": input_path,
-        "sdnn_model": sdnn_model,
-        "steps_per_control": graph.steps_per_control,
+        **options.timing(),
+        "steps_per_control": k,
         **(profilers.summary() if profilers is not None else {}),
     }
     return episode

@@ -31,6 +31,7 @@ def fly(
     *,
     backend: str | None = None,
     steps: int | None = None,
+    sdnn_model: str | None = None,
     **conditions,
 ) -> list[Episode]:
     """One episode per seed; the seed fixes the goal (and any noise) on every machine.
@@ -42,6 +43,8 @@ def fly(
         backend: None flies in this process; ``lava-cpu`` or ``loihi2`` flies an ``SdnnPolicy``'s file as the
             Lava closed loop (``neuroflyer.processes.closed_loop``).
         steps: control steps per episode (default: the full 200, 20 s).
+        sdnn_model: a Lava backend's SDNN process model (``netx.run_config.SDNN_MODELS``; None: the backend's
+            own); the rest of the run's options are the policy's (``SdnnPolicy.lava_options``).
         conditions: ``EnvConfig`` fields of the flight (``action_delay``, ``mass_scale``, ...).
 
     Raises:
@@ -68,7 +71,9 @@ def fly(
         )
     from neuroflyer.processes.closed_loop import fly_lava_episodes
 
-    return fly_lava_episodes(backend, controller.path, env_cfg, seeds, sigma_delta=controller.sigma_delta)
+    # The policy's options (its SigmaDelta model and input path) and what it read: the file is not read again.
+    options = controller.lava_options(backend, sdnn_model=sdnn_model)
+    return fly_lava_episodes(options, controller.flown(), env_cfg, seeds)
 
 
 def _controller(controller):

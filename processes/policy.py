@@ -23,10 +23,10 @@ from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.host import HostCodec
 from neuroflyer.netx.metadata import SdnnMetadata
 from neuroflyer.netx.network import NetxNetwork
-from neuroflyer.netx.run_config import HOST_INPUT, check_input_path
+from neuroflyer.netx.run_config import HOST_INPUT, LavaOptions, check_input_path
 from neuroflyer.netx.sigma_delta import DEFAULT_MODEL, check_model
 from neuroflyer.netx.validate import check_environment, load_converted
-from neuroflyer.processes.closed_loop import SdnnChain, connect_sdnn
+from neuroflyer.processes.closed_loop import Flown, SdnnChain, connect_sdnn
 
 
 class SdnnPolicy:
@@ -120,6 +120,15 @@ class SdnnPolicy:
         16/24-bit widths."""
         return [] if self._controller is None else self._controller.episode_counts()
 
+    def lava_options(self, backend: str = "lava-cpu", **changes) -> LavaOptions:
+        """The Lava run options of this policy on ``backend``: its SigmaDelta model and input path, with
+        ``changes`` (``sdnn_model``, ``stall_s``) applied; checked (``netx.run_config.LavaOptions``)."""
+        return LavaOptions(backend, self.sigma_delta, self.input_path, **changes)
+
+    def flown(self) -> Flown:
+        """The file, its network and metadata as this policy holds them, for the closed loop (no new read)."""
+        return Flown(self.path, self.net, self.meta)
+
     def lava_processes(self, backend: str = "lava-cpu") -> SdnnChain:
         """The SDNN as Lava processes, Quantize -> ``Sdnn`` -> Dequantize, already connected.
 
@@ -132,9 +141,7 @@ class SdnnPolicy:
         from neuroflyer.netx.run_config import require_backend
 
         require_backend(backend)
-        return connect_sdnn(
-            self.path, self.codec, backend=backend, input_path=self.input_path, sigma_delta=self.sigma_delta
-        )
+        return connect_sdnn(self.path, self.codec, self.lava_options(backend), network=self.net)
 
     def _controller_for(self, batch: int) -> EmulatorController:
         current = None if self._controller is None else self._controller.emulator.batch

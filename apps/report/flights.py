@@ -28,8 +28,8 @@ import numpy as np
 from neuroflyer.apps.report.perf import counts_per_inference, energy, throughput_and_edp
 from neuroflyer.apps.report.store import encode
 from neuroflyer.envs import EnvConfig
-from neuroflyer.lava_runtime import STALL_TIMEOUT_S
 from neuroflyer.netx.loihi2 import Loihi2Options
+from neuroflyer.netx.run_config import LavaOptions
 from neuroflyer.processes.backends import BATCHED_BACKENDS, SDNN_BACKENDS
 from neuroflyer.workers import WorkerPlan, run_units
 
@@ -73,12 +73,9 @@ class FlightOptions:
     """K of the SDNN backends (None: the netx file's)."""
     series_episodes: int = 10
     """Episodes per job (its first seeds) whose SDNN synaptic ops are kept per Lava step, for the figure."""
-    input_path: str = "host"
-    """Where the SDNN backends Delta-encode the observation (``netx.run_config.INPUT_PATHS``)."""
-    sdnn_model: str | None = None
-    """The SDNN process's model on the Lava backends (``netx.run_config.SDNN_MODELS``; None: the backend's own)."""
-    stall_s: float | None = STALL_TIMEOUT_S
-    """The Lava runs' no-progress bound in seconds (``neuroflyer.lava_runtime``'s watchdog; None: off)."""
+    lava: LavaOptions = field(default_factory=LavaOptions)
+    """The Lava backends' run options (input path, SDNN model, watchdog bound; ``netx.run_config.LavaOptions``),
+    each flown ``on`` its backend; the emulator takes the input path."""
     measure_energy: bool = True
     """Read an energy meter where one works (off: every energy figure is the estimate)."""
 
@@ -209,7 +206,9 @@ class _Flight:
 
             return ActorController(self.actor(), self.options.device)
         o = self.options
-        return make_controller(backend, o.net, batch, env_cfg, o.steps_per_control, input_path=o.input_path)
+        return make_controller(
+            backend, o.net, batch, env_cfg, o.steps_per_control, input_path=o.lava.input_path
+        )
 
     def actor(self):
         if self._actor is None:
@@ -265,12 +264,11 @@ class _Flight:
         try:
             with loihi2_session(self.options.loihi2, profile=False):
                 episode = fly_lava_episodes(
-                    job.backend,
+                    self.options.lava.on(job.backend),
                     self.options.net,
                     job.env_cfg,
                     [seed],
                     steps_per_control=self.options.steps_per_control,
-                    **self.lava_options(),
                 )[0]
         except (LavaRunError, LavaInterrupted) as exc:
             exc.records = [episode_record(job, e) for e in getattr(exc, "episodes", [])]
@@ -305,11 +303,6 @@ class _Flight:
         perf["latency_ms_per_inference"] = perf["ms_per_lava_step"] * k
         return [self._finish(job, episode, perf, k, extra)]
 
-    def lava_options(self) -> dict:
-        """``fly_lava_episodes``'s input path, SDNN model and watchdog bound."""
-        o = self.options
-        return {"input_path": o.input_path, "sdnn_model": o.sdnn_model, "stall_s": o.stall_s}
-
     def meter(self, device: str):
         """The energy meter for ``device`` (None where there is none), found once per run."""
         if not self.options.measure_energy:
@@ -336,12 +329,11 @@ class _Flight:
         env_cfg = dataclasses.replace(job.env_cfg, episode_length=length)
         with loihi2_session(self.options.loihi2, profile=True):
             episode = fly_lava_episodes(
-                "loihi2",
+                self.options.lava.on("loihi2"),
                 self.options.net,
                 env_cfg,
                 [seed],
                 steps_per_control=self.options.steps_per_control,
-                **self.lava_options(),
             )[0]
         return {**episode.timing.get("loihi2", {}), "power_pass_lava_steps": length * k}
 

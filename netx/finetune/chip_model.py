@@ -73,10 +73,8 @@ def quantized_inputs(obs: np.ndarray, p: ChipParams) -> np.ndarray:
     """(B, C, n) observations per control step -> (B, P + C*K, n) input integers per Lava step (as floats),
     as the host feeds them: each control step's held K times, the first's P more before them, each encoded by
     the host codec at its Lava step (``netx.host.HostCodec.encode``)."""
-    codec = p.codec
-    obs = np.repeat(np.asarray(obs, dtype=np.float64), codec.steps_per_control, axis=1)
-    obs = np.concatenate([np.repeat(obs[:, :1], codec.preroll_steps, axis=1), obs], axis=1)
-    q, _ = codec.encode(obs, np.arange(1, obs.shape[1] + 1))
+    obs = p.codec.clock.hold(np.asarray(obs, dtype=np.float64), axis=1)
+    q, _ = p.codec.encode(obs, np.arange(1, obs.shape[1] + 1))
     return q.astype(np.float64)
 
 
@@ -196,7 +194,7 @@ class ChipSdnn(nn.Module):
             msgs.append(torch.diff(recon, dim=1, prepend=torch.zeros_like(recon[:, :1])))
         y = _delayed(recon) @ ws[-1].T
         y = _ste(y, ys_x)  # equal up to float rounding; the exact value keeps the forward bit-exact
-        y_ctrl = y[:, self.p.codec.readout()]
+        y_ctrl = y[:, self.p.codec.clock.readout()]
         actions = torch.clamp(y_ctrl / self.output_scale + self.output_bias, -1.0, 1.0)
         return {"y": y, "actions": actions, "acts": acts, "msgs": msgs}
 

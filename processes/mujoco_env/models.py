@@ -33,8 +33,7 @@ class PyMujocoEnvModel(PyLoihiProcessModel):
     def __init__(self, proc_params) -> None:
         super().__init__(proc_params)
         # Built here, in the forked model process: MuJoCo objects never cross a process boundary.
-        self.k = proc_params["steps_per_control"]
-        self.preroll = proc_params["preroll_steps"]
+        self.clock = proc_params["clock"]
         self.recorder = EpisodeRecorder(proc_params["env_cfg"], [proc_params["seed"]])
         path = proc_params["record_path"]
         self.record = None if path is None else np.load(path, mmap_mode="r+")
@@ -50,8 +49,7 @@ class PyMujocoEnvModel(PyLoihiProcessModel):
         self.lava_step[0] = self.time_step
         if self.progress is not None:
             self.progress[0] = self.time_step
-        t = self.time_step - self.preroll
-        if t <= 0 or t % self.k or self.recorder.done:
+        if not self.clock.is_readout(self.time_step) or self.recorder.done:
             return
         n = self.recorder.t
         try:

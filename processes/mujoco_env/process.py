@@ -10,6 +10,7 @@ from lava.magma.core.process.process import AbstractProcess
 from lava.magma.core.process.variable import Var
 
 from neuroflyer.envs import ACTION_DIM, OBS_DIM, EnvConfig
+from neuroflyer.netx.host import ControlClock
 
 
 class MujocoEnv(AbstractProcess):
@@ -18,11 +19,12 @@ class MujocoEnv(AbstractProcess):
     The model flies the episode through ``neuroflyer.envs.EpisodeRecorder(env_cfg, [seed])``, the episode
     contract every backend uses, over the very environment class PPO trained on.
 
-    Timing, with K = ``steps_per_control``, P = ``preroll_steps`` and the Lava time step t = 1, 2, ...::
+    Timing, with the control clock's K and P (``neuroflyer.netx.host.ControlClock``) and the Lava time step
+    t = 1, 2, ...::
 
         obs_out.send(obs)                          # the held observation, every step
         y = act_in.recv()                          # the dequantized network output of this same step
-        if t > P and (t - P) % K == 0 and control_step < episode_length:
+        if clock.is_readout(t) and control_step < episode_length:   # t > P and (t - P) % K == 0
             obs = recorder.step(y)                 # records obs and y, steps MuJoCo; sent from step t + 1 on
             record_file[control_step] = the step's row (errors, pose, goal, action, observation, flags)
             control_step += 1
@@ -41,16 +43,14 @@ class MujocoEnv(AbstractProcess):
     ----------
     seed : int
         Episode seed: fixes the goal (and the dynamics, where randomisation is on).
-    steps_per_control : int
-        Lava time steps per control step, K (the netx file's ``steps_per_control``).
+    clock : ControlClock, optional
+        K Lava steps per control step after P pre-roll steps, in which the robot waits at rest (the netx
+        file's: ``HostCodec.clock``); default ``ControlClock()``, K = 4 without a pre-roll.
     env_cfg : EnvConfig, optional
         Environment settings (default ``EnvConfig()``). ``auto_reset`` is always turned off: the process
         records a single episode and reads its final state.
     task, episode_length, mass_scale, inertia_scale, thrust_scale : optional
         Override the fields of ``env_cfg`` of the same names (``task`` sets ``env_cfg.task.name``).
-    preroll_steps : int
-        Lava steps before the first control step's K (the start-up ramp's, pre-rolled:
-        ``neuroflyer.netx.host``), in which the robot waits at rest; 0: none.
     record_path : str, optional
         A ``.npy`` file of ``episode_length`` ``STEP_DTYPE`` rows made with
         ``neuroflyer.envs.episode.new_record_file``, into which the model writes each control step's row. It
@@ -66,7 +66,7 @@ class MujocoEnv(AbstractProcess):
         self,
         *,
         seed: int,
-        steps_per_control: int = 4,
+        clock: ControlClock | None = None,
         env_cfg: EnvConfig | None = None,
         task: str | None = None,
         episode_length: int | None = None,
@@ -75,7 +75,6 @@ class MujocoEnv(AbstractProcess):
         thrust_scale: float | None = None,
         record_path: str | None = None,
         progress_path: str | None = None,
-        preroll_steps: int = 0,
         name: str | None = None,
     ) -> None:
         cfg = env_cfg or EnvConfig()
@@ -92,16 +91,15 @@ class MujocoEnv(AbstractProcess):
         )
         super().__init__(
             seed=int(seed),
-            steps_per_control=int(steps_per_control),
+            clock=ControlClock() if clock is None else clock,
             env_cfg=cfg,
             record_path=None if record_path is None else str(record_path),
             progress_path=None if progress_path is None else str(progress_path),
-            preroll_steps=int(preroll_steps),
             name=name,
         )
         # Checked after AbstractProcess.__init__: Lava's __del__ needs its attributes even for a refused process.
-        if int(steps_per_control) < 1:
-            raise ValueError(f"steps_per_control must be >= 1, got {steps_per_control}")
+        if not isinstance(self.proc_params["clock"], ControlClock):
+            raise ValueError(f"clock must be a ControlClock, got {clock!r}")
         if cfg.episode_length < 1:
             raise ValueError(f"episode_length must be >= 1, got {cfg.episode_length}")
         self.act_in = InPort(shape=(ACTION_DIM,))
@@ -127,5 +125,5 @@ class MujocoEnv(AbstractProcess):
         return self.proc_params["env_cfg"]
 
     @property
-    def steps_per_control(self) -> int:
-        return self.proc_params["steps_per_control"]
+    def clock(self) -> ControlClock:
+        return self.proc_params["clock"]

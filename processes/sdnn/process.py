@@ -7,7 +7,7 @@ from pathlib import Path
 from lava.magma.core.process.ports.ports import InPort, OutPort
 from lava.magma.core.process.process import AbstractProcess
 
-from neuroflyer.netx.network import load_network
+from neuroflyer.netx.network import NetxNetwork, load_network
 from neuroflyer.netx.sigma_delta import DEFAULT_MODEL, check_model
 
 
@@ -51,6 +51,9 @@ class Sdnn(AbstractProcess):
     sigma_delta : str
         The SigmaDelta model of ``PySdnnModel`` (``chip`` or ``corrected``); the netx expansion runs whatever
         model the run configuration selects for lava's ``SigmaDelta``.
+    network : NetxNetwork, optional
+        The file's network from ``skip_layers`` on where the caller already read it (the closed loop does);
+        None: read here.
     """
 
     def __init__(
@@ -59,9 +62,10 @@ class Sdnn(AbstractProcess):
         net_config: str | Path,
         skip_layers: int = 0,
         sigma_delta: str = DEFAULT_MODEL,
+        network: NetxNetwork | None = None,
         name: str | None = None,
     ) -> None:
-        net = load_network(net_config, first_layer=int(skip_layers))
+        net = load_network(net_config, first_layer=int(skip_layers)) if network is None else network
         super().__init__(
             net_config=str(net_config),
             skip_layers=int(skip_layers),

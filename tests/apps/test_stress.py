@@ -4,6 +4,7 @@ import json
 
 from neuroflyer.apps.stress import fly_suite, markdown, write
 from neuroflyer.envs.stress import suite
+from neuroflyer.netx.run_config import LavaOptions
 
 
 def test_the_table_has_every_row(tmp_path):
@@ -28,12 +29,12 @@ def test_the_lava_options_reach_every_flight(monkeypatch):
 
     seen = []
 
-    def fly_episodes(backend, env_cfg, seeds, path, k, **options):
+    def fly_episodes(backend, env_cfg, seeds, path, k, options):
         seen.append(options)
-        return backends_fly(backend, env_cfg, seeds, path, k, **options)
+        return backends_fly(backend, env_cfg, seeds, path, k, options)
 
     backends_fly = backends.fly_episodes
     monkeypatch.setattr(backends, "fly_episodes", fly_episodes)
-    options = {"input_path": "netx", "sdnn_model": "netx", "stall_s": 5.0}
-    fly_suite(["pd"], [100000], tasks=("random",), progress=None, episode_length=5, lava_options=options)
-    assert len(seen) == len(suite()) and all(s == options for s in seen)
+    options = LavaOptions(input_path="netx", sdnn_model="netx", stall_s=5.0)
+    fly_suite(["pd"], [100000], tasks=("random",), progress=None, episode_length=5, lava=options)
+    assert len(seen) == len(suite()) and all(s is options for s in seen)

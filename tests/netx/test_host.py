@@ -10,7 +10,7 @@ import pytest
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.dither import DITHER_SIGNS
 from neuroflyer.netx.errors import NetxError
-from neuroflyer.netx.host import HostCodec
+from neuroflyer.netx.host import ControlClock, HostCodec, check_setting
 from neuroflyer.netx.metadata import GROUP, HOST, V1_HOST, read_metadata
 
 SCALE, BIAS = np.array([2.0, 0.5]), np.array([0.1, -0.2])
@@ -60,16 +60,32 @@ def test_the_ramp_scales_the_saturated_observation_over_its_first_steps():
 
 
 def test_the_preroll_puts_the_ramp_before_the_first_control_step():
-    c = codec(ramp_steps=8, steps_per_control=4, preroll=True, dither=0.1, dither_signs=[1.0, 1.0])
-    assert c.preroll_steps == 8 and c.replace(preroll=False).preroll_steps == 0
+    c = codec(ramp_steps=8, steps_per_control=4, preroll=True, dither=0.1, dither_signs=[1.0, 1.0]).clock
+    assert c == ControlClock(4, 8) and codec(ramp_steps=8, preroll=False).clock == ControlClock(4, 0)
     assert c.steps_of_control(first=True) == 12 and c.steps_of_control(first=False) == 4
     assert c.episode_steps(3) == 8 + 12
     t = np.arange(1, c.episode_steps(3) + 1)
     assert c.control_step(t).tolist() == [0] * 12 + [1] * 4 + [2] * 4
-    assert t[c.readout()].tolist() == [12, 16, 20]  # each control step's last Lava step
-    inside = c.replace(preroll=False)
+    assert [c.control_step(int(s)) for s in t] == c.control_step(t).tolist()
+    assert t[c.readout()].tolist() == [12, 16, 20] == [c.read_step(i) for i in range(3)]
+    assert [int(s) for s in t if c.is_readout(s)] == [12, 16, 20]  # each control step's last Lava step
+    inside = ControlClock(4, 0)
     assert inside.control_step(t[:8]).tolist() == [0] * 4 + [1] * 4
     assert t[inside.readout()].tolist() == [4, 8, 12, 16, 20]
+    assert [int(s) for s in t if inside.is_readout(s)] == [4, 8, 12, 16, 20]
+
+
+def test_the_clock_holds_each_control_steps_values_as_the_host_feeds_them():
+    per_control = np.array([[1.0, 2.0], [3.0, 4.0]])
+    held = ControlClock(3, 2).hold(per_control)
+    assert held[:, 0].tolist() == [1, 1] + [1, 1, 1] + [3, 3, 3]  # P copies of the first, then K of each
+    assert ControlClock(2).hold(per_control[None], axis=1).shape == (1, 4, 2)
+
+
+@pytest.mark.parametrize("k, p", [(0, 0), (4, -1), (2.0, 0), (True, 0)])
+def test_a_clock_without_a_step_is_refused(k, p):
+    with pytest.raises(NetxError, match="control clock"):
+        ControlClock(k, p)
 
 
 def test_the_message_width_bounds_the_hosts_delta_encoding():
@@ -106,6 +122,36 @@ def test_check_names_the_bad_setting(bad, field):
     codec().check(2, 2)
     with pytest.raises(NetxError, match=field):
         codec(**bad).check(2, 2)
+
+
+@pytest.mark.parametrize(
+    "name, bad",
+    [
+        ("steps_per_control", 65),
+        ("steps_per_control", 0),
+        ("ramp_steps", 10**6),
+        ("dither", 2.0),
+        ("preroll", 1),
+    ],
+)
+def test_one_table_bounds_the_codec_the_reader_and_the_recipe(exported, tmp_path, name, bad):
+    """``BOUNDS`` is the one description: the codec's check, the file reader and the recipe say the same."""
+    from neuroflyer.netx.recipe import ConversionRecipe
+
+    def says(call) -> str:
+        with pytest.raises(NetxError) as info:
+            call()
+        return str(info.value).split(": ", 1)[1] if ": " in str(info.value) else str(info.value)
+
+    want = says(lambda: check_setting(name, bad, "here"))
+    assert name in want and "\n" not in want
+    assert says(lambda: codec(**{name: bad}).check(2, 2)).endswith(want)
+    assert says(lambda: ConversionRecipe(**{name: bad}).check()) == want
+    path = tmp_path / "bad.net"
+    shutil.copy(exported.path, path)
+    with h5py.File(path, "r+") as h5:
+        h5[GROUP][HOST].attrs[name] = bad
+    assert says(lambda: read_metadata(path)).endswith(want)
 
 
 def test_the_file_holds_the_codec_in_one_versioned_subgroup(exported):

@@ -77,3 +77,19 @@ def test_unsupported_layer_type_is_named(tmp_path):
         h5["layer/1"].create_dataset("type", (1,), "S10", [b"conv"])
     with pytest.raises(NetxError, match="layer 1.*'conv' is not supported"):
         load_network(path)
+
+
+def test_the_network_without_its_input_block_is_what_reading_from_layer_1_gives(exported):
+    """The closed loop and the emulator take the Dense blocks from the network already read, not the file."""
+    from neuroflyer.models.shipped import DEFAULT_NET
+
+    for path in (DEFAULT_NET, exported.path):
+        full, read = load_network(path), load_network(path, first_layer=1)
+        held = full.without_input()
+        assert held.path == read.path and len(held.layers) == len(read.layers) == len(full.layers) - 1
+        for ours, theirs in zip(held.layers, read.layers, strict=True):
+            for name, value in vars(theirs).items():
+                mine = getattr(ours, name)
+                assert np.array_equal(mine, value) if isinstance(value, np.ndarray) else mine == value, name
+    with pytest.raises(NetxError, match="not an Input"):
+        load_network(exported.path, first_layer=1).without_input()

@@ -53,7 +53,9 @@ def test_the_shape_comes_from_the_actor_and_no_astrobee_dither(converted):
     assert (
         meta.codec.dither == 0 and meta.codec.dither_signs.size == 0
     )  # Astrobee's signs fit 12 entries only
-    assert meta.codec.preroll_steps == 8 and meta.codec.input_gain == 24.0  # the default recipe's host side
+    assert (
+        meta.codec.clock.preroll_steps == 8 and meta.codec.input_gain == 24.0
+    )  # the default recipe's host side
     with pytest.raises(NetxError, match="the environment's observation has 12 entries"):
         load_actor(path)  # it runs anywhere but in the Astrobee environment
 
@@ -63,8 +65,7 @@ def lava_actions(path, obs: np.ndarray, input_path: str, sdnn_model: str = "one-
     step), each read at its control step's last Lava step."""
     policy = SdnnPolicy.load(path, input_path=input_path)
     codec = policy.codec
-    per_step = np.repeat(obs, codec.steps_per_control, axis=0)
-    per_step = np.concatenate([np.repeat(obs[:1], codec.preroll_steps, axis=0), per_step])
+    per_step = codec.clock.hold(obs)
     steps = len(per_step)
     chain = policy.lava_processes()
     src = source.RingBuffer(data=per_step.T.copy())
@@ -75,7 +76,7 @@ def lava_actions(path, obs: np.ndarray, input_path: str, sdnn_model: str = "one-
     actions, _ = run_graph(
         src, sim_config(extra=extra, sdnn_model=sdnn_model), steps, lambda: out.data.get().T
     )
-    return np.asarray(actions)[codec.readout()]
+    return np.asarray(actions)[codec.clock.readout()]
 
 
 @pytest.mark.parametrize("input_path", ["host", pytest.param("netx", marks=pytest.mark.slow)])

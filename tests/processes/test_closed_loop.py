@@ -20,7 +20,7 @@ from neuroflyer.netx.convert import convert_actor
 from neuroflyer.netx.emulator_controller import EmulatorController
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.recipe import PLAIN
-from neuroflyer.netx.run_config import BackendUnavailable, loihi2_available
+from neuroflyer.netx.run_config import BackendUnavailable, LavaOptions, loihi2_available
 from neuroflyer.processes.closed_loop import fly_lava_episodes
 
 
@@ -67,9 +67,8 @@ def test_a_prerolled_file_matches_the_emulator_bit_for_bit(prerolled_path):
 )
 def test_matches_emulator_bit_for_bit(net_path, task, steps_per_control, input_path):
     cfg = dataclasses.replace(eval_env_config(task), episode_length=12)
-    lava = fly_lava_episodes(
-        "lava-cpu", net_path, cfg, [7], steps_per_control=steps_per_control, input_path=input_path
-    )[0]
+    options = LavaOptions(input_path=input_path)
+    lava = fly_lava_episodes(options, net_path, cfg, [7], steps_per_control=steps_per_control)[0]
     ctl = EmulatorController.from_file(net_path, steps_per_control=steps_per_control, input_path=input_path)
     ref = fly(ctl, cfg, [7])[0]
     assert lava.actions.shape == (12, 6)

@@ -91,7 +91,7 @@ def check_loihi2_path(standin) -> None:
     cfg = dataclasses.replace(eval_env_config("undock"), episode_length=EPISODE)
     # 1. The graph: host Delta encoder -> PyToNxAdapter(16 bits) -> netx (Input block skipped) ->
     #    NxToPyAdapter(24 bits) -> 24-bit sign extension.
-    graph = build_graph(DEFAULT_NET, cfg, SEED, backend="loihi2")
+    graph = build_graph(DEFAULT_NET, cfg, SEED, "loihi2")
     to_chip, from_chip = graph.adapters
     assert type(to_chip).__name__ == "PyToNxAdapter", "stage 1: input adapter"
     assert to_chip.proc_params["shape"] == (12,) and to_chip.proc_params["num_message_bits"] == 16, "stage 1"

@@ -10,20 +10,21 @@ from lava.proc.io import sink, source
 
 from neuroflyer.envs import AstrobeeEnv, EnvConfig
 from neuroflyer.envs.episode import new_record_file, read_record
+from neuroflyer.netx.host import ControlClock
 from neuroflyer.netx.run_config import sim_config
 from neuroflyer.processes.mujoco_env.process import MujocoEnv
 
 
 def test_process_interface():
-    env = MujocoEnv(seed=4, steps_per_control=3, task="random", episode_length=7, thrust_scale=0.9)
+    env = MujocoEnv(seed=4, clock=ControlClock(3), task="random", episode_length=7, thrust_scale=0.9)
     cfg = env.proc_params["env_cfg"]
     assert env.act_in.shape == (6,) and env.obs_out.shape == (12,)
     assert env.qpos.shape == (7,) and env.goal_quat.shape == (4,)
     assert (cfg.task.name, cfg.episode_length, cfg.thrust_scale) == ("random", 7, 0.9)
     assert cfg.auto_reset is False, "one recorded episode: the env must never reset itself"
-    assert env.proc_params["seed"] == 4 and env.steps_per_control == 3
-    with pytest.raises(ValueError, match="steps_per_control"):
-        MujocoEnv(seed=0, steps_per_control=0)
+    assert env.proc_params["seed"] == 4 and env.clock == ControlClock(3)
+    with pytest.raises(ValueError, match="clock must be a ControlClock"):
+        MujocoEnv(seed=0, clock=0)
 
 
 @pytest.mark.parametrize("preroll", [0, 2])
@@ -34,9 +35,7 @@ def test_model_steps_the_same_env(tmp_path, preroll):
     cfg = dataclasses.replace(EnvConfig(), episode_length=length)
     record = str(tmp_path / "record.npy")
     new_record_file(record, length)
-    env = MujocoEnv(
-        seed=seed, steps_per_control=k, env_cfg=cfg, task="random", record_path=record, preroll_steps=preroll
-    )
+    env = MujocoEnv(seed=seed, clock=ControlClock(k, preroll), env_cfg=cfg, task="random", record_path=record)
     src = source.RingBuffer(data=actions.T.copy())
     out = sink.RingBuffer(shape=(12,), buffer=steps)
     src.s_out.connect(env.act_in)

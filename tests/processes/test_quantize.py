@@ -112,7 +112,7 @@ def test_the_ramp_follows_the_saturation_and_the_pre_roll_is_control_step_0():
         ramp_steps=ramp,
         preroll=True,
     )
-    assert host.preroll_steps == pre
+    assert host.clock.preroll_steps == pre
     proc = Quantize(codec=host, shape=(12,))
     out = sink.RingBuffer(shape=(12,), buffer=steps)
     src.s_out.connect(proc.inp)

@@ -10,6 +10,7 @@ import pytest
 
 from neuroflyer.envs import eval_env_config
 from neuroflyer.models.shipped import DEFAULT_NET
+from neuroflyer.netx.run_config import LavaOptions
 from neuroflyer.processes.closed_loop import fly_lava_episodes
 
 HELD_OUT = 100_000
@@ -32,13 +33,10 @@ def test_one_process_flies_as_netx_does(task, input_path, sigma_delta):
     cfg = dataclasses.replace(eval_env_config(task), episode_length=8)
     fly = {
         model: fly_lava_episodes(
-            "lava-cpu",
+            LavaOptions(input_path=input_path, sigma_delta=sigma_delta, sdnn_model=model),
             DEFAULT_NET,
             cfg,
             [HELD_OUT],
-            input_path=input_path,
-            sigma_delta=sigma_delta,
-            sdnn_model=model,
         )
         for model in ("one-process", "netx")
     }
@@ -53,9 +51,9 @@ def test_one_process_flies_as_netx_does(task, input_path, sigma_delta):
 def test_one_process_flies_as_netx_does_on_20_held_out_seeds(task):
     cfg, seeds = eval_env_config(task), list(range(HELD_OUT, HELD_OUT + 20))
     start = time.perf_counter()
-    one = fly_lava_episodes("lava-cpu", DEFAULT_NET, cfg, seeds, sdnn_model="one-process")
+    one = fly_lava_episodes(LavaOptions(sdnn_model="one-process"), DEFAULT_NET, cfg, seeds)
     middle = time.perf_counter()
-    netx = fly_lava_episodes("lava-cpu", DEFAULT_NET, cfg, seeds, sdnn_model="netx")
+    netx = fly_lava_episodes(LavaOptions(sdnn_model="netx"), DEFAULT_NET, cfg, seeds)
     print(
         f"{task}: 20 held-out seeds, one-process {middle - start:.0f} s, netx {time.perf_counter() - middle:.0f} s"
     )

@@ -10,7 +10,7 @@ from neuroflyer.apps.cli import main
 from neuroflyer.envs import eval_env_config
 from neuroflyer.models.shipped import DEFAULT_NET
 from neuroflyer.netx.errors import NetxError
-from neuroflyer.netx.run_config import check_sdnn_model, default_sdnn_model, sim_config
+from neuroflyer.netx.run_config import LavaOptions, check_sdnn_model, default_sdnn_model, sim_config
 from neuroflyer.processes.closed_loop import build_graph
 
 HOST = Counter(
@@ -25,7 +25,7 @@ HOST = Counter(
 def chosen(input_path: str, run_cfg) -> tuple[Counter, str]:
     """(process, model) pairs the compiler chose for the closed loop, and the SDNN process's model."""
     cfg = dataclasses.replace(eval_env_config("undock"), episode_length=2)
-    graph = build_graph(DEFAULT_NET, cfg, 0, input_path=input_path)
+    graph = build_graph(DEFAULT_NET, cfg, 0, LavaOptions(input_path=input_path))
     executable = graph.env.compile(run_cfg)
     pairs = Counter((type(p).__name__, b.proc_model.__name__) for p, b in executable.proc_builders.items())
     return pairs, graph.net.model_class.__name__
