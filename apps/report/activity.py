@@ -28,19 +28,23 @@ def sdnn_activity(
         observations: (T, OBS_DIM) the observations each action was computed from.
         actions: (T, ACTION_DIM) the actions flown, to check the replay against.
         steps_per_control: K, the Lava steps per control step of the flight.
-        per_step: also return ``synops_per_lava_step_series`` (reading the counters every step costs about as
-            much as the replay itself).
+        per_step: also return ``synops_per_lava_step_series``: K entries per control step, its own Lava steps
+            (``netx.host.ControlClock``; the pre-roll's are left out). Reading the counters every step costs about
+            as much as the replay itself.
     """
     from neuroflyer.netx.emulator_controller import EmulatorController
 
     em = EmulatorController.from_file(_net(net_path), 1, steps_per_control).emulator
     em.reset()
-    k = int(steps_per_control)
+    clock = em.meta.codec.clock
+    k = clock.steps_per_control
     synops = np.zeros(len(observations) * k)
     messages = np.zeros_like(synops)
     replayed = np.zeros_like(np.asarray(actions, dtype=np.float64))
     prev_syn = prev_msg = 0.0
     for t, obs in enumerate(np.asarray(observations)):
+        # The series holds each control step's own K Lava steps; the first's pre-roll steps come before them.
+        first_own = clock.steps_of_control(t == 0) - k
         for j, x_step in enumerate(em.control_inputs(obs[None])):
             y = em.step(x_step)
             if not per_step:
@@ -48,7 +52,9 @@ def sdnn_activity(
             counts = em.counts()  # means since reset; totals are mean x inferences
             tot_syn = round(float(counts.synops.sum()) * counts.inferences)
             tot_msg = round(float(counts.messages.sum()) * counts.inferences)
-            synops[t * k + j], messages[t * k + j] = tot_syn - prev_syn, tot_msg - prev_msg
+            if j >= first_own:
+                i = t * k + j - first_own
+                synops[i], messages[i] = tot_syn - prev_syn, tot_msg - prev_msg
             prev_syn, prev_msg = tot_syn, tot_msg
         replayed[t] = em.meta.codec.decode(y)[0]
     counts = em.counts()  # means over every Lava step since the reset
