@@ -158,8 +158,9 @@ def pipeline_delay(steps_per_control: int, depth: int = PIPELINE_DEPTH) -> int:
     The observation of control step c is held over Lava steps cK + 1 ... cK + K and the action is read at the
     last of them; the output there reflects the input ``depth`` Lava steps earlier.
     """
-    k = int(steps_per_control)
-    return -((k - depth - 1) // k)
+    from neuroflyer.netx.host import ControlClock
+
+    return ControlClock(int(steps_per_control)).delay(depth)
 
 
 PREFLIGHT_SEEDS = tuple(range(100000, 100100))

@@ -120,6 +120,12 @@ class ControlClock:
             return max(int(t) - 1 - self.preroll_steps, 0) // self.steps_per_control
         return np.maximum(np.asarray(t) - 1 - self.preroll_steps, 0) // self.steps_per_control
 
+    def delay(self, depth: int) -> int:
+        """Control steps between the observation an action answers and the control step it is read in, for an
+        output ``depth`` Lava steps behind its input (a Dense delays by one): ceil((depth + 1 - K) / K), >= 0.
+        The observation of control step c is fed from Lava step P + cK + 1, the action read at P + (c + 1) K."""
+        return max(-((self.steps_per_control - int(depth) - 1) // self.steps_per_control), 0)
+
     def hold(self, per_control: np.ndarray, axis: int = 0) -> np.ndarray:
         """Values per control step along ``axis`` -> per Lava step, as the host feeds them: each held K steps,
         the first's P more before them (length P + K * n)."""

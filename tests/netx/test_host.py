@@ -75,6 +75,17 @@ def test_the_preroll_puts_the_ramp_before_the_first_control_step():
     assert [int(s) for s in t if inside.is_readout(s)] == [4, 8, 12, 16, 20]
 
 
+def test_the_clocks_delay_counts_the_control_steps_an_output_lags_its_observation():
+    """Simulated: an output ``depth`` Lava steps behind its input, read at each control step's last step."""
+    for k in (1, 2, 3, 4, 8):
+        for p in (0, 5):
+            clock = ControlClock(k, p)
+            for depth in range(5):
+                read = clock.read_step(7)  # control step 7's action
+                fed = clock.control_step(read - depth)  # the control step whose observation reached it
+                assert clock.delay(depth) == 7 - fed, (k, p, depth)
+
+
 def test_the_clock_holds_each_control_steps_values_as_the_host_feeds_them():
     per_control = np.array([[1.0, 2.0], [3.0, 4.0]])
     held = ControlClock(3, 2).hold(per_control)
