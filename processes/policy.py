@@ -25,10 +25,10 @@ from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.host import HostCodec
 from neuroflyer.netx.metadata import SdnnMetadata
 from neuroflyer.netx.network import NetxNetwork
-from neuroflyer.netx.run_config import HOST_INPUT, check_input_path
+from neuroflyer.netx.run_config import HOST_INPUT, LavaOptions, check_input_path
 from neuroflyer.netx.sigma_delta import DEFAULT_MODEL, check_model
 from neuroflyer.netx.validate import check_environment, load_converted
-from neuroflyer.processes.closed_loop import SdnnChain, connect_sdnn
+from neuroflyer.processes.closed_loop import Flown, SdnnChain, connect_sdnn
 
 
 class SdnnPolicy:
@@ -149,6 +149,15 @@ class SdnnPolicy:
             f"input_path={self.input_path!r}, sigma_delta={self.sigma_delta!r}; {episode})"
         )
 
+    def lava_options(self, backend: str = "lava-cpu", **changes) -> LavaOptions:
+        """The Lava run options of this policy on ``backend``: its SigmaDelta model and input path, with
+        ``changes`` (``sdnn_model``, ``stall_s``) applied; checked (``netx.run_config.LavaOptions``)."""
+        return LavaOptions(backend, self.sigma_delta, self.input_path, **changes)
+
+    def flown(self) -> Flown:
+        """The file, its network and metadata as this policy holds them, for the closed loop (no new read)."""
+        return Flown(self.path, self.net, self.meta)
+
     def lava_processes(self, backend: str = "lava-cpu") -> SdnnChain:
         """The SDNN as Lava processes, Quantize -> ``Sdnn`` -> Dequantize, already connected.
 
@@ -161,9 +170,7 @@ class SdnnPolicy:
         from neuroflyer.netx.run_config import require_backend
 
         require_backend(backend)  # NetxError names the backends
-        return connect_sdnn(
-            self.path, self.codec, backend=backend, input_path=self.input_path, sigma_delta=self.sigma_delta
-        )
+        return connect_sdnn(self.path, self.codec, self.lava_options(backend), network=self.net)
 
     def _real(self, obs) -> np.ndarray:
         """``obs`` as float64, refused (``NetxError``) where the cast would lose or invent something."""
