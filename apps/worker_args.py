@@ -30,8 +30,8 @@ def add_worker_args(parser: argparse.ArgumentParser) -> None:
         const="local",
         default=None,
         metavar="ADDRESS",
-        help="run the units as Ray tasks: join the Ray cluster at ADDRESS, or with no address start a local "
-        "one of --workers CPUs (Ray is optional: pip install ray)",
+        help="run the units as Ray tasks: join the Ray cluster at ADDRESS (HOST:PORT, ray://HOST:PORT or auto), "
+        "or with no address start a local one of --workers CPUs (Ray is optional: pip install ray)",
     )
 
 
@@ -45,8 +45,10 @@ def plan_from_args(args: argparse.Namespace, backends: list[str] = ()) -> Worker
                 "and --ray (or give --workers 1)"
             )
         return WorkerPlan()
-    if args.ray is not None:
-        from neuroflyer.ray_units import require_ray
+    plan = WorkerPlan(workers=workers or default_workers(), ray=args.ray)  # the address's syntax checked
+    if plan.ray is not None:
+        from neuroflyer.ray_units import check_reachable, require_ray
 
-        require_ray()  # a missing Ray is refused before anything flies
-    return WorkerPlan(workers=workers or default_workers(), ray=args.ray)
+        require_ray()  # a missing Ray, or a cluster that is not there, is refused before anything is written
+        check_reachable(plan.ray)
+    return plan

@@ -26,36 +26,33 @@ from dataclasses import dataclass
 from typing import Any
 
 from neuroflyer.cpus import available_cpus
-from neuroflyer.errors import NeuroflyerError
+from neuroflyer.ray_units import run_ray_units
 from neuroflyer.signals import Terminated, children_die_with_parent, deferred
+from neuroflyer.worker_plan import (  # re-exported: the workers' public names
+    Ordered,
+    WorkerLost,
+    WorkerPlan,
+    WorkersError,
+    name_unit,
+    one_thread_each,
+)
+
+__all__ = [
+    "STOP_TIMEOUT_S",
+    "Ordered",
+    "UnitError",
+    "WorkerLost",
+    "WorkerPlan",
+    "WorkersError",
+    "default_workers",
+    "name_unit",
+    "one_thread_each",
+    "run_units",
+]
 
 STOP_TIMEOUT_S = 20.0
 """How long a worker gets, after SIGTERM, to end its Lava run (which may take ``lava_runtime``'s own stop and
 end timeouts) before it is killed."""
-
-
-@dataclass(frozen=True)
-class WorkerPlan:
-    """Where ``run_units`` runs its units."""
-
-    workers: int = 1
-    """Worker processes; 1 runs the units here, serially, with no pool. On Ray: the CPUs of the local cluster
-    it starts (a joined cluster's own CPUs bound how many units run at once)."""
-    ray: str | None = None
-    """None: no Ray. ``""`` or ``"local"``: start a local Ray cluster of ``workers`` CPUs for the run and shut
-    it down after. Anything else: the address of a running Ray cluster to join (``ray.init(address=...)``)."""
-
-    def __post_init__(self):
-        if self.workers < 1:
-            raise WorkersError(f"workers must be at least 1, not {self.workers}")
-
-
-class WorkersError(NeuroflyerError, ValueError):
-    """A plan that cannot run (no workers, Ray asked for but not installed)."""
-
-
-class WorkerLost(NeuroflyerError, RuntimeError):
-    """A worker process ended while it ran a unit (killed from outside, or out of memory)."""
 
 
 class UnitError(RuntimeError):
@@ -91,12 +88,10 @@ def run_units(
         The first failed unit's exception (by unit order, the one a serial run raises), its message prefixed
         with the unit's name, once every unit before it was delivered; the units after it are cancelled (the
         running ones stopped). On 1 worker it is raised as ``fn`` raised it. ``WorkerLost``: a worker died.
-        ``WorkersError``: Ray asked for and not importable.
+        ``WorkersError``: Ray asked for and not importable, or its cluster not reachable.
     """
     units = list(units)
     if plan.ray is not None:
-        from neuroflyer.ray_units import run_ray_units
-
         return run_ray_units(fn, units, plan, on_result, progress)
     if plan.workers == 1 or len(units) <= 1:
         return _run_here(fn, units, on_result, progress)
@@ -108,42 +103,6 @@ def _run_here(fn, units, on_result, progress) -> list:
     for index, unit in enumerate(units):
         ordered.add(index, fn(unit))
     return ordered.results
-
-
-def name_unit(exc: BaseException, unit, index: int, total: int) -> BaseException:
-    """``exc`` with ``unit {index + 1} of {total} ({unit})`` before its message (where its first argument is
-    text, as for every error of the project); its type and attributes stay."""
-    prefix = f"unit {index + 1} of {total} ({_short(unit)})"
-    if exc.args and isinstance(exc.args[0], str):
-        exc.args = (f"{prefix}: {exc.args[0]}", *exc.args[1:])
-    elif not exc.args:
-        exc.args = (prefix,)
-    return exc
-
-
-def _short(unit, limit: int = 120) -> str:
-    text = str(unit)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
-
-
-class Ordered:
-    """Results that arrive in any order, handed to ``on_result`` in the units' order."""
-
-    def __init__(self, total: int, on_result, progress):
-        self.total, self.on_result, self.progress = total, on_result, progress
-        self.results: list = [None] * total
-        self.arrived: set[int] = set()
-        self.delivered = 0
-
-    def add(self, index: int, result) -> None:
-        self.results[index] = result
-        self.arrived.add(index)
-        if self.progress is not None:
-            self.progress(len(self.arrived), self.total)
-        while self.delivered in self.arrived:
-            if self.on_result is not None:
-                self.on_result(self.delivered, self.results[self.delivered])
-            self.delivered += 1
 
 
 # ----------------------------------------------------------------------------------------------- the pool
@@ -319,15 +278,6 @@ def _worker_main(conn, fn, units, start_method: str | None) -> None:
 
 def _terminated(signum, frame):
     raise Terminated(signum)
-
-
-def one_thread_each() -> None:
-    """One intra-op thread for torch (already imported in a forked worker) and for OpenMP in what the worker
-    starts, so N workers use N cores."""
-    os.environ["OMP_NUM_THREADS"] = "1"
-    torch = sys.modules.get("torch")
-    if torch is not None:
-        torch.set_num_threads(1)
 
 
 def _portable(exc: BaseException) -> BaseException:

@@ -104,6 +104,17 @@ def test_ray_asked_for_without_ray_is_one_line_and_exit_2(tmp_path, capsys, monk
     assert not (tmp_path / "x").exists()
 
 
+@pytest.mark.parametrize("address", ["bogus::", "127.0.0.1:{closed}"])
+def test_a_bad_or_dead_ray_address_is_one_line_and_exit_2_and_creates_nothing(tmp_path, capsys, address):
+    pytest.importorskip("ray")
+    address = address.format(closed=_free_port())  # bound and closed again: nothing listens there
+    out = tmp_path / "x"
+    rc = main(["eval", "--backends", "pd", "--seeds", "1", "--ray", address, "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and address in err[0], err
+    assert not out.exists()  # refused before the folder (and its lock file) was made
+
+
 # ------------------------------------------------------------------------------- stops and --resume
 LAVA_EVAL = ["eval", "--backends", "lava-cpu", "--tasks", "undock", "--seeds", "4", "--workers", "2"]
 BOTH_RUNNING = 2 + 2 * 6
