@@ -76,8 +76,10 @@ def run(args: argparse.Namespace) -> int:
     seeds = [str(int(s)) for s in seeds]
     if len(set(seeds)) != len(seeds):
         raise StudyError(f"--train-seeds {args.train_seeds} names a seed twice")
+    _outside_package_data(args.out, "--out")
     out = check_output(args.out, "--out", folder=True)
     if args.publish is not None:
+        _outside_package_data(args.publish, "--publish")
         check_output(args.publish, "--publish", folder=True)
     plan = plan_from_args(args)
     out.mkdir(parents=True, exist_ok=True)
@@ -94,16 +96,21 @@ def run(args: argparse.Namespace) -> int:
     )
     labels = [*seeds, *([] if args.no_shipped else [SHIPPED])]
     units = {label: units_of(settings, label) for label in labels}
-    done = {u: is_done(u) for us in units.values() for u in us}  # refuses another study's folder up front
+    todo = []
+    for seed_units in units.values():
+        # is_done refuses another study's folder up front; a unit after one that runs runs too (its inputs
+        # may change), unless its inputs come out as they were (checked again before its wave).
+        stale = [not is_done(u) for u in seed_units]
+        todo += [u for i, u in enumerate(seed_units) if any(stale[: i + 1])]
     if not args.report_only:
-        todo = [u for u in done if not done[u]]
         print(
-            f"study of training seeds {','.join(seeds)} in {out}: {len(todo)} of {len(done)} units to run "
-            f"({_describe(plan)}); each unit's output: <seed folder>/logs/<stage>.log",
+            f"study of training seeds {','.join(seeds)} in {out}: {len(todo)} of "
+            f"{sum(map(len, units.values()))} units to run ({_describe(plan)}); each unit's output: "
+            "<seed folder>/logs/<stage>.log",
             file=sys.stderr,
         )
         for stage in STAGES:
-            wave = [u for u in todo if u.stage == stage]
+            wave = [u for u in todo if u.stage == stage and not is_done(u)]
             if wave:
                 _run_wave(wave, plan)
     result = study_report.collect(out, seeds, with_shipped=not args.no_shipped)
@@ -114,6 +121,20 @@ def run(args: argparse.Namespace) -> int:
         published = study_report.write(result, args.publish, json_too=False)
         print(f"published {', '.join(str(p) for p in published)}", file=sys.stderr)
     return 0
+
+
+def _outside_package_data(path: Path, what: str) -> None:
+    """A study never writes into the installed package's data (it has no ``--allow-package-data``)."""
+    import os
+
+    from neuroflyer.paths import OutputPathError, package_data_dir
+
+    data, real = package_data_dir(), Path(os.path.realpath(path))
+    if data is not None and (real == data or real.is_relative_to(data)):
+        raise OutputPathError(
+            f"{what} {path} lies in the installed package's data ({data}); a study never writes there: give a "
+            "folder of your own"
+        )
 
 
 def _describe(plan) -> str:

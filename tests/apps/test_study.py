@@ -9,6 +9,7 @@ import pytest
 from neuroflyer.apps.cli import main
 from neuroflyer.apps.report import study_report
 from neuroflyer.apps.study_units import (
+    MARKER_FORMAT,
     SHIPPED,
     StudyError,
     StudySettings,
@@ -21,24 +22,29 @@ from neuroflyer.paths import file_sha256
 
 def test_a_seed_runs_the_shipped_training_command_then_the_default_recipe(tmp_path):
     train, export, evaluate, stress = units_of(StudySettings(out=tmp_path), "3")
-    run = tmp_path / "seed-3" / "train"
     assert train.argv == tuple(
-        f"train --num-envs 1024 --iterations 800 --seed 3 --torch-threads 1 --out {run}".split()
+        "train --num-envs 1024 --iterations 800 --seed 3 --torch-threads 1 --out seed-3/train".split()
     )
-    assert export.argv == (
-        "export",
-        "--policy",
-        str(run / "policy.pt"),
-        "--out",
-        str(tmp_path / "seed-3/sdnn.net"),
+    assert export.argv == ("export", "--policy", "seed-3/train/policy.pt", "--out", "seed-3/sdnn.net")
+    assert export.inputs == train.outputs and evaluate.inputs == stress.inputs == (
+        *train.outputs,
+        *export.outputs,
     )
     assert "--stress" in stress.argv and "--stress" not in evaluate.argv
     for unit in (evaluate, stress):
         assert unit.argv[unit.argv.index("--seed-offset") + 1] == "100000"  # goals training never saw
         assert unit.argv[unit.argv.index("--net") + 1] == export.outputs[0]
+    # Run with the study folder's paths made absolute (the command's own folder may be anywhere).
+    assert export.runnable(list(export.argv)) == [
+        "export",
+        "--policy",
+        str(tmp_path / "seed-3/train/policy.pt"),
+        "--out",
+        str(tmp_path / "seed-3/sdnn.net"),
+    ]
     shipped = units_of(StudySettings(out=tmp_path), SHIPPED)
     assert [u.stage for u in shipped] == ["eval", "stress"]
-    assert all("--net" not in u.argv and "--policy" not in u.argv for u in shipped)  # the shipped files
+    assert all("--net" not in u.argv and "--policy" not in u.argv and not u.inputs for u in shipped)
 
 
 def test_a_stopped_training_resumes_from_its_last_checkpoint(tmp_path):
@@ -49,10 +55,13 @@ def test_a_stopped_training_resumes_from_its_last_checkpoint(tmp_path):
     for it in (0, 50, 100):
         (run / f"model_{it}.pt").write_bytes(b"x")
     (command,) = _commands(train)
-    assert command[command.index("--resume") + 1] == str(run / "model_100.pt")
+    assert command[command.index("--resume") + 1] == "seed-2/train/model_100.pt"
     assert command[command.index("--iterations") + 1] == "699"  # 101 ... 799
+    resumed = train.runnable(command)
+    assert resumed[resumed.index("--resume") + 1] == str(run / "model_100.pt")
     (run / "model_799.pt").write_bytes(b"x")
-    assert _commands(train) == [["trim", str(run / "model_799.pt"), str(run / "policy.pt")]]
+    assert _commands(train) == [["trim", "seed-2/train/model_799.pt", "seed-2/train/policy.pt"]]
+    assert train.runnable(_commands(train)[0])[1:] == [str(run / "model_799.pt"), str(run / "policy.pt")]
     (run / "policy.pt").write_bytes(b"x")
     assert _commands(train) == []
 
@@ -66,20 +75,64 @@ def test_a_stopped_evaluation_keeps_its_episodes(tmp_path):
     assert _commands(evaluate) == [[*evaluate.argv, "--resume"]]
 
 
-def test_done_means_the_same_command_and_unchanged_outputs(tmp_path):
-    unit = units_of(StudySettings(out=tmp_path), "1")[1]  # export
-    assert not is_done(unit)
-    net = Path(unit.outputs[0])
-    net.parent.mkdir(parents=True)
+def _marker(unit, **changes) -> None:
+    """The marker ``run_unit`` writes for ``unit`` from its files as they are now."""
+    record = {
+        "format": MARKER_FORMAT,
+        "argv": list(unit.argv),
+        "inputs": {p: file_sha256(unit.path(p)) for p in unit.inputs},
+        "outputs": {p: file_sha256(unit.path(p)) for p in unit.outputs},
+        **changes,
+    }
+    unit.marker.parent.mkdir(parents=True, exist_ok=True)
+    unit.marker.write_text(json.dumps(record))
+
+
+def test_done_means_the_same_command_inputs_and_outputs(tmp_path):
+    train, export = units_of(StudySettings(out=tmp_path), "1")[:2]
+    assert not is_done(export)
+    policy, net = train.path(train.outputs[0]), export.path(export.outputs[0])
+    policy.parent.mkdir(parents=True)
+    policy.write_bytes(b"policy")
     net.write_bytes(b"network")
-    unit.marker.parent.mkdir(parents=True)
-    unit.marker.write_text(json.dumps({"argv": list(unit.argv), "outputs": {str(net): file_sha256(net)}}))
-    assert is_done(unit)
+    _marker(export)
+    assert is_done(export)
     net.write_bytes(b"another network")
-    assert not is_done(unit)
-    unit.marker.write_text(json.dumps({"argv": ["export", "--plain"], "outputs": {}}))
+    assert not is_done(export)
+    _marker(export)
+    policy.write_bytes(b"another policy")  # the SDNN was made from the old one: export runs again
+    assert not is_done(export)
+    _marker(export, argv=["export", "--plain"])
     with pytest.raises(StudyError, match="give a new --out"):
-        is_done(unit)
+        is_done(export)
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "[]",
+        "null",
+        '"done"',
+        "3",
+        "{}",
+        '{"format": 2, "argv": "export"}',
+        '{"format": 2, "argv": [1, 2]}',
+        "{",
+    ],
+)
+def test_a_damaged_marker_runs_its_unit_again(tmp_path, text):
+    unit = units_of(StudySettings(out=tmp_path), "1")[0]
+    unit.marker.parent.mkdir(parents=True)
+    unit.marker.write_text(text)
+    assert is_done(unit) is False
+
+
+def test_a_marker_with_absolute_paths_of_an_earlier_format_runs_its_unit_again(tmp_path):
+    unit = units_of(StudySettings(out=tmp_path), "1")[0]
+    unit.marker.parent.mkdir(parents=True)
+    old = [str(tmp_path / a) if a.startswith("seed-") else a for a in unit.argv]
+    unit.marker.write_text(json.dumps({"argv": old, "outputs": {}}))
+    assert is_done(unit) is False  # not refused as another study's
 
 
 def _results(final_cm: dict, seeds: list[int]) -> dict:
@@ -188,3 +241,102 @@ def test_a_small_study_runs_on_two_workers_and_resumes_only_what_is_missing_on_r
     err = capsys.readouterr().err
     assert "1 of 8 units to run (as Ray tasks on a local cluster)" in err
     assert json.loads((out / "study.json").read_text()) == first  # the same flights, the same figures
+
+
+class FakeCommands:
+    """``study_units._run`` standing in for the real commands (each would train or fly for minutes): it writes
+    each command's outputs from its inputs' bytes and records the commands, by stage and seed folder."""
+
+    def __init__(self):
+        self.ran: list[tuple[str, str]] = []
+
+    def __call__(self, argv: list[str], unit) -> int:
+        assert all(not a.startswith("seed-") for a in argv)  # run with absolute paths
+        self.ran.append((unit.stage, unit.folder))
+        out = Path(argv[argv.index("--out") + 1])
+        read = b"".join(
+            Path(argv[argv.index(o) + 1]).read_bytes() for o in ("--policy", "--net") if o in argv
+        )
+        if unit.stage == "train":
+            out.mkdir(parents=True, exist_ok=True)
+            iterations = int(argv[argv.index("--iterations") + 1])
+            (out / f"model_{iterations - 1}.pt").write_bytes(b"checkpoint")
+            (out / "policy.pt").write_bytes(f"policy of seed {unit.label}".encode())
+        elif unit.stage == "export":
+            out.write_bytes(b"sdnn of " + read)
+        else:
+            out.mkdir(parents=True, exist_ok=True)
+            cm = 0.01 + len(read) / 1e4  # what it flew shows in its figures
+            if unit.stage == "eval":
+                (out / "results.json").write_text(json.dumps(_results({"torch": cm, "emulator": cm}, [1])))
+            else:
+                (out / "stress.json").write_text(json.dumps(_stress(0.9)))
+        return 0
+
+
+@pytest.fixture
+def fake(monkeypatch):
+    commands = FakeCommands()
+    monkeypatch.setattr("neuroflyer.apps.study_units._run", commands)
+    return commands
+
+
+STUDY = ["study", "--train-seeds", "1,2", "--iterations", "3", "--num-envs", "8", "--eval-seeds", "1"]
+STUDY += ["--stress-seeds", "1", "--no-shipped", "--workers", "1"]
+
+
+def test_a_replaced_policy_runs_every_stage_after_it_again(tmp_path, fake, capsys):
+    out = tmp_path / "study"
+    assert main([*STUDY, "--out", str(out)]) == 0
+    assert len(fake.ran) == 8
+    before = (out / "seed-1" / "eval" / "results.json").read_text()
+    fake.ran.clear()
+    assert main([*STUDY, "--out", str(out)]) == 0
+    assert fake.ran == []  # all done
+    (out / "seed-1" / "train" / "policy.pt").write_bytes(b"a policy trained elsewhere")
+    capsys.readouterr()
+    assert main([*STUDY, "--out", str(out)]) == 0
+    assert "4 of 8 units to run" in capsys.readouterr().err
+    # train only records the new policy (its checkpoints are complete); everything after it runs again
+    assert fake.ran == [("export", "seed-1"), ("eval", "seed-1"), ("stress", "seed-1")]
+    assert b"a policy trained elsewhere" in (out / "seed-1" / "sdnn.net").read_bytes()
+    assert (out / "seed-1" / "eval" / "results.json").read_text() != before
+    marker = json.loads((out / "seed-1" / "done" / "eval.json").read_text())
+    assert marker["inputs"]["seed-1/train/policy.pt"] == file_sha256(out / "seed-1/train/policy.pt")
+
+
+def test_a_moved_study_folder_resumes_and_reports(tmp_path, fake, capsys):
+    out = tmp_path / "study"
+    assert main([*STUDY, "--out", str(out)]) == 0
+    report = json.loads((out / "study.json").read_text())
+    moved = tmp_path / "elsewhere" / "study"
+    moved.parent.mkdir()
+    out.rename(moved)
+    fake.ran.clear()
+    capsys.readouterr()
+    assert main([*STUDY, "--out", str(moved), "--report-only"]) == 0
+    assert json.loads((moved / "study.json").read_text()) == report
+    (moved / "seed-2" / "done" / "stress.json").unlink()
+    assert main([*STUDY, "--out", str(moved)]) == 0
+    assert "1 of 8 units to run" in capsys.readouterr().err and fake.ran == [("stress", "seed-2")]
+    assert not out.exists()  # nothing written where the folder was
+
+
+def test_a_study_folder_in_the_package_data_is_refused_without_a_flag_it_lacks(tmp_path, capsys):
+    from neuroflyer.paths import package_data_dir
+
+    data = package_data_dir()
+    for option in ("--out", "--publish"):
+        argv = [
+            "study",
+            "--report-only",
+            "--out",
+            str(data / "study" if option == "--out" else tmp_path / "s"),
+        ]
+        if option == "--publish":
+            argv += ["--publish", str(data)]
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "a study never writes there" in err[0], err
+        assert "--allow-package-data" not in err[0]
+    assert not (data / "study").exists()
