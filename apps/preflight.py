@@ -68,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
             raise NeuroflyerError(
                 f"--peer {args.peer} lacks {', '.join(missing)} (lava-dl's pilotnet_sdnn data)"
             )
+        args.peer_data = peer_data(args.peer)
     args.net, _ = load_checked(args.net)
     if args.backend == "loihi2":
         apply_host(options)
@@ -84,6 +85,38 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def peer_data(peer: Path) -> tuple[np.ndarray, np.ndarray]:
+    """``act0.npy`` and ``output.npy``, checked, with ``network.net`` opened and read as a netx file.
+
+    Raises:
+        NeuroflyerError: a file that is no NumPy array of finite real numbers (a pickle or an object array is
+            never loaded), an ``output.npy`` without a step axis, a ``network.net`` that is no netx file.
+    """
+    from neuroflyer.errors import NeuroflyerError
+    from neuroflyer.netx.network import has_delta_input
+
+    arrays = []
+    for name, least_dims in (("act0.npy", 1), ("output.npy", 1)):
+        path = peer / name
+        try:
+            array = np.load(path, allow_pickle=False)
+        except (OSError, ValueError, EOFError) as exc:
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+            raise NeuroflyerError(f"--peer {path} is not a NumPy array (.npy) file: {first}") from None
+        if not isinstance(array, np.ndarray):  # an .npz archive under the name
+            array.close()
+            raise NeuroflyerError(f"--peer {path} is a NumPy archive (.npz), not one array (.npy)")
+        if array.dtype.kind not in "iuf":
+            raise NeuroflyerError(f"--peer {path} holds {array.dtype} values; expected integers or floats")
+        if array.ndim < least_dims or array.size == 0:
+            raise NeuroflyerError(f"--peer {path} has shape {array.shape}; expected (..., steps) values")
+        if not np.isfinite(array).all():
+            raise NeuroflyerError(f"--peer {path} holds NaN or infinite values")
+        arrays.append(array)
+    has_delta_input(peer / "network.net")  # NetxError (a NeuroflyerError) for a damaged or foreign file
+    return arrays[0], arrays[1]
+
+
 def _largest(a, b) -> int:
     return int(np.abs(np.asarray(a, np.int64) - np.asarray(b, np.int64)).max())
 
@@ -93,8 +126,7 @@ def stage_ground_truth(args, options) -> str:
 
     if args.peer is None:
         return "skipped (no --peer: give lava-dl's pilotnet_sdnn ground truth folder)"
-    expect = np.load(args.peer / "output.npy")
-    data = np.load(args.peer / "act0.npy")
+    data, expect = args.peer_data
     steps = expect.shape[-1]
     out = run_netx(args.peer / "network.net", data, steps, skip_layers=1, backend=args.backend).outputs
     if out.shape != expect.shape:

@@ -40,6 +40,78 @@ def test_without_peer_files_stage_1_is_skipped_and_a_missing_one_is_refused(tmp_
     assert len(err.splitlines()) == 1 and "lacks network.net, act0.npy, output.npy" in err, err
 
 
+def _garbage_act0(peer: Path) -> str:
+    (peer / "act0.npy").write_bytes(bytes(range(256)) * 4)
+    return "act0.npy is not a NumPy array"
+
+
+def _pickled_act0(peer: Path) -> str:
+    import pickle
+
+    (peer / "act0.npy").write_bytes(pickle.dumps(np.zeros(3)))  # a pickle is never loaded
+    return "act0.npy is not a NumPy array"
+
+
+def _object_output(peer: Path) -> str:
+    np.save(peer / "output.npy", np.array([{"a": 1}, None], dtype=object), allow_pickle=True)
+    return "output.npy is not a NumPy array"
+
+
+def _text_output(peer: Path) -> str:
+    np.save(peer / "output.npy", np.array(["1", "2"]))
+    return "output.npy holds <U1 values"
+
+
+def _nan_output(peer: Path) -> str:
+    np.save(peer / "output.npy", np.array([[1.0, np.nan]]))
+    return "output.npy holds NaN"
+
+
+def _empty_output(peer: Path) -> str:
+    np.save(peer / "output.npy", np.zeros((1, 0)))
+    return "output.npy has shape (1, 0)"
+
+
+def _truncated_network(peer: Path) -> str:
+    data = (peer / "network.net").read_bytes()
+    (peer / "network.net").write_bytes(data[: len(data) // 2])
+    return "network.net could not be opened as HDF5"
+
+
+def _network_not_hdf5(peer: Path) -> str:
+    (peer / "network.net").write_text("not a network")
+    return "is not an HDF5 file"
+
+
+@pytest.mark.parametrize(
+    "damage",
+    [
+        _garbage_act0,
+        _pickled_act0,
+        _object_output,
+        _text_output,
+        _nan_output,
+        _empty_output,
+        _truncated_network,
+        _network_not_hdf5,
+    ],
+)
+def test_damaged_peer_data_is_one_line_and_exit_2_before_any_stage(tmp_path, capsys, damage):
+    from neuroflyer.models.shipped import DEFAULT_NET
+
+    peer = tmp_path / "peer"  # well-formed files of the peer's kinds (no shared/ needed), then one damaged
+    peer.mkdir()
+    shutil.copy(DEFAULT_NET, peer / "network.net")
+    np.save(peer / "act0.npy", np.zeros((12, 4)))
+    np.save(peer / "output.npy", np.zeros((6, 4)))
+    expected = damage(peer)
+    assert main([*SHORT, "--peer", str(peer)]) == 2
+    captured = capsys.readouterr()
+    err = captured.err.strip().splitlines()
+    assert len(err) == 1 and expected in err[0], err
+    assert "stage " not in captured.out  # refused before stage 1
+
+
 def _wrong_file(tmp_path, monkeypatch) -> list[str]:
     peer = tmp_path / "peer"
     shutil.copytree(PEER, peer)
