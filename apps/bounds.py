@@ -134,6 +134,7 @@ WORKERS = number(int, 1, cpus(), "one worker per CPU this process may use; more 
 CONTROL_STEPS = number(int, 1, 100_000, "control steps of a benchmark episode, hours of lava-cpu")
 BATCH = number(int, 1, 1 << 20, "inputs of one batch, gigabytes at the largest")
 SECONDS = number(float, 0, 3600, "an hour per measurement", above_low=True)
+STALL_SECONDS = number(float, 0, 3600, "0: never; else up to an hour without a Lava step")
 CHIPS = number(int, 1, 1024, "Loihi 2 chips of one system")
 ROUNDS = number(int, 1, 1000, "DAgger rounds")
 EPOCHS = number(int, 1, 10_000, "passes per round")

@@ -82,7 +82,7 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--stall-timeout",
-        type=bounds.SECONDS,
+        type=bounds.STALL_SECONDS,
         default=STALL_TIMEOUT_S,
         metavar="S",
         help=f"end a Lava run when no step completes for S seconds (default {STALL_TIMEOUT_S:g}; 0: never)",

@@ -49,3 +49,39 @@ def test_options_then_variables(parse, monkeypatch):
         board_from_args(parse([]), ["loihi2"])
     with pytest.raises(SystemExit):  # refused by the option's bound (apps.bounds.CHIPS) before any board
         parse(["--partition", "kp", "--loihi-chips", "0"])
+
+
+@pytest.mark.parametrize("text, bound", [("0", None), ("2.5", 2.5), ("3600", 3600.0)])
+def test_stall_timeout_0_means_never(text, bound):
+    from neuroflyer.apps.lava_args import add_run_args, stall_s
+
+    parser = argparse.ArgumentParser()
+    add_run_args(parser)
+    assert stall_s(parser.parse_args(["--stall-timeout", text])) == bound
+    assert "0: never" in parser.format_help()
+
+
+@pytest.mark.parametrize("text", ["-1", "nan", "inf", "3601", "x"])
+def test_a_stall_timeout_out_of_bounds_is_refused(text, capsys):
+    from neuroflyer.apps.lava_args import add_run_args
+
+    parser = argparse.ArgumentParser()
+    add_run_args(parser)
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--stall-timeout", text])
+    assert "--stall-timeout" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", ["eval", "fly", "preflight", "bench"])
+def test_every_command_with_the_option_takes_stall_timeout_0(command, tmp_path):
+    """0 reaches the Lava runs as no bound (``lava_runtime.run_graph``'s ``stall_s=None``: no watchdog)."""
+    from neuroflyer.apps.cli import build_parser
+    from neuroflyer.apps.evaluate import plan_from_args
+    from neuroflyer.apps.lava_args import stall_s
+
+    argv = [command, *(["lava"] if command == "bench" else []), "--stall-timeout", "0"]
+    args = build_parser(argv).parse_args(argv)
+    assert stall_s(args) is None
+    if command == "eval":
+        args.out = tmp_path / "eval"
+        assert plan_from_args(args).stall_s is None
