@@ -49,6 +49,16 @@ def _points(text: str) -> list[float | tuple[float, float]]:
         raise argparse.ArgumentTypeError(
             f"each threshold must be {bounds.THRESHOLD.describe()}, got {text!r}"
         )
+    seen: dict[tuple[float, float] | str, float | tuple[float, float]] = {}
+    for v in values:
+        # T is T:T for both hidden layers; two points may also not share a file name (``_name``'s 6 digits).
+        for key in (v if isinstance(v, tuple) else (v, v), _name(v)):
+            if key in seen:
+                raise argparse.ArgumentTypeError(
+                    f"points {_name(seen[key])} and {_name(v)} are the same point (or name the same file); "
+                    "give each threshold once"
+                )
+            seen[key] = v
     return values
 
 
@@ -184,35 +194,34 @@ def run(args: argparse.Namespace) -> int:
     )
     args.out = out_dir / "check.net"  # export's checks want a file path; each point writes its own
     base = export.check_arguments(args)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    lock_folder(out_dir, "--out")  # one sweep per folder, until this command ends
     for name, kind in _outputs(args):
         check_output(out_dir / name, "--out", kind, inputs, args.allow_package_data)
     model = model_of(args)
     base = dataclasses.replace(base, sigma_delta=model)
     ft_cfg = finetune_config(args, model) if args.finetune else None
-    policy = load_policy(args.policy)
-    obs = export.calibration_observations(policy.actor, args, base)
-    seeds = list(range(args.seed_offset, args.seed_offset + args.seeds))
-    reference = ann_episodes(policy.actor, seeds)
-    ann = {task: pose_metrics(eps) for task, eps in reference.items()}
-    shared = SweepInputs(policy, obs, seeds, model, reference)
-    units = []
+    planned = []  # (label, file name, threshold, config, fine-tuning): every one checked before the folder
     if not args.no_baseline:
         plain = without_levers(base).replace(threshold=0.1, layer_thresholds=None)
-        units.append(SweepPoint("plain conversion 0.1", out_dir / "plain_t0.1.net", 0.1, plain, None, shared))
+        planned.append(("plain conversion 0.1", "plain_t0.1.net", 0.1, plain, None))
     for t in args.thresholds:
         layers = t if isinstance(t, tuple) else None
         config = dataclasses.replace(base, threshold=layers[0] if layers else t, layer_thresholds=layers)
         config.check()
         threshold = list(t) if layers else t
-        path = out_dir / f"sdnn_t{_name(t)}.net"
-        units.append(SweepPoint(f"levers {_name(t)}", path, threshold, config, None, shared))
+        planned.append((f"levers {_name(t)}", f"sdnn_t{_name(t)}.net", threshold, config, None))
         if ft_cfg is not None:
-            ft_path = out_dir / f"sdnn_t{_name(t)}_finetuned.net"
-            units.append(
-                SweepPoint(f"levers + finetune {_name(t)}", ft_path, threshold, config, ft_cfg, shared)
-            )
+            label = f"levers + finetune {_name(t)}"
+            planned.append((label, f"sdnn_t{_name(t)}_finetuned.net", threshold, config, ft_cfg))
+    policy = load_policy(args.policy)
+    obs = export.calibration_observations(policy.actor, args, base)
+    # Every refusal is behind us: a refused sweep leaves no folder (nor a lock file) behind.
+    out_dir.mkdir(parents=True, exist_ok=True)
+    lock_folder(out_dir, "--out")  # one sweep per folder, until this command ends
+    seeds = list(range(args.seed_offset, args.seed_offset + args.seeds))
+    reference = ann_episodes(policy.actor, seeds)
+    ann = {task: pose_metrics(eps) for task, eps in reference.items()}
+    shared = SweepInputs(policy, obs, seeds, model, reference)
+    units = [SweepPoint(label, out_dir / name, t, c, ft, shared) for label, name, t, c, ft in planned]
     points = []
 
     def add(index: int, result: tuple[dict, float]) -> None:

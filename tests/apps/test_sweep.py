@@ -71,6 +71,36 @@ def test_sweep_refuses_a_file_as_its_directory(tmp_path, capsys):
     assert "not a directory" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("points", ["0.1,0.1,0.1", "0.1,0.2,0.1", "0.05,0.05:0.05", "0.1,0.1000001"])
+def test_a_point_given_twice_is_one_line_and_exit_2(tmp_path, capsys, points):
+    out = tmp_path / "sweep"
+    with pytest.raises(SystemExit) as info:  # argparse's refusal, before anything runs
+        main(["sweep", "--policy", str(DEFAULT_POLICY), "--out", str(out), "--thresholds", points])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert info.value.code == 2 and "give each threshold once" in err[-1], err
+    assert not out.exists()
+
+
+def _garbage_policy(tmp_path) -> list[str]:
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint" * 10)
+    return ["--policy", str(bad)]
+
+
+def _garbage_calibration(tmp_path) -> list[str]:
+    bad = tmp_path / "obs.npy"
+    bad.write_bytes(b"not an array" * 10)
+    return ["--policy", str(DEFAULT_POLICY), "--calibration-obs", str(bad)]
+
+
+@pytest.mark.parametrize("refusal", [_garbage_policy, _garbage_calibration])
+def test_a_refused_sweep_leaves_no_folder_nor_lock_file(tmp_path, capsys, refusal):
+    out = tmp_path / "new" / "sweep"
+    assert main(["sweep", *refusal(tmp_path), "--out", str(out), "--thresholds", "0.1", "--seeds", "1"]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    assert not (tmp_path / "new").exists()
+
+
 def _datasets(folder) -> dict:
     """Every dataset of every .net in ``folder``, by (file name, dataset path)."""
     import h5py
