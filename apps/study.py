@@ -86,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
     lock_folder(out, "study folder (--out)")  # one study per folder; each unit locks its own subfolder too
     threads = max(1, bounds.cpus() // plan.workers) if plan.ray is None else 1
     settings = StudySettings(
-        out=out,
+        out=out.absolute(),  # the units may run with another working folder (a Ray worker)
         num_envs=args.num_envs,
         iterations=args.iterations,
         eval_seeds=args.eval_seeds,
