@@ -84,4 +84,4 @@ def test_every_command_with_the_option_takes_stall_timeout_0(command, tmp_path):
     assert stall_s(args) is None
     if command == "eval":
         args.out = tmp_path / "eval"
-        assert plan_from_args(args).stall_s is None
+        assert plan_from_args(args).lava.stall_s is None
