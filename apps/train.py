@@ -1,4 +1,4 @@
-"""``neuroflyer train``: PPO on the Astrobee task."""
+"""``neuroflyer train``: PPO on the Astrobee task, or on a Gymnasium task with ``--env`` (``apps.train_gym``)."""
 
 from __future__ import annotations
 
@@ -20,6 +20,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--seed", type=bounds.SEED, default=None, help="seed of torch and the environment (default 1)"
     )
     parser.add_argument("--out", type=Path, default=Path("runs/ppo"), help="run directory (default runs/ppo)")
+    parser.add_argument(
+        "--env", default=None, metavar="NAME", help="train on this Gymnasium task instead (e.g. Hopper-v4)"
+    )
+    parser.add_argument(
+        "--steps-per-env",
+        type=bounds.CONTROL_STEPS,
+        default=None,
+        help="with --env: control steps per environment and iteration (default 256)",
+    )
     parser.add_argument("--resume", type=Path, default=None, help="continue from this checkpoint")
     parser.add_argument("--no-randomization", action="store_true", help="train on the nominal robot only")
     parser.add_argument("--no-curriculum", action="store_true", help="full goal ranges from the start")
@@ -36,6 +45,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.env is not None:
+        from neuroflyer.apps import train_gym
+
+        return train_gym.run(args)
     from neuroflyer.folder_lock import check_free
 
     check_free(args.out, "run directory (--out)")  # before torch loads: a second run is refused at once

@@ -4,6 +4,7 @@
 
     fly(controller, task="undock", seeds=[100000])                      # batched MuJoCo, every robot at once
     fly(policy, task="undock", seeds=[100000], backend="lava-cpu")      # the Lava closed loop, one per seed
+    fly(policy, env="Hopper-v4", seeds=[0], steps=1000)                 # a Gymnasium task (processes.gym_flight)
 
 The controller is an ``SdnnPolicy`` (the SDNN, through the bit-exact emulator, or in Lava with ``backend``), a
 torch ReLU actor (``nn.Module``, obs -> actions), anything with the controller protocol
@@ -31,6 +32,7 @@ def fly(
     *,
     backend: str | None = None,
     steps: int | None = None,
+    env=None,
     **conditions,
 ) -> list[Episode]:
     """One episode per seed; the seed fixes the goal (and any noise) on every machine.
@@ -42,12 +44,19 @@ def fly(
         backend: None flies in this process; ``lava-cpu`` or ``loihi2`` flies an ``SdnnPolicy``'s file as the
             Lava closed loop (``neuroflyer.processes.closed_loop``).
         steps: control steps per episode (default: the full 200, 20 s).
+        env: a Gymnasium id or ``gymnasium.Env`` to fly instead of Astrobee; then ``task`` is unused,
+            ``conditions`` are the Lava options, and the episodes are ``GymEpisode``s
+            (``neuroflyer.processes.gym_flight.fly_env``).
         conditions: ``EnvConfig`` fields of the flight (``action_delay``, ``mass_scale``, ...).
 
     Raises:
         EnvError: an unknown task, an empty seed list, or a Lava backend for something that is not an
             ``SdnnPolicy``; what the flight itself raises carries the episodes flown (``episodes``).
     """
+    if env is not None:
+        from neuroflyer.processes.gym_flight import fly_env
+
+        return fly_env(controller, env, seeds, backend=backend, steps=steps, **conditions)
     if task not in TASKS:
         raise EnvError(f"task {task!r} is unknown; choose one of {', '.join(TASKS)}")
     seeds = [int(s) for s in seeds]

@@ -1,0 +1,88 @@
+"""Training a Gymnasium task's ReLU actor with rsl-rl's PPO, and exporting it as a plain-tensor actor file.
+
+The run is the Astrobee run's (``neuroflyer.train.runner``: checkpoints written whole from finished
+iterations, the run directory checked and locked) over ``GymVecEnv``; at the end the actor, with rsl-rl's
+observation normaliser folded into its first layer, is written to ``actor.pt`` (``neuroflyer.models.gym_actor``).
+"""
+
+from __future__ import annotations
+
+import copy
+import shlex
+import statistics
+import sys
+import time
+from pathlib import Path
+
+from neuroflyer.folder_lock import check_free
+from neuroflyer.models.actor import describe_actor, fold_normalizer
+from neuroflyer.models.gym_actor import save_gym_actor
+from neuroflyer.models.threads import torch_threads
+from neuroflyer.train import run_dir
+from neuroflyer.train.gym_config import GymTrainConfig
+from neuroflyer.train.gym_vec_env import GymVecEnv
+from neuroflyer.train.runner import AstrobeeRunner, seed_everything
+
+ACTOR_FILE = "actor.pt"
+"""The exported actor's name in the run directory."""
+
+
+class GymRunner(AstrobeeRunner):
+    """The Astrobee runner's checkpoints, with a Gymnasium task's ``neuroflyer`` block and log line."""
+
+    def block(self) -> dict:
+        return {
+            **describe_actor(self.alg.policy.actor),
+            "env": self.run_cfg.env,
+            "config": self.run_cfg.to_dict(),
+            "command": self.command,
+            "iteration": self.current_learning_iteration,
+        }
+
+    def _print(self, stats) -> None:
+        ret = statistics.mean(stats.episode_returns) if stats.episode_returns else float("nan")
+        steps = self.num_steps_per_env * self.env.num_envs
+        rate = steps / (stats.collection_time + stats.learn_time)
+        print(
+            f"it {stats.iteration:4d}/{stats.last_iteration}  return {ret:9.2f}  "
+            f"std {self.alg.policy.action_std.mean().item():.3f}  {rate:6.0f} steps/s  "
+            f"{(time.time() - self._t0) / 60:5.1f} min",
+            flush=True,
+        )
+
+    def exported_actor(self):
+        """The actor as it is, the normaliser folded in (a copy; the live networks are left alone)."""
+        actor = copy.deepcopy(self.alg.policy.actor).cpu().eval()
+        if self.run_cfg.empirical_normalization:
+            norm = self.obs_normalizer
+            fold_normalizer(actor, norm._mean.reshape(-1).clone(), norm._std.reshape(-1) + norm.eps)
+        return actor
+
+
+def train_gym(cfg: GymTrainConfig, out_dir: Path, command: str | None = None) -> Path:
+    """Train, writing ``config.json``, TensorBoard logs, ``model_<it>.pt`` and ``actor.pt`` into ``out_dir``;
+    returns the actor file's path. Everything is checked before any work starts; ``out_dir`` is locked."""
+    command = command or shlex.join(["neuroflyer", *sys.argv[1:]])
+    check_free(out_dir, "run directory (--out)")
+    cfg.validate()
+    run_dir.check(out_dir, 0, resuming=False)
+    with torch_threads(cfg.torch_threads):
+        seed_everything(cfg.seed)
+        env = GymVecEnv(cfg.env, cfg.num_envs, seed=cfg.seed)
+        runner = None
+        try:
+            runner = GymRunner(env, cfg, out_dir, command)
+            with run_dir.lock(out_dir):
+                run_dir.check(out_dir, 0, resuming=False)
+                run_dir.write_config(out_dir, {"command": command, **cfg.to_dict()})
+                runner.learn(cfg.iterations)
+                block = runner.block()
+                info = {k: block[k] for k in ("activation", "obs_dim", "hidden_dims", "action_dim", "env")}
+                info.update(command=command, seed=cfg.seed, iteration=block["iteration"])
+                path = out_dir / ACTOR_FILE
+                save_gym_actor(runner.exported_actor(), path, info)
+        finally:
+            env.close()
+            if runner is not None and runner.writer is not None:
+                runner.writer.close()
+    return path
