@@ -83,6 +83,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     from neuroflyer.apps.worker_args import add_worker_args
 
     add_worker_args(parser)
+    from neuroflyer.apps.eval_gym import add_args
+
+    add_args(parser)  # --env NAME --actor FILE: a Gymnasium task instead (neuroflyer.apps.eval_gym)
 
 
 @dataclass
@@ -340,6 +343,10 @@ def print_summary(results: list[dict], out: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.env is not None:
+        from neuroflyer.apps import eval_gym
+
+        return eval_gym.run(args)
     plan = plan_from_args(args)
     if args.stress:
         from neuroflyer.apps.stress import run_from_args

@@ -30,7 +30,9 @@ def run(args: argparse.Namespace) -> int:
     cfg = dataclasses.replace(
         GymTrainConfig(env=args.env), **{k: v for k, v in overrides.items() if v is not None}
     )
-    path = train_gym(cfg, args.out)
+    import shlex
+
+    path = train_gym(cfg, args.out, command=shlex.join(["neuroflyer", *args.argv]))
     print(f"actor: {path}")
     return 0
 

@@ -7,16 +7,18 @@ observation normaliser folded into its first layer, is written to ``actor.pt`` (
 
 from __future__ import annotations
 
-import copy
+import io
 import shlex
 import statistics
 import sys
 import time
 from pathlib import Path
 
+import torch
+
 from neuroflyer.folder_lock import check_free
 from neuroflyer.models.actor import describe_actor, fold_normalizer
-from neuroflyer.models.gym_actor import save_gym_actor
+from neuroflyer.models.gym_actor import make_mlp, save_gym_actor
 from neuroflyer.models.threads import torch_threads
 from neuroflyer.train import run_dir
 from neuroflyer.train.gym_config import GymTrainConfig
@@ -50,13 +52,33 @@ class GymRunner(AstrobeeRunner):
             flush=True,
         )
 
-    def exported_actor(self):
-        """The actor as it is, the normaliser folded in (a copy; the live networks are left alone)."""
-        actor = copy.deepcopy(self.alg.policy.actor).cpu().eval()
-        if self.run_cfg.empirical_normalization:
-            norm = self.obs_normalizer
-            fold_normalizer(actor, norm._mean.reshape(-1).clone(), norm._std.reshape(-1) + norm.eps)
-        return actor
+
+NORMALIZER_EPS = 1e-2
+"""rsl-rl's ``EmpiricalNormalization`` default: it divides by ``std + eps``."""
+
+
+def actor_of_checkpoint(checkpoint: dict):
+    """The actor of a ``train --env`` checkpoint (loaded with ``weights_only=True``), the normaliser folded in,
+    and the actor file's ``neuroflyer`` block."""
+    block = checkpoint["infos"]["neuroflyer"]
+    state = {
+        k[len("actor.") :]: v for k, v in checkpoint["model_state_dict"].items() if k.startswith("actor.")
+    }
+    actor = make_mlp(block["obs_dim"], block["hidden_dims"], block["action_dim"])
+    actor.load_state_dict(state)
+    norm = checkpoint.get("obs_norm_state_dict")
+    if norm:
+        fold_normalizer(actor, norm["_mean"].reshape(-1).clone(), norm["_std"].reshape(-1) + NORMALIZER_EPS)
+    info = {k: block[k] for k in ("activation", "obs_dim", "hidden_dims", "action_dim", "env")}
+    info.update(command=block["command"], seed=block["config"]["seed"], iteration=block["iteration"])
+    return actor.eval(), info
+
+
+def export_actor(checkpoint: str | Path, out: str | Path) -> Path:
+    """Write the actor file of a ``train --env`` checkpoint (as the run does with its last one)."""
+    actor, info = actor_of_checkpoint(torch.load(checkpoint, map_location="cpu", weights_only=True))
+    save_gym_actor(actor, out, info)
+    return Path(out)
 
 
 def train_gym(cfg: GymTrainConfig, out_dir: Path, command: str | None = None) -> Path:
@@ -76,11 +98,11 @@ def train_gym(cfg: GymTrainConfig, out_dir: Path, command: str | None = None) ->
                 run_dir.check(out_dir, 0, resuming=False)
                 run_dir.write_config(out_dir, {"command": command, **cfg.to_dict()})
                 runner.learn(cfg.iterations)
-                block = runner.block()
-                info = {k: block[k] for k in ("activation", "obs_dim", "hidden_dims", "action_dim", "env")}
-                info.update(command=command, seed=cfg.seed, iteration=block["iteration"])
+                # The last finished iteration's checkpoint, read back as any checkpoint is (weights only).
+                saved = torch.load(io.BytesIO(runner.finished[1]), map_location="cpu", weights_only=True)
                 path = out_dir / ACTOR_FILE
-                save_gym_actor(runner.exported_actor(), path, info)
+                actor, info = actor_of_checkpoint(saved)
+                save_gym_actor(actor, path, info)
         finally:
             env.close()
             if runner is not None and runner.writer is not None:

@@ -1,0 +1,231 @@
+"""``neuroflyer eval --env NAME --actor FILE``: the ANN against its SDNN on a Gymnasium task, one table.
+
+::
+
+    calibrate   fly the ANN on --calibration-episodes seeds from --calibration-seed; record its observations
+    convert     nf.convert(actor, out=..., calibration=obs), the default recipe (nothing else given)
+    fly         on --seeds held-out seeds from --seed-offset: the ANN, the SDNN (the bit-exact emulator,
+                SdnnPolicy.act's arithmetic), the 8-bit-weight ANN (models.weight_floor) and a random policy
+
+It prints the return of each (mean ± SD over the episodes, the SDNN's and the floor's as % of the ANN's), K,
+the SDNN's synaptic operations per Lava step as a fraction of the dense network's MACs, and the limit
+violations: the conversion report's (on the calibration observations) and the flights' (every message beyond
+16 bits and state beyond 24 bits, counted by the emulator). Every input and the seeds are checked before
+anything flies; ``--out DIR`` (``eval``'s, default ``out/eval``) receives the netx file ``sdnn.net`` and the
+figures, ``gym_eval.json`` (``--overwrite`` replaces them).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+from pathlib import Path
+
+from neuroflyer.apps import bounds
+from neuroflyer.errors import NeuroflyerError
+
+CALIBRATION_SEED = 1_000_000
+"""First calibration seed, away from the held-out episodes' (``eval``'s ``--seed-offset``, default 0)."""
+
+
+class GymEvalError(NeuroflyerError, ValueError):
+    """A bad argument of ``eval --env``; found before anything flies."""
+
+
+def add_args(parser: argparse.ArgumentParser) -> None:
+    """``eval``'s Gymnasium options (the others of ``eval`` are Astrobee's and refused with ``--env``)."""
+    parser.add_argument("--env", default=None, metavar="NAME", help="evaluate on this Gymnasium task instead")
+    parser.add_argument("--actor", type=Path, default=None, help="with --env: the actor.pt of train --env")
+    parser.add_argument(
+        "--calibration-episodes",
+        type=bounds.EPISODES,
+        default=4,
+        help="with --env: ANN episodes whose observations calibrate the conversion (default 4)",
+    )
+    parser.add_argument(
+        "--calibration-seed",
+        type=bounds.FIRST_SEED,
+        default=CALIBRATION_SEED,
+        help=f"with --env: first calibration seed (default {CALIBRATION_SEED})",
+    )
+    parser.add_argument(
+        "--steps",
+        type=bounds.CONTROL_STEPS,
+        default=None,
+        help="with --env: control steps at most per episode",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    plan = checked(args)
+    rows = evaluate(**plan)
+    print(format_table([rows]))
+    from neuroflyer import atomic
+
+    atomic.write_bytes(plan["out"] / RESULTS, json.dumps(rows, indent=2).encode())
+    print(f"wrote {plan['out'] / RESULTS} and {plan['out'] / NET}")
+    return 0
+
+
+RESULTS, NET = "gym_eval.json", "sdnn.net"
+"""What ``--out`` receives."""
+_ASTROBEE_ONLY = {"--stress": "stress", "--resume": "resume", "--report-only": "report_only"}
+"""``eval``'s options that a Gymnasium evaluation refuses rather than ignores."""
+
+
+def checked(args: argparse.Namespace) -> dict:
+    """Every input checked, in one line each (exit 2), before anything flies."""
+    refused = [flag for flag, dest in _ASTROBEE_ONLY.items() if getattr(args, dest, None)]
+    if refused:
+        raise GymEvalError(f"{refused[0]} is an Astrobee option; eval --env does not take it")
+    if args.actor is None:
+        raise GymEvalError("--env needs --actor FILE (the actor.pt of `neuroflyer train --env`)")
+    first = args.seed_offset
+    held_out = range(first, first + args.seeds)
+    calibration = range(args.calibration_seed, args.calibration_seed + args.calibration_episodes)
+    if set(held_out) & set(calibration):
+        raise GymEvalError(
+            f"held-out seeds {first}..{held_out[-1]} overlap the calibration seeds "
+            f"{calibration[0]}..{calibration[-1]}; move --seed-offset or --calibration-seed"
+        )
+    from neuroflyer.envs.gym_env import env_dims, make_env
+    from neuroflyer.models.gym_actor import load_gym_actor
+
+    env = make_env(args.env)
+    dims = env_dims(env)
+    env.close()
+    actor, info = load_gym_actor(args.actor)
+    if (int(info["obs_dim"]), int(info["action_dim"])) != dims:
+        raise GymEvalError(
+            f"{args.actor}: the actor is {info['obs_dim']} -> {info['action_dim']}, but {args.env} has "
+            f"{dims[0]} observations and {dims[1]} actions"
+        )
+    from neuroflyer.folder_lock import check_free, lock_folder
+    from neuroflyer.paths import HDF5, JSON, check_output
+
+    check_free(args.out, "--out")
+    inputs, allow = (("--actor", args.actor),), args.allow_package_data
+    out = check_output(args.out, "--out", inputs=inputs, allow_package_data=allow, folder=True)
+    for name, kind in ((RESULTS, JSON), (NET, HDF5)):
+        check_output(out / name, "--out", kind, inputs, allow)
+        if (out / name).exists() and not args.overwrite:
+            raise GymEvalError(f"{out / name} exists; give another --out or --overwrite")
+    out.mkdir(parents=True, exist_ok=True)
+    lock_folder(out, "--out")
+    return {
+        "env_id": args.env,
+        "actor": actor,
+        "held_out": list(held_out),
+        "calibration": list(calibration),
+        "steps": args.steps,
+        "out": out,
+    }
+
+
+def evaluate(env_id: str, actor, held_out: list[int], calibration: list[int], out: Path, steps=None) -> dict:
+    """Calibrate, convert into ``out / NET``, fly; the table's row (JSON-ready)."""
+    import numpy as np
+
+    from neuroflyer.envs.gym_env import fly_gym
+    from neuroflyer.models.actor import ActorController
+    from neuroflyer.models.weight_floor import eight_bit_weights
+    from neuroflyer.netx.recipe import convert
+
+    ann = ActorController(actor)
+    cal = fly_gym(ann, env_id, calibration, steps)
+    obs = _padded([e.observations for e in cal])
+    path = convert(actor, out=out / NET, calibration=obs)
+    sdnn, counts = _fly_sdnn(path, env_id, held_out, steps)
+    ann_eps = fly_gym(ann, env_id, held_out, steps)
+    floor_eps = fly_gym(ActorController(eight_bit_weights(actor)), env_id, held_out, steps)
+    rng = np.random.default_rng(held_out[0])
+    random_eps = fly_gym(
+        lambda o: rng.uniform(-1.0, 1.0, (len(o), actor[-1].out_features)), env_id, held_out, steps
+    )
+    return {
+        "env": env_id,
+        "episodes": len(held_out),
+        "held_out_seeds": [held_out[0], held_out[-1]],
+        "calibration_seeds": [calibration[0], calibration[-1]],
+        "ann": _returns(ann_eps),
+        "sdnn": _returns(sdnn),
+        "floor_8bit": _returns(floor_eps),
+        "random": _returns(random_eps),
+        **counts,
+    }
+
+
+def _fly_sdnn(path, env_id, seeds, steps):
+    """The SDNN's episodes (one emulator per episode, so each episode's counts are its own) and the figures."""
+    from neuroflyer.envs.gym_env import fly_gym
+    from neuroflyer.netx.emulator_controller import EmulatorController
+    from neuroflyer.netx.validate import load_converted
+
+    net, meta = load_converted(path)
+    episodes, synops, macs, inferences, flight_violations = [], 0.0, 0.0, 0, 0
+    for seed in seeds:
+        controller = EmulatorController.of_network(path, net, meta, 1, input_path="host")
+        episodes += fly_gym(controller, env_id, [seed], steps)
+        c = controller.emulator.counts()
+        synops += float(c.synops.sum()) * c.inferences
+        macs = float(c.dense_macs.sum())
+        inferences += c.inferences
+        flight_violations += int(episodes[-1].counts.get("limit_violations", 0))
+    report = meta.report or {}
+    warnings = [w for w in report.get("warnings", []) if "beyond" in w]
+    return episodes, {
+        "steps_per_control": int(meta.codec.steps_per_control),
+        "synops_per_lava_step": synops / max(inferences, 1),
+        "dense_macs": macs,
+        "synops_fraction": synops / max(inferences, 1) / max(macs, 1.0),
+        "report_limit_violations": int(report.get("limit_violations", len(warnings))),
+        "report_warnings": list(report.get("warnings", [])),
+        "flight_limit_violations": flight_violations,
+    }
+
+
+def _padded(episodes):
+    """(episodes, steps, obs_dim) with each shorter episode held at its last observation (a held input
+    changes nothing, so it adds no per-step change and no state beyond the episode's own)."""
+    import numpy as np
+
+    length = max(len(e) for e in episodes)
+    return np.stack([np.concatenate([e, np.repeat(e[-1:], length - len(e), axis=0)]) for e in episodes])
+
+
+def _returns(episodes) -> dict:
+    values = [e.return_ for e in episodes]
+    return {
+        "mean": statistics.fmean(values),
+        "sd": statistics.stdev(values) if len(values) > 1 else 0.0,
+        "mean_length": statistics.fmean(e.length for e in episodes),
+    }
+
+
+def format_table(rows: list[dict]) -> str:
+    """The Markdown table of ``evaluate``'s rows."""
+    lines = [
+        "| task | ANN | SDNN (% of ANN) | 8-bit-weight ANN (% of ANN) | random | K | synops / dense MACs "
+        "| limit violations (report / flights) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        ann = r["ann"]["mean"]
+        lines.append(
+            f"| {r['env']} | {ann:.1f} ± {r['ann']['sd']:.1f} | {_cell(r, 'sdnn')} | {_cell(r, 'floor_8bit')} "
+            f"| {r['random']['mean']:.1f} | {r['steps_per_control']} | {100 * r['synops_fraction']:.1f} % "
+            f"| {r['report_limit_violations']} / {r['flight_limit_violations']} |"
+        )
+    lines.append(
+        f"{rows[0]['episodes']} held-out episodes (seeds {rows[0]['held_out_seeds'][0]}-"
+        f"{rows[0]['held_out_seeds'][1]}), mean ± SD of the return; calibration on seeds "
+        f"{rows[0]['calibration_seeds'][0]}-{rows[0]['calibration_seeds'][1]}"
+    )
+    return "\n".join(lines)
+
+
+def _cell(row: dict, key: str) -> str:
+    s, ann = row[key], row["ann"]["mean"]
+    share = f" ({100 * s['mean'] / ann:.1f} %)" if ann > 0 else ""
+    return f"{s['mean']:.1f} ± {s['sd']:.1f}{share}"

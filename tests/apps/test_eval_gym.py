@@ -1,0 +1,63 @@
+"""``neuroflyer eval --env NAME --actor FILE``: the ANN/SDNN table on a Gymnasium task, and its refusals."""
+
+import json
+
+import pytest
+
+from neuroflyer.apps.cli import main
+from neuroflyer.models.shipped import POLICIES
+
+HOPPER = POLICIES / "gym" / "hopper_ppo.pt"
+SHORT = ["--seeds", "2", "--calibration-episodes", "1", "--steps", "40"]
+
+
+def test_eval_env_prints_the_table_and_writes_its_figures(tmp_path, capsys):
+    out = tmp_path / "eval"
+    assert main(["eval", "--env", "Hopper-v4", "--actor", str(HOPPER), "--out", str(out), *SHORT]) == 0
+    text = capsys.readouterr().out
+    assert "| task | ANN | SDNN (% of ANN) | 8-bit-weight ANN (% of ANN) |" in text
+    assert "| Hopper-v4 |" in text and "seeds 0-1" in text and "calibration on seeds 1000000-1000000" in text
+    row = json.loads((out / "gym_eval.json").read_text())
+    assert row["episodes"] == 2 and row["steps_per_control"] >= 1
+    assert 0 < row["synops_fraction"] < 1 and row["dense_macs"] == 11 * 64 + 64 * 64 + 64 * 3
+    assert row["ann"]["mean"] > row["random"]["mean"]  # the shipped actor hops; a random policy falls
+    assert (out / "sdnn.net").stat().st_size > 0
+    # A second run into the same --out refuses before flying, keeping what is there.
+    before = (out / "gym_eval.json").read_bytes()
+    assert main(["eval", "--env", "Hopper-v4", "--actor", str(HOPPER), "--out", str(out), *SHORT]) == 2
+    assert "exists; give another --out or --overwrite" in capsys.readouterr().err
+    assert (out / "gym_eval.json").read_bytes() == before
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--env", "Hopper-v4"], "--env needs --actor FILE"),
+        (["--env", "NoSuchTask-v0", "--actor", str(HOPPER)], "Gymnasium environment 'NoSuchTask-v0'"),
+        (
+            ["--env", "HalfCheetah-v4", "--actor", str(HOPPER)],
+            "the actor is 11 -> 3, but HalfCheetah-v4 has 17",
+        ),
+        (["--env", "Hopper-v4", "--actor", "missing.pt"], "actor file missing.pt does not exist"),
+        (
+            ["--env", "Hopper-v4", "--actor", str(HOPPER), "--seed-offset", "1000000"],
+            "overlap the calibration seeds",
+        ),
+        (["--env", "Hopper-v4", "--actor", str(HOPPER), "--stress"], "--stress is an Astrobee option"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2_before_anything_flies(tmp_path, capsys, args, message):
+    out = tmp_path / "eval"
+    assert main(["eval", *args, "--out", str(out), *SHORT]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("neuroflyer eval: ") and message in err and "\n" not in err, err
+    assert not out.exists()
+
+
+def test_a_file_that_is_not_an_actor_is_refused(tmp_path, capsys):
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a torch file")
+    assert (
+        main(["eval", "--env", "Hopper-v4", "--actor", str(bad), "--out", str(tmp_path / "o"), *SHORT]) == 2
+    )
+    assert "is not a readable actor file" in capsys.readouterr().err

@@ -1,0 +1,101 @@
+"""``fly(..., env=...)`` on a Gymnasium task for a torch actor, an SdnnPolicy and a callable; and the Lava
+graph GymEnv -> Quantize -> Sdnn -> Dequantize -> GymEnv, whose actions equal ``SdnnPolicy.act``'s bit for bit
+on the netx sub-process model."""
+
+import gymnasium
+import numpy as np
+import pytest
+import torch
+
+import neuroflyer as nf
+from neuroflyer.envs import EnvError
+from neuroflyer.models.actor import ActorController
+from neuroflyer.models.gym_actor import load_gym_actor, make_mlp
+from neuroflyer.models.shipped import POLICIES
+
+HOPPER = POLICIES / "gym" / "hopper_ppo.pt"
+SEEDS = [11, 12]
+
+
+@pytest.fixture(scope="module")
+def hopper(tmp_path_factory):
+    """The shipped Hopper actor, converted with the default recipe on 2 of its own episodes."""
+    actor, _ = load_gym_actor(HOPPER)
+    calibration = nf.fly(actor, env="Hopper-v4", seeds=[1000, 1001], steps=100)
+    obs = np.stack([e.observations[:60] for e in calibration])
+    path = nf.convert(actor, out=tmp_path_factory.mktemp("gym") / "hopper.net", calibration=obs)
+    return actor, nf.SdnnPolicy.load(path)
+
+
+def plain_returns(act, seeds, steps):
+    out = []
+    for seed in seeds:
+        env = gymnasium.make("Hopper-v4")
+        obs, _ = env.reset(seed=seed)
+        total = 0.0
+        for _ in range(steps):
+            obs, reward, terminated, truncated, _ = env.step(act(obs))
+            total += reward
+            if terminated or truncated:
+                break
+        out.append(total)
+    return out
+
+
+def test_a_torch_actor_flies_as_its_controller_does(hopper):
+    actor, _ = hopper
+    # One seed per flight: a float32 batch of two may round differently from a single row.
+    episodes = [nf.fly(actor, env="Hopper-v4", seeds=[s], steps=80)[0] for s in SEEDS]
+
+    def act(obs):
+        return ActorController(actor)(np.asarray(obs, np.float64)[None])[0]
+
+    np.testing.assert_allclose([e.return_ for e in episodes], plain_returns(act, SEEDS, 80), rtol=1e-12)
+    assert all(np.abs(e.actions).max() <= 1.0 for e in episodes)
+
+
+def test_a_callable_and_an_instance_fly_too():
+    torch.manual_seed(0)
+    env = gymnasium.make("Hopper-v4")
+    (episode,) = nf.fly(lambda obs: np.full((len(obs), 3), 0.3), env=env, seeds=[5], steps=40)
+    assert episode.return_ == pytest.approx(plain_returns(lambda obs: np.full(3, 0.3), [5], 40)[0], rel=1e-12)
+
+
+def test_an_sdnn_policy_flies_its_emulator_and_reports_its_counts(hopper):
+    actor, policy = hopper
+    sdnn = nf.fly(policy, env="Hopper-v4", seeds=SEEDS, steps=60)
+    ann = nf.fly(actor, env="Hopper-v4", seeds=SEEDS, steps=60)
+    for s, a in zip(sdnn, ann, strict=True):
+        assert s.counts["sigma_delta_model"] == "chip" and "limit_violations" in s.counts
+        assert s.length > 10 and np.isfinite(s.return_)
+        # The SDNN tracks its ANN: the first actions, from the same reset, agree to the codec's precision.
+        assert np.abs(s.actions[0] - a.actions[0]).max() < 0.2
+
+
+def test_refusals_are_one_line():
+    torch.manual_seed(0)
+    wrong = make_mlp(17, [8], 6)
+    with pytest.raises(EnvError, match="SdnnPolicy's netx file"):
+        nf.fly(wrong, env="Hopper-v4", seeds=[0], backend="lava-cpu")
+    with pytest.raises(EnvError, match="at least one seed"):
+        nf.fly(wrong, env="Hopper-v4", seeds=[])
+    with pytest.raises(EnvError, match="Lava options need"):
+        nf.fly(wrong, env="Hopper-v4", seeds=[0], sdnn_model="netx")
+
+
+def test_a_policy_of_other_sizes_is_refused(hopper):
+    _, policy = hopper
+    with pytest.raises(EnvError, match="17 observations and 6 actions"):
+        nf.fly(policy, env="HalfCheetah-v4", seeds=[0], steps=5)
+
+
+def test_the_lava_graph_equals_sdnn_policy_act_on_the_netx_model(hopper):
+    _, policy = hopper
+    (emulated,) = nf.fly(policy, env="Hopper-v4", seeds=[21], steps=20)
+    (lava,) = nf.fly(policy, env="Hopper-v4", seeds=[21], steps=20, backend="lava-cpu", sdnn_model="netx")
+    assert lava.timing["sdnn_model"] == "netx" and lava.length == emulated.length == 20
+    np.testing.assert_array_equal(lava.actions, emulated.actions)
+    np.testing.assert_array_equal(lava.observations, emulated.observations)
+    assert lava.return_ == emulated.return_
+    assert np.ptp(lava.actions, axis=0).min() > 0  # every action moved: a real comparison, not a constant
+    assert lava.counts["limit_violations"] == emulated.counts["limit_violations"]
