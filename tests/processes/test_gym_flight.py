@@ -99,3 +99,7 @@ def test_the_lava_graph_equals_sdnn_policy_act_on_the_netx_model(hopper):
     assert lava.return_ == emulated.return_
     assert np.ptp(lava.actions, axis=0).min() > 0  # every action moved: a real comparison, not a constant
     assert lava.counts["limit_violations"] == emulated.counts["limit_violations"]
+    # fly's default Lava model, the SDNN in one process, flies the same episode.
+    (one,) = nf.fly(policy, env=gymnasium.make("Hopper-v4"), seeds=[21], steps=20, backend="lava-cpu")
+    assert one.timing["sdnn_model"] == "one-process"
+    np.testing.assert_array_equal(one.actions, emulated.actions)
