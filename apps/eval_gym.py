@@ -127,14 +127,14 @@ def evaluate(env_id: str, actor, held_out: list[int], calibration: list[int], ou
     """Calibrate, convert into ``out / NET``, fly; the table's row (JSON-ready)."""
     import numpy as np
 
-    from neuroflyer.envs.gym_env import fly_gym
+    from neuroflyer.envs.gym_env import fly_gym, stacked_observations
     from neuroflyer.models.actor import ActorController
     from neuroflyer.models.weight_floor import eight_bit_weights
     from neuroflyer.netx.recipe import convert
 
     ann = ActorController(actor)
     cal = fly_gym(ann, env_id, calibration, steps)
-    obs = _padded([e.observations for e in cal])
+    obs = stacked_observations(cal)
     path = convert(actor, out=out / NET, calibration=obs)
     sdnn, counts = _fly_sdnn(path, env_id, held_out, steps)
     ann_eps = fly_gym(ann, env_id, held_out, steps)
@@ -183,15 +183,6 @@ def _fly_sdnn(path, env_id, seeds, steps):
         "report_warnings": list(report.get("warnings", [])),
         "flight_limit_violations": flight_violations,
     }
-
-
-def _padded(episodes):
-    """(episodes, steps, obs_dim) with each shorter episode held at its last observation (a held input
-    changes nothing, so it adds no per-step change and no state beyond the episode's own)."""
-    import numpy as np
-
-    length = max(len(e) for e in episodes)
-    return np.stack([np.concatenate([e, np.repeat(e[-1:], length - len(e), axis=0)]) for e in episodes])
 
 
 def _returns(episodes) -> dict:

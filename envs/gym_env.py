@@ -253,6 +253,19 @@ def _with_counts(episodes: list[GymEpisode], controller) -> list[GymEpisode]:
     return episodes
 
 
+def stacked_observations(episodes: Sequence[GymEpisode]) -> np.ndarray:
+    """(episodes, steps, obs_dim): each episode's observations, the shorter ones held at their last (a held
+    input changes nothing, so it adds no per-step change and no state beyond the episode's own): the
+    calibration ``convert`` takes, whose episode boundaries no per-step change is counted across."""
+    length = max(e.length for e in episodes)
+    return np.stack(
+        [
+            np.concatenate([e.observations, np.repeat(e.observations[-1:], length - e.length, 0)])
+            for e in episodes
+        ]
+    )
+
+
 def new_gym_record(path: str, length: int, obs_dim: int, action_dim: int) -> None:
     """A zeroed record file of ``length`` rows (``flown`` False) for one episode (see ``read_gym_record``)."""
     record = np.lib.format.open_memmap(

@@ -123,3 +123,15 @@ def test_a_record_file_reads_back_its_flown_rows(tmp_path):
     episode = read_gym_record(path, ENV, 9)
     assert episode.length == 2 and episode.return_ == 3.5 and episode.partial
     assert read_gym_record(str(tmp_path / "missing.npy"), ENV, 9) is None
+
+
+def test_stacked_observations_hold_each_shorter_episode_at_its_last():
+    from neuroflyer.envs.gym_env import stacked_observations
+
+    episodes = fly_gym(LinearController(seed=2), ENV, seeds=[3, 4], steps=300)
+    stacked = stacked_observations(episodes)
+    longest = max(e.length for e in episodes)
+    assert stacked.shape == (2, longest, 11)
+    for row, episode in zip(stacked, episodes, strict=True):
+        np.testing.assert_array_equal(row[: episode.length], episode.observations)
+        assert (row[episode.length :] == episode.observations[-1]).all()

@@ -62,14 +62,16 @@ def test_a_callable_and_an_instance_fly_too():
 
 
 def test_an_sdnn_policy_flies_its_emulator_and_reports_its_counts(hopper):
-    actor, policy = hopper
+    _, policy = hopper
     sdnn = nf.fly(policy, env="Hopper-v4", seeds=SEEDS, steps=60)
-    ann = nf.fly(actor, env="Hopper-v4", seeds=SEEDS, steps=60)
-    for s, a in zip(sdnn, ann, strict=True):
-        assert s.counts["sigma_delta_model"] == "chip" and "limit_violations" in s.counts
-        assert s.length > 10 and np.isfinite(s.return_)
-        # The SDNN tracks its ANN: the first actions, from the same reset, agree to the codec's precision.
-        assert np.abs(s.actions[0] - a.actions[0]).max() < 0.2
+    for episode in sdnn:
+        assert episode.counts["sigma_delta_model"] == "chip" and "limit_violations" in episode.counts
+        assert episode.length > 10 and np.isfinite(episode.return_)
+        # What fly recorded is what act gives, robot by robot, on the recorded observations (integer
+        # arithmetic: a batch of two and one robot alone agree exactly).
+        policy.reset()
+        replayed = np.array([policy.act(obs) for obs in episode.observations])
+        np.testing.assert_array_equal(replayed, episode.actions)
 
 
 def test_refusals_are_one_line():
