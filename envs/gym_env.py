@@ -160,7 +160,6 @@ class GymRecorder:
         if not self.seeds:
             raise EnvError("a Gymnasium flight needs at least one seed")
         if not isinstance(env, str) and len(self.seeds) > 1:
-            self.envs = []
             raise EnvError("a gymnasium.Env instance flies one seed at a time; give its id for several")
         self.envs = [make_env(env) for _ in self.seeds] if isinstance(env, str) else [make_env(env)]
         self.name = env_name(self.envs[0])
