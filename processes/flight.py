@@ -5,6 +5,7 @@
     fly(controller, task="undock")                                       # batched MuJoCo, every robot at once
     fly(policy, task="undock", seeds=[100000], backend="lava-cpu")       # the Lava closed loop, one per seed
     fly(backend="pd", seeds=range(100000, 100010))                       # the command line's backends by name
+    fly(policy, env="Hopper-v4", seeds=[0], steps=1000)                  # a Gymnasium task (processes.gym_flight)
 
 The controller is an ``SdnnPolicy`` (the SDNN, through the bit-exact emulator, or in Lava with ``backend``), a
 torch ReLU actor (``nn.Module``, obs -> actions), anything with the controller protocol
@@ -39,6 +40,7 @@ def fly(
     backend: str | None = None,
     steps: int | None = None,
     sdnn_model: str | None = None,
+    env=None,
     **conditions,
 ) -> list[Episode]:
     """One episode per seed; the seed fixes the goal (and any noise) on every machine.
@@ -56,6 +58,9 @@ def fly(
         steps: control steps per episode, 1 to ``MAX_EPISODE_LENGTH`` (default: the full 200, 20 s).
         sdnn_model: a Lava backend's SDNN process model (``netx.run_config.SDNN_MODELS``; None: the backend's
             own); the rest of the run's options are the policy's (``SdnnPolicy.lava_options``).
+        env: a Gymnasium id or ``gymnasium.Env`` to fly instead of Astrobee; then ``task`` is unused,
+            ``conditions`` are the Lava options, and the episodes are ``GymEpisode``s
+            (``neuroflyer.processes.gym_flight.fly_env``).
         conditions: ``EnvConfig`` fields of the flight (``action_delay``, ``mass_scale``, ...).
 
     Raises:
@@ -63,6 +68,10 @@ def fly(
             a controller the backend does not fly; ``ConfigError``: a condition that cannot be flown. What the
             flight itself raises carries the episodes flown (``episodes``), a wrong action shape included.
     """
+    if env is not None:
+        from neuroflyer.processes.gym_flight import fly_env
+
+        return fly_env(controller, env, seeds, backend=backend, steps=steps, **conditions)
     if task not in TASKS:
         raise EnvError(f"task {task!r} is unknown; choose one of {', '.join(TASKS)}")
     if backend is not None and backend not in BACKENDS:
