@@ -59,8 +59,8 @@ def fly(
         sdnn_model: a Lava backend's SDNN process model (``netx.run_config.SDNN_MODELS``; None: the backend's
             own); the rest of the run's options are the policy's (``SdnnPolicy.lava_options``).
         env: a Gymnasium id or ``gymnasium.Env`` to fly instead of Astrobee; then ``task`` is unused,
-            ``conditions`` are the Lava options, and the episodes are ``GymEpisode``s
-            (``neuroflyer.processes.gym_flight.fly_env``).
+            ``conditions`` are refused, and the episodes are ``GymEpisode``s
+            (``neuroflyer.processes.gym_flight.fly_env``, which checks seeds, steps and backends alike).
         conditions: ``EnvConfig`` fields of the flight (``action_delay``, ``mass_scale``, ...).
 
     Raises:
@@ -71,7 +71,9 @@ def fly(
     if env is not None:
         from neuroflyer.processes.gym_flight import fly_env
 
-        return fly_env(controller, env, seeds, backend=backend, steps=steps, **conditions)
+        return fly_env(
+            controller, env, seeds, backend=backend, steps=steps, sdnn_model=sdnn_model, **conditions
+        )
     if task not in TASKS:
         raise EnvError(f"task {task!r} is unknown; choose one of {', '.join(TASKS)}")
     if backend is not None and backend not in BACKENDS:

@@ -34,8 +34,7 @@ class PyGymEnvModel(PyLoihiProcessModel):
         # Built here, in the forked model process: MuJoCo objects never cross a process boundary.
         self.env = gymnasium.make(proc_params["env_id"], **proc_params["env_kwargs"])
         self.current = np.asarray(self.env.reset(seed=proc_params["seed"])[0], dtype=np.float64)
-        self.k = proc_params["steps_per_control"]
-        self.preroll = proc_params["preroll_steps"]
+        self.clock = proc_params["clock"]
         self.length = proc_params["episode_length"]
         self.t, self.ended, self.total = 0, False, 0.0
         path = proc_params["record_path"]
@@ -51,8 +50,7 @@ class PyGymEnvModel(PyLoihiProcessModel):
             self.obs[:] = self.current  # Vars are assigned after __init__
         if self.progress is not None:
             self.progress[0] = self.time_step
-        t = self.time_step - self.preroll
-        if t <= 0 or t % self.k or self.ended or self.t >= self.length:
+        if not self.clock.is_readout(self.time_step) or self.ended or self.t >= self.length:
             return
         before = self.current
         obs, reward, terminated, truncated, _ = self.env.step(clip_action(self.env, action))

@@ -6,17 +6,20 @@ from lava.magma.core.process.ports.ports import InPort, OutPort
 from lava.magma.core.process.process import AbstractProcess
 from lava.magma.core.process.variable import Var
 
+from neuroflyer.netx.host import ControlClock
+
 
 class GymEnv(AbstractProcess):
     """One seeded episode of a Gymnasium task, stepped by the SDNN's actions.
 
     The model builds ``gymnasium.make(env_id, **env_kwargs)`` in its ``__init__`` (in the model's own OS
-    process) and resets it with ``seed``. Timing, with K = ``steps_per_control``, P = ``preroll_steps`` and the
-    Lava time step t = 1, 2, ... (as ``neuroflyer.processes.mujoco_env.process.MujocoEnv``'s)::
+    process) and resets it with ``seed``. Timing, with the control clock's K and P
+    (``neuroflyer.netx.host.ControlClock``) and the Lava time step t = 1, 2, ... (as
+    ``neuroflyer.processes.mujoco_env.process.MujocoEnv``'s)::
 
         obs_out.send(obs)                          # the held observation, every step
         y = act_in.recv()                          # the dequantized network output of this same step
-        if t > P and (t - P) % K == 0 and not ended and control_step < episode_length:
+        if clock.is_readout(t) and not ended and control_step < episode_length:   # t > P and (t - P) % K == 0
             obs, r, terminated, truncated = env.step(clip(y, action_space))    # sent from step t + 1 on
             record_file[control_step] = (obs before the step, y, r, terminated, truncated, flown=True)
             control_step += 1; ret += r; ended = terminated or truncated
@@ -37,10 +40,9 @@ class GymEnv(AbstractProcess):
         The task's observation and action sizes (the ports' shapes).
     episode_length : int
         Control steps at most.
-    steps_per_control : int
-        Lava time steps per control step, K (the netx file's ``steps_per_control``).
-    preroll_steps : int
-        Lava steps before the first control step's K (``neuroflyer.netx.host``'s start-up ramp); 0: none.
+    clock : ControlClock, optional
+        K Lava steps per control step after P pre-roll steps (the netx file's: ``HostCodec.clock``); default
+        ``ControlClock()``, K = 4 without a pre-roll.
     env_kwargs : dict, optional
         Keyword arguments of ``gymnasium.make`` (plain values).
     record_path : str, optional
@@ -58,8 +60,7 @@ class GymEnv(AbstractProcess):
         obs_dim: int,
         action_dim: int,
         episode_length: int,
-        steps_per_control: int = 4,
-        preroll_steps: int = 0,
+        clock: ControlClock | None = None,
         env_kwargs: dict | None = None,
         record_path: str | None = None,
         progress_path: str | None = None,
@@ -71,17 +72,17 @@ class GymEnv(AbstractProcess):
             obs_dim=int(obs_dim),
             action_dim=int(action_dim),
             episode_length=int(episode_length),
-            steps_per_control=int(steps_per_control),
-            preroll_steps=int(preroll_steps),
+            clock=ControlClock() if clock is None else clock,
             env_kwargs=dict(env_kwargs or {}),
             record_path=None if record_path is None else str(record_path),
             progress_path=None if progress_path is None else str(progress_path),
             name=name,
         )
         # Checked after AbstractProcess.__init__: Lava's __del__ needs its attributes even for a refused process.
-        for what, value in (("steps_per_control", steps_per_control), ("episode_length", episode_length)):
-            if int(value) < 1:
-                raise ValueError(f"{what} must be >= 1, got {value}")
+        if not isinstance(self.proc_params["clock"], ControlClock):
+            raise ValueError(f"clock must be a ControlClock, got {clock!r}")
+        if int(episode_length) < 1:
+            raise ValueError(f"episode_length must be >= 1, got {episode_length}")
         self.act_in = InPort(shape=(int(action_dim),))
         self.obs_out = OutPort(shape=(int(obs_dim),))
 
@@ -97,8 +98,8 @@ class GymEnv(AbstractProcess):
         """1 once the episode ended (terminated or truncated) or all ``episode_length`` steps are applied."""
 
     @property
-    def steps_per_control(self) -> int:
-        return self.proc_params["steps_per_control"]
+    def clock(self) -> ControlClock:
+        return self.proc_params["clock"]
 
     @property
     def episode_length(self) -> int:
