@@ -12,7 +12,11 @@ the SDNN's synaptic operations per Lava step as a fraction of the dense network'
 violations: the conversion report's (on the calibration observations) and the flights' (every message beyond
 16 bits and state beyond 24 bits, counted by the emulator). Every input and the seeds are checked before
 anything flies; ``--out DIR`` (``eval``'s, default ``out/eval``) receives the netx file ``sdnn.net`` and the
-figures, ``gym_eval.json`` (``--overwrite`` replaces them).
+figures, ``gym_eval.json`` (``--overwrite`` replaces them). Of ``eval``'s other options it takes ``--seeds``,
+``--seed-offset``, ``--allow-package-data`` and ``--input-path`` (the emulator's input path, read as every
+command reads the Lava options: ``apps.lava_args.lava_options``); any other given is one line, exit 2
+(``apps.gym_args.refuse_unused``: the backends, tasks, flight conditions, K, the Lava run's SDNN model and
+watchdog, the board, workers, ``--stress``, ``--resume``, ...).
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from pathlib import Path
 
 from neuroflyer.apps import bounds
 from neuroflyer.errors import NeuroflyerError
+from neuroflyer.netx.run_config import HOST_INPUT
 
 CALIBRATION_SEED = 1_000_000
 """First calibration seed, away from the held-out episodes' (``eval``'s ``--seed-offset``, default 0)."""
@@ -70,15 +75,30 @@ def run(args: argparse.Namespace) -> int:
 
 RESULTS, NET = "gym_eval.json", "sdnn.net"
 """What ``--out`` receives."""
-_ASTROBEE_ONLY = {"--stress": "stress", "--resume": "resume", "--report-only": "report_only"}
-"""``eval``'s options that a Gymnasium evaluation refuses rather than ignores."""
+USED = (
+    "--env",
+    "--actor",
+    "--calibration-episodes",
+    "--calibration-seed",
+    "--steps",
+    "--seeds",
+    "--seed-offset",
+    "--out",
+    "--overwrite",
+    "--allow-package-data",
+    "--input-path",
+)
+"""``eval``'s options a Gymnasium evaluation takes; any other given is refused rather than ignored."""
 
 
 def checked(args: argparse.Namespace) -> dict:
     """Every input checked, in one line each (exit 2), before anything flies."""
-    refused = [flag for flag, dest in _ASTROBEE_ONLY.items() if getattr(args, dest, None)]
-    if refused:
-        raise GymEvalError(f"{refused[0]} is an Astrobee option; eval --env does not take it")
+    from neuroflyer.apps.evaluate import configure
+    from neuroflyer.apps.gym_args import refuse_unused
+    from neuroflyer.apps.lava_args import lava_options
+
+    refuse_unused(args, configure, USED, "eval --env", GymEvalError)
+    input_path = lava_options(args).input_path
     if args.actor is None:
         raise GymEvalError("--env needs --actor FILE (the actor.pt of `neuroflyer train --env`)")
     first = args.seed_offset
@@ -120,11 +140,21 @@ def checked(args: argparse.Namespace) -> dict:
         "calibration": list(calibration),
         "steps": args.steps,
         "out": out,
+        "input_path": input_path,
     }
 
 
-def evaluate(env_id: str, actor, held_out: list[int], calibration: list[int], out: Path, steps=None) -> dict:
-    """Calibrate, convert into ``out / NET``, fly; the table's row (JSON-ready)."""
+def evaluate(
+    env_id: str,
+    actor,
+    held_out: list[int],
+    calibration: list[int],
+    out: Path,
+    steps=None,
+    input_path: str = HOST_INPUT,
+) -> dict:
+    """Calibrate, convert into ``out / NET``, fly (the SDNN on ``input_path``, ``netx.run_config.INPUT_PATHS``);
+    the table's row (JSON-ready)."""
     import numpy as np
 
     from neuroflyer.envs.gym_env import fly_gym, stacked_observations
@@ -136,7 +166,7 @@ def evaluate(env_id: str, actor, held_out: list[int], calibration: list[int], ou
     cal = fly_gym(ann, env_id, calibration, steps)
     obs = stacked_observations(cal)
     path = convert(actor, out=out / NET, calibration=obs)
-    sdnn, counts = _fly_sdnn(path, env_id, held_out, steps)
+    sdnn, counts = _fly_sdnn(path, env_id, held_out, steps, input_path)
     ann_eps = fly_gym(ann, env_id, held_out, steps)
     floor_eps = fly_gym(ActorController(eight_bit_weights(actor)), env_id, held_out, steps)
     rng = np.random.default_rng(held_out[0])
@@ -156,7 +186,7 @@ def evaluate(env_id: str, actor, held_out: list[int], calibration: list[int], ou
     }
 
 
-def _fly_sdnn(path, env_id, seeds, steps):
+def _fly_sdnn(path, env_id, seeds, steps, input_path):
     """The SDNN's episodes (one emulator per episode, so each episode's counts are its own) and the figures."""
     from neuroflyer.envs.gym_env import fly_gym
     from neuroflyer.netx.emulator_controller import EmulatorController
@@ -165,7 +195,7 @@ def _fly_sdnn(path, env_id, seeds, steps):
     net, meta = load_converted(path)
     episodes, synops, macs, inferences, flight_violations = [], 0.0, 0.0, 0, 0
     for seed in seeds:
-        controller = EmulatorController.of_network(path, net, meta, 1, input_path="host")
+        controller = EmulatorController.of_network(path, net, meta, 1, input_path=input_path)
         episodes += fly_gym(controller, env_id, [seed], steps)
         c = controller.emulator.counts()
         synops += float(c.synops.sum()) * c.inferences
@@ -174,8 +204,11 @@ def _fly_sdnn(path, env_id, seeds, steps):
         flight_violations += int(episodes[-1].counts.get("limit_violations", 0))
     report = meta.report or {}
     warnings = [w for w in report.get("warnings", []) if "beyond" in w]
+    clock = meta.codec.clock
     return episodes, {
-        "steps_per_control": int(meta.codec.steps_per_control),
+        "steps_per_control": clock.steps_per_control,
+        "preroll_steps": clock.preroll_steps,
+        "input_path": input_path,
         "synops_per_lava_step": synops / max(inferences, 1),
         "dense_macs": macs,
         "synops_fraction": synops / max(inferences, 1) / max(macs, 1.0),

@@ -10,11 +10,11 @@ def run(args: argparse.Namespace) -> int:
     from neuroflyer.folder_lock import check_free
 
     check_free(args.out, "run directory (--out)")
-    refused = [flag for flag, given in _ASTROBEE_ONLY.items() if getattr(args, given, None)]
-    if refused:
-        from neuroflyer.train.config import ConfigError
+    from neuroflyer.apps.gym_args import refuse_unused
+    from neuroflyer.apps.train import configure
+    from neuroflyer.train.config import ConfigError
 
-        raise ConfigError(f"{refused[0]} is an Astrobee option; a Gymnasium run (--env) does not take it")
+    refuse_unused(args, configure, USED, "train --env", ConfigError)
     from neuroflyer.envs.gym_env import make_env
     from neuroflyer.train.gym_config import GymTrainConfig
     from neuroflyer.train.gym_runner import train_gym
@@ -32,14 +32,21 @@ def run(args: argparse.Namespace) -> int:
     )
     import shlex
 
-    path = train_gym(cfg, args.out, command=shlex.join(["neuroflyer", *args.argv]))
+    command = shlex.join(["neuroflyer", *args.argv])
+    path = train_gym(cfg, args.out, command=command, allow_package_data=args.allow_package_data)
     print(f"actor: {path}")
     return 0
 
 
-_ASTROBEE_ONLY = {
-    "--resume": "resume",
-    "--no-randomization": "no_randomization",
-    "--no-curriculum": "no_curriculum",
-}
-"""Options of the Astrobee run that a Gymnasium run refuses rather than ignores."""
+USED = (
+    "--env",
+    "--num-envs",
+    "--iterations",
+    "--seed",
+    "--torch-threads",
+    "--steps-per-env",
+    "--out",
+    "--allow-package-data",
+)
+"""``train``'s options a Gymnasium run takes; any other given (``--resume``, ``--no-randomization``,
+``--no-curriculum``, the flight conditions) is refused rather than ignored (``apps.gym_args``)."""

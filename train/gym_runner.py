@@ -81,13 +81,16 @@ def export_actor(checkpoint: str | Path, out: str | Path) -> Path:
     return Path(out)
 
 
-def train_gym(cfg: GymTrainConfig, out_dir: Path, command: str | None = None) -> Path:
+def train_gym(
+    cfg: GymTrainConfig, out_dir: Path, command: str | None = None, allow_package_data: bool = False
+) -> Path:
     """Train, writing ``config.json``, TensorBoard logs, ``model_<it>.pt`` and ``actor.pt`` into ``out_dir``;
-    returns the actor file's path. Everything is checked before any work starts; ``out_dir`` is locked."""
+    returns the actor file's path. Everything is checked before any work starts; ``out_dir`` is locked. A
+    directory in the package's data (``models/policies/``) needs ``allow_package_data``."""
     command = command or shlex.join(["neuroflyer", *sys.argv[1:]])
     check_free(out_dir, "run directory (--out)")
     cfg.validate()
-    run_dir.check(out_dir, 0, resuming=False)
+    run_dir.check(out_dir, 0, resuming=False, allow_package_data=allow_package_data)
     with torch_threads(cfg.torch_threads):
         seed_everything(cfg.seed)
         env = GymVecEnv(cfg.env, cfg.num_envs, seed=cfg.seed)
@@ -95,7 +98,7 @@ def train_gym(cfg: GymTrainConfig, out_dir: Path, command: str | None = None) ->
         try:
             runner = GymRunner(env, cfg, out_dir, command)
             with run_dir.lock(out_dir):
-                run_dir.check(out_dir, 0, resuming=False)
+                run_dir.check(out_dir, 0, resuming=False, allow_package_data=allow_package_data)
                 run_dir.write_config(out_dir, {"command": command, **cfg.to_dict()})
                 runner.learn(cfg.iterations)
                 # The last finished iteration's checkpoint, read back as any checkpoint is (weights only).

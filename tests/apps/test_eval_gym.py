@@ -22,6 +22,13 @@ def test_eval_env_prints_the_table_and_writes_its_figures(tmp_path, capsys):
     assert 0 < row["synops_fraction"] < 1 and row["dense_macs"] == 11 * 64 + 64 * 64 + 64 * 3
     assert row["ann"]["mean"] > row["random"]["mean"]  # the shipped actor hops; a random policy falls
     assert (out / "sdnn.net").stat().st_size > 0
+    assert row["input_path"] == "host" and row["preroll_steps"] >= 0
+    # --input-path reaches the emulator that flies the SDNN (its counts name the path it ran).
+    from neuroflyer.apps.eval_gym import _fly_sdnn
+
+    for path in ("host", "netx"):
+        episodes, counts = _fly_sdnn(out / "sdnn.net", "Hopper-v4", [0], 10, path)
+        assert episodes[0].counts["input_path"] == counts["input_path"] == path
     # A second run into the same --out refuses before flying, keeping what is there.
     before = (out / "gym_eval.json").read_bytes()
     assert main(["eval", "--env", "Hopper-v4", "--actor", str(HOPPER), "--out", str(out), *SHORT]) == 2
@@ -44,6 +51,22 @@ def test_eval_env_prints_the_table_and_writes_its_figures(tmp_path, capsys):
             "overlap the calibration seeds",
         ),
         (["--env", "Hopper-v4", "--actor", str(HOPPER), "--stress"], "--stress is an Astrobee option"),
+        *[
+            (["--env", "Hopper-v4", "--actor", str(HOPPER), *flag], f"{flag[0]} is an Astrobee option")
+            for flag in (
+                ["--sdnn-model", "netx"],
+                ["--stall-timeout", "5"],
+                ["--backends", "torch,lava-cpu"],
+                ["--tasks", "undock"],
+                ["--mass-scale", "1.2"],
+                ["--steps-per-control", "2"],
+                ["--workers", "2"],
+                ["--partition", "kp"],
+                ["--net", "x.net"],
+                ["--no-figures"],
+                ["--resume"],
+            )
+        ],
     ],
 )
 def test_bad_input_is_one_line_and_exit_2_before_anything_flies(tmp_path, capsys, args, message):

@@ -41,6 +41,10 @@ def test_train_env_smoke(tmp_path, capsys):
             ["--env", "Hopper-v4", "--no-curriculum"],
             "neuroflyer train: --no-curriculum is an Astrobee option",
         ),
+        *[
+            (["--env", "Hopper-v4", *flag], f"neuroflyer train: {flag[0]} is an Astrobee option")
+            for flag in (["--mass-scale", "1.2"], ["--action-delay", "1"], ["--resume", "x.pt"])
+        ],
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, args, message):
