@@ -36,7 +36,7 @@ def calibration_observations(actor, args: argparse.Namespace, recipe=None) -> np
             return np.load(args.calibration_obs)
         except (OSError, ValueError) as exc:
             raise NetxError(f"cannot read calibration observations {args.calibration_obs}: {exc}") from exc
-    from neuroflyer.netx.recipe import calibrate
+    from neuroflyer.apps.calibration import calibrate
 
     return calibrate(actor, recipe or recipe_from_args(args))
 

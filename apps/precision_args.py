@@ -1,7 +1,7 @@
 """The conversion recipe's fields as command-line options (``export``, ``finetune``, ``sweep``).
 
-Every option defaults to None, meaning the recipe's value: ``netx.recipe.DEFAULT``, or ``netx.recipe.PLAIN``
-with ``--plain``. A given option replaces that one field.
+Every option defaults to None, meaning the recipe's value: ``netx.recipe.ASTROBEE`` (these are Astrobee's
+commands), or ``netx.recipe.PLAIN`` with ``--plain``. A given option replaces that one field.
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 
 from neuroflyer.apps import bounds
-from neuroflyer.netx.recipe import DEFAULT, PLAIN, ConversionRecipe
+from neuroflyer.netx.recipe import ASTROBEE, PLAIN, ConversionRecipe
 
 NO_LIMIT = "none"
 """What ``--obs-limit none`` parses to: no saturation on the host (the recipe's None)."""
@@ -32,8 +32,8 @@ _limit.bound = bounds.OBS_LIMIT
 
 
 def add_recipe_args(parser: argparse.ArgumentParser) -> None:
-    """One option per recipe field a user tunes; help gives ``DEFAULT``'s value."""
-    d = DEFAULT
+    """One option per recipe field a user tunes; help gives ``ASTROBEE``'s value."""
+    d = ASTROBEE
     parser.add_argument(
         "--threshold", type=bounds.THRESHOLD, help=f"hidden delta threshold (default {d.threshold})"
     )
@@ -156,12 +156,12 @@ FIELDS = (
 
 
 def recipe_from_args(args: argparse.Namespace) -> ConversionRecipe:
-    """``DEFAULT`` (``PLAIN`` with ``--plain``) with each given option's field replaced, checked.
+    """``ASTROBEE`` (``PLAIN`` with ``--plain``) with each given option's field replaced, checked.
 
     A ``--obs-limit`` other than the base's without ``--input-gain`` also clears the base's input gain, which
     belongs to its own limit: that limit then gets its own gain (``netx.recipe.ConversionRecipe.input_gain``).
     """
-    base = PLAIN if getattr(args, "plain", False) else DEFAULT
+    base = PLAIN if getattr(args, "plain", False) else ASTROBEE
     changes = {f: getattr(args, f) for f in FIELDS if getattr(args, f, None) is not None}
     if changes.get("obs_limit") == NO_LIMIT:
         changes["obs_limit"] = None

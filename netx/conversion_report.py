@@ -22,17 +22,24 @@ recorded calibration episode each (200 control steps), so no robot sees the jump
 the next one's start, which no flight has (it showed as start-up messages far beyond 16 bits)."""
 
 
-def open_loop_actions(path: Path, meta: SdnnMetadata, obs: np.ndarray, sigma_delta: str, thresholds=None):
+def open_loop_actions(
+    path: Path,
+    meta: SdnnMetadata,
+    obs: np.ndarray,
+    sigma_delta: str,
+    thresholds=None,
+    chunk: int = EVAL_CHUNK,
+):
     """Actions of the fixed-point network on ``obs`` held ``steps_per_control`` steps each, plus the emulator.
 
-    Contiguous chunks of ``EVAL_CHUNK`` observations run as separate robots (state carries over within a
-    chunk), which keeps the evaluation fast; ``obs`` rows past the last whole chunk are dropped, so callers
-    compare against the returned number of rows.
+    Contiguous chunks of ``chunk`` observations (one recorded episode each) run as separate robots (state
+    carries over within a chunk), which keeps the evaluation fast; ``obs`` rows past the last whole chunk are
+    dropped, so callers compare against the returned number of rows.
     """
     net = load_network(path)
     if thresholds is not None:
         net = net.with_thresholds(*thresholds)
-    n_chunks = max(1, len(obs) // EVAL_CHUNK)
+    n_chunks = max(1, len(obs) // chunk)
     length = len(obs) // n_chunks
     seq = obs[: n_chunks * length].reshape(n_chunks, length, -1)
     emu = Emulator(net, batch=n_chunks, sigma_delta=sigma_delta, meta=meta, track_peaks=True)
@@ -51,18 +58,23 @@ def build_report(
     obs: np.ndarray,
     sigma_delta: str,
     reference_actions: np.ndarray | None = None,
+    episode_length: int | None = None,
 ) -> dict:
-    """Measure the exported file at ``path`` on the calibration observations ``obs``; JSON-ready dict."""
+    """Measure the exported file at ``path`` on the calibration observations ``obs``; JSON-ready dict.
+
+    ``reference_actions`` are the actor's before its head (the head and the clip are the codec's); with
+    ``episode_length``, each of the episodes ``obs`` holds runs as one robot (else ``EVAL_CHUNK`` steps)."""
     if reference_actions is None:
         reference_actions = float_layers(weights, biases, obs)[-1] + biases[-1]
     rescale_error = float(
         np.abs(scaled_float_actions(weights, biases, scales, obs) - reference_actions).max()
     )
-    target = np.clip(reference_actions, -1.0, 1.0)
+    target = meta.codec.finish(reference_actions)  # the head and the clip, as the host applies them
 
-    actions, emu = open_loop_actions(path, meta, obs, sigma_delta)
+    chunk = episode_length or EVAL_CHUNK
+    actions, emu = open_loop_actions(path, meta, obs, sigma_delta, chunk=chunk)
     err = np.abs(actions - target[: len(actions)])
-    actions0, _ = open_loop_actions(path, meta, obs, sigma_delta, thresholds=(0, 0))
+    actions0, _ = open_loop_actions(path, meta, obs, sigma_delta, thresholds=(0, 0), chunk=chunk)
     err0 = np.abs(actions0 - target[: len(actions0)])
     peaks, counts = emu.peaks(), emu.counts()
 

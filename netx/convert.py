@@ -1,31 +1,42 @@
-"""Torch ReLU actor -> slayer sigma-delta blocks -> netx HDF5 file with the project's metadata: the stages of
-``netx.recipe.ConversionRecipe`` run in order.
+"""The conversion pipeline: a torch ReLU MLP actor -> a netx SDNN file, by the stages of a ``ConversionRecipe``
+(``netx.recipe``, whose docstring lists them) run in order here and nowhere else.
 
-The blocks are lava-dl's own (``slayer.block.sigma_delta.Input``, one ``Dense`` per hidden layer, ``Output``),
-exported with their ``export_hdf5`` into ``layer/<i>``, so the file is what lava-dl's tools write and netx
-reads. Hidden biases go through ``MeanOnlyBatchNorm`` (running_mean = -b), the only bias route slayer exports;
-the output bias and the per-action output scale are applied by the host (``netx.host.HostCodec.decode``).
+Each stage has its own home: the actor's layout (``netx.actor_layout``), the fit/check split, saturation, check
+runs and error-budget thresholds (``netx.fit``), the scales (``netx.neuron_scales``, ``netx.rescale``), lava-dl's
+blocks (``netx.blocks``), the trim (``models.trim``) and the report (``netx.conversion_report``). Whatever the
+recipe allows beyond Loihi 2's limits reaches the caller as a ``ConversionWarning`` and in ``meta.report``.
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import h5py
 import numpy as np
-import torch
-from torch import nn
 
 from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.actor_layout import ActorLayout, actions_of, actor_layout
+from neuroflyer.netx.blocks import build_blocks, export_blocks
 from neuroflyer.netx.conversion_report import build_report
+from neuroflyer.netx.dither import default_dither
 from neuroflyer.netx.errors import NetxError
+from neuroflyer.netx.fit import (
+    Calibration,
+    check_run,
+    fit_thresholds,
+    meets,
+    saturate,
+    split_calibration,
+    with_hidden_thresholds,
+)
 from neuroflyer.netx.host import HostCodec
 from neuroflyer.netx.metadata import SdnnMetadata, write_metadata
 from neuroflyer.netx.network import NetxNetwork, load_network
 from neuroflyer.netx.neuron_scales import neuron_scales
-from neuroflyer.netx.recipe import DEFAULT, ConversionRecipe
-from neuroflyer.netx.rescale import Scales, SdnnTarget, apply_scales, choose_scales
+from neuroflyer.netx.recipe import AUTO, DEFAULT, ConversionRecipe, as_recipe
+from neuroflyer.netx.rescale import ScaleLimits, Scales, SdnnTarget, apply_scales, choose_scales
 from neuroflyer.netx.sigma_delta import CORRECTED
 
 TRIM_CONTROL_STEPS = 50
@@ -35,95 +46,42 @@ keep sending, and the stock model's truncation of each message moves the output 
 there the trim holds at this point of the hold, and fine-tuning learns the output bias over whole episodes."""
 
 
-def actor_parameters(actor: nn.Module) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """Weights and biases of a ReLU MLP's Linear layers as float64 arrays (Linear, ReLU, ..., Linear)."""
-    mods = list(actor.children()) if isinstance(actor, nn.Sequential) else []
-    kinds = [type(m).__name__ for m in mods] or [type(actor).__name__]
-    layout_ok = len(mods) >= 3 and len(mods) % 2 == 1
-    layout_ok = layout_ok and all(isinstance(m, nn.Linear) for m in mods[::2])
-    if not layout_ok or not all(isinstance(m, nn.ReLU) for m in mods[1::2]):
-        raise NetxError(f"the SDNN conversion needs a ReLU MLP, Linear-ReLU-...-Linear; got {kinds}")
-    linears = mods[::2]
-    for a, b in zip(linears[:-1], linears[1:], strict=True):
-        if a.out_features != b.in_features or a.bias is None or b.bias is None:
-            raise NetxError(f"actor layers {a} -> {b} do not chain (or lack a bias)")
-    weights = [m.weight.detach().double().numpy() for m in linears]
-    biases = [m.bias.detach().double().numpy() for m in linears]
-    return weights, biases
+class ConversionWarning(UserWarning):
+    """A conversion that the recipe allowed although it reaches beyond a limit or misses its error budget."""
 
 
-def threshold_mant(threshold: float, what: str = "threshold") -> int:
-    """vThMant slayer exports for a float threshold (floor to 1/64, as ``Neuron.v_th_mant``).
+def convert(
+    actor,
+    out: str | Path,
+    recipe: ConversionRecipe | str = DEFAULT,
+    calibration: np.ndarray | None = None,
+    *,
+    source_sha256: str = "",
+    source_path: str = "",
+) -> Path:
+    """Convert a torch ReLU MLP ``actor`` into the netx file ``out`` by ``recipe``; returns ``out``.
+
+    Args:
+        actor: ``nn.Sequential`` of exactly ``nn.Linear`` and ``nn.ReLU`` (any depth and widths), float32,
+            optionally ending in ``nn.Tanh`` (the host applies it after decoding).
+        out: the file to write.
+        recipe: the conversion (``DEFAULT``: fitted to the actor), or a preset's name (``netx.recipe.PRESETS``).
+        calibration: (n, obs_dim) observations the actor sees (one sequence), or (episodes, steps, obs_dim)
+            equally long episodes, whose boundaries no per-step change is counted across; the recipe's
+            ``check_fraction`` of them is held out to check the limits and the error budget.
+        source_sha256, source_path: provenance recorded in the file.
 
     Raises:
-        NetxError: not a number, negative, or too large for the 24-bit state (vThMant << 12 < 2**23).
+        NetxError: not such an actor, a bad recipe or calibration, weights that saturate without rescaling,
+            a layer the thresholds silence, or a limit the check episodes violate (unless the recipe allows it).
     """
-    if not np.isfinite(threshold) or threshold < 0:
-        raise NetxError(f"{what} must be a finite number >= 0, got {threshold}")
-    mant = int(threshold * fp.WEIGHT_SCALE)
-    if mant > fp.VTH_MANT_MAX:
+    recipe = as_recipe(recipe)
+    if calibration is None:
         raise NetxError(
-            f"{what} {threshold:g} needs vThMant {mant}, beyond the {fp.VTH_MANT_MAX} a 24-bit state holds "
-            f"(thresholds must be below {(fp.VTH_MANT_MAX + 1) / fp.WEIGHT_SCALE:g})"
+            "convert needs calibration: observations the actor sees, (n, obs_dim) or (episodes, steps, obs_dim) "
+            "(for an Astrobee actor, `neuroflyer export` flies them)"
         )
-    return mant
-
-
-def build_blocks(
-    weights: list[np.ndarray],
-    biases: list[np.ndarray],
-    threshold: float | tuple[float, ...],
-    input_threshold: float,
-) -> nn.ModuleList:
-    """slayer blocks Input -> Dense per hidden layer -> Output holding the (already rescaled) float parameters.
-
-    ``threshold`` is one for every hidden layer or one per hidden layer.
-    """
-    from neuroflyer.compat import lava_dl
-
-    slayer = lava_dl.import_slayer()
-    relu = torch.nn.functional.relu
-    per_layer = np.broadcast_to(np.asarray(threshold, dtype=np.float64), (len(weights) - 1,))
-    base = {"threshold": float(per_layer[0]), "activation": relu}
-    blocks = nn.ModuleList(
-        [slayer.block.sigma_delta.Input({"threshold": input_threshold, "activation": relu})]
-    )
-    for w, b, th in zip(weights[:-1], biases, per_layer, strict=False):
-        hidden = {"threshold": float(th), "activation": relu, "norm": slayer.neuron.norm.MeanOnlyBatchNorm}
-        blk = slayer.block.sigma_delta.Dense(hidden, w.shape[1], w.shape[0])
-        blk.synapse.weight.data[:] = torch.as_tensor(w, dtype=torch.float32).reshape(blk.synapse.weight.shape)
-        blk.neuron.norm.running_mean = -torch.as_tensor(b, dtype=torch.float32)
-        blk.neuron.norm.update = False
-        blocks.append(blk)
-    out = slayer.block.sigma_delta.Output(base, weights[-1].shape[1], weights[-1].shape[0])
-    out.synapse.weight.data[:] = torch.as_tensor(weights[-1], dtype=torch.float32).reshape(
-        out.synapse.weight.shape
-    )
-    blocks.append(out)
-    blocks.eval()
-    # slayer only learns its blocks' shapes from a forward pass, and export_hdf5 writes those shapes.
-    with torch.no_grad():
-        x = torch.zeros(1, weights[0].shape[1], 2)
-        for blk in blocks:
-            x = blk(x)
-    return blocks
-
-
-def export_blocks(blocks: nn.ModuleList, path: str | Path, meta: SdnnMetadata) -> None:
-    """Write the blocks as ``layer/<i>`` (lava-dl's layout) and the metadata as ``neuroflyer/``.
-
-    Built in memory and written in one go: a disk that refuses the write then raises an ``OSError`` here,
-    where HDF5 writing to the disk itself crashes the process.
-    """
-    import io
-
-    buffer = io.BytesIO()
-    with h5py.File(buffer, "w") as h5:
-        layer = h5.create_group("layer")
-        for i, blk in enumerate(blocks):
-            blk.export_hdf5(layer.create_group(str(i)))
-        write_metadata(h5, meta)
-    Path(path).write_bytes(buffer.getvalue())
+    return convert_actor(actor, calibration, out, recipe, source_sha256, source_path).path
 
 
 @dataclass
@@ -139,29 +97,91 @@ class Converted:
 
 
 def convert_actor(
-    actor: nn.Module,
+    actor,
     calibration: np.ndarray,
     out_path: str | Path,
-    recipe: ConversionRecipe = DEFAULT,
+    recipe: ConversionRecipe | str = DEFAULT,
     source_sha256: str = "",
     source_path: str = "",
 ) -> Converted:
-    """Convert ``actor`` by ``recipe`` into the netx file ``out_path``, calibrated on ``calibration``: (n, n_in)
-    observations (one sequence) or (episodes, steps, n_in) (``netx.recipe.convert``).
-
-    Raises:
-        NetxError: not a ReLU MLP, bad recipe or calibration, weights that would saturate without rescaling,
-            or a layer the thresholds silence.
-    """
-    recipe.check()
-    weights, biases = actor_parameters(actor)
-    obs, episode_length = _calibrate(calibration, weights[0].shape[1])
-    hidden_th = recipe.hidden_thresholds(len(weights) - 1)
-    vths = [threshold_mant(t) for t in hidden_th]
+    """Convert ``actor`` by ``recipe`` into the netx file ``out_path``, calibrated on ``calibration``
+    (``convert``'s arguments); returns the file, its metadata and its scales."""
+    recipe = as_recipe(recipe)
+    layout = actor_layout(actor)
+    cal = split_calibration(calibration, layout.obs_dim, recipe.check_fraction)
+    out_path = Path(out_path)
+    n_hidden = len(layout.weights) - 1
+    vths = [fp.threshold_mant(t) for t in recipe.hidden_thresholds(n_hidden)]
     input_threshold = recipe.threshold if recipe.input_threshold is None else recipe.input_threshold
-    vth_in = threshold_mant(input_threshold)
-    input_gain, calib, host_limit = _saturate(recipe, obs)
-    scales = _scale(recipe, weights, biases, calib, input_gain, episode_length, vths[0], vth_in)
+    vth_in = fp.threshold_mant(input_threshold)
+    fit_pre = actions_of(layout.body, cal.fit)  # the torch module itself is the reference, not our copy
+    judged = cal.judged
+    checking = cal.check is not None or recipe.fits_thresholds
+    judged_pre = actions_of(layout.body, judged.reshape(-1, layout.obs_dim)).reshape(*judged.shape[:2], -1)
+
+    def check(net: NetxNetwork, meta: SdnnMetadata) -> dict:
+        return check_run(net, meta, judged, meta.codec.finish(judged_pre), recipe.sigma_delta)
+
+    shrink, refits = 1.0, recipe.refits if cal.check is not None and recipe.input_gain == AUTO else 0
+    for attempt in range(refits + 1):
+        scales, meta, sw, sb = export(
+            layout, cal, recipe, vths, vth_in, fit_pre, out_path, shrink, source_sha256, source_path
+        )
+        if attempt == refits or check(load_network(out_path), meta)["violations_total"] == 0:
+            break
+        shrink *= recipe.refit_shrink
+    tried = []
+    if recipe.fits_thresholds:
+        net = load_network(out_path)
+        mants, tried = fit_thresholds(
+            lambda m: check(with_hidden_thresholds(net, m), meta), n_hidden, recipe.action_error
+        )
+        if list(mants) != vths:
+            vths = list(mants)
+            scales, meta, sw, sb = export(
+                layout, cal, recipe, vths, vth_in, fit_pre, out_path, shrink, source_sha256, source_path
+            )
+    if recipe.output_trim:
+        at_zero = actions_of(layout.body, np.zeros((1, layout.obs_dim)))[0]
+        meta.codec = trim(load_network(out_path), meta, at_zero, recipe.sigma_delta)
+    meta.report = build_report(
+        out_path,
+        meta,
+        layout.weights,
+        layout.biases,
+        scales,
+        sw,
+        sb,
+        cal.fit,
+        recipe.sigma_delta,
+        fit_pre,
+        cal.fit_length,
+    )
+    silent = silent_layers(meta.report)
+    if silent:
+        out_path.unlink(missing_ok=True)
+        raise NetxError(
+            f"threshold {meta.threshold:g} (input {meta.input_threshold:g}) silences {', '.join(silent)}: "
+            f"no message on the {len(cal.fit)} calibration observations, so the network would never react to "
+            "them; lower the threshold"
+        )
+    if checking:
+        judge(meta, check(load_network(out_path), meta), recipe, tried, cal, shrink, out_path)
+    for text in meta.report["warnings"]:
+        warnings.warn(f"{out_path}: {text}", ConversionWarning, stacklevel=3)
+    with h5py.File(out_path, "r+") as h5:
+        write_metadata(h5, meta)
+    return Converted(path=out_path, meta=meta, scales=scales)
+
+
+def export(
+    layout: ActorLayout, cal: Calibration, recipe, vths, vth_in, fit_pre, out_path: Path, shrink, sha, src
+):
+    """The saturate, scale and export stages: the file at ``out_path``; its scales, metadata (no report yet)
+    and scaled weights and biases."""
+    weights, biases = layout.weights, layout.biases
+    input_gain, calib, host_limit = saturate(recipe, cal, shrink)
+    scales = scale(recipe, weights, biases, calib, input_gain, cal.fit_length, vths[0], vth_in, shrink)
     sw, sb = apply_scales(weights, biases, scales)
     if not recipe.rescale:
         for i, arr in enumerate([*sw, *sb]):
@@ -171,75 +191,40 @@ def convert_actor(
                     f"{what} reach {np.abs(arr).max():.3f}, beyond the 8-bit range +-{fp.WEIGHT_LIMIT:.3f}; "
                     "they would saturate. Convert with rescaling enabled."
                 )
-    n_in = weights[0].shape[1]
+    codec = host_codec(recipe, layout, scales, host_limit, vths)
+    if not codec.clip_actions:  # the actor's own range, as the report and the user read it
+        finished = codec.finish(fit_pre)
+        codec = codec.replace(action_low=finished.min(axis=0), action_high=finished.max(axis=0))
     meta = SdnnMetadata(
-        obs_dim=n_in,
-        action_dim=weights[-1].shape[0],
+        obs_dim=layout.obs_dim,
+        action_dim=layout.action_dim,
         layer_scales=tuple(float(np.median(s)) for s in scales.hidden),
         threshold=vths[0] / fp.WEIGHT_SCALE,
         input_threshold=vth_in / fp.WEIGHT_SCALE,
-        codec=recipe.host_codec(n_in, scales.input_gain, scales.output, biases[-1].copy(), host_limit, vths),
+        codec=codec,
         hidden_thresholds=tuple(v / fp.WEIGHT_SCALE for v in vths),
         sigma_delta_model=recipe.sigma_delta,
         # Scales searched and trimmed on a SigmaDelta model no chip is known to run (netx.sigma_delta).
         chip_unverified="corrected_sigma_delta" if recipe.sigma_delta == CORRECTED else "",
-        source_sha256=source_sha256,
-        source_path=str(source_path),
+        source_sha256=sha,
+        source_path=str(src),
     )
     meta.codec.check(meta.obs_dim, meta.action_dim)
     blocks = build_blocks(sw, sb, tuple(v / fp.WEIGHT_SCALE for v in vths), vth_in / fp.WEIGHT_SCALE)
-    out_path = Path(out_path)
     export_blocks(blocks, out_path, meta)
-    with torch.no_grad():  # the torch module itself is the reference, not our float64 copy of it
-        reference = actor(torch.as_tensor(obs, dtype=torch.float32)).double().numpy()
-        if recipe.output_trim:
-            at_zero = actor(torch.zeros(1, n_in)).double().numpy()[0]
-            meta.codec = _trim(load_network(out_path), meta, at_zero, recipe.sigma_delta)
-    meta.report = build_report(
-        out_path, meta, weights, biases, scales, sw, sb, obs, recipe.sigma_delta, reference
+    return scales, meta, sw, sb
+
+
+def scale(
+    recipe, weights, biases, calib, input_gain, episode_length, vth_mant, input_vth_mant, shrink=1.0
+) -> Scales:
+    """The scale stage: the rescaling factors within the recipe's limits (times ``shrink``) on ``calib``."""
+    limits = ScaleLimits(
+        state_target=recipe.state_target * shrink,
+        message_target=recipe.message_target * shrink,
+        max_input_gain=recipe.max_input_gain,
+        startup_messages=not recipe.ramp_steps,  # the ramp spreads the first step: it no longer bounds them
     )
-    silent = silent_layers(meta.report)
-    if silent:
-        out_path.unlink(missing_ok=True)
-        raise NetxError(
-            f"threshold {meta.threshold:g} (input {meta.input_threshold:g}) silences {', '.join(silent)}: "
-            f"no message on the {len(obs)} calibration observations, so the network would never react to them; "
-            "lower the threshold"
-        )
-    with h5py.File(out_path, "r+") as h5:
-        write_metadata(h5, meta)
-    return Converted(path=out_path, meta=meta, scales=scales)
-
-
-def _calibrate(calibration: np.ndarray, n_in: int) -> tuple[np.ndarray, int | None]:
-    """The calibration observations as one (n, n_in) array, and the episodes' length (None: one sequence)."""
-    obs = np.asarray(calibration, dtype=np.float64)
-    episode_length = obs.shape[1] if obs.ndim == 3 else None
-    if obs.ndim == 3:
-        obs = obs.reshape(-1, obs.shape[-1])
-    if obs.ndim != 2 or obs.shape[1] != n_in or len(obs) < 2 or not np.isfinite(obs).all():
-        raise NetxError(
-            f"calibration observations must be a finite (n >= 2, {n_in}) or (episodes, steps, {n_in}) array; "
-            f"got {np.shape(calibration)}"
-        )
-    return obs, episode_length
-
-
-def _saturate(recipe: ConversionRecipe, obs: np.ndarray) -> tuple[float | None, np.ndarray, float]:
-    """The input gain (None: the scale stage calibrates it), the observations as the host will feed them, and
-    the host's saturation point (0: none)."""
-    input_gain, calib, host_limit = recipe.input_gain, obs, 0.0
-    if recipe.obs_limit is not None:
-        if input_gain is None:  # the largest gain whose own saturation point is the limit
-            input_gain = fp.INPUT_INT_LIMIT / (fp.WEIGHT_SCALE * recipe.obs_limit)
-        host_limit = min(recipe.obs_limit, fp.saturation_point(input_gain))
-        calib = np.clip(obs, -host_limit, host_limit)  # what the quantizer feeds
-    return input_gain, calib, host_limit
-
-
-def _scale(recipe, weights, biases, calib, input_gain, episode_length, vth_mant, input_vth_mant) -> Scales:
-    """The rescaling factors within the recipe's limits on ``calib``."""
-    limits = recipe.limits()
     if recipe.rescale and recipe.neuron_scales:
         if input_gain is None:
             input_gain = min(limits.max_input_gain, limits.state_target / np.abs(calib).max())
@@ -258,12 +243,39 @@ def _scale(recipe, weights, biases, calib, input_gain, episode_length, vth_mant,
     if recipe.rescale:
         target = SdnnTarget(vth_mant, input_vth_mant, recipe.steps_per_control, recipe.sigma_delta)
         return choose_scales(weights, biases, calib, limits, input_gain, recipe.search_scales, target)
-    gain = 1.0 if recipe.input_gain is None else float(recipe.input_gain)
+    gain = 1.0 if recipe.input_gain in (None, AUTO) else float(recipe.input_gain)
     return Scales(gain, (1.0,) * (len(weights) - 1), np.ones(weights[-1].shape[0]))
 
 
-def _trim(net: NetxNetwork, meta: SdnnMetadata, ann_at_zero: np.ndarray, sigma_delta: str) -> HostCodec:
-    """The trim stage: the codec with the output bias that makes the SDNN's unclipped action at obs = 0 equal
+def host_codec(recipe, layout: ActorLayout, scales: Scales, host_limit: float, vths) -> HostCodec:
+    """The export stage's host codec: the scale stage's gain and output scale, the actor's output bias and
+    head, the saturate stage's limit (0: none), the recipe's dither (for hidden vThMants ``vths``) and clip."""
+    signs = np.zeros(0) if recipe.dither_signs is None else np.asarray(recipe.dither_signs, dtype=np.float64)
+    dither = float(default_dither(vths) if recipe.dither is None else recipe.dither) if signs.size else 0.0
+    if signs.size and signs.size != layout.obs_dim:
+        raise NetxError(
+            f"the recipe's {signs.size} dither signs do not fit the actor's {layout.obs_dim} inputs"
+        )
+    clip = recipe.action_clip
+    return HostCodec(
+        input_gain=scales.input_gain,
+        output_scale=scales.output,
+        output_bias=layout.biases[-1].copy(),
+        obs_limit=min(host_limit or np.inf, fp.saturation_point(scales.input_gain)),
+        dither=dither,
+        dither_signs=signs,
+        ramp_steps=int(recipe.ramp_steps),
+        preroll=bool(recipe.preroll and recipe.ramp_steps),
+        steps_per_control=int(recipe.steps_per_control),
+        head=layout.head,
+        clip_actions=clip is not None,
+        action_low=np.full(1, -1.0 if clip is None else float(clip[0])),
+        action_high=np.full(1, 1.0 if clip is None else float(clip[1])),
+    )
+
+
+def trim(net: NetxNetwork, meta: SdnnMetadata, ann_at_zero: np.ndarray, sigma_delta: str) -> HostCodec:
+    """The trim stage: the codec with the output bias that makes the SDNN's pre-head action at obs = 0 equal
     ``ann_at_zero`` (``models.trim.bias_for``), its output read at the last Lava step of a control step after
     ``TRIM_CONTROL_STEPS``, averaged over the two signs of the dither (equal without one)."""
     from neuroflyer.models.trim import bias_for
@@ -275,6 +287,41 @@ def _trim(net: NetxNetwork, meta: SdnnMetadata, ann_at_zero: np.ndarray, sigma_d
         emu.act(zero)
     y = [fp.output_to_float(emu.control_output(zero))[0] for _ in range(2)]
     return meta.codec.replace(output_bias=bias_for(ann_at_zero, np.mean(y, axis=0), meta.codec.output_scale))
+
+
+def judge(meta: SdnnMetadata, run: dict, recipe: ConversionRecipe, tried, cal: Calibration, shrink, out_path):
+    """The report stage on the check episodes: ``run`` into ``meta.report["check"]``, its warnings added; a
+    violated limit refused (the file removed) unless ``recipe.allow_violations``."""
+    run = dict(run, on="check episodes" if cal.check is not None else "fit episodes", target_shrink=shrink)
+    run["thresholds_tried"] = [
+        {
+            "vth_mant": t["vth_mant"],
+            "p99": t["action_error"]["p99"],
+            "violations": t["violations_total"],
+            "synops_per_action": t["synops_per_action"],
+        }
+        for t in tried
+    ]
+    meta.report["check"] = run
+    where = run["on"]
+    bad = {k: v for k, v in run["violations"].items() if v["messages"] or v["states"]}
+    if bad:
+        text = ", ".join(f"{k} {v['messages']} messages / {v['states']} states" for k, v in bad.items())
+        line = f"on the {where}, values beyond 16-bit messages or 24-bit states: {text}"
+        if not recipe.allow_violations:
+            out_path.unlink(missing_ok=True)
+            raise NetxError(f"{line}; refused (the recipe's allow_violations converts it anyway)")
+        meta.report["warnings"].append(line)
+    if run["saturated_fraction"]:
+        meta.report["warnings"].append(
+            f"on the {where}, {run['saturated_fraction']:.2%} of observation entries saturated at "
+            f"|obs| > {meta.codec.obs_limit:.3g}"
+        )
+    if recipe.fits_thresholds and not meets(run, recipe.action_error):
+        meta.report["warnings"].append(
+            f"on the {where}, the open-loop action error's p99 {run['action_error']['p99']:.4f} misses the "
+            f"budget {recipe.action_error:g} even at the thresholds chosen {run['vth_mant']}"
+        )
 
 
 def silent_layers(report: dict) -> list[str]:

@@ -153,3 +153,23 @@ def chip_dequantizer():
     from neuroflyer.compat import lava_dl
 
     return lava_dl.import_netx().modules.Dequantize(exp=OUTPUT_EXP, num_raw_bits=STATE_BITS)
+
+
+def threshold_mant(threshold: float, what: str = "threshold") -> int:
+    """vThMant slayer exports for a float threshold (floor to 1/64, as ``Neuron.v_th_mant``).
+
+    Raises:
+        NetxError: not a number, negative, or too large for the 24-bit state (vThMant << 12 < 2**23).
+    """
+    from neuroflyer.netx.errors import NetxError
+
+    ok = isinstance(threshold, int | float | np.integer | np.floating) and not isinstance(threshold, bool)
+    if not ok or not np.isfinite(threshold) or threshold < 0:
+        raise NetxError(f"{what} must be a finite number >= 0, got {threshold!r}")
+    mant = int(threshold * WEIGHT_SCALE)
+    if mant > VTH_MANT_MAX:
+        raise NetxError(
+            f"{what} {threshold:g} needs vThMant {mant}, beyond the {VTH_MANT_MAX} a 24-bit state holds "
+            f"(thresholds must be below {(VTH_MANT_MAX + 1) / WEIGHT_SCALE:g})"
+        )
+    return mant

@@ -12,7 +12,8 @@ R = ``ramp_steps``, P = ``preroll_steps``: R when pre-rolled, else 0)::
 
 and after each control step's last Lava step (P + K (c + 1)), from the final Sigma's output y_int = y * 2**18::
 
-    a = clip(y / output_scale + output_bias, -1, 1)
+    a = head(y / output_scale + output_bias)    # head: identity, or tanh for an actor ending in nn.Tanh
+    a = clip(a, action_low, action_high)        # only where clip_actions (Astrobee's [-1, 1])
 
 Saturated entries are counted at both clips (``encode`` returns the count). On Loihi 2 the host also runs the
 Input block's Delta encoding (``delta_encode``), with messages saturated at ``message_bits``.
@@ -35,13 +36,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from neuroflyer.netx import fixed_point as fp
-from neuroflyer.netx.attrs import as_bool, as_float, as_floats, as_int, shown
+from neuroflyer.netx.attrs import as_bool, as_float, as_floats, as_int, as_str, shown
 from neuroflyer.netx.errors import NetxError
 
 SCHEMA_VERSION = 1
 """Version of the ``host`` subgroup's layout; a file with another is refused."""
 
-_ARRAYS = ("output_scale", "output_bias", "dither_signs")
+_ARRAYS = ("output_scale", "output_bias", "dither_signs", "action_low", "action_high")
+
+HEADS = ("", "tanh")
+"""The squashing heads ``decode`` may apply after the output scale and bias ("": none)."""
 
 MAX_STEPS_PER_CONTROL = 64
 """The largest K a file may ask for: a 200-step episode is then 12 800 Lava steps, minutes on ``lava-cpu``."""
@@ -53,13 +57,14 @@ MAX_OBS_LIMIT = 1e6
 """The largest host saturation point, in observation units (beyond it, it never acts)."""
 
 
-def max_ramp_steps(steps_per_control: int, episode_length: int | None = None) -> int:
-    """The longest start-up ramp, in Lava steps: one episode's, K * ``episode_length`` (default: the
-    environment's)."""
-    if episode_length is None:
-        from neuroflyer.envs.config import EnvConfig
+MAX_RAMP_CONTROL_STEPS = 200
+"""The longest start-up ramp, in control steps (an Astrobee episode's length)."""
 
-        episode_length = EnvConfig().episode_length
+
+def max_ramp_steps(steps_per_control: int, episode_length: int | None = None) -> int:
+    """The longest start-up ramp, in Lava steps: K * ``episode_length`` (default ``MAX_RAMP_CONTROL_STEPS``)."""
+    if episode_length is None:
+        episode_length = MAX_RAMP_CONTROL_STEPS
     return int(steps_per_control) * int(episode_length)
 
 
@@ -88,6 +93,14 @@ class HostCodec:
     """K, Lava steps per control step; the observation is held for all of them, the last one's output read."""
     message_bits: int = fp.MESSAGE_BITS
     """Width of the graded spikes the host's Delta encoder sends (Loihi 2's 16 bit)."""
+    head: str = ""
+    """The squashing head applied after the output bias (``HEADS``: "" none, "tanh")."""
+    clip_actions: bool = True
+    """Clip actions to [``action_low``, ``action_high``] after the head (where the action space asks it)."""
+    action_low: np.ndarray = field(default_factory=lambda: np.full(1, -1.0))
+    """Per action (or one for all), the clip's low end; without the clip, the actor's range on its calibration."""
+    action_high: np.ndarray = field(default_factory=lambda: np.full(1, 1.0))
+    """Per action (or one for all), the clip's high end."""
 
     def __post_init__(self) -> None:
         for name in _ARRAYS:
@@ -168,11 +181,17 @@ class HostCodec:
         return fp.delta_encode(q, act, residue, vth, message_bits=int(self.message_bits))
 
     def action(self, y: np.ndarray) -> np.ndarray:
-        """Float outputs y (..., n_out) -> actions clip(y / output_scale + output_bias, -1, 1)."""
-        return np.clip(y / self.output_scale + self.output_bias, -1.0, 1.0)
+        """Float outputs y (..., n_out) -> actions finish(y / output_scale + output_bias)."""
+        return self.finish(y / self.output_scale + self.output_bias)
+
+    def finish(self, a: np.ndarray) -> np.ndarray:
+        """The head, then the clip (where asked), of pre-head actions ``a`` (..., n_out)."""
+        if self.head == "tanh":
+            a = np.tanh(a)
+        return np.clip(a, self.action_low, self.action_high) if self.clip_actions else a
 
     def decode(self, y_int: np.ndarray) -> np.ndarray:
-        """The final Sigma's output integers (y * 2**18) -> actions in [-1, 1]."""
+        """The final Sigma's output integers (y * 2**18) -> actions (``action``)."""
         return self.action(fp.output_to_float(y_int))
 
     def replace(self, **changes) -> HostCodec:
@@ -195,6 +214,12 @@ class HostCodec:
         as_floats(self.output_scale, where, "output_scale", low=np.finfo(float).tiny, sizes=(action_dim,))
         as_floats(self.output_bias, where, "output_bias", sizes=(action_dim,))
         as_floats(self.dither_signs, where, "dither_signs", -1.0, 1.0, sizes=(0, obs_dim))
+        low = as_floats(self.action_low, where, "action_low", sizes=(1, action_dim))
+        high = as_floats(self.action_high, where, "action_high", sizes=(1, action_dim))
+        if self.clip_actions and not (low < high).all():
+            raise NetxError(f"{where}: action_low must lie below action_high, got {low} and {high}")
+        if self.head not in HEADS:
+            raise NetxError(f"{where}: head must be one of {HEADS}, got {shown(self.head)}")
 
     def to_attrs(self) -> dict:
         """The fields as HDF5 attributes, with ``schema_version``."""
@@ -233,8 +258,10 @@ class HostCodec:
         for k, v in attrs.items():
             if k in _ARRAYS:
                 values[k] = as_floats(v, where, k)
-            elif k == "preroll":
+            elif k in ("preroll", "clip_actions"):
                 values[k] = as_bool(v, where, k)
+            elif k == "head":
+                values[k] = as_str(v, where, k)
             elif k in _BOUNDS:
                 kind, low, high = _BOUNDS[k]
                 if kind is int:
@@ -252,6 +279,7 @@ _BOUNDS = {
     "obs_limit": (float, 0.0, MAX_OBS_LIMIT),
     "dither": (float, 0.0, MAX_DITHER),
     "preroll": (bool, None, None),
+    "clip_actions": (bool, None, None),
     "steps_per_control": (int, 1, MAX_STEPS_PER_CONTROL),
     "message_bits": (int, 1, fp.STATE_BITS),
 }

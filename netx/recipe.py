@@ -1,52 +1,69 @@
-"""The one conversion recipe: a ReLU MLP actor -> a netx SDNN file, in six ordered stages.
+"""The one conversion recipe, as plain data: every choice the conversion (``netx.convert``) makes, by stage.
 
 ::
 
-    calibrate   observations the actor sees (given, or recorded flying Astrobee); episodes bound the changes
-    saturate    the host's |obs| limit and the input gain c (fixed, the limit's own, or calibrated)
+    calibrate   the observations the actor sees, split into fit and check episodes (``check_fraction``)
+    saturate    the host's |obs| limit and the input gain c (fitted, fixed, the limit's own, or calibrated)
     scale       ReLU-homogeneous rescaling: one scale per hidden neuron (or per layer), within 8-bit weights,
-                24-bit states and 16-bit messages on the calibration observations
-    export      thresholds, the host codec (ramp, pre-roll, K, dither) and lava-dl's blocks into ``layer/``
+                24-bit states and 16-bit messages on the fit observations, shrunk until the check ones fit too
+    threshold   the hidden thresholds: given, or the sparsest that keep the check episodes' open-loop action
+                error within ``action_error`` (``threshold = AUTO``)
+    export      the host codec (ramp, pre-roll, K, dither, head, clip) and lava-dl's blocks into ``layer/``
     trim        the host's output bias, so the SDNN's steady action at obs = 0 is the ANN's (``models.trim``)
-    report      the open-loop report on the calibration observations; a layer that never sends is refused
+    report      the open-loop report on the fit observations and on the check episodes; a layer that never
+                sends is refused, and so is a limit violated on the check episodes unless ``allow_violations``
 
-``ConversionRecipe()`` is ``DEFAULT``, the tuned recipe ``neuroflyer export`` uses; ``PLAIN`` is the conversion
-without the precision levers. Each field belongs to one stage (``STAGES``); a command-line flag only
-replaces a field (``dataclasses.replace``).
+``ConversionRecipe()`` is ``DEFAULT``: it fits the actor it is given from its calibration observations alone.
+``ASTROBEE`` is the recipe tuned by flying the shipped Astrobee policy, which the Astrobee commands use
+(``export``, ``finetune``, ``sweep``, ``study``); ``PLAIN`` is ``ASTROBEE`` without its precision levers. A
+command-line flag only replaces a field (``dataclasses.replace``).
+
+Importing this module imports neither torch nor lava: a recipe is data, and the pipeline lives elsewhere.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
+import numbers
 from dataclasses import dataclass
-from pathlib import Path
-
-import numpy as np
-from torch import nn
 
 from neuroflyer.netx import fixed_point as fp
-from neuroflyer.netx.dither import DITHER_SIGNS, default_dither
+from neuroflyer.netx.dither import DITHER_SIGNS
 from neuroflyer.netx.errors import NetxError
-from neuroflyer.netx.host import HostCodec
-from neuroflyer.netx.rescale import ScaleLimits
 from neuroflyer.netx.sigma_delta import DEFAULT_MODEL, check_model
+
+AUTO = "auto"
+"""The value of ``obs_limit``, ``input_gain`` or ``threshold`` that the conversion fits to the actor."""
+
+HEADS = ("", "tanh")
+"""The squashing heads an actor may end in (``nn.Tanh``), applied by the host after decoding."""
 
 
 @dataclass(frozen=True)
 class ConversionRecipe:
-    """Every choice of the conversion, by stage (defaults: the tuned recipe, ``DEFAULT``)."""
+    """Every choice of the conversion, by stage (defaults: ``DEFAULT``, the one that fits any actor)."""
 
     # calibrate
     calibration_seeds: int = 400
-    """Random-goal episodes flown by the float actor when no calibration observations are given (Astrobee
-    actors only; with 100 the states of unseen goals rose 1.26x above the calibrated peak, with 400 1.15x)."""
+    """Random-goal episodes the Astrobee commands fly with the float actor when no calibration observations
+    are given (``neuroflyer.apps.calibration``; with 100 the states of unseen goals rose 1.26x above the
+    calibrated peak, with 400 1.15x). The conversion itself always takes observations."""
+    check_fraction: float = 0.25
+    """Fraction of the calibration episodes held out as check episodes (at least one; a single sequence is
+    split in time): the limits and the error budget are judged on them. 0: none, everything fits."""
     # saturate
-    obs_limit: float | None = 1.1
+    obs_limit: float | str | None = AUTO
     """The host saturates |obs| here before the gain, and the scales are calibrated on what it then feeds;
-    None: no saturation beyond the input neuron's own 12-bit point."""
-    input_gain: float | None = 24.0
-    """Fixed input gain c (24 keeps the fastest change in flight, 0.28 per control step, inside a 16-bit input
-    message); None: the gain whose own 12-bit point is ``obs_limit``, or without a limit the calibrated one."""
+    ``AUTO``: ``obs_headroom`` times the largest |obs| of the fit episodes; None: no saturation beyond the
+    input neuron's own 12-bit point."""
+    obs_headroom: float = 1.25
+    """With ``AUTO`` limits and gain: the margin over the fit episodes' largest |obs| and per-step change."""
+    input_gain: float | str | None = AUTO
+    """Input gain c. ``AUTO``: the largest whose 12-bit point is the limit and whose largest per-step input
+    change (fit episodes, times ``obs_headroom``) stays within ``message_target``; a number: fixed (24 kept
+    Astrobee's fastest change, 0.28 per control step, inside a 16-bit input message); None: the gain whose
+    own 12-bit point is ``obs_limit``, or without a limit the calibrated one."""
     max_input_gain: float = 4.0
     """Cap on the calibrated gain (used only where ``input_gain`` and ``obs_limit`` are both None)."""
     # scale
@@ -61,113 +78,148 @@ class ConversionRecipe:
     search_scales: bool = True
     """With per-layer scales: search them for the smallest quantized error (False: the largest allowed)."""
     state_target: float = 30.0
-    """Largest |state| on the calibration observations (the 24-bit limit is 32)."""
-    message_target: float = 7.5
-    """Largest per-step change on the calibration observations (the 16-bit limit is 8); inf ignores the width
-    (simulation only)."""
+    """Largest |state| on the fit observations (the 24-bit limit is 32)."""
+    message_target: float = 6.0
+    """Largest per-step change on the fit observations (the 16-bit limit is 8; 6 leaves unseen episodes a
+    third more); inf ignores the width (simulation only)."""
+    refits: int = 4
+    """Times the scale stage may shrink its targets (by ``refit_shrink``) while the check episodes violate a
+    limit (with check episodes and an ``AUTO`` gain only)."""
+    refit_shrink: float = 0.8
+    """Factor on the state and message targets (and the fitted gain) per refit."""
     sigma_delta: str = DEFAULT_MODEL
     """SigmaDelta model the scale search emulates and the trim and report are measured with."""
-    # export
-    threshold: float = 0.1
-    """Delta threshold of the hidden layers in activation units (slayer floors it to 1/64: 0.1 -> 6/64)."""
+    # threshold
+    threshold: float | str = AUTO
+    """Delta threshold of the hidden layers in activation units (slayer floors it to 1/64: 0.1 -> 6/64);
+    ``AUTO``: per layer, the sparsest that keeps the open-loop error within ``action_error``."""
     layer_thresholds: tuple[float, ...] | None = None
     """Threshold of each hidden layer; None gives every hidden layer ``threshold``."""
+    action_error: float = 0.02
+    """The error budget of an ``AUTO`` threshold: the largest 99th percentile of |SDNN - ANN action| accepted
+    on the check episodes, open loop, in action units (after the head)."""
     input_threshold: float | None = 0.0
     """Threshold of the input Delta layer in units of c * obs (0: every change is sent); None: ``threshold``."""
+    # export
     steps_per_control: int = 4
     """K, Lava steps per control step with the observation held (at least the Dense delays + 1)."""
     ramp_steps: int = 8
     """R, the host's start-up ramp in Lava steps (``netx.host``); 0: none."""
     preroll: bool = True
     """The ramp comes before the episode's first control step, not inside it."""
-    dither: float | None = None
+    dither: float | None = 0.0
     """Amplitude of the host's dither; None: ``netx.dither.default_dither`` of the hidden thresholds'
     mantissas (0.0035 at 6/64); 0: none."""
     dither_signs: tuple[float, ...] | None = None
-    """Per observation entry, the dither's sign; None: Astrobee's (``netx.dither.DITHER_SIGNS``) for a 12-entry
-    observation, none for any other (so no dither)."""
+    """Per observation entry, the dither's sign (the preset's choice, one per observation entry); None: no
+    dither."""
+    action_clip: tuple[float, float] | None = None
+    """The host clips actions (after the head) to [low, high]; None: no clip (the actor's own range)."""
     # trim
-    output_trim: bool = True
+    output_trim: bool = False
     """Set the host's output bias so the SDNN's steady action at obs = 0 is the ANN's."""
+    # report
+    allow_violations: bool = False
+    """Convert even where the check episodes reach beyond 16-bit messages or 24-bit states; the violations
+    then reach the caller as ``warnings`` and in the report. False: such a conversion is refused."""
 
     def replace(self, **changes) -> ConversionRecipe:
         """This recipe with ``changes`` (``dataclasses.replace``)."""
         return dataclasses.replace(self, **changes)
 
+    @property
+    def fits_thresholds(self) -> bool:
+        """The thresholds come from the error budget (``threshold = AUTO`` and no per-layer ones)."""
+        return self.threshold == AUTO and self.layer_thresholds is None
+
     def hidden_thresholds(self, n_hidden: int) -> tuple[float, ...]:
-        """The threshold of each of ``n_hidden`` hidden layers."""
+        """The threshold of each of ``n_hidden`` hidden layers (an ``AUTO`` threshold starts at 0)."""
         if self.layer_thresholds is None:
-            return (float(self.threshold),) * n_hidden
+            return (0.0 if self.threshold == AUTO else float(self.threshold),) * n_hidden
         if len(self.layer_thresholds) != n_hidden:
             raise NetxError(
                 f"layer thresholds need one per hidden layer ({n_hidden}), got {self.layer_thresholds}"
             )
         return tuple(float(t) for t in self.layer_thresholds)
 
-    def limits(self) -> ScaleLimits:
-        """The scale stage's bounds (the ramp spreads the first step, so it no longer bounds the scales)."""
-        return ScaleLimits(
-            state_target=self.state_target,
-            message_target=self.message_target,
-            max_input_gain=self.max_input_gain,
-            startup_messages=not self.ramp_steps,
-        )
-
-    def host_codec(self, obs_dim, input_gain, output_scale, output_bias, host_limit, vth_mants) -> HostCodec:
-        """The export stage's host codec: the scale stage's gain and output scale, the actor's output bias, the
-        saturate stage's limit (0: none), and the dither for the hidden layers' vThMant ``vth_mants``."""
-        if self.dither_signs is not None:
-            signs = np.asarray(self.dither_signs, dtype=np.float64)
-        else:
-            signs = DITHER_SIGNS if obs_dim == len(DITHER_SIGNS) else np.zeros(0)
-        dither = (
-            float(default_dither(vth_mants) if self.dither is None else self.dither) if signs.size else 0.0
-        )
-        return HostCodec(
-            input_gain=input_gain,
-            output_scale=output_scale,
-            output_bias=output_bias,
-            obs_limit=min(host_limit or np.inf, fp.saturation_point(input_gain)),
-            dither=dither,
-            dither_signs=signs,
-            ramp_steps=int(self.ramp_steps),
-            preroll=bool(self.preroll and self.ramp_steps),
-            steps_per_control=int(self.steps_per_control),
-        )
-
     def check(self) -> None:
         """Raise ``NetxError`` for a recipe no conversion can use (before any work starts)."""
-        from neuroflyer.netx.convert import threshold_mant
-
-        threshold_mant(self.threshold, "threshold")
+        if self.threshold != AUTO:
+            fp.threshold_mant(self.threshold, "threshold")
         for t in self.layer_thresholds or ():
-            threshold_mant(t, "layer threshold")
+            fp.threshold_mant(t, "layer threshold")
         if self.input_threshold is not None:
-            threshold_mant(self.input_threshold, "input threshold")
-        for name, low in (("calibration_seeds", 1), ("steps_per_control", 1), ("ramp_steps", 0)):
+            fp.threshold_mant(self.input_threshold, "input threshold")
+        if self.input_threshold is None and self.threshold == AUTO:
+            raise NetxError("an automatic threshold needs a numeric input threshold (0: every change sent)")
+        ints = (("calibration_seeds", 1), ("steps_per_control", 1), ("ramp_steps", 0), ("refits", 0))
+        for name, low in ints:
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
-                raise NetxError(f"{name.replace('_', ' ')} must be an integer >= {low}, got {value}")
-        for name in ("obs_limit", "input_gain", "max_input_gain", "neuron_margin", "state_target"):
+            if not _is_int(value) or value < low:
+                raise NetxError(f"{name.replace('_', ' ')} must be an integer >= {low}, got {value!r}")
+        for name in ("obs_limit", "input_gain"):
             value = getattr(self, name)
-            if value is not None and not (np.isfinite(value) and value > 0):
-                raise NetxError(f"{name.replace('_', ' ')} must be a positive number, got {value}")
-        if self.dither is not None and not (np.isfinite(self.dither) and self.dither >= 0):
-            raise NetxError(f"dither must be a number >= 0, got {self.dither}")
+            if value != AUTO and value is not None and not (_is_number(value) and value > 0):
+                raise NetxError(
+                    f"{name.replace('_', ' ')} must be a positive number, {AUTO!r} or None, got {value!r}"
+                )
+        for name in ("max_input_gain", "neuron_margin", "state_target", "action_error", "obs_headroom"):
+            value = getattr(self, name)
+            if not (_is_number(value) and value > 0):
+                raise NetxError(f"{name.replace('_', ' ')} must be a positive number, got {value!r}")
+        for name in ("check_fraction", "refit_shrink"):
+            value = getattr(self, name)
+            if not (_is_number(value) and 0 <= value < 1):
+                raise NetxError(f"{name.replace('_', ' ')} must be a number in [0, 1), got {value!r}")
+        if self.dither is not None and not (_is_number(self.dither) and self.dither >= 0):
+            raise NetxError(f"dither must be a number >= 0, got {self.dither!r}")
+        if self.dither_signs is not None and not all(
+            _is_number(s) and -1 <= s <= 1 for s in self.dither_signs
+        ):
+            raise NetxError(f"dither signs must be numbers in [-1, 1], got {self.dither_signs!r}")
+        if self.action_clip is not None:
+            clip = tuple(self.action_clip)
+            if len(clip) != 2 or not all(_is_number(v) for v in clip) or not clip[0] < clip[1]:
+                raise NetxError(f"action clip must be (low, high) with low < high, got {self.action_clip!r}")
         if self.state_target > fp.STATE_LIMIT:
             raise NetxError(f"state target must be in (0, {fp.STATE_LIMIT:g}], got {self.state_target}")
-        if not self.message_target > 0:  # inf is allowed: it ignores the message width (simulation only)
-            raise NetxError(f"message target must be > 0, got {self.message_target}")
+        if not (isinstance(self.message_target, int | float) and self.message_target > 0):
+            raise NetxError(
+                f"message target must be > 0, got {self.message_target!r}"
+            )  # inf: simulation only
         if not self.search_scales and self.neuron_scales and self.rescale:
             raise NetxError("greedy scales choose one scale per layer: use them without per-neuron scales")
         check_model(self.sigma_delta)
 
 
-DEFAULT = ConversionRecipe()
-"""The tuned recipe, each value chosen by flying closed loop on goals used neither in calibration nor in
-evaluation (``models/policies/README.md``)."""
+def _is_int(value) -> bool:
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
-PLAIN = DEFAULT.replace(
+
+def _is_number(value) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+
+
+DEFAULT = ConversionRecipe()
+"""The conversion that fits the actor it is given: gain, saturation, scales and thresholds from its
+calibration observations, limits and error budget judged on held-out check episodes."""
+
+ASTROBEE = ConversionRecipe(
+    check_fraction=0.0,
+    message_target=7.5,
+    obs_limit=1.1,
+    input_gain=24.0,
+    threshold=0.1,
+    dither=None,
+    dither_signs=tuple(DITHER_SIGNS.tolist()),
+    action_clip=(-1.0, 1.0),
+    output_trim=True,
+    allow_violations=True,
+)
+"""The recipe tuned for the shipped Astrobee policy, each value chosen by flying closed loop on goals used
+neither in calibration nor in evaluation (``models/policies/README.md``); it reproduces the shipped file."""
+
+PLAIN = ASTROBEE.replace(
     obs_limit=None,
     input_gain=None,
     neuron_scales=False,
@@ -178,13 +230,16 @@ PLAIN = DEFAULT.replace(
     dither=0.0,
     output_trim=False,
 )
-"""The conversion without the precision levers: calibrated gain, one scale per layer, states to 24, input
+"""``ASTROBEE`` without the precision levers: calibrated gain, one scale per layer, states to 24, input
 threshold = hidden, no saturation, ramp, dither or trim."""
 
 LEVERS = tuple(
-    f.name for f in dataclasses.fields(PLAIN) if getattr(PLAIN, f.name) != getattr(DEFAULT, f.name)
+    f.name for f in dataclasses.fields(PLAIN) if getattr(PLAIN, f.name) != getattr(ASTROBEE, f.name)
 )
-"""The fields ``PLAIN`` sets apart from ``DEFAULT``: the precision levers."""
+"""The fields ``PLAIN`` sets apart from ``ASTROBEE``: the precision levers."""
+
+PRESETS = {"default": DEFAULT, "astrobee": ASTROBEE, "plain": PLAIN}
+"""The recipes by name (``convert(recipe="astrobee")``)."""
 
 
 def without_levers(recipe: ConversionRecipe) -> ConversionRecipe:
@@ -192,68 +247,13 @@ def without_levers(recipe: ConversionRecipe) -> ConversionRecipe:
     return recipe.replace(**{name: getattr(PLAIN, name) for name in LEVERS})
 
 
-STAGES = {
-    "calibrate": ("calibration_seeds",),
-    "saturate": ("obs_limit", "input_gain", "max_input_gain"),
-    "scale": (
-        "rescale",
-        "neuron_scales",
-        "neuron_margin",
-        "search_scales",
-        "state_target",
-        "message_target",
-        "sigma_delta",
-    ),
-    "export": (
-        "threshold",
-        "layer_thresholds",
-        "input_threshold",
-        "steps_per_control",
-        "ramp_steps",
-        "preroll",
-        "dither",
-        "dither_signs",
-    ),
-    "trim": ("output_trim",),
-    "report": (),
-}
-"""The stages in the order they run, and the recipe fields each reads."""
-
-
-def convert(
-    actor: nn.Module,
-    out: str | Path,
-    recipe: ConversionRecipe = DEFAULT,
-    calibration: np.ndarray | None = None,
-    *,
-    source_sha256: str = "",
-    source_path: str = "",
-) -> Path:
-    """Convert a torch ReLU MLP ``actor`` into the netx file ``out`` by ``recipe``; returns ``out``.
-
-    Args:
-        actor: ``nn.Sequential`` of Linear and ReLU layers (any depth and widths), e.g. the shipped actor.
-        out: the file to write.
-        recipe: the conversion (``DEFAULT`` unless given).
-        calibration: (n, obs_dim) observations the actor sees (one sequence), or (episodes, steps, obs_dim)
-            equally long episodes, whose boundaries no per-step change is counted across. None: recorded by
-            flying ``recipe.calibration_seeds`` Astrobee episodes (a 12 -> 6 actor only).
-        source_sha256, source_path: provenance recorded in the file.
-
-    Raises:
-        NetxError: not a ReLU MLP, bad recipe or calibration, weights that saturate without rescaling, or a
-            layer the thresholds silence on the calibration observations.
-    """
-    from neuroflyer.netx.convert import convert_actor
-
-    if calibration is None:
-        calibration = calibrate(actor, recipe)
-    return convert_actor(actor, calibration, out, recipe, source_sha256, source_path).path
-
-
-def calibrate(actor: nn.Module, recipe: ConversionRecipe = DEFAULT) -> np.ndarray:
-    """The calibrate stage without observations of one's own: (episodes, steps, 12) observations of the
-    float actor flying Astrobee, the undock and ``recipe.calibration_seeds`` random goals."""
-    from neuroflyer.netx.calibration import CALIBRATION_SEED0, record_episodes
-
-    return record_episodes(actor, range(CALIBRATION_SEED0, CALIBRATION_SEED0 + recipe.calibration_seeds))
+def as_recipe(recipe) -> ConversionRecipe:
+    """A ``ConversionRecipe``, or a preset's name (``PRESETS``), as a checked recipe; ``NetxError`` else."""
+    if isinstance(recipe, str) and recipe.lower() in PRESETS:
+        recipe = PRESETS[recipe.lower()]
+    if not isinstance(recipe, ConversionRecipe):
+        raise NetxError(
+            f"recipe must be a ConversionRecipe or one of {', '.join(map(repr, PRESETS))}, got {recipe!r}"
+        )
+    recipe.check()
+    return recipe

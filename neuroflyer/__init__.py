@@ -10,9 +10,10 @@ The public face, for a notebook::
     chain = policy.lava_processes()                      # Quantize -> SDNN -> Dequantize, for your own graph
     path = nf.convert(actor, out="actor.net", calibration=obs_array)   # any torch ReLU MLP
 
-``SdnnPolicy`` (``neuroflyer.processes.policy``), ``fly`` (``neuroflyer.processes.flight``), ``convert`` and
-``ConversionRecipe`` (``neuroflyer.netx.recipe``), ``load_actor`` (``neuroflyer.models.actor``) and the shipped
-files' paths. They are imported on first use, so ``import neuroflyer`` stays cheap (Lava and torch are not).
+``SdnnPolicy`` (``neuroflyer.processes.policy``), ``fly`` (``neuroflyer.processes.flight``), ``convert``
+(``neuroflyer.netx.convert``), ``ConversionRecipe`` (``neuroflyer.netx.recipe``), ``load_actor``
+(``neuroflyer.models.actor``) and the shipped files' paths. They are imported on first use, so
+``import neuroflyer`` stays cheap (Lava and torch are not).
 
 The subsystems live in top-level folders of the repository and install under this namespace:
 ``neuroflyer.envs`` (MuJoCo simulation and task), ``neuroflyer.models`` (torch and classical controllers),
@@ -45,10 +46,14 @@ def __getattr__(name: str):
         from neuroflyer.processes.flight import fly
 
         return fly
-    if name in ("convert", "ConversionRecipe"):
-        from neuroflyer.netx import recipe
+    if name == "convert":
+        from neuroflyer.netx.convert import convert
 
-        return getattr(recipe, name)
+        return convert
+    if name == "ConversionRecipe":
+        from neuroflyer.netx.recipe import ConversionRecipe
+
+        return ConversionRecipe
     if name == "load_actor":
         from neuroflyer.models.actor import load_actor
 

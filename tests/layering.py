@@ -32,6 +32,25 @@ ALLOWED = {
     CORE: {CORE},
 }
 """Which folders each folder may import (itself always): a strict order, so no cycle can form."""
+NO_ENVS = (
+    "netx/host.py",
+    "netx/recipe.py",
+    "netx/convert.py",
+    "netx/fit.py",
+    "netx/actor_layout.py",
+    "netx/blocks.py",
+    "netx/conversion_report.py",
+    "netx/neuron_scales.py",
+    "netx/rescale.py",
+    "netx/emulator.py",
+    "netx/emulator_counts.py",
+    "netx/emulator_synapses.py",
+    "netx/dither.py",
+    "netx/fixed_point.py",
+    "netx/metadata.py",
+    "netx/network.py",
+)
+"""netx files that know no Astrobee: the codec, the conversion and the emulator import no envs/."""
 FACE = "neuroflyer/__init__.py"
 FACE_IMPORTS = {"processes", "netx", "models", CORE}
 """What the public face may import: the homes of the names it re-exports."""
@@ -77,6 +96,10 @@ def violations(root: Path) -> list[str]:
                 out.append(f"{path}: imports {module}; import it from its home, not from the public face")
             if owner in NO_LAVA and (module == "lava" or module.startswith("lava.")):
                 out.append(f"{path}: imports {module}; {owner}/ imports no Lava")
+            if path in NO_ENVS and target == "envs":
+                out.append(
+                    f"{path}: imports {module}; the codec, the conversion and the emulator know no envs/"
+                )
             if owner == "train" and target == "processes":
                 out.append(f"{path}: imports {module}; train/ imports no Lava process")
             elif (

@@ -41,6 +41,7 @@ def tree(tmp_path):
         ),
         ("netx/planted.py", "from ..apps import backends\n", "nothing outside apps/"),
         ("netx/planted.py", "from neuroflyer.processes import closed_loop\n", "netx/ imports only"),
+        ("netx/host.py", "def f():\n    from neuroflyer.envs import config\n", "know no envs/"),
         ("processes/planted.py", "from neuroflyer.train import config\n", "processes/ imports only"),
         ("models/planted.py", "from neuroflyer.netx import emulator\n", "models/ imports only"),
         ("neuroflyer/__init__.py", "from neuroflyer.train import config\n", "the public face re-exports"),

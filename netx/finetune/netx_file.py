@@ -1,6 +1,6 @@
 """Reading a converted actor's netx file into ``ChipParams`` and writing ``ChipParams`` back as one.
 
-The file is written through lava-dl's own blocks (``netx.convert.build_blocks`` and ``export_blocks``), so a
+The file is written through lava-dl's own blocks (``netx.blocks.build_blocks`` and ``export_blocks``), so a
 fine-tuned network is the same kind of file ``neuroflyer export`` writes and every backend flies.
 """
 
@@ -45,7 +45,7 @@ def read_params(path: str | Path) -> tuple[ChipParams, SdnnMetadata]:
 def write_params(params: ChipParams, meta: SdnnMetadata, path: str | Path, **changes) -> SdnnMetadata:
     """Write ``params`` as a netx file with ``meta`` updated to them (thresholds, host codec) and to
     ``changes`` (other metadata fields, e.g. the report)."""
-    from neuroflyer.netx.convert import build_blocks, export_blocks
+    from neuroflyer.netx.blocks import build_blocks, export_blocks
 
     # slayer exports vThMant = int(threshold * 64); mant / 64 is a dyadic number, so that is exact.
     blocks = build_blocks(

@@ -64,7 +64,7 @@ def save_observations(path: Path) -> None:
     import numpy as np
 
     from neuroflyer.models.actor import load_policy
-    from neuroflyer.netx.calibration import CALIBRATION_SEED0, record_observations
+    from neuroflyer.apps.calibration import CALIBRATION_SEED0, record_observations
 
     actor = load_policy(DEFAULT_POLICY).actor
     np.save(path, record_observations(actor, range(CALIBRATION_SEED0, CALIBRATION_SEED0 + 4)))

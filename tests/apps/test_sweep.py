@@ -14,7 +14,7 @@ from neuroflyer.models.shipped import DEFAULT_POLICY
 @pytest.fixture(scope="module")
 def calibration(tmp_path_factory):
     from neuroflyer.models.actor import load_policy
-    from neuroflyer.netx.calibration import record_observations
+    from neuroflyer.apps.calibration import record_observations
 
     path = tmp_path_factory.mktemp("sweep") / "obs.npy"
     np.save(path, record_observations(load_policy(DEFAULT_POLICY).actor, range(6000, 6010)))

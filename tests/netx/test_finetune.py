@@ -39,8 +39,8 @@ def actor():
 def coarse(actor):
     """The shipped actor at threshold 0.1, per-neuron scales on 20 calibration episodes, an output bias off
     by ``OFFSET``, and the host's saturation at ``OBS_LIMIT`` (below the input neuron's own point)."""
-    from neuroflyer.netx.calibration import record_observations
-    from neuroflyer.netx.convert import actor_parameters
+    from neuroflyer.apps.calibration import record_observations
+    from neuroflyer.netx.actor_layout import actor_parameters
     from neuroflyer.netx.neuron_scales import neuron_scales
     from neuroflyer.netx.rescale import apply_scales
 

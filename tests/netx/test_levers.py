@@ -6,7 +6,8 @@ import pytest
 import torch
 
 from neuroflyer.netx import fixed_point as fp
-from neuroflyer.netx.convert import TRIM_CONTROL_STEPS, actor_parameters, convert_actor
+from neuroflyer.netx.actor_layout import actor_parameters
+from neuroflyer.netx.convert import TRIM_CONTROL_STEPS, convert_actor
 from neuroflyer.netx.emulator import Emulator
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.neuron_scales import neuron_scales

@@ -100,7 +100,7 @@ def test_export_refuses_bad_options_before_any_work(tmp_path, actor, monkeypatch
     def no_calibration(*args, **kwargs):
         raise AssertionError("calibration started before the options were checked")
 
-    monkeypatch.setattr("neuroflyer.netx.calibration.record_episodes", no_calibration)
+    monkeypatch.setattr("neuroflyer.apps.calibration.record_episodes", no_calibration)
     monkeypatch.setattr("neuroflyer.models.actor.load_policy", no_calibration)
     try:
         code = main(_export(tmp_path, *extra))

@@ -5,7 +5,8 @@ import torch
 from torch import nn
 
 from neuroflyer.models.actor import make_actor
-from neuroflyer.netx.convert import actor_parameters, convert_actor
+from neuroflyer.netx.actor_layout import actor_parameters
+from neuroflyer.netx.convert import convert_actor
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.metadata import GROUP, read_metadata
 from neuroflyer.netx.recipe import PLAIN

@@ -1,15 +1,17 @@
-"""The conversion recipe: ``ConversionRecipe()`` is the tuned one the CLI uses, flags replace single fields, and
-exporting the shipped policy with it reproduces the shipped network bit for bit."""
+"""The conversion recipe: pure data (no torch on import); the CLI's base is the ``ASTROBEE`` preset, flags replace
+single fields, and exporting the shipped policy with ``ASTROBEE`` reproduces the shipped network bit for bit."""
 
 import argparse
-import dataclasses
+import subprocess
+import sys
 
 import h5py
 import numpy as np
 import pytest
 
 from neuroflyer.apps.precision_args import add_recipe_args, recipe_from_args
-from neuroflyer.netx.recipe import DEFAULT, LEVERS, PLAIN, STAGES, ConversionRecipe, convert, without_levers
+from neuroflyer.netx.convert import convert
+from neuroflyer.netx.recipe import ASTROBEE, DEFAULT, LEVERS, PLAIN, ConversionRecipe, without_levers
 
 
 def parse(*argv: str) -> ConversionRecipe:
@@ -19,16 +21,23 @@ def parse(*argv: str) -> ConversionRecipe:
     return recipe_from_args(parser.parse_args(list(argv)))
 
 
-def test_the_default_recipe_is_the_clis_and_argparse_holds_no_default():
-    assert ConversionRecipe() == DEFAULT == parse()
+def test_the_astrobee_preset_is_the_clis_and_argparse_holds_no_default():
+    assert ConversionRecipe() == DEFAULT != ASTROBEE == parse()
     parser = argparse.ArgumentParser()
     add_recipe_args(parser)
     assert all(v in (None, False) for v in vars(parser.parse_args([])).values())
-    assert parse("--plain") == PLAIN and without_levers(DEFAULT) == PLAIN
+    assert parse("--plain") == PLAIN and without_levers(ASTROBEE) == PLAIN
     assert set(LEVERS) >= {"ramp_steps", "preroll", "output_trim", "obs_limit", "neuron_scales", "dither"}
-    assert sorted(f for fields in STAGES.values() for f in fields) == sorted(
-        f.name for f in dataclasses.fields(ConversionRecipe)
-    ), "every field belongs to exactly one stage"
+
+
+def test_importing_the_recipe_imports_no_torch_and_no_lava():
+    code = (
+        "import sys, neuroflyer as nf; r = nf.ConversionRecipe(); import neuroflyer.netx.recipe as m; "
+        "r.check(); m.ASTROBEE.check(); print(sorted(k for k in sys.modules if k.split('.')[0] in "
+        "('torch', 'lava', 'h5py')))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
 
 
 @pytest.mark.parametrize(
@@ -45,14 +54,14 @@ def test_the_default_recipe_is_the_clis_and_argparse_holds_no_default():
     ],
 )
 def test_a_flag_replaces_its_field_and_nothing_else(argv, changes):
-    assert parse(*argv) == DEFAULT.replace(**changes)
+    assert parse(*argv) == ASTROBEE.replace(**changes)
 
 
 def test_the_input_thresholds_help_says_its_default():
     parser = argparse.ArgumentParser()
     add_recipe_args(parser)
     (action,) = [a for a in parser._actions if a.dest == "input_threshold"]
-    assert f"default {DEFAULT.input_threshold}" in action.help and DEFAULT.input_threshold == 0.0
+    assert f"default {ASTROBEE.input_threshold}" in action.help and ASTROBEE.input_threshold == 0.0
 
 
 def layer_contents(path) -> dict:
@@ -71,12 +80,14 @@ def layer_contents(path) -> dict:
 
 
 @pytest.mark.slow
-def test_exporting_the_shipped_policy_with_the_default_recipe_reproduces_its_network(tmp_path):
+def test_exporting_the_shipped_policy_with_the_astrobee_preset_reproduces_its_network(tmp_path):
+    from neuroflyer.apps.calibration import calibrate
     from neuroflyer.models.actor import load_policy
     from neuroflyer.models.shipped import DEFAULT_NET, DEFAULT_POLICY
 
     policy = load_policy(DEFAULT_POLICY)
-    again = convert(policy.actor, out=tmp_path / "again.net", recipe=ConversionRecipe())
+    obs = calibrate(policy.actor, ASTROBEE)
+    again = convert(policy.actor, out=tmp_path / "again.net", recipe="astrobee", calibration=obs)
     shipped = layer_contents(DEFAULT_NET)
     assert len(shipped) > 20
     assert layer_contents(again) == shipped

@@ -9,11 +9,11 @@ from lava.proc.io import sink, source
 from torch import nn
 
 from neuroflyer.lava_runtime import run_graph
+from neuroflyer.netx.convert import convert
 from neuroflyer.netx.emulator import Emulator
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.metadata import read_metadata
 from neuroflyer.netx.network import load_network
-from neuroflyer.netx.recipe import convert
 from neuroflyer.netx.run_config import sim_config
 from neuroflyer.netx.validate import load_actor
 from neuroflyer.processes.policy import SdnnPolicy
@@ -53,7 +53,8 @@ def test_the_shape_comes_from_the_actor_and_no_astrobee_dither(converted):
     assert (
         meta.codec.dither == 0 and meta.codec.dither_signs.size == 0
     )  # Astrobee's signs fit 12 entries only
-    assert meta.codec.preroll_steps == 8 and meta.codec.input_gain == 24.0  # the default recipe's host side
+    assert meta.codec.preroll_steps == 8 and meta.codec.input_gain != 24.0  # fitted, not Astrobee's
+    assert meta.report["check"]["violations_total"] == 0  # on its held-out check episode
     with pytest.raises(NetxError, match="the environment's observation has 12 entries"):
         load_actor(path)  # it runs anywhere but in the Astrobee environment
 

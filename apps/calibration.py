@@ -1,4 +1,5 @@
-"""Calibration data for the conversion: the observations the float actor sees flying closed loop."""
+"""Calibration data for converting an Astrobee actor: the observations the float actor sees flying Astrobee
+closed loop (the Astrobee commands' calibrate stage; ``netx.convert`` itself only takes observations)."""
 
 from __future__ import annotations
 
@@ -42,3 +43,9 @@ def record_episodes(
     if len({len(e) for e in episodes}) != 1:
         raise ValueError(f"calibration episodes differ in length: {sorted({len(e) for e in episodes})}")
     return np.stack(episodes)
+
+
+def calibrate(actor, recipe) -> np.ndarray:
+    """(episodes, steps, 12) observations of the float ``actor`` flying Astrobee: the undock and
+    ``recipe.calibration_seeds`` random goals from ``CALIBRATION_SEED0``."""
+    return record_episodes(actor, range(CALIBRATION_SEED0, CALIBRATION_SEED0 + recipe.calibration_seeds))

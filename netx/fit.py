@@ -1,0 +1,211 @@
+"""The stages that fit a conversion to its actor: the calibration's fit/check split, the host's saturation and
+gain from the fit episodes, the check episodes' open-loop measurement, and the thresholds of an error budget.
+
+With ``obs_limit = input_gain = AUTO`` (``netx.recipe``), on the fit episodes' observations x (after the
+saturation) and their per-control-step changes dx within an episode (h = ``obs_headroom``)::
+
+    L = h * max |x|                                     # the host's saturation
+    c = min(2047 / (64 L), message_target / (h * max |dx|))   # 12-bit input at L, a 16-bit input message
+
+A check run flies the exported network open loop on each check episode from reset (the whole episode one
+robot), and compares its actions with the ANN's (after the head and the clip): the p99 / median / max |error|,
+the values beyond 16-bit messages and 24-bit states per layer, the fraction of observation entries the host
+saturated, and the synaptic operations per Lava step and per action.
+
+The error-budget thresholds: the largest uniform vThMant on ``THRESHOLD_LADDER`` whose check run keeps the p99
+error within ``action_error`` and no limit violated (every rung is tried), then each hidden layer raised rung by
+rung while that holds (fewer messages from a layer are fewer synaptic operations in the next). Where no rung
+meets the budget, the uniform rung of the smallest error.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.emulator import Emulator
+from neuroflyer.netx.errors import NetxError
+from neuroflyer.netx.metadata import SdnnMetadata
+from neuroflyer.netx.network import SIGMA_DELTA, Layer, NetxNetwork
+from neuroflyer.netx.recipe import AUTO, ConversionRecipe
+
+THRESHOLD_LADDER = (0, 1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64)
+"""The hidden vThMant values (in 1/64) the error-budget search tries."""
+
+
+@dataclass
+class Calibration:
+    """The calibration observations, split into fit and check episodes."""
+
+    fit: np.ndarray
+    """(n, n_in) fit observations, episodes one after the other."""
+    fit_length: int | None
+    """Control steps per fit episode (None: one sequence)."""
+    check: np.ndarray | None
+    """(episodes, steps, n_in) check episodes; None: none held out."""
+
+    @property
+    def judged(self) -> np.ndarray:
+        """The episodes limits and error budget are judged on: the check episodes, else the fit ones."""
+        if self.check is not None:
+            return self.check
+        return (
+            self.fit[None]
+            if self.fit_length is None
+            else self.fit.reshape(-1, self.fit_length, self.fit.shape[1])
+        )
+
+
+def split_calibration(calibration, n_in: int, check_fraction: float) -> Calibration:
+    """(n, n_in) observations (one sequence) or (episodes, steps, n_in) -> fit and check episodes.
+
+    Several episodes: the last ``check_fraction`` of them (at least one) are checked. One sequence or one
+    episode: its last ``check_fraction`` of steps. ``NetxError`` for anything but a finite real array of those
+    shapes with at least 2 steps per episode."""
+    arr = np.asarray(calibration)
+    shape = f"(n >= 2, {n_in}) or (episodes, steps >= 2, {n_in})"
+    if arr.dtype == bool or arr.dtype.kind not in "iuf":
+        raise NetxError(f"calibration observations must be real numbers {shape}; got dtype {arr.dtype}")
+    obs = arr.astype(np.float64)
+    ok = obs.ndim in (2, 3) and obs.shape[-1] == n_in and obs.shape[-2] >= 2 and obs.size
+    if not ok or not np.isfinite(obs).all():
+        raise NetxError(
+            f"calibration observations must be a finite {shape} array; got {np.shape(calibration)}"
+            + ("" if not ok else " with non-finite entries")
+        )
+    episodes = obs if obs.ndim == 3 else None
+    if not check_fraction:
+        return Calibration(obs.reshape(-1, n_in), None if episodes is None else obs.shape[1], None)
+    if episodes is not None and len(episodes) >= 2:
+        n_check = min(max(1, round(len(episodes) * check_fraction)), len(episodes) - 1)
+        fit = episodes[:-n_check]
+        return Calibration(fit.reshape(-1, n_in), fit.shape[1], episodes[-n_check:])
+    seq = obs.reshape(-1, n_in)
+    n_check = max(2, round(len(seq) * check_fraction))
+    if len(seq) - n_check < 2:
+        raise NetxError(
+            f"calibration of {len(seq)} observations leaves none to fit beside {n_check} to check"
+        )
+    return Calibration(seq[:-n_check], None, seq[-n_check:][None])
+
+
+def step_changes(obs: np.ndarray, episode_length: int | None) -> np.ndarray:
+    """|x_t - x_{t-1}| within each episode of ``obs`` (n, n_in), never across two episodes."""
+    if episode_length is None or len(obs) % episode_length:
+        return np.abs(np.diff(obs, axis=0))
+    return np.abs(np.diff(obs.reshape(-1, episode_length, obs.shape[1]), axis=1)).reshape(-1, obs.shape[1])
+
+
+def saturate(
+    recipe: ConversionRecipe, cal: Calibration, shrink: float = 1.0
+) -> tuple[float | None, np.ndarray, float]:
+    """The saturate stage: the input gain (None: the scale stage calibrates it), the fit observations as the
+    host will feed them, and the host's saturation point (0: none). ``shrink`` scales a fitted gain's message
+    bound (a refit)."""
+    obs, input_gain, host_limit = cal.fit, recipe.input_gain, 0.0
+    limit = recipe.obs_limit
+    if limit == AUTO:
+        limit = recipe.obs_headroom * max(float(np.abs(obs).max()), 1.0 / fp.WEIGHT_SCALE)
+    if input_gain == AUTO:
+        top = limit if limit is not None else recipe.obs_headroom * float(np.abs(obs).max())
+        gain = fp.INPUT_INT_LIMIT / (fp.WEIGHT_SCALE * max(top, 1e-12))
+        fed = obs if limit is None else np.clip(obs, -limit, limit)
+        change = recipe.obs_headroom * float(step_changes(fed, cal.fit_length).max(initial=0.0))
+        if np.isfinite(recipe.message_target) and change > 0:
+            gain = min(gain, recipe.message_target * shrink / change)
+        input_gain = gain
+    if limit is not None:
+        if input_gain is None:  # the largest gain whose own saturation point is the limit
+            input_gain = fp.INPUT_INT_LIMIT / (fp.WEIGHT_SCALE * limit)
+        host_limit = min(limit, fp.saturation_point(input_gain))
+        obs = np.clip(obs, -host_limit, host_limit)  # what the quantizer feeds
+    return input_gain, obs, host_limit
+
+
+def with_hidden_thresholds(net: NetxNetwork, mants) -> NetxNetwork:
+    """A copy of ``net`` whose hidden (SigmaDelta) layers have the vThMant ``mants``, in order."""
+    mants, layers = list(mants), []
+    for layer in net.layers:
+        new = Layer(**vars(layer))
+        if layer.neuron == SIGMA_DELTA:
+            m = int(mants.pop(0))
+            new.vth, new.vth_mant = m << fp.STATE_SHIFT, m
+        layers.append(new)
+    return NetxNetwork(layers=layers, path=net.path)
+
+
+def check_run(
+    net: NetxNetwork, meta: SdnnMetadata, episodes: np.ndarray, reference: np.ndarray, sigma_delta: str
+) -> dict:
+    """The check run (module docstring) of ``net`` on ``episodes`` (E, T, n_in) against the ANN's finished
+    actions ``reference`` (E, T, n_out); a JSON-ready dict."""
+    emu = Emulator(net, batch=len(episodes), sigma_delta=sigma_delta, meta=meta)
+    actions = np.stack([emu.act(episodes[:, t]) for t in range(episodes.shape[1])], axis=1)
+    err = np.abs(actions - reference)
+    limits, counts = emu.limit_violations(), emu.counts()
+    n_actions = episodes.shape[0] * episodes.shape[1]
+    synops_step = float(counts.synops.sum())
+    return {
+        "episodes": int(len(episodes)),
+        "steps": int(episodes.shape[1]),
+        "action_error": {
+            "p99": float(np.percentile(err, 99)),
+            "median": float(np.median(err)),
+            "mean": float(err.mean()),
+            "max": float(err.max()),
+        },
+        "violations": {
+            name: {"messages": int(m), "states": int(s)}
+            for name, m, s in zip(
+                limits.names, limits.messages.sum(axis=1), limits.states.sum(axis=1), strict=True
+            )
+        },
+        "violations_total": int(limits.total().sum()),
+        "saturated_fraction": float(emu.saturated / (n_actions * episodes.shape[2])),
+        "synops_per_lava_step": synops_step,
+        "synops_per_action": synops_step * counts.inferences / n_actions,
+        "synops_fraction": counts.synops_fraction,
+        "vth_mant": [layer.vth_mant for layer in net.layers if layer.neuron == SIGMA_DELTA],
+    }
+
+
+def meets(run: dict, budget: float) -> bool:
+    """A check run within the error budget and every limit."""
+    return run["violations_total"] == 0 and run["action_error"]["p99"] <= budget
+
+
+def fit_thresholds(
+    evaluate: Callable[[tuple[int, ...]], dict], n_hidden: int, budget: float
+) -> tuple[tuple[int, ...], list[dict]]:
+    """The error-budget thresholds (module docstring): per hidden layer vThMant, and every check run tried.
+
+    ``evaluate`` maps per-layer vThMants to a ``check_run``."""
+    tried: dict[tuple[int, ...], dict] = {}
+
+    def ok(mants: tuple[int, ...]) -> bool:
+        if mants not in tried:
+            tried[mants] = evaluate(mants)
+        return meets(tried[mants], budget)
+
+    # Every uniform rung: under the chip's SigmaDelta model each message drops its low bits, so fewer
+    # messages can mean less drift, and the error need not grow with the threshold.
+    uniform = [(THRESHOLD_LADDER[i],) * n_hidden for i in range(len(THRESHOLD_LADDER))]
+    good = [i for i, m in enumerate(uniform) if ok(m)]
+    if not good:
+        best = min(
+            uniform, key=lambda m: tried[m]["action_error"]["p99"] + 1e9 * tried[m]["violations_total"]
+        )
+        return best, list(tried.values())
+    lo = good[-1]
+    rungs = [lo] * n_hidden
+    for i in range(n_hidden):
+        while rungs[i] + 1 < len(THRESHOLD_LADDER):
+            trial = rungs.copy()
+            trial[i] += 1
+            if not ok(tuple(THRESHOLD_LADDER[r] for r in trial)):
+                break
+            rungs = trial
+    return tuple(THRESHOLD_LADDER[r] for r in rungs), list(tried.values())
