@@ -24,6 +24,7 @@ from neuroflyer.netx.dither import default_dither
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.fit import (
     Calibration,
+    balance,
     check_run,
     fit_thresholds,
     meets,
@@ -182,6 +183,8 @@ def export(
     weights, biases = layout.weights, layout.biases
     input_gain, calib, host_limit = saturate(recipe, cal, shrink)
     scales = scale(recipe, weights, biases, calib, input_gain, cal.fit_length, vths[0], vth_in, shrink)
+    if recipe.rescale and recipe.neuron_scales and recipe.balance_scales:
+        scales = balance(weights, biases, scales, calib, layout.head)
     sw, sb = apply_scales(weights, biases, scales)
     if not recipe.rescale:
         for i, arr in enumerate([*sw, *sb]):

@@ -12,10 +12,17 @@ robot), and compares its actions with the ANN's (after the head and the clip): t
 the values beyond 16-bit messages and 24-bit states per layer, the fraction of observation entries the host
 saturated, and the synaptic operations per Lava step and per action.
 
+The balance: each scale as large as its own limits allow leaves a wide layer's successor with small weights
+(its state sums hundreds of inputs, so its scale stays small while the layer before is large), which 8-bit
+weights round coarsely. Shrinking hidden layer l's scales by a_l (<= 1) multiplies layer l's weights by a_l and
+layer l+1's by 1 / a_l, and no state or message grows; per layer, in two coordinate passes, the factor of
+``BALANCE_FACTORS`` whose 8-bit-rounded float network has the smallest mean |action error| on the fit
+observations is kept (one whose weights would leave the 8-bit range is not tried).
+
 The error-budget thresholds: the largest uniform vThMant on ``THRESHOLD_LADDER`` whose check run keeps the p99
 error within ``action_error`` and no limit violated (every rung is tried), then each hidden layer raised rung by
 rung while that holds (fewer messages from a layer are fewer synaptic operations in the next). Where no rung
-meets the budget, the uniform rung of the smallest error.
+meets the budget, the budget becomes ``FLOOR_SLACK`` times the smallest p99 a uniform rung reached.
 """
 
 from __future__ import annotations
@@ -31,9 +38,15 @@ from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.metadata import SdnnMetadata
 from neuroflyer.netx.network import SIGMA_DELTA, Layer, NetxNetwork
 from neuroflyer.netx.recipe import AUTO, ConversionRecipe
+from neuroflyer.netx.rescale import Scales, apply_scales, float_layers
 
+BALANCE_FACTORS = (1.0, 0.7, 0.5, 0.35, 0.25, 0.18, 0.125, 0.09, 0.0625)
+"""The factors the balance tries on each hidden layer's scales."""
 THRESHOLD_LADDER = (0, 1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64)
 """The hidden vThMant values (in 1/64) the error-budget search tries."""
+FLOOR_SLACK = 1.05
+"""Where no threshold meets the budget (it lies below the 8-bit floor), the search accepts this factor over
+the smallest p99 error any uniform threshold reached."""
 
 
 @dataclass
@@ -194,11 +207,12 @@ def fit_thresholds(
     # messages can mean less drift, and the error need not grow with the threshold.
     uniform = [(THRESHOLD_LADDER[i],) * n_hidden for i in range(len(THRESHOLD_LADDER))]
     good = [i for i, m in enumerate(uniform) if ok(m)]
-    if not good:
-        best = min(
-            uniform, key=lambda m: tried[m]["action_error"]["p99"] + 1e9 * tried[m]["violations_total"]
-        )
-        return best, list(tried.values())
+    if not good:  # the budget lies below the floor: the sparsest within FLOOR_SLACK of the best rung's error
+        clean = [tried[m]["action_error"]["p99"] for m in uniform if not tried[m]["violations_total"]]
+        if not clean:
+            return uniform[0], list(tried.values())
+        budget = min(clean) * FLOOR_SLACK
+        good = [i for i, m in enumerate(uniform) if ok(m)]
     lo = good[-1]
     rungs = [lo] * n_hidden
     for i in range(n_hidden):
@@ -209,3 +223,36 @@ def fit_thresholds(
                 break
             rungs = trial
     return tuple(THRESHOLD_LADDER[r] for r in rungs), list(tried.values())
+
+
+def balance(weights, biases, scales: Scales, obs: np.ndarray, head: str) -> Scales:
+    """The balanced scales (module docstring) of ``scales`` on the saturated fit observations ``obs``."""
+    obs = obs[:: max(1, len(obs) // 4000)]  # the error of a few thousand observations decides as well
+    finish = np.tanh if head == "tanh" else (lambda a: a)
+    truth = finish(float_layers(weights, biases, obs)[-1] + biases[-1])
+
+    def error(factors) -> float:
+        trial = Scales(
+            scales.input_gain,
+            tuple(h * f for h, f in zip(scales.hidden, factors, strict=True)),
+            scales.output,
+        )
+        sw, sb = apply_scales(weights, biases, trial)
+        if max(float(np.abs(x).max()) for x in (*sw, *sb)) > fp.WEIGHT_LIMIT - 1 / fp.WEIGHT_SCALE:
+            return np.inf
+        qw, qb = [fp.quantize_8bit(x) for x in sw], [fp.quantize_8bit(x) for x in sb]
+        y = float_layers(qw, [*qb, np.zeros(len(biases[-1]))], obs * scales.input_gain)[-1]
+        return float(np.abs(finish(y / scales.output + biases[-1]) - truth).mean())
+
+    factors = [1.0] * len(scales.hidden)
+    best = error(factors)
+    for _ in range(2):
+        for layer in range(len(factors)):
+            for f in BALANCE_FACTORS:
+                trial = [*factors[:layer], f, *factors[layer + 1 :]]
+                e = error(trial)
+                if e < best:
+                    best, factors = e, trial
+    return Scales(
+        scales.input_gain, tuple(h * f for h, f in zip(scales.hidden, factors, strict=True)), scales.output
+    )

@@ -75,6 +75,9 @@ class ConversionRecipe:
     neuron_margin: float = 0.8
     """Fraction of ``state_target`` each neuron's state may reach with ``neuron_scales`` (0.8 kept 200 unseen
     goals of the shipped policy inside 24 bits)."""
+    balance_scales: bool = True
+    """With per-neuron scales: shrink hidden layers' scales where that lets the next layer's 8-bit weights
+    round the float network more finely (``netx.fit.balance``)."""
     search_scales: bool = True
     """With per-layer scales: search them for the smallest quantized error (False: the largest allowed)."""
     state_target: float = 30.0
@@ -206,6 +209,7 @@ calibration observations, limits and error budget judged on held-out check episo
 
 ASTROBEE = ConversionRecipe(
     check_fraction=0.0,
+    balance_scales=False,
     message_target=7.5,
     obs_limit=1.1,
     input_gain=24.0,

@@ -173,7 +173,7 @@ def test_a_tanh_head_is_applied_by_the_host(tmp_path):
     actor = mlp(head=nn.Tanh())
     with torch.no_grad():
         actor[-2].weight.mul_(4.0)  # pre-tanh values beyond [-1, 1]: the head squashes them
-    conv = convert_actor(actor, obs, tmp_path / "t.net", DEFAULT.replace(action_error=0.2))
+    conv = convert_actor(actor, obs, tmp_path / "t.net", DEFAULT.replace(action_error=0.1))
     codec = conv.meta.codec
     assert codec.head == "tanh" and not codec.clip_actions
     from neuroflyer.processes.policy import SdnnPolicy
@@ -182,7 +182,9 @@ def test_a_tanh_head_is_applied_by_the_host(tmp_path):
     sdnn = np.stack([policy.act(o) for o in obs[-1]])
     with torch.no_grad():
         ann = actor(torch.as_tensor(obs[-1], dtype=torch.float32)).double().numpy()
-    assert np.abs(sdnn).max() <= 1 and np.abs(sdnn - ann).mean() < 0.05
+    err = np.abs(sdnn - ann)  # obs[-1] is the check episode: within the budget as the report says
+    assert np.abs(sdnn).max() <= 1 and np.percentile(err, 99) <= 0.1 and err.mean() < 0.05
+    assert np.percentile(err, 99) == pytest.approx(conv.meta.report["check"]["action_error"]["p99"])
     assert np.abs(ann).max() > 0.8  # the pre-tanh range was wide: the head squashed it
 
 
