@@ -183,6 +183,16 @@ def format_report(report: dict) -> str:
             f"where |float| < 1 ({s['unsaturated_fraction']:.0%}): "
             f"median {s['median_unsaturated']:.4f}  p99 {s['p99_unsaturated']:.4f}"
         )
+    check = report.get("check")
+    if check:
+        e = check["action_error"]
+        bad = check["violations_total"]
+        lines.append(
+            f"on the {check['on']} ({check['episodes']} x {check['steps']} steps): |action error| p99 {e['p99']:.4f} "
+            f"median {e['median']:.4f} max {e['max']:.4f}; {bad} limit violations; "
+            f"{check['saturated_fraction']:.2%} of entries saturated; synaptic ops {check['synops_per_lava_step']:.0f} "
+            f"per Lava step, {check['synops_per_action']:.0f} per action; hidden vThMant {check['vth_mant']}"
+        )
     for w in report["warnings"]:
         lines.append(f"WARNING: {w}")
     return "\n".join(lines)

@@ -198,3 +198,10 @@ def test_the_output_range_is_the_actors_not_minus_one_one(tmp_path):
     assert conv.meta.report["check"]["action_error"]["p99"] <= BUDGET
     clipped = convert_actor(actor, obs, tmp_path / "c.net", DEFAULT.replace(action_clip=(-1.0, 1.0)))
     assert clipped.meta.codec.clip_actions and (clipped.meta.codec.action_high == 1).all()
+
+
+def test_the_printed_report_states_the_check_episodes(fitted):
+    from neuroflyer.netx.conversion_report import format_report
+
+    text = format_report(read_metadata(fitted[1]).report)
+    assert "on the check episodes (1 x 150 steps): |action error| p99" in text and "per action" in text
