@@ -128,7 +128,8 @@ def convert_actor(
         scales, meta, sw, sb = export(
             layout, cal, recipe, vths, vth_in, fit_pre, out_path, shrink, source_sha256, source_path
         )
-        if attempt == refits or check(load_network(out_path), meta)["violations_total"] == 0:
+        run = check(load_network(out_path), meta) if attempt < refits else None
+        if run is None or (run["violations_total"] == 0 and run["peak_fraction"] <= recipe.check_margin):
             break
         shrink *= recipe.refit_shrink
     tried = []

@@ -9,7 +9,8 @@ saturation) and their per-control-step changes dx within an episode (h = ``obs_h
 
 A check run flies the exported network open loop on each check episode from reset (the whole episode one
 robot), and compares its actions with the ANN's (after the head and the clip): the p99 / median / max |error|,
-the values beyond 16-bit messages and 24-bit states per layer, the fraction of observation entries the host
+the values beyond 16-bit messages and 24-bit states per layer, the largest message or state as a
+fraction of its limit (``peak_fraction``, the input's state aside), the fraction of observation entries the host
 saturated, and the synaptic operations per Lava step and per action.
 
 The balance: each scale as large as its own limits allow leaves a wide layer's successor with small weights
@@ -36,7 +37,7 @@ from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.emulator import Emulator
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.metadata import SdnnMetadata
-from neuroflyer.netx.network import SIGMA_DELTA, Layer, NetxNetwork
+from neuroflyer.netx.network import DELTA, SIGMA_DELTA, Layer, NetxNetwork
 from neuroflyer.netx.recipe import AUTO, ConversionRecipe
 from neuroflyer.netx.rescale import Scales, apply_scales, float_layers
 
@@ -155,12 +156,15 @@ def check_run(
 ) -> dict:
     """The check run (module docstring) of ``net`` on ``episodes`` (E, T, n_in) against the ANN's finished
     actions ``reference`` (E, T, n_out); a JSON-ready dict."""
-    emu = Emulator(net, batch=len(episodes), sigma_delta=sigma_delta, meta=meta)
+    emu = Emulator(net, batch=len(episodes), sigma_delta=sigma_delta, meta=meta, track_peaks=True)
     actions = np.stack([emu.act(episodes[:, t]) for t in range(episodes.shape[1])], axis=1)
     err = np.abs(actions - reference)
     limits, counts = emu.limit_violations(), emu.counts()
     n_actions = episodes.shape[0] * episodes.shape[1]
     synops_step = float(counts.synops.sum())
+    peaks = emu.peaks()
+    # The input layer's state is c * obs, which the host's saturation bounds by construction.
+    states = peaks["state"][1:] if net.layers[0].neuron == DELTA else peaks["state"]
     return {
         "episodes": int(len(episodes)),
         "steps": int(episodes.shape[1]),
@@ -177,6 +181,7 @@ def check_run(
             )
         },
         "violations_total": int(limits.total().sum()),
+        "peak_fraction": float(max(peaks["message"].max() / fp.MESSAGE_LIMIT, states.max() / fp.STATE_LIMIT)),
         "saturated_fraction": float(emu.saturated / (n_actions * episodes.shape[2])),
         "synops_per_lava_step": synops_step,
         "synops_per_action": synops_step * counts.inferences / n_actions,

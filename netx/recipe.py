@@ -88,6 +88,8 @@ class ConversionRecipe:
     refits: int = 4
     """Times the scale stage may shrink its targets (by ``refit_shrink``) while the check episodes violate a
     limit (with check episodes and an ``AUTO`` gain only)."""
+    check_margin: float = 0.9
+    """A refit follows while a message or state on the check episodes exceeds this fraction of its limit."""
     refit_shrink: float = 0.8
     """Factor on the state and message targets (and the fitted gain) per refit."""
     sigma_delta: str = DEFAULT_MODEL
@@ -170,6 +172,8 @@ class ConversionRecipe:
             value = getattr(self, name)
             if not (_is_number(value) and value > 0):
                 raise NetxError(f"{name.replace('_', ' ')} must be a positive number, got {value!r}")
+        if not (_is_number(self.check_margin) and 0 < self.check_margin <= 1):
+            raise NetxError(f"check margin must be a number in (0, 1], got {self.check_margin!r}")
         for name in ("check_fraction", "refit_shrink"):
             value = getattr(self, name)
             if not (_is_number(value) and 0 <= value < 1):
