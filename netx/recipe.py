@@ -190,7 +190,9 @@ class ConversionRecipe:
                 raise NetxError(f"action clip must be (low, high) with low < high, got {self.action_clip!r}")
         if self.state_target > fp.STATE_LIMIT:
             raise NetxError(f"state target must be in (0, {fp.STATE_LIMIT:g}], got {self.state_target}")
-        if not (isinstance(self.message_target, int | float) and self.message_target > 0):
+        if isinstance(self.message_target, bool) or not (
+            isinstance(self.message_target, numbers.Real) and self.message_target > 0
+        ):
             raise NetxError(
                 f"message target must be > 0, got {self.message_target!r}"
             )  # inf: simulation only
