@@ -111,7 +111,7 @@ class Bound:
     check a value against (``read``)."""
 
     kind: type
-    """``int``, ``float`` or ``bool``."""
+    """``int``, ``float``, ``bool`` or ``str``."""
     low: float = -math.inf
     """The smallest value (ints and floats)."""
     high: float = math.inf
@@ -125,6 +125,8 @@ class Bound:
         top = self.high if high is None else high
         if self.kind is bool:
             return as_bool(value, where, name)
+        if self.kind is str:
+            return as_str(value, where, name)
         if self.kind is int:
             return as_int(value, where, name, int(self.low), int(top))
         return as_float(value, where, name, self.low, top, above_low=self.above_low)

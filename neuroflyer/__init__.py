@@ -12,7 +12,8 @@ The public face, for a notebook::
     path = nf.convert(actor, out="plain.net", recipe=nf.PLAIN)          # without the precision levers
 
 ``SdnnPolicy`` (``neuroflyer.processes.policy``), ``fly`` (``neuroflyer.processes.flight``), ``convert``,
-``ConversionRecipe`` and its presets ``DEFAULT`` and ``PLAIN`` (``neuroflyer.netx.recipe``), ``load_actor``
+``ConversionRecipe`` and its presets ``DEFAULT``, ``ASTROBEE`` and ``PLAIN`` (``neuroflyer.netx.recipe``;
+``convert`` is ``neuroflyer.netx.convert``'s), ``load_actor``
 (``neuroflyer.models.actor``) and the shipped files' paths are imported on first use (``_LAZY``), so
 ``import neuroflyer`` stays cheap (neither Lava nor torch). ``NeuroflyerError`` is the base of every error the
 project raises for input or a run it cannot use: one line, no traceback needed.
@@ -34,7 +35,7 @@ __version__ = "0.1.0"
 _LAZY = {
     "SdnnPolicy": ("neuroflyer.processes.policy", "SdnnPolicy"),
     "fly": ("neuroflyer.processes.flight", "fly"),
-    "convert": ("neuroflyer.netx.recipe", "convert"),
+    "convert": ("neuroflyer.netx.convert", "convert"),
     "ConversionRecipe": ("neuroflyer.netx.recipe", "ConversionRecipe"),
     "DEFAULT": ("neuroflyer.netx.recipe", "DEFAULT"),
     "PLAIN": ("neuroflyer.netx.recipe", "PLAIN"),
