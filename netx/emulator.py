@@ -277,22 +277,50 @@ class Emulator:
 
         The output Sigma sends its whole state every step, so its messages are ``n_out`` per inference.
         """
-        self._flush_counts()
+        messages, synops = self.activity_totals()
         n = max(self._steps * self.batch, 1)
+        first = 1 if self.has_delta else 0
+        dense_macs = np.zeros(len(messages))
+        for k, d in enumerate(self.dense):
+            dense_macs[first + k] = d.n_in * d.n_out
         names = layer_names(self.net)
+        return Counts(names, messages / n, synops / n, dense_macs, self._steps * self.batch)
+
+    def activity_totals(self) -> tuple[np.ndarray, np.ndarray]:
+        """(messages, synops), int64 per layer (``layer_names``) summed over robots and steps since the last
+        full ``reset``: the nonzero graded spikes each layer sent (the output Sigma: ``n_out`` a step), and the
+        synaptic operations of each layer's Dense (its nonzero input messages x its fan-out)."""
+        self._flush_counts()
         rows = self._row_counts.sum(axis=1)
         nnz, start = [], 0
         for layer in self.spiking:
-            nnz.append(rows[start : start + layer.n_out].sum())
+            nnz.append(int(rows[start : start + layer.n_out].sum()))
             start += layer.n_out
-        messages = np.array([*nnz, self._steps * self.batch * self.n_out], dtype=np.float64) / n
-        src = nnz if self.has_delta else [self._x_counts.sum(), *nnz]
-        dense_macs, synops = np.zeros(len(names)), np.zeros(len(names))
+        messages = np.array([*nnz, self._steps * self.batch * self.n_out], np.int64)
+        src = nnz if self.has_delta else [int(self._x_counts.sum()), *nnz]
+        synops = np.zeros(len(messages), np.int64)
         first = 1 if self.has_delta else 0
         for k, d in enumerate(self.dense):
-            dense_macs[first + k] = d.n_in * d.n_out
-            synops[first + k] = src[k] * d.n_out / n
-        return Counts(names, messages, synops, dense_macs, self._steps * self.batch)
+            synops[first + k] = src[k] * d.n_out
+        return messages, synops
+
+    def layer_states(self, robot: int = 0) -> list[dict[str, np.ndarray]]:
+        """Each layer's neuron state of robot ``robot`` as Lava's neuron processes hold it (int32 copies, in
+        ``layer_names`` order): a Delta's ``act`` and ``residue``, a SigmaDelta's ``sigma``, ``act`` and
+        ``residue``, the Sigma's ``sigma``."""
+        out, spk, den = [], 0, 0
+        for layer in self.net.layers:
+            state = {}
+            if layer.neuron != DELTA:
+                state["sigma"] = self._sigma[den : den + layer.n_out, robot].copy()
+                den += layer.n_out
+            if layer.neuron != SIGMA:
+                act = self._act[spk : spk + layer.n_out, robot]
+                state["act"] = act.copy()
+                state["residue"] = act + self._r[spk : spk + layer.n_out, robot]  # r = residue - act
+                spk += layer.n_out
+            out.append(state)
+        return out
 
     def limit_violations(self) -> LimitViolations:
         """Messages beyond 16 bits and states beyond 24 bits per layer and robot since the last reset."""

@@ -42,6 +42,7 @@ from neuroflyer.netx.metadata import SdnnMetadata
 from neuroflyer.netx.network import load_network
 from neuroflyer.netx.run_config import (
     HOST_INPUT,
+    ONE_PROCESS,
     check_input_path,
     check_sdnn_model,
     default_sdnn_model,
@@ -228,9 +229,12 @@ def fly_lava_episodes(
     Each episode is one ``run(RunSteps(K * episode_length))`` call. The returned episodes carry ``timing``
     (compile, start-up and run seconds, wall ms per Lava step, profiler figures on Loihi 2, the SigmaDelta
     model) and ``counts``: saturated observation and action entries, 24-bit overflows of the output, input
-    messages the host Delta encoder saturated at 16 bits, ``sigma_delta_model``, and ``limit_violations`` (with
-    ``limit_violations_by_layer``): every message beyond 16 bits and state beyond 24 bits in the network,
-    counted by replaying the episode through the bit-exact emulator (``netx.emulator_controller.replay_counts``).
+    messages the host Delta encoder saturated at 16 bits, ``sigma_delta_model``, ``input_path`` and
+    ``limit_violations`` (with ``limit_violations_by_layer``): every message beyond 16 bits and state beyond 24
+    bits in the network, read from the SDNN process's Vars (``messages_over_16bit``, ``states_over_24bit``),
+    which its one-process model writes every Lava step; netx's blocks count nothing, so under ``sdnn_model
+    netx`` they are counted by replaying the episode through the bit-exact emulator
+    (``netx.emulator_controller.replay_counts``).
 
     ``sigma_delta`` is the SigmaDelta model of the CPU run (``chip``, the default: lava 0.10.0's stock model,
     which reproduces lava-dl's hardware-test ground truth, or ``corrected``); Loihi 2 runs its own arithmetic,
@@ -327,7 +331,7 @@ def fly_lava_episode(
                 graph.env,
                 run_cfg,
                 graph.num_steps,
-                lambda: read_counts(graph),
+                lambda: read_counts(graph, sdnn_model == ONE_PROCESS),
                 progress=lambda: read_progress(progress_path),
                 stall_s=stall_s,
             )
@@ -340,12 +344,15 @@ def fly_lava_episode(
             )
             raise
         episode = read()
-    from neuroflyer.netx.emulator_controller import replay_counts
+    if sdnn_model != ONE_PROCESS:  # netx's blocks count nothing: the emulator replays what they were fed
+        from neuroflyer.netx.emulator_controller import replay_counts
 
-    replayed = replay_counts(
-        path_of(net_path), episode.observations, graph.steps_per_control, sigma_delta, input_path
-    )
-    episode.counts = {**counts, **replayed}
+        counts.update(
+            replay_counts(
+                path_of(net_path), episode.observations, graph.steps_per_control, sigma_delta, input_path
+            )
+        )
+    episode.counts = {**counts, "sigma_delta_model": sigma_delta, "input_path": input_path}
     episode.timing = {
         **timing,
         "sigma_delta_model": sigma_delta,
@@ -357,14 +364,26 @@ def fly_lava_episode(
     return episode
 
 
-def read_counts(graph: LavaGraph) -> dict:
-    """The host processes' counters (the runtime must be paused, i.e. after a run)."""
-    return {
+def read_counts(graph: LavaGraph, sdnn_counts: bool = True) -> dict:
+    """The host processes' counters and, with ``sdnn_counts`` (the SDNN's one-process model), the SDNN
+    process's limit Vars as ``limit_violations`` and ``limit_violations_by_layer`` (the runtime must be paused,
+    i.e. after a run)."""
+    counts = {
         "saturated_observations": int(graph.quantize.saturated.get()[0]),
         "saturated_actions": int(graph.dequantize.saturated.get()[0]),
         "output_overflows_24bit": int(graph.dequantize.overflow.get()[0]),
         "input_messages_saturated_16bit": int(graph.quantize.messages_saturated.get()[0]),
     }
+    if sdnn_counts:
+        from neuroflyer.netx.emulator_counts import LimitViolations
+
+        net = graph.net
+        over = [
+            np.rint(v.get()).astype(np.int64)[:, None]
+            for v in (net.messages_over_16bit, net.states_over_24bit)
+        ]
+        counts.update(LimitViolations(list(net.layer_names), *over).robot(0))
+    return counts
 
 
 def new_progress_file(path: str) -> None:

@@ -31,6 +31,7 @@ def fly(
     *,
     backend: str | None = None,
     steps: int | None = None,
+    sdnn_model: str | None = None,
     **conditions,
 ) -> list[Episode]:
     """One episode per seed; the seed fixes the goal (and any noise) on every machine.
@@ -42,6 +43,8 @@ def fly(
         backend: None flies in this process; ``lava-cpu`` or ``loihi2`` flies an ``SdnnPolicy``'s file as the
             Lava closed loop (``neuroflyer.processes.closed_loop``).
         steps: control steps per episode (default: the full 200, 20 s).
+        sdnn_model: the SDNN process's model on a Lava backend (``netx.run_config.SDNN_MODELS``: ``netx``, lava-dl's
+            own blocks, or ``one-process``; None: the backend's default).
         conditions: ``EnvConfig`` fields of the flight (``action_delay``, ``mass_scale``, ...).
 
     Raises:
@@ -68,7 +71,9 @@ def fly(
         )
     from neuroflyer.processes.closed_loop import fly_lava_episodes
 
-    return fly_lava_episodes(backend, controller.path, env_cfg, seeds, sigma_delta=controller.sigma_delta)
+    return fly_lava_episodes(
+        backend, controller.path, env_cfg, seeds, sigma_delta=controller.sigma_delta, sdnn_model=sdnn_model
+    )
 
 
 def _controller(controller):

@@ -7,6 +7,7 @@
   compiler's traversal of the connections finds its Dense and neuron processes before any model is chosen.
   A ``Network`` built inside a ``SubProcessModel`` (``neuroflyer.processes.sdnn``) is not traversed, so that
   model registers the blocks' own processes (``neuron``, ``synapse``, ... of each of ``net.layers``) itself.
+- ``block_neurons``: each block's neuron process (the Vars a sub-process model aliases).
 - ``close``: ``Network`` never closes the HDF5 file it reads; left open, the file cannot be rewritten in-process.
 - ``import_netx``: importing lava-dl prints two lines that mean nothing to a user of this project (torch's
   "No CUDA runtime is found" and slayer's missing Prophesee toolbox). Only those are dropped; anything else
@@ -76,6 +77,12 @@ def leaf_processes(net) -> dict:
             if isinstance(value, AbstractProcess) and value is not net:  # ``process``: the block's parent
                 found[f"block{i}_{name}"] = value
     return found
+
+
+def block_neurons(net) -> list:
+    """Each block's neuron process (``Delta``, ``SigmaDelta`` or ``Sigma``, holding ``sigma``, ``act`` and
+    ``residue`` Vars), in the order of ``net.layers``."""
+    return [block.neuron for block in net.layers]
 
 
 def close(net) -> None:

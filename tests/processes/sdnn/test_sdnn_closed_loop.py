@@ -63,3 +63,21 @@ def test_one_process_flies_as_netx_does_on_20_held_out_seeds(task):
     assert min(np.ptp(e.actions) for e in one) > 0.01, "a constant action would make the comparison vacuous"
     # The undock's goal is fixed; each random seed draws its own goal, so its episode is its own.
     assert len({e.actions.tobytes() for e in one}) == (20 if task == "random" else 1)
+
+
+@pytest.mark.parametrize(("task", "input_path"), [("undock", "host"), ("random", "netx")])
+def test_the_emulator_flies_as_netxs_blocks_do(task, input_path):
+    """The README's results row: the emulator against lava-dl's own blocks, not against the one-process model
+    that wraps it."""
+    from neuroflyer.envs import fly
+    from neuroflyer.netx.emulator_controller import EmulatorController
+
+    cfg = dataclasses.replace(eval_env_config(task), episode_length=8)
+    netx = fly_lava_episodes(
+        "lava-cpu", DEFAULT_NET, cfg, [HELD_OUT], input_path=input_path, sdnn_model="netx"
+    )[0]
+    emulator = fly(EmulatorController.from_file(DEFAULT_NET, input_path=input_path), cfg, [HELD_OUT])[0]
+    assert netx.timing["sdnn_model"] == "netx"
+    assert np.array_equal(emulator.actions, netx.actions), f"{np.abs(emulator.actions - netx.actions).max()}"
+    assert np.array_equal(emulator.observations, netx.observations)
+    assert np.ptp(netx.actions) > 0.01, "a constant action would make the comparison vacuous"
