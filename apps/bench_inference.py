@@ -1,7 +1,10 @@
-"""``neuroflyer bench inference``: time one inference of the SDNN in Lava, in the emulator and as a torch ANN.
+"""``neuroflyer bench inference``: time one inference of the SDNN in Lava, in the emulator and as a torch ANN,
+and one action of ``SdnnPolicy.act`` beside the torch actor's.
 
-An inference is one Lava time step of the whole network for one robot. All timings run in this process, one
-after another, so their ratios are comparable on a shared machine.
+An inference is one Lava time step of the whole network for one robot; an action is one control step of
+``act`` (encode, K Lava steps, decode) for one robot. All timings run in this process, one after another, so
+their ratios are comparable on a shared machine. Printed ratios: ``act`` at batch 1 against K network steps
+of the emulator at batch 1, and ``act``'s actions per second at the large batch against torch's.
 """
 
 from __future__ import annotations
@@ -98,6 +101,8 @@ def _run(args: argparse.Namespace) -> int:
         batches = itertools.cycle([x_seq[(offsets + t) % len(x_seq)] for t in range(len(x_seq))])
         emu_rate_b = _rate(lambda: emu_b.step(next(batches)), args.seconds) * args.batch
 
+        act_rate1, act_rate_b = _act_rates(path, obs, offsets, args)
+
         obs = obs[: len(x_seq)]
         o1 = torch.as_tensor(obs[:1], dtype=torch.float32)
         ob = torch.as_tensor(np.repeat(obs[:1], args.batch, axis=0), dtype=torch.float32)
@@ -118,4 +123,32 @@ def _run(args: argparse.Namespace) -> int:
     for name, rate in rows:
         print(f"{name:34s} {rate:14,.0f} {1e6 / rate:13.2f} {rate / lava_rate:8.0f}x")
     print(f"Lava: {lava.seconds_per_step * 1e3:.2f} ms/step over {args.lava_steps} timed steps")
+    print()
+    print(f"action = one control step of SdnnPolicy.act (K = {k} Lava steps), host input path")
+    print(f"{'controller':34s} {'actions/s':>14s} {'us/action':>13s}")
+    for name, rate in [
+        ("SdnnPolicy.act, batch 1", act_rate1),
+        (f"SdnnPolicy.act, batch {args.batch}", act_rate_b),
+        ("torch float actor, batch 1", torch_rate1),
+        (f"torch float actor, batch {args.batch}", torch_rate_b),
+    ]:
+        print(f"{name:34s} {rate:14,.0f} {1e6 / rate:13.2f}")
+    print(
+        f"act at batch 1 / (K x emulator network step at batch 1): {emu_rate1 / (k * act_rate1):.2f}; "
+        f"act's actions/s at batch {args.batch} / torch's: {act_rate_b / torch_rate_b:.3f}"
+    )
     return 0
+
+
+def _act_rates(path: Path, obs: np.ndarray, offsets: np.ndarray, args) -> tuple[float, float]:
+    """Actions per second of ``SdnnPolicy.act`` at batch 1 and at ``args.batch``, on the observation walk (each
+    robot at its own point of it), as one long episode."""
+    from neuroflyer.processes.policy import SdnnPolicy
+
+    rates = []
+    for batch in (1, args.batch):
+        policy = SdnnPolicy.load(path, sigma_delta=args.sigma_delta)
+        walk = [obs[(offsets[:batch] + t) % len(obs)] for t in range(len(obs))]
+        feed = itertools.cycle([w[0] for w in walk] if batch == 1 else walk)
+        rates.append(_rate(lambda p=policy, f=feed: p.act(next(f)), args.seconds, chunk=8) * batch)
+    return rates[0], rates[1]

@@ -86,6 +86,9 @@ class Emulator:
         self._x = self._mon[:n_in]
         self._msg_rows = slice(n_in, n_in + n_spk)
         self._s_out = self._mon[self._msg_rows]
+        # What the Dense layers read: the spiking populations' messages, and the input where it feeds a Dense.
+        self._src = self._mon[n_in if self.has_delta else 0 : n_in + n_spk]
+        self._n_ext = 0 if self.has_delta else n_in
         self._act = self._mon[n_in + n_spk : n_in + 2 * n_spk]
         self._sigma = self._mon[n_in + 2 * n_spk :]
         in_bits = fp.STATE_BITS - fp.STATE_SHIFT if self.has_delta else fp.MESSAGE_BITS
@@ -106,15 +109,15 @@ class Emulator:
         # Constants as full arrays of the operands' shape: broadcasting a scalar or a column costs numpy
         # ~0.4 us per call, more than the arithmetic at small batch.
         self._zeros = np.zeros((n_spk, b), i32)
+        self._src_zeros = np.zeros(self._src.shape, i32)
         self._state_exp = np.full((n_spk, b), fp.STATE_EXP, i32)
         self._in_shift = np.full((self.n_delta, b), fp.STATE_SHIFT, i32)
         self._vth = np.ascontiguousarray(np.broadcast_to(vth[:, None], (n_spk, b)))
         self._bias = np.ascontiguousarray(np.broadcast_to(bias[:, None], (self.n_sd, b)))
         self._any_vth = bool(vth.any())
-        # Counting: each step writes its nonzero mask into the next slot; full chunks are summed at once.
-        self._nonzero = np.zeros((COUNT_CHUNK, n_spk, b), bool)
-        self._row_counts = np.zeros((n_spk, b), np.int64)
-        self._x_counts = np.zeros((n_in, b), np.int64)
+        # Counting: each step writes the sources' nonzero mask into the next slot; full chunks are summed at once.
+        self._nonzero = np.zeros((COUNT_CHUNK, *self._src.shape), bool)
+        self._row_counts = np.zeros(self._src.shape, np.int64)
         self.reset()
 
     @classmethod
@@ -147,7 +150,7 @@ class Emulator:
             self._limits.reset(cols)
             self._episode_steps[cols] = 0
             return
-        for arr in (self._mon, self._r, self._row_counts, self._x_counts, self._nonzero):
+        for arr in (self._mon, self._r, self._row_counts, self._nonzero):
             arr.fill(0)
         self._syn.reset()
         self._limits.reset()
@@ -208,15 +211,12 @@ class Emulator:
         if self.track_peaks:
             self._record_peaks()
         sent = self._nonzero[self._slot]
-        if self.counting or self._sparse:
-            np.not_equal(s_out, self._zeros, out=sent)
+        np.not_equal(self._src, self._src_zeros, out=sent)
         if self.counting:
             self._slot += 1
             if self._slot == COUNT_CHUNK:
                 self._flush_counts()
-            if not self.has_delta:
-                self._x_counts += self._x != 0
-        self._quiet = self._syn.step(s_out, self._x, sent)
+        self._quiet = self._syn.step(self._src, sent)
         self._steps += 1
         return self._y.T.copy()
 
@@ -267,10 +267,16 @@ class Emulator:
         for _ in range(codec.steps_of_control(first)):
             self._episode_steps += 1
             # Within a control step the input changes only while the ramp rises.
-            if x_step is None or self._episode_steps.min() <= codec.ramp_steps:
-                x_step, n_sat = codec.encode(obs, self._episode_steps)
+            if x_step is None or (codec.ramp_steps and self._episode_steps.min() <= codec.ramp_steps):
+                x_step, n_sat = codec.encode(obs, self._clock())
             yield x_step
         self.saturated += n_sat
+
+    def _clock(self) -> int | np.ndarray:
+        """Each robot's Lava step, as one int where they all agree (the codec's cheaper scalar path; the same
+        numbers)."""
+        t = self._episode_steps
+        return int(t[0]) if self.batch == 1 or t.min() == t.max() else t
 
     def counts(self) -> Counts:
         """Messages and synaptic operations per layer per inference since the last full ``reset``.
@@ -292,12 +298,13 @@ class Emulator:
         synaptic operations of each layer's Dense (its nonzero input messages x its fan-out)."""
         self._flush_counts()
         rows = self._row_counts.sum(axis=1)
+        n_ext, rows = self._n_ext, rows[self._n_ext :]
         nnz, start = [], 0
         for layer in self.spiking:
             nnz.append(int(rows[start : start + layer.n_out].sum()))
             start += layer.n_out
         messages = np.array([*nnz, self._steps * self.batch * self.n_out], np.int64)
-        src = nnz if self.has_delta else [int(self._x_counts.sum()), *nnz]
+        src = nnz if self.has_delta else [int(self._row_counts[:n_ext].sum()), *nnz]
         synops = np.zeros(len(messages), np.int64)
         first = 1 if self.has_delta else 0
         for k, d in enumerate(self.dense):

@@ -37,7 +37,8 @@ class EmulatorController(Controller):
         self.input_path = NETX_INPUT if host_vth is None else HOST_INPUT
         self.messages_saturated = 0
         """Host encoder: messages saturated at 16 bits since ``reset``."""
-        self._enc = None
+        self._enc = self._enc_q = self._silence = None
+        self._enc_saturated = 0
         self.trace: list | None = None
         """Set to a list to record each Lava step's ``(host message, output)`` on the host input path."""
 
@@ -84,22 +85,36 @@ class EmulatorController(Controller):
     def reset(self) -> None:
         """Zero the network state, as a freshly started Lava network is."""
         self.emulator.reset()
-        self._enc, self.messages_saturated = None, 0
+        self._enc, self._enc_q, self.messages_saturated = None, None, 0
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         if self.host_vth is None:
             return self.emulator.act(obs)
         emu = self.emulator
         for q in emu.control_inputs(obs):
-            if self._enc is None:
-                self._enc = (np.zeros(q.shape, np.int32), np.zeros(q.shape, np.int32))
-            message, act, residue, n = emu.meta.codec.delta_encode(q, *self._enc, self.host_vth)
-            self._enc = (act, residue)
-            self.messages_saturated += n
+            message = self._host_messages(q)
             y = emu.step(message)
             if self.trace is not None:
                 self.trace.append((message, y))
         return emu.meta.codec.decode(y)
+
+    def _host_messages(self, q: np.ndarray) -> np.ndarray:
+        """The host Delta encoder's messages for input ``q`` (``HostCodec.delta_encode``), its state carried.
+
+        Fed the same ``q`` again (``control_inputs`` yields one array while the observation is held) after a step
+        that saturated nothing, the encoder sends nothing and keeps its state: every entry then either sent its
+        whole delta (residue 0, so delta 0 now) or sent nothing (residue = delta below the threshold, so the
+        same delta again). That call is skipped; a test checks it against the encoder run every step.
+        """
+        if q is self._enc_q and not self._enc_saturated:
+            return self._silence
+        if self._enc is None:
+            self._enc = (np.zeros(q.shape, np.int32), np.zeros(q.shape, np.int32))
+            self._silence = np.zeros(q.shape, np.int32)
+        message, act, residue, n = self.emulator.meta.codec.delta_encode(q, *self._enc, self.host_vth)
+        self._enc, self._enc_q, self._enc_saturated = (act, residue), q, n
+        self.messages_saturated += n
+        return message
 
     def episode_counts(self) -> list[dict]:
         """Per robot: ``sigma_delta_model``, ``input_path`` and the limit violations since ``reset``

@@ -108,20 +108,26 @@ class LimitMonitor:
 
     def check(self, stacked: np.ndarray) -> None:
         """Count this step's out-of-range values of ``stacked`` (rows, B)."""
-        if self._screen and all(
-            lo <= stacked[r].min() and stacked[r].max() <= hi for r, lo, hi in self._blocks
-        ):
+        rows = slice(None)
+        if self._screen:
+            failing = [
+                r for r, lo, hi in self._blocks if not lo <= stacked[r].min() <= stacked[r].max() <= hi
+            ]
+            if not failing:
+                self._last_states = None
+                return
+            rows = slice(failing[0].start, failing[-1].stop)  # only the blocks with something out of range
+        tmp = self._tmp[rows]
+        np.add(stacked[rows], self._offset[rows], out=tmp)
+        np.right_shift(tmp, self._shift[rows], out=tmp)
+        if not np.count_nonzero(tmp):
             self._last_states = None
             return
-        np.add(stacked, self._offset, out=self._tmp)
-        np.right_shift(self._tmp, self._shift, out=self._tmp)
-        if not np.count_nonzero(self._tmp):
-            self._last_states = None
-            return
-        bad = self._tmp != 0
-        self.counts += bad
+        bad = np.zeros(self.counts.shape, bool)
+        np.not_equal(tmp, 0, out=bad[rows])
+        self.counts[rows] += bad[rows]
         bad[self._message_rows] = False
-        self._last_states = bad if bad.any() else None
+        self._last_states = bad if bad[rows].any() else None
 
     def repeat_states(self) -> None:
         """A step that changed no state (the emulator's no-op step): its states are counted again."""

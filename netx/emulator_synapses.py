@@ -29,22 +29,24 @@ FUSED_MAX_BATCH = 64
 
 
 class Synapses:
-    """The Dense layers of a network, reading the stacked messages of the spiking populations.
+    """The Dense layers of a network, reading the stacked messages of its sources.
 
     Args:
         dense: the network's Dense layers in order (SigmaDelta layers, then the Sigma output).
         n_delta: rows of the input Delta population (0 when layer 0 is a Dense fed from outside).
         batch: robots.
 
-    Rows: the spiking populations' messages are stacked as [Delta | SigmaDelta layers] (``n_spk`` rows); the
-    buffer ``buf`` as [SigmaDelta layers | Sigma] (``n_den`` rows).
+    Rows: the sources' messages are stacked as [Delta | SigmaDelta layers], or [external input | SigmaDelta
+    layers] when the first Dense is fed from outside (``n_src`` rows); the buffer ``buf`` as [SigmaDelta layers
+    | Sigma] (``n_den`` rows).
     """
 
     def __init__(self, dense: list[Layer], n_delta: int, batch: int) -> None:
         self.dense, self.batch = dense, int(batch)
         self.has_delta = n_delta > 0
         n_sd = sum(d.n_out for d in dense[:-1])
-        n_spk, n_den, b = n_delta + n_sd, sum(d.n_out for d in dense), self.batch
+        n_ext = 0 if self.has_delta else dense[0].n_in
+        n_src, n_den, b = n_ext + n_delta + n_sd, sum(d.n_out for d in dense), self.batch
         rshift = np.concatenate([np.full(d.n_out, max(-d.weight_exp, 0), np.int32) for d in dense])
         lshift = np.concatenate([np.full(d.n_out, max(d.weight_exp, 0), np.int32) for d in dense])
         self._rshift = (
@@ -54,13 +56,13 @@ class Synapses:
             np.ascontiguousarray(np.broadcast_to(lshift[:, None], (n_den, b))) if lshift.any() else None
         )
 
-        # Row ranges: each Dense's output rows and the spiking rows it reads (None: the external input).
+        # Row ranges: each Dense's output rows and the source rows it reads.
         self._den_rows, self._src_rows, self._weights = [], [], []
-        spk_start, den_start = n_delta, 0
+        spk_start, den_start = n_ext + n_delta, 0
         for k, d in enumerate(dense):
             self._den_rows.append(slice(den_start, den_start + d.n_out))
             if k == 0:
-                self._src_rows.append(slice(0, n_delta) if self.has_delta else None)
+                self._src_rows.append(slice(0, spk_start))
             else:
                 prev = dense[k - 1]
                 self._src_rows.append(slice(spk_start, spk_start + prev.n_out))
@@ -69,11 +71,12 @@ class Synapses:
             exact = d.n_in <= MAX_FLOAT_FAN_IN
             self._weights.append(d.weight.astype(np.float64 if exact else np.int64))
         self._float_ok = all(w.dtype == np.float64 for w in self._weights)
+        graded = all(d.graded_input for d in dense)
 
         self._fused = None
-        if self.has_delta and self._float_ok and n_spk <= MAX_FLOAT_FAN_IN and b <= FUSED_MAX_BATCH:
-            if n_den * n_spk <= 4 * sum(d.n_in * d.n_out for d in dense):
-                fused = np.zeros((n_den, n_spk))
+        if graded and self._float_ok and n_src <= MAX_FLOAT_FAN_IN and b <= FUSED_MAX_BATCH:
+            if n_den * n_src <= 4 * sum(d.n_in * d.n_out for d in dense):
+                fused = np.zeros((n_den, n_src))
                 for k in range(len(dense)):
                     fused[self._den_rows[k], self._src_rows[k]] = self._weights[k]
                 self._fused = fused
@@ -90,20 +93,22 @@ class Synapses:
         self._acc_t = np.zeros((b, n_den), i32)
         self._acc_f = np.zeros((n_den, b), np.float64)
         self._acc_i = np.zeros((n_den, b), np.int64)
-        self._s_f = np.zeros((n_spk, b), np.float64)
-        self._x_f = np.zeros((dense[0].n_in, b), np.float64)
+        self._s_f = np.zeros((n_src, b), np.float64)
         self._buf_flat = self.buf.reshape(-1)
         self._tmp_den = np.zeros(n_den, i32)
 
-    def step(self, s_out: np.ndarray, x: np.ndarray, sent: np.ndarray | None) -> bool:
-        """Fill ``buf`` from this step's messages ``s_out`` (n_spk, B) and external input ``x`` (n_in, B).
+    def step(self, src: np.ndarray, sent: np.ndarray | None) -> bool:
+        """Fill ``buf`` from this step's stacked source messages ``src`` (n_src, B).
 
-        ``sent`` is ``s_out != 0`` (needed on the event-driven path). Returns True when nothing was sent and
-        the network has an input Delta layer: then the next step is a no-op if its input is unchanged.
+        ``sent`` is ``src != 0`` (needed on the event-driven path). Returns True when nothing was sent (the
+        buffer is zero): then the next step is a no-op if its input is unchanged.
         """
         if self.sparse:
-            return self._sparse_step(s_out, sent)
-        self._dense_step(s_out, x)
+            return self._sparse_step(src, sent)
+        if self._fused is None and self._float_ok:
+            self._layered_step(src, sent)
+        else:
+            self._dense_step(src)
         return False
 
     def reset(self, cols=None) -> None:
@@ -117,7 +122,7 @@ class Synapses:
         rows = (sent.reshape(-1) if self.batch == 1 else sent.any(axis=1)).nonzero()[0]
         if rows.size == 0:
             self.buf.fill(0)
-            return self.has_delta
+            return True
         w = self._fused_t
         if self.batch == 1:
             s_flat, buf = s_out.reshape(-1), self._buf_flat
@@ -134,19 +139,44 @@ class Synapses:
         self._shift()
         return False
 
-    def _dense_step(self, s_out: np.ndarray, x: np.ndarray) -> None:
-        if self.has_delta or len(self.dense) > 1:
-            np.copyto(self._s_f, s_out)
+    def _layered_step(self, src_int: np.ndarray, sent: np.ndarray) -> None:
+        # Layer by layer, only over the source rows that sent anything (in a held control step most layers
+        # are nearly silent at most steps), and only over the robots that did where those are few. Every term
+        # left out is zero, so the integer sums are those of the full product.
+        np.copyto(self._s_f, src_int)
+        for k, d in enumerate(self.dense):
+            src_rows, rows = self._src_rows[k], self._den_rows[k]
+            block_sent = sent[src_rows]
+            active = np.flatnonzero(block_sent.any(axis=1))
+            if active.size == 0:
+                self.buf[rows] = 0
+                continue
+            src = self._s_f[src_rows]
+            w = self._weights[k] if active.size == d.n_in else self._weights[k][:, active]
+            robots = np.flatnonzero(block_sent[active].any(axis=0))
+            if robots.size * 4 <= self.batch:
+                src = src[np.ix_(active, robots)] if active.size < d.n_in else src[:, robots]
+            elif active.size < d.n_in:
+                src = src[active]
+            if not d.graded_input:
+                src = (src != 0).astype(np.float64)
+            if robots.size * 4 <= self.batch:
+                self.buf[rows] = 0
+                self.buf[rows.start : rows.stop, robots] = (w @ src).astype(np.int64)  # wraps to int32
+            else:
+                acc = self._acc_f[rows]
+                np.matmul(w, src, out=acc)
+                np.copyto(self._acc_i[rows], acc, casting="unsafe")
+                np.copyto(self.buf[rows], self._acc_i[rows], casting="unsafe")
+        self._shift()
+
+    def _dense_step(self, src_int: np.ndarray) -> None:
+        np.copyto(self._s_f, src_int)
         if self._fused is not None:
             np.dot(self._fused, self._s_f, out=self._acc_f)
         else:
             for k, d in enumerate(self.dense):
-                src_rows = self._src_rows[k]
-                if src_rows is None:
-                    np.copyto(self._x_f, x)
-                    src = self._x_f
-                else:
-                    src = self._s_f[src_rows]
+                src = self._s_f[self._src_rows[k]]
                 if not d.graded_input:
                     src = (src != 0).astype(np.float64)
                 rows = self._den_rows[k]

@@ -161,7 +161,9 @@ class HostCodec:
             x = np.clip(x, -limit, limit)
         scaled = np.rint(x * ramp * (gain * (1 << fp.INPUT_EXP)))
         n_saturated += int(np.count_nonzero(np.abs(scaled) > fp.INPUT_INT_LIMIT))
-        return np.clip(scaled, -fp.INPUT_INT_LIMIT, fp.INPUT_INT_LIMIT).astype(np.int32), n_saturated
+        # np.minimum/maximum: np.clip's values at a fraction of its call overhead (one call per control step).
+        np.maximum(scaled, -fp.INPUT_INT_LIMIT, out=scaled)
+        return np.minimum(scaled, fp.INPUT_INT_LIMIT, out=scaled).astype(np.int32), n_saturated
 
     def delta_encode(self, q: np.ndarray, act: np.ndarray, residue: np.ndarray, vth: int):
         """The Input block's Delta neuron on the host (``fixed_point.delta_encode``) at ``message_bits``."""
@@ -169,7 +171,8 @@ class HostCodec:
 
     def action(self, y: np.ndarray) -> np.ndarray:
         """Float outputs y (..., n_out) -> actions clip(y / output_scale + output_bias, -1, 1)."""
-        return np.clip(y / self.output_scale + self.output_bias, -1.0, 1.0)
+        a = y / self.output_scale + self.output_bias
+        return np.minimum(np.maximum(a, -1.0, out=a), 1.0, out=a)
 
     def decode(self, y_int: np.ndarray) -> np.ndarray:
         """The final Sigma's output integers (y * 2**18) -> actions in [-1, 1]."""

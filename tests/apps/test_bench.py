@@ -111,3 +111,29 @@ def test_publish_keeps_one_section_per_benchmark_in_their_order(tmp_path):
     assert text.count("## bench lava") == 1 and "1.9 ms per Lava step" in text and "2.0 ms" not in text
     assert text.index("## bench env") < text.index("## bench lava")  # BENCHES order, not publication order
     assert "`neuroflyer bench lava --steps 50`" in text
+
+
+def test_bench_inference_reports_act_beside_torch_and_the_network_step(capsys):
+    args = ["bench", "inference", "--lava-steps", "20", "--seconds", "0.05", "--batch", "32"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    rates = {}
+    for name in (
+        "emulator, batch 1",
+        "SdnnPolicy.act, batch 1",
+        "SdnnPolicy.act, batch 32",
+        "torch float actor, batch 32",
+    ):
+        line = next(line for line in out.splitlines() if line.startswith(name + " "))
+        rates[name] = float(line[len(name) :].split()[0].replace(",", ""))
+        assert rates[name] > 0, line
+    ratios = re.search(
+        r"network step at batch 1\): ([\d.]+); act's actions/s at batch 32 / torch's: ([\d.]+)", out
+    )
+    assert ratios, out
+    k = int(re.search(r"K = (\d+) Lava steps", out).group(1))
+    # The printed ratios are the rows' own (rounded as printed).
+    want = rates["emulator, batch 1"] / (k * rates["SdnnPolicy.act, batch 1"])
+    assert float(ratios.group(1)) == pytest.approx(want, rel=0.02, abs=0.006)
+    want = rates["SdnnPolicy.act, batch 32"] / rates["torch float actor, batch 32"]
+    assert float(ratios.group(2)) == pytest.approx(want, rel=0.02, abs=0.0006)

@@ -1,0 +1,95 @@
+"""The emulator's fast paths against the reference paths on random inputs, bit for bit: the event-driven
+synapses on the host input path (batch 1), the layer-by-layer synapses at large batch, the fused matmul in
+between, and the controller's skipped host-encoder calls against the encoder run at every Lava step."""
+
+import numpy as np
+import pytest
+
+from neuroflyer.models.shipped import DEFAULT_NET
+from neuroflyer.netx.emulator import Emulator
+from neuroflyer.netx.emulator_controller import EmulatorController
+from neuroflyer.netx.network import load_network
+from neuroflyer.netx.validate import load_actor
+
+
+def host_messages(rng, steps: int, batch: int) -> np.ndarray:
+    """(T, B, 12) graded messages as the host sends them: bursts at some steps for some robots, silence else,
+    a few beyond 16 bits (the limit counts must agree too)."""
+    x = rng.integers(-(1 << 15), 1 << 15, size=(steps, batch, 12))
+    x *= rng.random((steps, batch, 12)) < 0.4
+    x *= rng.random((steps, batch, 1)) < 0.5  # robots silent at a step
+    x[rng.random(steps) < 0.3] = 0  # whole steps silent
+    x[:, :, 0] *= 1 + (rng.random((steps, batch)) < 0.02) * 3
+    return x.astype(np.int32)
+
+
+@pytest.mark.parametrize("batch", [16, 200])
+def test_every_synapse_path_gives_the_same_integers(batch):
+    rng = np.random.default_rng(batch)
+    x = host_messages(rng, 120, batch)
+    net = load_network(DEFAULT_NET, first_layer=1)
+    wide = Emulator(net, batch=batch)
+    assert not wide._sparse
+    out = wide.run(x)
+    for b in (0, 1, batch // 2, batch - 1):
+        single = Emulator(net)
+        assert single._sparse, "batch 1 on the host input path is event-driven"
+        np.testing.assert_array_equal(single.run(x[:, b]), out[:, b])
+        assert np.array_equal(
+            single.limit_violations().messages[:, 0], wide.limit_violations().messages[:, b]
+        )
+        assert np.array_equal(single.limit_violations().states[:, 0], wide.limit_violations().states[:, b])
+    assert np.ptp(out) > 1000 and wide.limit_violations().total().sum() > 0
+    # The counts are sums over robots: the wide run's equal the single runs' added up.
+    singles = [Emulator(net) for _ in range(batch)]
+    totals = np.zeros((2, 3), np.int64)
+    for b, emu in enumerate(singles):
+        emu.run(x[:, b])
+        totals += np.stack(emu.activity_totals())
+    np.testing.assert_array_equal(np.stack(wide.activity_totals()), totals)
+
+
+def test_the_layered_path_equals_an_int64_matmul_reference():
+    """Batch 200 against Lava's arithmetic written plainly: int64 products, wrapped to int32."""
+    rng = np.random.default_rng(3)
+    net = load_network(DEFAULT_NET, first_layer=1)
+    emu = Emulator(net, batch=200)
+    syn = emu._syn
+    for _ in range(30):
+        emu.step(host_messages(rng, 1, 200)[0])
+        src = emu._src.copy()
+        syn.step(src, src != 0)
+        for k, layer in enumerate(net.layers):
+            want = (layer.weight.astype(np.int64) @ src[syn._src_rows[k]].astype(np.int64)).astype(np.int32)
+            if layer.weight_exp:
+                want = want << layer.weight_exp if layer.weight_exp > 0 else want >> -layer.weight_exp
+            np.testing.assert_array_equal(syn.buf[syn._den_rows[k]], want)
+
+
+@pytest.mark.parametrize("scale", [0.02, 40.0], ids=["small", "saturating"])
+def test_the_skipped_encoder_calls_change_nothing(scale):
+    """The controller against the host encoder run at every Lava step, on random observations; the large ones
+    saturate 16-bit messages, where the encoder must run again."""
+    rng = np.random.default_rng(7)
+    obs = rng.normal(scale=scale, size=(40, 1, 12))
+    fast = EmulatorController.from_file(DEFAULT_NET, input_path="host")
+    fast.trace = []
+    net, meta = load_actor(DEFAULT_NET)
+    ref = Emulator(load_network(DEFAULT_NET, first_layer=1), meta=meta)
+    codec, vth = meta.codec, int(net.layers[0].vth)
+    enc = (np.zeros((1, 12), np.int32), np.zeros((1, 12), np.int32))
+    saturated, messages = 0, []
+    for o in obs:
+        action = fast(o)
+        for q in ref.control_inputs(o):
+            message, *enc_state, n = codec.delta_encode(q, *enc, vth)
+            enc, saturated = tuple(enc_state), saturated + n
+            messages.append(message)
+            y = ref.step(message)
+        np.testing.assert_array_equal(action, codec.decode(y))
+    np.testing.assert_array_equal(np.stack([m for m, _ in fast.trace]), np.stack(messages))
+    assert fast.messages_saturated == saturated
+    assert (saturated > 0) == (scale > 1), saturated
+    assert np.count_nonzero(np.stack(messages)) > 20, "a silent input would make the comparison vacuous"
+    skipped = sum(m is fast._silence for m, _ in fast.trace)
+    assert skipped > 0 if scale < 1 else skipped < len(fast.trace), skipped
