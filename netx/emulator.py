@@ -368,7 +368,8 @@ class Emulator:
         }
 
     def _flush_counts(self) -> None:
-        self._row_counts += self._nonzero[: self._slot].sum(axis=0)
+        # Summed as uint8 (exact: at most COUNT_CHUNK < 256 per entry), several times faster than bool's sum.
+        self._row_counts += self._nonzero[: self._slot].view(np.uint8).sum(axis=0, dtype=np.uint8)
         self._slot = 0
 
     def _record_peaks(self) -> None:

@@ -11,7 +11,10 @@ buffer (``buf``). How that stays exact and fast:
   integers. The float result is converted to int64 (exact) and then to int32, which wraps modulo 2**32 exactly
   as Lava's int32 ``dot`` does (modular addition does not depend on the order of the sum). Wider layers fall
   back to int64 matmuls.
-* At small batch all layers are one block matrix (zeros elsewhere): one call beats several small ones.
+* At small batch all layers are one block matrix (zeros elsewhere): one call beats several small ones. A
+  first Dense fed from outside (the host's messages) reads the input rows of the same block matrix.
+* At large batch each layer multiplies only the source rows that sent anything, and only the robots that did
+  where those are few: while an observation is held, each layer sends mostly at one of the K steps.
 """
 
 from __future__ import annotations
