@@ -110,6 +110,12 @@ class Emulator:
         # ~0.4 us per call, more than the arithmetic at small batch.
         self._zeros = np.zeros((n_spk, b), i32)
         self._src_zeros = np.zeros(self._src.shape, i32)
+        # The SigmaDelta rows as fixed views: slicing anew every step costs more than the arithmetic at batch 1.
+        self._sigma_sd, self._act_sd, self._zeros_sd = (
+            self._sigma[: self.n_sd],
+            self._act[self.n_delta :],
+            self._zeros[self.n_delta :],
+        )
         self._state_exp = np.full((n_spk, b), fp.STATE_EXP, i32)
         self._in_shift = np.full((self.n_delta, b), fp.STATE_SHIFT, i32)
         self._vth = np.ascontiguousarray(np.broadcast_to(vth[:, None], (n_spk, b)))
@@ -190,8 +196,8 @@ class Emulator:
         if self.has_delta:
             np.left_shift(self._x, self._in_shift, out=act[:nd])
         if nsd:
-            np.add(sigma[:nsd], self._bias, out=act[nd:])
-            np.maximum(act[nd:], self._zeros[nd:], out=act[nd:])
+            np.add(self._sigma_sd, self._bias, out=self._act_sd)
+            np.maximum(self._act_sd, self._zeros_sd, out=self._act_sd)
         np.add(act, self._r, out=delta)  # = act_new - act + residue
         if self._any_vth:
             np.abs(delta, out=self._tmp)

@@ -156,12 +156,14 @@ class HostCodec:
         gain, limit = float(self.input_gain), float(self.obs_limit)
         x = np.asarray(x, dtype=np.float64)
         n_saturated = 0
+        # np.minimum/maximum give np.clip's values at a fraction of its call overhead, and a ramp of exactly 1
+        # is left out (x * 1.0 is x): this runs once per control step of every robot's act.
         if limit and limit < fp.saturation_point(gain):
             n_saturated = int(np.count_nonzero(np.abs(x) > limit))
-            x = np.clip(x, -limit, limit)
-        scaled = np.rint(x * ramp * (gain * (1 << fp.INPUT_EXP)))
+            x = np.minimum(np.maximum(x, -limit), limit)
+        scaled = x * ramp if np.ndim(ramp) or ramp != 1.0 else x
+        scaled = np.rint(scaled * (gain * (1 << fp.INPUT_EXP)))
         n_saturated += int(np.count_nonzero(np.abs(scaled) > fp.INPUT_INT_LIMIT))
-        # np.minimum/maximum: np.clip's values at a fraction of its call overhead (one call per control step).
         np.maximum(scaled, -fp.INPUT_INT_LIMIT, out=scaled)
         return np.minimum(scaled, fp.INPUT_INT_LIMIT, out=scaled).astype(np.int32), n_saturated
 
