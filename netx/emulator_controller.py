@@ -101,17 +101,32 @@ class EmulatorController(Controller):
     def _host_messages(self, q: np.ndarray) -> np.ndarray:
         """The host Delta encoder's messages for input ``q`` (``HostCodec.delta_encode``), its state carried.
 
-        Fed the same ``q`` again (``control_inputs`` yields one array while the observation is held) after a step
-        that saturated nothing, the encoder sends nothing and keeps its state: every entry then either sent its
-        whole delta (residue 0, so delta 0 now) or sent nothing (residue = delta below the threshold, so the
-        same delta again). That call is skipped; a test checks it against the encoder run every step.
+        Fed the same ``q`` again (``control_inputs`` yields one array while the observation is held), an entry
+        whose residue is 0 or below the threshold sends nothing and keeps its state (its delta is its residue),
+        as after a step that saturated nothing every entry does: either it sent its whole delta (residue 0) or
+        nothing (residue = delta below the threshold). So the call is skipped after such a step, and otherwise
+        made for the robots with a residue at the threshold only; a test checks both against the encoder run
+        every step.
         """
-        if q is self._enc_q and not self._enc_saturated:
-            return self._silence
+        codec = self.emulator.meta.codec
+        if q is self._enc_q:
+            if not self._enc_saturated:
+                return self._silence
+            # Only robots left with a residue at or above the threshold can send: encode those alone.
+            act, residue = self._enc
+            rows = np.flatnonzero((np.abs(residue) >= self.host_vth).any(axis=-1))
+            message, act_r, residue_r, n = codec.delta_encode(
+                q[rows], act[rows], residue[rows], self.host_vth
+            )
+            out = np.zeros(q.shape, np.int32)
+            out[rows], act[rows], residue[rows] = message, act_r, residue_r
+            self._enc_saturated = n
+            self.messages_saturated += n
+            return out
         if self._enc is None:
             self._enc = (np.zeros(q.shape, np.int32), np.zeros(q.shape, np.int32))
             self._silence = np.zeros(q.shape, np.int32)
-        message, act, residue, n = self.emulator.meta.codec.delta_encode(q, *self._enc, self.host_vth)
+        message, act, residue, n = codec.delta_encode(q, *self._enc, self.host_vth)
         self._enc, self._enc_q, self._enc_saturated = (act, residue), q, n
         self.messages_saturated += n
         return message

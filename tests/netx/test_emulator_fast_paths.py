@@ -66,18 +66,22 @@ def test_the_layered_path_equals_an_int64_matmul_reference():
             np.testing.assert_array_equal(syn.buf[syn._den_rows[k]], want)
 
 
-@pytest.mark.parametrize("scale", [0.02, 40.0], ids=["small", "saturating"])
-def test_the_skipped_encoder_calls_change_nothing(scale):
+@pytest.mark.parametrize(
+    ("scale", "batch"),
+    [(0.02, 1), (40.0, 1), (1.0, 8)],
+    ids=["small", "saturating", "some-robots-saturating"],
+)
+def test_the_skipped_encoder_calls_change_nothing(scale, batch):
     """The controller against the host encoder run at every Lava step, on random observations; the large ones
-    saturate 16-bit messages, where the encoder must run again."""
+    saturate 16-bit messages, where the encoder must run again (for the robots left with something to send)."""
     rng = np.random.default_rng(7)
-    obs = rng.normal(scale=scale, size=(40, 1, 12))
-    fast = EmulatorController.from_file(DEFAULT_NET, input_path="host")
+    obs = rng.normal(scale=scale, size=(40, batch, 12)) * rng.random((1, batch, 1)) ** 3
+    fast = EmulatorController.from_file(DEFAULT_NET, batch=batch, input_path="host")
     fast.trace = []
     net, meta = load_actor(DEFAULT_NET)
-    ref = Emulator(load_network(DEFAULT_NET, first_layer=1), meta=meta)
+    ref = Emulator(load_network(DEFAULT_NET, first_layer=1), batch=batch, meta=meta)
     codec, vth = meta.codec, int(net.layers[0].vth)
-    enc = (np.zeros((1, 12), np.int32), np.zeros((1, 12), np.int32))
+    enc = (np.zeros((batch, 12), np.int32), np.zeros((batch, 12), np.int32))
     saturated, messages = 0, []
     for o in obs:
         action = fast(o)
@@ -89,7 +93,7 @@ def test_the_skipped_encoder_calls_change_nothing(scale):
         np.testing.assert_array_equal(action, codec.decode(y))
     np.testing.assert_array_equal(np.stack([m for m, _ in fast.trace]), np.stack(messages))
     assert fast.messages_saturated == saturated
-    assert (saturated > 0) == (scale > 1), saturated
+    assert (saturated > 0) == (scale >= 1), saturated
     assert np.count_nonzero(np.stack(messages)) > 20, "a silent input would make the comparison vacuous"
     skipped = sum(m is fast._silence for m, _ in fast.trace)
     assert skipped > 0 if scale < 1 else skipped < len(fast.trace), skipped
