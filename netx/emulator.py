@@ -86,6 +86,9 @@ class Emulator:
         self._x = self._mon[:n_in]
         self._msg_rows = slice(n_in, n_in + n_spk)
         self._s_out = self._mon[self._msg_rows]
+        # What the Dense layers read: the spiking populations' messages, and the input where it feeds a Dense.
+        self._src = self._mon[n_in if self.has_delta else 0 : n_in + n_spk]
+        self._n_ext = 0 if self.has_delta else n_in
         self._act = self._mon[n_in + n_spk : n_in + 2 * n_spk]
         self._sigma = self._mon[n_in + 2 * n_spk :]
         in_bits = fp.STATE_BITS - fp.STATE_SHIFT if self.has_delta else fp.MESSAGE_BITS
@@ -106,15 +109,21 @@ class Emulator:
         # Constants as full arrays of the operands' shape: broadcasting a scalar or a column costs numpy
         # ~0.4 us per call, more than the arithmetic at small batch.
         self._zeros = np.zeros((n_spk, b), i32)
+        self._src_zeros = np.zeros(self._src.shape, i32)
+        # The SigmaDelta rows as fixed views: slicing anew every step costs more than the arithmetic at batch 1.
+        self._sigma_sd, self._act_sd, self._zeros_sd = (
+            self._sigma[: self.n_sd],
+            self._act[self.n_delta :],
+            self._zeros[self.n_delta :],
+        )
         self._state_exp = np.full((n_spk, b), fp.STATE_EXP, i32)
         self._in_shift = np.full((self.n_delta, b), fp.STATE_SHIFT, i32)
         self._vth = np.ascontiguousarray(np.broadcast_to(vth[:, None], (n_spk, b)))
         self._bias = np.ascontiguousarray(np.broadcast_to(bias[:, None], (self.n_sd, b)))
         self._any_vth = bool(vth.any())
-        # Counting: each step writes its nonzero mask into the next slot; full chunks are summed at once.
-        self._nonzero = np.zeros((COUNT_CHUNK, n_spk, b), bool)
-        self._row_counts = np.zeros((n_spk, b), np.int64)
-        self._x_counts = np.zeros((n_in, b), np.int64)
+        # Counting: each step writes the sources' nonzero mask into the next slot; full chunks are summed at once.
+        self._nonzero = np.zeros((COUNT_CHUNK, *self._src.shape), bool)
+        self._row_counts = np.zeros(self._src.shape, np.int64)
         self.reset()
 
     @classmethod
@@ -147,7 +156,7 @@ class Emulator:
             self._limits.reset(cols)
             self._episode_steps[cols] = 0
             return
-        for arr in (self._mon, self._r, self._row_counts, self._x_counts, self._nonzero):
+        for arr in (self._mon, self._r, self._row_counts, self._nonzero):
             arr.fill(0)
         self._syn.reset()
         self._limits.reset()
@@ -187,8 +196,8 @@ class Emulator:
         if self.has_delta:
             np.left_shift(self._x, self._in_shift, out=act[:nd])
         if nsd:
-            np.add(sigma[:nsd], self._bias, out=act[nd:])
-            np.maximum(act[nd:], self._zeros[nd:], out=act[nd:])
+            np.add(self._sigma_sd, self._bias, out=self._act_sd)
+            np.maximum(self._act_sd, self._zeros_sd, out=self._act_sd)
         np.add(act, self._r, out=delta)  # = act_new - act + residue
         if self._any_vth:
             np.abs(delta, out=self._tmp)
@@ -208,15 +217,12 @@ class Emulator:
         if self.track_peaks:
             self._record_peaks()
         sent = self._nonzero[self._slot]
-        if self.counting or self._sparse:
-            np.not_equal(s_out, self._zeros, out=sent)
+        np.not_equal(self._src, self._src_zeros, out=sent)
         if self.counting:
             self._slot += 1
             if self._slot == COUNT_CHUNK:
                 self._flush_counts()
-            if not self.has_delta:
-                self._x_counts += self._x != 0
-        self._quiet = self._syn.step(s_out, self._x, sent)
+        self._quiet = self._syn.step(self._src, sent)
         self._steps += 1
         return self._y.T.copy()
 
@@ -268,32 +274,67 @@ class Emulator:
         for _ in range(clock.steps_of_control(first)):
             self._episode_steps += 1
             # Within a control step the input changes only while the ramp rises.
-            if x_step is None or self._episode_steps.min() <= codec.ramp_steps:
-                x_step, n_sat = codec.encode(obs, self._episode_steps)
+            if x_step is None or (codec.ramp_steps and self._episode_steps.min() <= codec.ramp_steps):
+                x_step, n_sat = codec.encode(obs, self._clock())
             yield x_step
         self.saturated += n_sat
+
+    def _clock(self) -> int | np.ndarray:
+        """Each robot's Lava step, as one int where they all agree (the codec's cheaper scalar path; the same
+        numbers)."""
+        t = self._episode_steps
+        return int(t[0]) if self.batch == 1 or t.min() == t.max() else t
 
     def counts(self) -> Counts:
         """Messages and synaptic operations per layer per inference since the last full ``reset``.
 
         The output Sigma sends its whole state every step, so its messages are ``n_out`` per inference.
         """
-        self._flush_counts()
+        messages, synops = self.activity_totals()
         n = max(self._steps * self.batch, 1)
-        names = layer_names(self.net)
-        rows = self._row_counts.sum(axis=1)
-        nnz, start = [], 0
-        for layer in self.spiking:
-            nnz.append(rows[start : start + layer.n_out].sum())
-            start += layer.n_out
-        messages = np.array([*nnz, self._steps * self.batch * self.n_out], dtype=np.float64) / n
-        src = nnz if self.has_delta else [self._x_counts.sum(), *nnz]
-        dense_macs, synops = np.zeros(len(names)), np.zeros(len(names))
         first = 1 if self.has_delta else 0
+        dense_macs = np.zeros(len(messages))
         for k, d in enumerate(self.dense):
             dense_macs[first + k] = d.n_in * d.n_out
-            synops[first + k] = src[k] * d.n_out / n
-        return Counts(names, messages, synops, dense_macs, self._steps * self.batch)
+        names = layer_names(self.net)
+        return Counts(names, messages / n, synops / n, dense_macs, self._steps * self.batch)
+
+    def activity_totals(self) -> tuple[np.ndarray, np.ndarray]:
+        """(messages, synops), int64 per layer (``layer_names``) summed over robots and steps since the last
+        full ``reset``: the nonzero graded spikes each layer sent (the output Sigma: ``n_out`` a step), and the
+        synaptic operations of each layer's Dense (its nonzero input messages x its fan-out)."""
+        self._flush_counts()
+        rows = self._row_counts.sum(axis=1)
+        n_ext, rows = self._n_ext, rows[self._n_ext :]
+        nnz, start = [], 0
+        for layer in self.spiking:
+            nnz.append(int(rows[start : start + layer.n_out].sum()))
+            start += layer.n_out
+        messages = np.array([*nnz, self._steps * self.batch * self.n_out], np.int64)
+        src = nnz if self.has_delta else [int(self._row_counts[:n_ext].sum()), *nnz]
+        synops = np.zeros(len(messages), np.int64)
+        first = 1 if self.has_delta else 0
+        for k, d in enumerate(self.dense):
+            synops[first + k] = src[k] * d.n_out
+        return messages, synops
+
+    def layer_states(self, robot: int = 0) -> list[dict[str, np.ndarray]]:
+        """Each layer's neuron state of robot ``robot`` as Lava's neuron processes hold it (int32 copies, in
+        ``layer_names`` order): a Delta's ``act`` and ``residue``, a SigmaDelta's ``sigma``, ``act`` and
+        ``residue``, the Sigma's ``sigma``."""
+        out, spk, den = [], 0, 0
+        for layer in self.net.layers:
+            state = {}
+            if layer.neuron != DELTA:
+                state["sigma"] = self._sigma[den : den + layer.n_out, robot].copy()
+                den += layer.n_out
+            if layer.neuron != SIGMA:
+                act = self._act[spk : spk + layer.n_out, robot]
+                state["act"] = act.copy()
+                state["residue"] = act + self._r[spk : spk + layer.n_out, robot]  # r = residue - act
+                spk += layer.n_out
+            out.append(state)
+        return out
 
     def limit_violations(self) -> LimitViolations:
         """Messages beyond 16 bits and states beyond 24 bits per layer and robot since the last reset."""
@@ -334,7 +375,8 @@ class Emulator:
         }
 
     def _flush_counts(self) -> None:
-        self._row_counts += self._nonzero[: self._slot].sum(axis=0)
+        # Summed as uint8 (exact: at most COUNT_CHUNK < 256 per entry), several times faster than bool's sum.
+        self._row_counts += self._nonzero[: self._slot].view(np.uint8).sum(axis=0, dtype=np.uint8)
         self._slot = 0
 
     def _record_peaks(self) -> None:

@@ -223,12 +223,16 @@ class HostCodec:
         gain, limit = float(self.input_gain), float(self.obs_limit)
         x = np.asarray(x, dtype=np.float64)
         n_saturated = 0
+        # np.minimum/maximum give np.clip's values at a fraction of its call overhead, and a ramp of exactly 1
+        # is left out (x * 1.0 is x): this runs once per control step of every robot's act.
         if limit and limit < fp.saturation_point(gain):
             n_saturated = int(np.count_nonzero(np.abs(x) > limit))
-            x = np.clip(x, -limit, limit)
-        scaled = np.rint(x * ramp * (gain * (1 << fp.INPUT_EXP)))
+            x = np.minimum(np.maximum(x, -limit), limit)
+        scaled = x * ramp if np.ndim(ramp) or ramp != 1.0 else x
+        scaled = np.rint(scaled * (gain * (1 << fp.INPUT_EXP)))
         n_saturated += int(np.count_nonzero(np.abs(scaled) > fp.INPUT_INT_LIMIT))
-        return np.clip(scaled, -fp.INPUT_INT_LIMIT, fp.INPUT_INT_LIMIT).astype(np.int32), n_saturated
+        np.maximum(scaled, -fp.INPUT_INT_LIMIT, out=scaled)
+        return np.minimum(scaled, fp.INPUT_INT_LIMIT, out=scaled).astype(np.int32), n_saturated
 
     def delta_encode(self, q: np.ndarray, act: np.ndarray, residue: np.ndarray, vth: int):
         """The Input block's Delta neuron on the host (``fixed_point.delta_encode``) at ``message_bits``."""
@@ -242,7 +246,9 @@ class HostCodec:
         """The head, then the clip (where asked), of pre-head actions ``a`` (..., n_out)."""
         if self.head == "tanh":
             a = np.tanh(a)
-        return np.clip(a, self.action_low, self.action_high) if self.clip_actions else a
+        if not self.clip_actions:
+            return a
+        return np.minimum(np.maximum(a, self.action_low), self.action_high)  # np.clip's values, faster
 
     def decode(self, y_int: np.ndarray) -> np.ndarray:
         """The final Sigma's output integers (y * 2**18) -> actions (``action``)."""

@@ -40,7 +40,7 @@ from neuroflyer.lava_runtime import LavaInterrupted, LavaRunError, run_graph
 from neuroflyer.netx.host import ControlClock
 from neuroflyer.netx.metadata import SdnnMetadata
 from neuroflyer.netx.network import NetxNetwork, load_network
-from neuroflyer.netx.run_config import HOST_INPUT, LavaOptions, lava_options, require_backend
+from neuroflyer.netx.run_config import HOST_INPUT, ONE_PROCESS, LavaOptions, lava_options, require_backend
 from neuroflyer.netx.validate import load_astrobee_sdnn
 from neuroflyer.tempdirs import run_tempdir
 
@@ -238,9 +238,12 @@ def fly_lava_episodes(
     returned episodes carry ``timing`` (compile, start-up and run seconds, wall ms per Lava step, profiler
     figures on Loihi 2, the options' SigmaDelta model, input path and SDNN model) and ``counts``: saturated
     observation and action entries, 24-bit overflows of the output, input messages the host Delta encoder
-    saturated at 16 bits, ``sigma_delta_model``, and ``limit_violations`` (with ``limit_violations_by_layer``):
-    every message beyond 16 bits and state beyond 24 bits in the network, counted by replaying the episode
-    through the bit-exact emulator (``netx.emulator_controller.replay_counts``).
+    saturated at 16 bits, ``sigma_delta_model``, ``input_path`` and
+    ``limit_violations`` (with ``limit_violations_by_layer``): every message beyond 16 bits and state beyond 24
+    bits in the network, read from the SDNN process's Vars (``messages_over_16bit``, ``states_over_24bit``),
+    which its one-process model writes every Lava step; netx's blocks count nothing, so under ``sdnn_model
+    netx`` they are counted by replaying the episode through the bit-exact emulator
+    (``netx.emulator_controller.replay_counts``).
 
     ``options`` are the run's (``netx.run_config.LavaOptions``, checked when made; a backend's name: its
     defaults): the backend, the SigmaDelta model of the CPU run (``chip``, lava 0.10.0's stock model, or
@@ -308,7 +311,7 @@ def fly_lava_episode(
                 graph.env,
                 run_cfg,
                 graph.num_steps,
-                lambda: read_counts(graph),
+                lambda: read_counts(graph, options.model == ONE_PROCESS),
                 progress=lambda: read_progress(progress_path),
                 stall_s=options.stall_s,
             )
@@ -321,13 +324,21 @@ def fly_lava_episode(
             )
             raise
         episode = read()
-    from neuroflyer.netx.emulator_controller import replay_counts
-
     k = graph.clock.steps_per_control
-    replayed = replay_counts(
-        flown.path, episode.observations, k, options.sigma_delta, options.input_path, (flown.net, flown.meta)
-    )
-    episode.counts = {**counts, **replayed}
+    if options.model != ONE_PROCESS:  # netx's blocks count nothing: the emulator replays what they were fed
+        from neuroflyer.netx.emulator_controller import replay_counts
+
+        counts.update(
+            replay_counts(
+                flown.path,
+                episode.observations,
+                k,
+                options.sigma_delta,
+                options.input_path,
+                (flown.net, flown.meta),
+            )
+        )
+    episode.counts = {**counts, "sigma_delta_model": options.sigma_delta, "input_path": options.input_path}
     episode.timing = {
         **timing,
         **options.timing(),
@@ -337,14 +348,26 @@ def fly_lava_episode(
     return episode
 
 
-def read_counts(graph: LavaGraph) -> dict:
-    """The host processes' counters (the runtime must be paused, i.e. after a run)."""
-    return {
+def read_counts(graph: LavaGraph, sdnn_counts: bool = True) -> dict:
+    """The host processes' counters and, with ``sdnn_counts`` (the SDNN's one-process model), the SDNN
+    process's limit Vars as ``limit_violations`` and ``limit_violations_by_layer`` (the runtime must be paused,
+    i.e. after a run)."""
+    counts = {
         "saturated_observations": int(graph.quantize.saturated.get()[0]),
         "saturated_actions": int(graph.dequantize.saturated.get()[0]),
         "output_overflows_24bit": int(graph.dequantize.overflow.get()[0]),
         "input_messages_saturated_16bit": int(graph.quantize.messages_saturated.get()[0]),
     }
+    if sdnn_counts:
+        from neuroflyer.netx.emulator_counts import LimitViolations
+
+        net = graph.net
+        over = [
+            np.rint(v.get()).astype(np.int64)[:, None]
+            for v in (net.messages_over_16bit, net.states_over_24bit)
+        ]
+        counts.update(LimitViolations(list(net.layer_names), *over).robot(0))
+    return counts
 
 
 def new_progress_file(path: str) -> None:
