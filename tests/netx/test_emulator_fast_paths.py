@@ -9,7 +9,7 @@ from neuroflyer.models.shipped import DEFAULT_NET
 from neuroflyer.netx.emulator import Emulator
 from neuroflyer.netx.emulator_controller import EmulatorController
 from neuroflyer.netx.network import load_network
-from neuroflyer.netx.validate import load_actor
+from neuroflyer.netx.validate import load_astrobee_sdnn
 
 
 def host_messages(rng, steps: int, batch: int) -> np.ndarray:
@@ -78,7 +78,7 @@ def test_the_skipped_encoder_calls_change_nothing(scale, batch):
     obs = rng.normal(scale=scale, size=(40, batch, 12)) * rng.random((1, batch, 1)) ** 3
     fast = EmulatorController.from_file(DEFAULT_NET, batch=batch, input_path="host")
     fast.trace = []
-    net, meta = load_actor(DEFAULT_NET)
+    net, meta = load_astrobee_sdnn(DEFAULT_NET)
     ref = Emulator(load_network(DEFAULT_NET, first_layer=1), batch=batch, meta=meta)
     codec, vth = meta.codec, int(net.layers[0].vth)
     enc = (np.zeros((batch, 12), np.int32), np.zeros((batch, 12), np.int32))

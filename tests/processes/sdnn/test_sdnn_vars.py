@@ -11,7 +11,7 @@ from neuroflyer.netx.emulator import Emulator
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.network import load_network
 from neuroflyer.netx.run_config import sim_config
-from neuroflyer.netx.validate import load_actor
+from neuroflyer.netx.validate import load_astrobee_sdnn
 from neuroflyer.processes.sdnn.process import COUNT_VARS, Sdnn
 
 
@@ -21,7 +21,7 @@ def inputs(skip_layers: int, steps: int = 40) -> np.ndarray:
     rng = np.random.default_rng(11)
     if skip_layers == 0:
         obs = np.repeat(rng.normal(scale=0.6, size=(steps // 4, 12)), 4, axis=0)
-        return load_actor(DEFAULT_NET)[1].codec.quantize(obs)[0]
+        return load_astrobee_sdnn(DEFAULT_NET)[1].codec.quantize(obs)[0]
     x = rng.integers(-(1 << 14), 1 << 14, size=(steps, 12)) * (rng.random((steps, 12)) < 0.3)
     x[::9, 0] = 1 << 16
     return x.astype(np.int32)
