@@ -158,7 +158,7 @@ class ConversionRecipe:
             fp.threshold_mant(self.input_threshold, "input threshold")
         if self.input_threshold is None and self.threshold == AUTO:
             raise NetxError("an automatic threshold needs a numeric input threshold (0: every change sent)")
-        ints = (("calibration_seeds", 1), ("steps_per_control", 1), ("ramp_steps", 0), ("refits", 0))
+        ints = (("calibration_seeds", 1), ("refits", 0))  # K and the ramp: the codec's table below
         for name, low in ints:
             value = getattr(self, name)
             if not _is_int(value) or value < low:

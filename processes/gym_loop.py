@@ -25,7 +25,7 @@ from neuroflyer.envs.gym_env import GymEpisode, new_gym_record, read_gym_record
 from neuroflyer.lava_runtime import LavaInterrupted, LavaRunError, run_graph
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.host import ControlClock
-from neuroflyer.netx.run_config import LavaOptions, lava_options, require_backend
+from neuroflyer.netx.run_config import ONE_PROCESS, LavaOptions, lava_options, require_backend
 from neuroflyer.netx.validate import load_converted
 from neuroflyer.processes.closed_loop import (
     Flown,
@@ -172,7 +172,7 @@ def _fly_one(options, flown, env_id, seed, length, env_kwargs, dims) -> GymEpiso
                 graph.env,
                 run_cfg,
                 graph.num_steps,
-                lambda: read_counts(graph),
+                lambda: read_counts(graph, options.model == ONE_PROCESS),
                 progress=lambda: read_progress(progress_path),
                 stall_s=options.stall_s,
             )
@@ -185,13 +185,21 @@ def _fly_one(options, flown, env_id, seed, length, env_kwargs, dims) -> GymEpiso
             )
             raise
         episode = read_gym_record(record_path, env_id, seed)
-    from neuroflyer.netx.emulator_controller import replay_counts
-
     k = graph.clock.steps_per_control
-    replayed = replay_counts(
-        flown.path, episode.observations, k, options.sigma_delta, options.input_path, (flown.net, flown.meta)
-    )
-    episode.counts = {**counts, **replayed}
+    if options.model != ONE_PROCESS:  # netx's blocks count nothing: the emulator replays what they were fed
+        from neuroflyer.netx.emulator_controller import replay_counts
+
+        counts.update(
+            replay_counts(
+                flown.path,
+                episode.observations,
+                k,
+                options.sigma_delta,
+                options.input_path,
+                (flown.net, flown.meta),
+            )
+        )
+    episode.counts = {**counts, "sigma_delta_model": options.sigma_delta, "input_path": options.input_path}
     episode.timing = {
         **timing,
         **options.timing(),

@@ -22,14 +22,14 @@ def test_each_name_is_its_home_modules_object():
     from neuroflyer.errors import NeuroflyerError
     from neuroflyer.models.actor import load_actor
     from neuroflyer.models.shipped import DEFAULT_NET, DEFAULT_POLICY
-    from neuroflyer.netx import recipe
+    from neuroflyer.netx import convert, recipe
     from neuroflyer.processes.flight import fly
     from neuroflyer.processes.policy import SdnnPolicy
 
     assert nf.NeuroflyerError is NeuroflyerError
     assert nf.SdnnPolicy is SdnnPolicy and nf.fly is fly and nf.load_actor is load_actor
-    assert nf.convert is recipe.convert and nf.ConversionRecipe is recipe.ConversionRecipe
-    assert nf.DEFAULT is recipe.DEFAULT and nf.PLAIN is recipe.PLAIN
+    assert nf.convert is convert.convert and nf.ConversionRecipe is recipe.ConversionRecipe
+    assert nf.DEFAULT is recipe.DEFAULT and nf.PLAIN is recipe.PLAIN and nf.ASTROBEE is recipe.ASTROBEE
     assert nf.DEFAULT == nf.ConversionRecipe() and nf.PLAIN != nf.DEFAULT
     assert nf.SHIPPED_SDNN == DEFAULT_NET and nf.SHIPPED_POLICY == DEFAULT_POLICY
 

@@ -72,7 +72,7 @@ def test_the_emulator_flies_as_netxs_blocks_do(task, input_path):
 
     cfg = dataclasses.replace(eval_env_config(task), episode_length=8)
     netx = fly_lava_episodes(
-        "lava-cpu", DEFAULT_NET, cfg, [HELD_OUT], input_path=input_path, sdnn_model="netx"
+        LavaOptions(input_path=input_path, sdnn_model="netx"), DEFAULT_NET, cfg, [HELD_OUT]
     )[0]
     emulator = fly(EmulatorController.from_file(DEFAULT_NET, input_path=input_path), cfg, [HELD_OUT])[0]
     assert netx.timing["sdnn_model"] == "netx"
