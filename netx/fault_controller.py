@@ -11,7 +11,7 @@ host's Delta encoder, as ``EmulatorController`` and every Lava backend), its sch
         from the file before the step's first Lava step
     output guard (c > 0): a = the step's action; if max |a - a_good| > max_change, send a_good (the last action
         that passed) instead, and after ``guard_reset_after`` such steps in a row scrub the state as above at the
-        next control step; else a_good = a
+        next control step, whose action is then taken as it is; else a_good = a
 
 ``max_change`` defaults to ``GUARD_MAX_CHANGE``: 1 - exp(-control_dt / tau) with Astrobee's nozzle-servo lag
 tau (``neuroflyer.envs.actuation``), the farthest the delivered wrench moves in one control step towards a
@@ -121,6 +121,8 @@ class FaultController(Controller):
         out = np.zeros((len(self.robots), self.net.n_out))
         for b, emu in enumerate(self.robots):
             periodic = bool(m.state_scrub_steps) and c > 0 and c % m.state_scrub_steps == 0
+            if self._scrub_next[b]:
+                self._good[b] = None  # the fresh network's first answer is the reference again
             if periodic or self._scrub_next[b]:
                 emu.scrub()
                 self._enc[b], self._scrub_next[b] = None, False
