@@ -75,6 +75,23 @@ def configure(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="fly the stress suite instead (neuroflyer.envs.stress): --out/stress.json, stress.md",
     )
+    parser.add_argument(
+        "--faults",
+        action="store_true",
+        help="fly the hardware-fault sweep instead (neuroflyer.apps.faults; goals 100000 + --seed-offset on): "
+        "--out/faults.json, faults.md, faults.png",
+    )
+    parser.add_argument(
+        "--fault-kinds",
+        default="weight,threshold,state,drop,dead,stuck,core",
+        help="--faults: the fault kinds to sweep, comma-separated (default all)",
+    )
+    parser.add_argument(
+        "--fault-seed",
+        type=bounds.FIRST_SEED,
+        default=0,
+        help="--faults: seed of the fault schedules (default 0)",
+    )
     from neuroflyer.apps.lava_args import add_board_args, add_run_args, add_sdnn_model_arg
 
     add_run_args(parser)
@@ -321,6 +338,33 @@ def execute(plan: EvalPlan) -> list[dict]:
     return report["results"]
 
 
+def run_faults(args: argparse.Namespace, plan: EvalPlan) -> int:
+    """``eval --faults``: every path checked and the kinds parsed before the sweep flies."""
+    from neuroflyer.apps.faults import HELD_OUT, parse_kinds, run_from_args
+    from neuroflyer.folder_lock import check_free, lock_folder
+    from neuroflyer.paths import JSON, PNG, TEXT, check_output
+
+    if args.stress:
+        raise EvalError("--faults and --stress are two reports; give one")
+    try:
+        parse_kinds(args.fault_kinds)
+    except ValueError as exc:
+        raise EvalError(str(exc)) from None
+    check_free(args.out, "--out")
+    inputs, allow = (("--policy", plan.policy), ("--net", plan.net)), plan.allow_package_data
+    out = check_output(args.out, "--out", inputs=inputs, allow_package_data=allow, folder=True)
+    for name, kind in (("faults.json", JSON), ("faults.md", TEXT), ("faults.png", PNG)):
+        check_output(out / name, "--out", kind, inputs, allow)
+    if args.publish is not None:
+        folder = check_output(args.publish, "--publish", inputs=inputs, allow_package_data=allow, folder=True)
+        for name, kind in (("faults.md", TEXT), ("faults.png", PNG)):
+            check_output(folder / name, "--publish", kind, inputs, allow)
+    out.mkdir(parents=True, exist_ok=True)
+    lock_folder(out, "--out")
+    seeds = [HELD_OUT + s for s in plan.seeds]
+    return run_from_args(args, seeds)
+
+
 def print_summary(results: list[dict], out: Path) -> None:
     for r in results:
         fp, fo, sr = r["final_position_m"], r["final_orientation_deg"], r["success_rate"]
@@ -341,6 +385,8 @@ def print_summary(results: list[dict], out: Path) -> None:
 
 def run(args: argparse.Namespace) -> int:
     plan = plan_from_args(args)
+    if args.faults:
+        return run_faults(args, plan)
     if args.stress:
         from neuroflyer.apps.stress import run_from_args
         from neuroflyer.folder_lock import check_free, lock_folder
