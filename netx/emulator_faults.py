@@ -52,6 +52,7 @@ class FaultyEmulator(Emulator):
         for layer, w in zip(self.dense, self._file_weights, strict=True):
             layer.weight = w.copy()
         self._rebuild()
+        self._weights_changed = False
         np.copyto(self._vth, self._file_vth)
         self.reset()
         self.lava_step = 0
@@ -87,9 +88,11 @@ class FaultyEmulator(Emulator):
 
     def rewrite(self) -> None:
         """The weight scrub: weights and thresholds written back from the file."""
-        for layer, w in zip(self.dense, self._file_weights, strict=True):
-            np.copyto(layer.weight, w)
-        self._rebuild()
+        if self._weights_changed:  # the Dense stage is rebuilt only where a write changes something
+            for layer, w in zip(self.dense, self._file_weights, strict=True):
+                np.copyto(layer.weight, w)
+            self._rebuild()
+            self._weights_changed = False
         np.copyto(self._vth, self._file_vth)
 
     def step(self, x_int: np.ndarray) -> np.ndarray:
@@ -112,6 +115,7 @@ class FaultyEmulator(Emulator):
             w = self.dense[d].weight.reshape(-1)
             w[index] = F.flip_weight(w[index], bit, self._shifts[d])
             self._rebuild()
+            self._weights_changed = True
         elif kind == F.THRESHOLD:
             row = self._spk_row[layer] + index
             self._vth[row] = F.flip_int(self._vth[row, 0], bit, fp.STATE_BITS)

@@ -58,7 +58,8 @@ def weight_scrub_schedule(schedule: F.Schedule, codec, every_control_steps: int)
 
 
 def fly_faulty_lava_episode(net_path: str | Path | None, env_cfg, seed: int, schedule: F.Schedule):
-    """One ``lava-cpu`` closed-loop episode (host input path, one-process SDNN) under ``schedule``."""
+    """One ``lava-cpu`` closed-loop episode (host input path, one-process SDNN) under ``schedule``; its
+    ``timing`` is ``neuroflyer.lava_runtime.run_graph``'s (``ms_per_lava_step``, ...)."""
     from neuroflyer.envs.episode import new_record_file, read_record
     from neuroflyer.lava_runtime import run_graph
     from neuroflyer.netx.run_config import sim_config
@@ -72,7 +73,9 @@ def fly_faulty_lava_episode(net_path: str | Path | None, env_cfg, seed: int, sch
         graph = build_graph(net_path, env_cfg, seed, record_path=record_path, progress_path=progress_path)
         set_faults(graph.net, schedule)
         run_cfg = sim_config(extra={Sdnn: PySdnnFaultModel})
-        run_graph(
+        _, timing = run_graph(
             graph.env, run_cfg, graph.num_steps, lambda: {}, progress=lambda: read_progress(progress_path)
         )
-        return read_record(record_path, env_cfg.task.name, seed, env_cfg.control_dt)
+        episode = read_record(record_path, env_cfg.task.name, seed, env_cfg.control_dt)
+        episode.timing = timing
+        return episode
