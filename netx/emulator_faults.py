@@ -42,7 +42,7 @@ class FaultyEmulator(Emulator):
         self._file_weights = [layer.weight.copy() for layer in self.dense]
         self._vth = self._vth.copy()  # a writable array of its own (the emulator's may be a broadcast view)
         self._file_vth = self._vth.copy()
-        self._shifts = [F.weight_shift(layer) for layer in self.dense]
+        self._shifts = None  # each Dense's weight-word shift, found at the first weight flip (any file flies)
         self._spk_row, self._den_row, self._dense_of = _row_maps(self.net)
         self._syn = _MaskedSynapses(self._syn, self)
         self.start(None)
@@ -112,6 +112,8 @@ class FaultyEmulator(Emulator):
         kind, layer, index, bit = int(e["kind"]), int(e["layer"]), int(e["index"]), int(e["bit"])
         if kind == F.WEIGHT:
             d = self._dense_of[layer]
+            if self._shifts is None:
+                self._shifts = [F.weight_shift(dense) for dense in self.dense]
             w = self.dense[d].weight.reshape(-1)
             w[index] = F.flip_weight(w[index], bit, self._shifts[d])
             self._rebuild()

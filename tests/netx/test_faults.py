@@ -48,7 +48,8 @@ def test_word_flips_change_one_bit():
     x = np.float32(0.5)
     assert F.flip_float32(x, 30) == np.float32(2.0**127)  # the exponent's top bit: the classic failure
     assert F.flip_float32(x, 31) == -x
-    assert F.flip_weight(-144, 7, 3) == (-18 ^ 0x80) - 256 << 3 or F.flip_weight(-144, 7, 3) == 110 << 3
+    # A Lava weight of -144 = -18 << 3: its word 0xEE loses the sign bit, 0x6E = 110.
+    assert F.flip_weight(-144, 7, 3) == 110 << 3 and F.flip_weight(-144, 0, 3) == -17 << 3
 
 
 def test_the_schedule_is_seeded_and_sorted(net):
@@ -62,6 +63,10 @@ def test_the_schedule_is_seeded_and_sorted(net):
     flips = a.events[np.isin(a.events["kind"], [F.ACT, F.SIGMA_KIND])]
     assert flips.size == 10 and (flips["bit"] < 24).all()
     assert a.kind("weight").size == 5 and (a.kind("weight")["bit"] < 8).all()
+    many = F.schedule([F.FaultSpec("state", 400)], net, 1, 2, 808, 20.0).events
+    n_act = np.count_nonzero(many["kind"] == F.ACT)
+    assert 0.35 < n_act / 400 < 0.62  # 128 act words against 134 sigma words, each word equally likely
+    assert set(many["layer"][many["kind"] == F.SIGMA_KIND]) == {0, 1, 2}  # the output Sigma's too
 
 
 def test_a_rate_per_bit_hour_is_a_poisson_count(net):
@@ -72,6 +77,14 @@ def test_a_rate_per_bit_hour_is_a_poisson_count(net):
         for e in range(200)
     ]
     assert abs(np.mean(counts) - 50) < 4 * np.sqrt(50 / 200) and np.std(counts) > 3
+
+
+def test_a_weight_flip_needs_8_bit_words(net):
+    layer = net.layers[0]
+    odd = type(layer)(**{**vars(layer), "weight": layer.weight + 1})
+    with pytest.raises(NetxError, match="8-bit"):
+        F.weight_shift(odd)
+    assert F.weight_shift(layer) == 3  # weight_exp -2: m << 3
 
 
 def test_bad_specs_are_refused():
