@@ -351,6 +351,19 @@ def run_faults(args: argparse.Namespace, plan: EvalPlan) -> int:
     except ValueError as exc:
         raise EvalError(str(exc)) from None
     check_free(args.out, "--out")
+    if args.report_only:
+        rows = Path(args.out) / "faults.json"
+        if rows.is_symlink() or not rows.is_file():
+            raise EvalError(f"--report-only: {rows} is not the rows of an earlier --faults run")
+        try:
+            import json
+
+            if not isinstance(json.loads(rows.read_text())["rows"], list):
+                raise TypeError
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise EvalError(
+                f"--report-only: {rows} is not a --faults result ({type(exc).__name__})"
+            ) from None
     inputs, allow = (("--policy", plan.policy), ("--net", plan.net)), plan.allow_package_data
     out = check_output(args.out, "--out", inputs=inputs, allow_package_data=allow, folder=True)
     for name, kind in (("faults.json", JSON), ("faults.md", TEXT), ("faults.png", PNG)):

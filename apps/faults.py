@@ -128,6 +128,8 @@ def sweep(
                     f"median {row['median_final_cm']:.3f} cm, worst {row['worst_final_cm']:.2f} cm"
                 )
     return {
+        "bits": flip_bits(net),
+        "episode_s": float(episode_length or 200) * 0.1,
         "seeds": list(seeds),
         "fault_seed": fault_seed,
         "kinds": list(kinds),
@@ -136,6 +138,20 @@ def sweep(
         "target": TARGET,
         "rows": rows,
     }
+
+
+def flip_bits(net=None) -> dict:
+    """The SDNN's bits each bit-flip kind is drawn over (to turn flips per episode into flips per bit-hour)."""
+    from neuroflyer.models.shipped import DEFAULT_NET
+    from neuroflyer.netx.faults import BIT_FLIPS, flip_blocks
+    from neuroflyer.netx.network import load_network
+
+    network = load_network(net or DEFAULT_NET, first_layer=1)
+    out = {}
+    for kind in BIT_FLIPS:
+        blocks, width = flip_blocks(network, kind)
+        out[kind] = width * sum(b[1] for b in blocks)
+    return out
 
 
 def write(result: dict, out: Path) -> list[Path]:
@@ -165,16 +181,28 @@ def parse_kinds(text: str) -> list[str]:
 def run_from_args(args, seeds: list[int]) -> int:
     """``neuroflyer eval --faults``: the sweep written into ``--out`` (and its table and figure into ``--publish``)."""
     kinds = parse_kinds(args.fault_kinds)
+    if args.report_only:  # redraw from the rows already flown (``neuroflyer.apps.evaluate`` checked the file)
+        result = json.loads((Path(args.out) / "faults.json").read_text())
+        result.setdefault("bits", flip_bits(result.get("net")))
+        result.setdefault("episode_s", 20.0)
+        paths = write(result, args.out)
+        print(f"redrew {', '.join(map(str, paths[1:]))}", file=sys.stderr)
+        return _publish(result, args.publish)
     result = sweep(
         kinds, seeds, args.net, args.policy, args.fault_seed, progress=lambda s: print(s, file=sys.stderr)
     )
     paths = write(result, args.out)
     print(paths[1].read_text())
     print(f"wrote {', '.join(map(str, paths))}", file=sys.stderr)
-    if args.publish is not None:
+    return _publish(result, args.publish)
+
+
+def _publish(result: dict, folder) -> int:
+    """The table and the figure into ``folder`` (``--publish``; None: nowhere)."""
+    if folder is not None:
         from neuroflyer.apps.report.faults_report import figure, markdown
 
-        target = Path(args.publish)
+        target = Path(folder)
         target.mkdir(parents=True, exist_ok=True)
         atomic.write_text(target / "faults.md", markdown(result, figure_name="faults.png"))
         figure(result, target / "faults.png")

@@ -78,7 +78,7 @@ def markdown(result: dict, figure_name: str = "faults.png") -> str:
                 cells.append(f"{below:g} ({held:g})" if held is not None else f"{below:g}")
         lines.append(f"| {kind} | {UNITS[kind]} | " + " | ".join(cells) + " |")
     lines += ["", "## The targets (SDNN with all three mitigations)", ""]
-    lines += ["| fault | rate | SDNN | SDNN + all three | met |", "|---|---:|---:|---:|---|"]
+    lines += ["| fault | rate | ANN | SDNN | SDNN + all three | met |", "|---|---:|---:|---:|---:|---|"]
     best = variants[-1]
     for kind, rate in TARGETS:
         if kind not in kinds:
@@ -86,9 +86,21 @@ def markdown(result: dict, figure_name: str = "faults.png") -> str:
         plain = _find(result, kind, rate, "SDNN")
         mitigated = _find(result, kind, rate, best)
         met = mitigated is not None and mitigated["success"] >= result["target"]
+        ann = _find(result, kind, rate, "ANN")
+        verdict = "met" if met else "MISSED"
         lines.append(
-            f"| {kind} | {rate:g} | {_cell(plain)} | {_cell(mitigated)} | {'met' if met else 'MISSED'} |"
+            f"| {kind} | {rate:g} | {_cell(ann)} | {_cell(plain)} | {_cell(mitigated)} | {verdict} |"
         )
+    lines += [
+        "",
+        "Dead, stuck and core faults hit the same neurons in the ANN and the SDNN (one draw from the same seed). No "
+        "scrub brings back a neuron that never sends: where the ANN with the same dead neurons misses the target "
+        "too, the loss is the trained network's lack of redundancy, not the chip's arithmetic.",
+    ]
+    bits, episode_s = result.get("bits"), result.get("episode_s")
+    if bits and episode_s:
+        per_hour = [f"{k} {3600.0 / (n * episode_s):.2g} ({n} bits)" for k, n in bits.items() if k in kinds]
+        lines += ["", "One flip per episode is, per bit per hour of flight: " + ", ".join(per_hour) + "."]
     lines += ["", "## Every row: success, median final position error", ""]
     lines += ["| fault | rate | " + " | ".join(variants) + " |", "|---|---:|" + "---:|" * len(variants)]
     lines.append(
@@ -124,7 +136,7 @@ def markdown(result: dict, figure_name: str = "faults.png") -> str:
         "alone. Host ms per Lava step is the emulator's wall time on this machine (loaded), not a chip latency.",
         "",
     ]
-    return "\n".join(lines)
+    return "\n".join(lines) + "\n"
 
 
 def _find(result: dict, kind: str, rate: float, variant: str) -> dict | None:

@@ -26,6 +26,10 @@ def test_every_row_is_flown_and_written(tmp_path):
     assert scrub["lava_steps_per_episode"] == plain["lava_steps_per_episode"]  # 10 steps: no scrub yet
     every_dead = [r for r in saved["rows"] if r["kind"] == "dead" and r["variant"] == "SDNN"]
     assert [r["rate"] for r in every_dead] == list(faults.SWEEP["dead"])
+    # --report-only redraws the table and the figure from faults.json, flying nothing.
+    md_path.unlink()
+    assert main(["eval", "--faults", "--report-only", "--out", str(tmp_path)]) == 0
+    assert md_path.read_text() == markdown(saved)
 
 
 def test_the_threshold_is_the_first_rate_below_target():
@@ -42,6 +46,7 @@ def test_the_threshold_is_the_first_rate_below_target():
     [
         (["--fault-kinds", "weight,meteor"], "--fault-kinds: unknown meteor"),
         (["--stress"], "--faults and --stress"),
+        (["--report-only"], "is not the rows of an earlier --faults run"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(capsys, tmp_path, args, message):
