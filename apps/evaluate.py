@@ -338,46 +338,6 @@ def execute(plan: EvalPlan) -> list[dict]:
     return report["results"]
 
 
-def run_faults(args: argparse.Namespace, plan: EvalPlan) -> int:
-    """``eval --faults``: every path checked and the kinds parsed before the sweep flies."""
-    from neuroflyer.apps.faults import HELD_OUT, parse_kinds, run_from_args
-    from neuroflyer.folder_lock import check_free, lock_folder
-    from neuroflyer.paths import JSON, PNG, TEXT, check_output
-
-    if args.stress:
-        raise EvalError("--faults and --stress are two reports; give one")
-    try:
-        parse_kinds(args.fault_kinds)
-    except ValueError as exc:
-        raise EvalError(str(exc)) from None
-    check_free(args.out, "--out")
-    if args.report_only:
-        rows = Path(args.out) / "faults.json"
-        if rows.is_symlink() or not rows.is_file():
-            raise EvalError(f"--report-only: {rows} is not the rows of an earlier --faults run")
-        try:
-            import json
-
-            if not isinstance(json.loads(rows.read_text())["rows"], list):
-                raise TypeError
-        except (OSError, ValueError, KeyError, TypeError) as exc:
-            raise EvalError(
-                f"--report-only: {rows} is not a --faults result ({type(exc).__name__})"
-            ) from None
-    inputs, allow = (("--policy", plan.policy), ("--net", plan.net)), plan.allow_package_data
-    out = check_output(args.out, "--out", inputs=inputs, allow_package_data=allow, folder=True)
-    for name, kind in (("faults.json", JSON), ("faults.md", TEXT), ("faults.png", PNG)):
-        check_output(out / name, "--out", kind, inputs, allow)
-    if args.publish is not None:
-        folder = check_output(args.publish, "--publish", inputs=inputs, allow_package_data=allow, folder=True)
-        for name, kind in (("faults.md", TEXT), ("faults.png", PNG)):
-            check_output(folder / name, "--publish", kind, inputs, allow)
-    out.mkdir(parents=True, exist_ok=True)
-    lock_folder(out, "--out")
-    seeds = [HELD_OUT + s for s in plan.seeds]
-    return run_from_args(args, seeds)
-
-
 def print_summary(results: list[dict], out: Path) -> None:
     for r in results:
         fp, fo, sr = r["final_position_m"], r["final_orientation_deg"], r["success_rate"]
@@ -399,7 +359,9 @@ def print_summary(results: list[dict], out: Path) -> None:
 def run(args: argparse.Namespace) -> int:
     plan = plan_from_args(args)
     if args.faults:
-        return run_faults(args, plan)
+        from neuroflyer.apps.faults import run_checked
+
+        return run_checked(args, plan)
     if args.stress:
         from neuroflyer.apps.stress import run_from_args
         from neuroflyer.folder_lock import check_free, lock_folder

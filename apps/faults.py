@@ -208,3 +208,43 @@ def _publish(result: dict, folder) -> int:
         figure(result, target / "faults.png")
         print(f"published {target / 'faults.md'} and {target / 'faults.png'}", file=sys.stderr)
     return 0
+
+
+def run_checked(args, plan) -> int:
+    """``eval --faults`` (``plan``: ``neuroflyer.apps.evaluate.EvalPlan``): every path checked and the kinds parsed
+    before the sweep flies (``EvalError``, one line and exit 2, otherwise)."""
+    from neuroflyer.apps.evaluate import EvalError
+    from neuroflyer.folder_lock import check_free, lock_folder
+    from neuroflyer.paths import JSON, PNG, TEXT, check_output
+
+    if args.stress:
+        raise EvalError("--faults and --stress are two reports; give one")
+    try:
+        parse_kinds(args.fault_kinds)
+    except ValueError as exc:
+        raise EvalError(str(exc)) from None
+    check_free(args.out, "--out")
+    if args.report_only:
+        rows = Path(args.out) / "faults.json"
+        if rows.is_symlink() or not rows.is_file():
+            raise EvalError(f"--report-only: {rows} is not the rows of an earlier --faults run")
+        try:  # drawing the table reads every field the report needs
+            from neuroflyer.apps.report.faults_report import markdown
+
+            markdown(json.loads(rows.read_text()))
+        except (OSError, ValueError, KeyError, TypeError, IndexError, AttributeError) as exc:
+            raise EvalError(
+                f"--report-only: {rows} is not a --faults result ({type(exc).__name__})"
+            ) from None
+    inputs, allow = (("--policy", plan.policy), ("--net", plan.net)), plan.allow_package_data
+    out = check_output(args.out, "--out", inputs=inputs, allow_package_data=allow, folder=True)
+    for name, kind in (("faults.json", JSON), ("faults.md", TEXT), ("faults.png", PNG)):
+        check_output(out / name, "--out", kind, inputs, allow)
+    if args.publish is not None:
+        folder = check_output(args.publish, "--publish", inputs=inputs, allow_package_data=allow, folder=True)
+        for name, kind in (("faults.md", TEXT), ("faults.png", PNG)):
+            check_output(folder / name, "--publish", kind, inputs, allow)
+    out.mkdir(parents=True, exist_ok=True)
+    lock_folder(out, "--out")
+    seeds = [HELD_OUT + s for s in plan.seeds]
+    return run_from_args(args, seeds)
