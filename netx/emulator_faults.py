@@ -1,7 +1,8 @@
 """The emulator with a fault schedule (``neuroflyer.netx.faults``) applied: one robot, bit for bit what the SDNN
 process's fault-injecting model runs in Lava (``neuroflyer.processes.sdnn_faults``), since that model steps this.
 
-Per Lava step t (1-based since ``start``), around ``Emulator.step``::
+Per Lava step t of the fault clock (1-based since ``start``; a state scrub's pre-roll steps run outside it and
+receive no new event), around ``Emulator.step``::
 
     before:  the events of step t: weight / threshold words flipped (permanent), act / sigma words flipped
              (act' = act ^ 2**b keeps residue, so r = residue - act loses the same amount), dead and stuck
@@ -30,7 +31,7 @@ class FaultyEmulator(Emulator):
     """One robot's emulator (batch 1) that applies a ``faults.Schedule``; arguments as ``Emulator``'s.
 
     ``start(schedule)`` begins an episode: the file's weights and thresholds, zero state, step 0.
-    ``scrub()`` zeroes the state as a fresh network starts (faults stay; the step count goes on).
+    ``scrub()`` zeroes the state as a fresh network starts (faults stay; the fault clock goes on).
     """
 
     def __init__(self, net: NetxNetwork, **kwargs) -> None:
@@ -56,7 +57,11 @@ class FaultyEmulator(Emulator):
         np.copyto(self._vth, self._file_vth)
         self.reset()
         self.lava_step = 0
-        """Lava steps since ``start`` (scrubs do not restart it)."""
+        """The fault clock: the flight's Lava steps since ``start``, P + K c + k (a scrub's pre-roll not counted)."""
+        self.steps_run = 0
+        """Lava steps run since ``start``, a scrub's pre-roll included."""
+        self.extra_steps = 0
+        """Steps still to run outside the fault clock (``scrub`` sets it to the pre-roll's length)."""
         self.synops = 0
         """Synaptic operations since ``start``."""
         self.schedule = schedule
@@ -83,8 +88,11 @@ class FaultyEmulator(Emulator):
             self._events = self._events[self._events["kind"] != F.DROP]
 
     def scrub(self) -> None:
-        """The state scrub: every state zeroed, as at an episode's start; faults and the step count stay."""
+        """The state scrub: every state zeroed, as at an episode's start; faults stay. The pre-roll that follows
+        (P Lava steps) runs outside the fault clock, so a schedule lands on the same flight steps with or
+        without scrubs."""
         self.reset()
+        self.extra_steps = self.meta.codec.preroll_steps if self.meta is not None else 0
 
     def rewrite(self) -> None:
         """The weight scrub: weights and thresholds written back from the file."""
@@ -96,14 +104,19 @@ class FaultyEmulator(Emulator):
         np.copyto(self._vth, self._file_vth)
 
     def step(self, x_int: np.ndarray) -> np.ndarray:
-        self.lava_step += 1
-        t = self.lava_step
-        ev = self._events
-        while self._next < ev.size and ev["step"][self._next] <= t:
-            self._apply(ev[self._next])
-            self._next += 1
+        self.steps_run += 1
+        if self.extra_steps > 0:  # a scrub's pre-roll: the fault clock waits, no new event lands
+            self.extra_steps -= 1
+            self._lost = None
+        else:
+            self.lava_step += 1
+            t = self.lava_step
+            ev = self._events
+            while self._next < ev.size and ev["step"][self._next] <= t:
+                self._apply(ev[self._next])
+                self._next += 1
+            self._lost = self._drops.get(t)
         self._hold_stuck()
-        self._lost = self._drops.get(t)
         self._quiet = False  # a fault may have changed a state the skip would keep
         return super().step(x_int)
 

@@ -17,6 +17,9 @@ host's Delta encoder, as ``EmulatorController`` and every Lava backend), its sch
 tau (``neuroflyer.envs.actuation``), the farthest the delivered wrench moves in one control step towards a
 command one full scale away; a larger step of the command is more than the thrusters follow in one step.
 
+The schedule's steps are the flight's Lava steps, P + K c + k: a scrub's pre-roll runs outside that clock
+(``FaultyEmulator.scrub``), so every variant meets the same faults at the same moments of the flight.
+
 Costs, per robot since ``reset`` (``episode_counts``): Lava steps run (the scrubs' pre-rolls included),
 synaptic operations (``FaultyEmulator.synops``), state scrubs, weight rewrites, held actions.
 """
@@ -162,7 +165,7 @@ class FaultController(Controller):
         """Per robot: Lava steps, synaptic operations, state scrubs, weight rewrites, held actions."""
         return [
             {
-                "lava_steps": int(emu.lava_step),
+                "lava_steps": int(emu.steps_run),
                 "synops": int(emu.synops),
                 "state_scrubs": int(self.scrubs[b]),
                 "weight_rewrites": int(self.rewrites[b]),

@@ -236,6 +236,15 @@ def test_a_state_scrub_clears_an_upset():
     unscrubbed.schedule_of = upset.schedule_of
     assert not np.allclose(flown(unscrubbed, obs)[10:], a[10:]), "without the scrub it stays"
     assert upset.episode_counts()[0]["lava_steps"] == 8 + 4 * 30 + 2 * 8  # two scrubs, each with its pre-roll
+    # The fault clock is the flight's: an upset in control step 12 lands there, after a scrub's pre-roll too.
+    late = FaultController(DEFAULT_NET, [1], [], mitigations=scrub)
+    late.schedule_of = lambda seed: one(8 + 4 * 12 + 1, "sigma", 1, 30, bit=22)
+    c = flown(late, obs)
+    assert (
+        np.array_equal(c[:12], a[:12])
+        and not np.allclose(c[12:20], a[12:20])
+        and np.array_equal(c[20:], a[20:])
+    )
 
 
 def test_the_output_guard_holds_a_wild_action_and_resets_after_a_run():
