@@ -34,17 +34,18 @@ SWEEP = {
 }
 """Rates per fault kind (units in ``neuroflyer.netx.faults``: flips per episode, message-loss probability,
 neuron fraction, core size in neurons)."""
-ALL = Mitigations(state_scrub_steps=10, weight_scrub_s=0.1, guard=True)
+ALL = Mitigations(state_scrub_steps=10, weight_scrub_s=0.1, guard=True, compensate_dead=True)
 VARIANTS = (
     ("ANN", None),
     ("SDNN", Mitigations()),
     ("SDNN + state scrub", Mitigations(state_scrub_steps=10)),
     ("SDNN + weight scrub", Mitigations(weight_scrub_s=0.1)),
     ("SDNN + guard", Mitigations(guard=True)),
-    ("SDNN + all three", ALL),
+    ("SDNN + compensation", Mitigations(compensate_dead=True)),
+    ("SDNN + all", ALL),
 )
 """The controllers of every row: the ANN, and the SDNN without and with each mitigation (state scrub every 1 s,
-weight scrub every 0.1 s, the output guard) and all three."""
+weight scrub every 0.1 s, the output guard, dead-neuron compensation) and all of them."""
 TARGET = 0.99
 """The success a controller must keep."""
 

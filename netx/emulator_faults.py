@@ -43,6 +43,8 @@ class FaultyEmulator(Emulator):
         self._file_weights = [layer.weight.copy() for layer in self.dense]
         self._vth = self._vth.copy()  # a writable array of its own (the emulator's may be a broadcast view)
         self._file_vth = self._vth.copy()
+        self._bias = self._bias.copy()
+        self._file_bias = self._bias.copy()
         self._shifts = None  # each Dense's weight-word shift, found at the first weight flip (any file flies)
         self._spk_row, self._den_row, self._dense_of = _row_maps(self.net)
         self._syn = _MaskedSynapses(self._syn, self)
@@ -55,6 +57,7 @@ class FaultyEmulator(Emulator):
         self._rebuild()
         self._weights_changed = False
         np.copyto(self._vth, self._file_vth)
+        np.copyto(self._bias, self._file_bias)
         self.reset()
         self.lava_step = 0
         """The fault clock: the flight's Lava steps since ``start``, P + K c + k (a scrub's pre-roll not counted)."""
@@ -86,6 +89,10 @@ class FaultyEmulator(Emulator):
                 )
                 self._drops[int(t)] = (part["index"][inp], rows)
             self._events = self._events[self._events["kind"] != F.DROP]
+
+    def add_bias(self, delta: np.ndarray) -> None:
+        """Add ``delta`` (state units, one per SigmaDelta neuron) to the biases until the next ``start``."""
+        self._bias[:, 0] += np.asarray(delta).astype(np.int32)
 
     def scrub(self) -> None:
         """The state scrub: every state zeroed, as at an episode's start; faults stay. The pre-roll that follows

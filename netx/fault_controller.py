@@ -9,6 +9,8 @@ host's Delta encoder, as ``EmulatorController`` and every Lava backend), its sch
         observation, as the first one does
     weight scrub (c > 0, c % M == 0, M = round(weight_scrub_s / control_dt)): write weights and thresholds
         from the file before the step's first Lava step
+    dead-neuron compensation (at ``reset``): each dead or stuck hidden neuron's mean share folded into the
+        next layer's bias or the host's output (``neuroflyer.netx.fault_compensation``)
     output guard (c > 0): a = the step's action; if max |a - a_good| > max_change, send a_good (the last action
         that passed) instead, and after ``guard_reset_after`` such steps in a row scrub the state as above at the
         next control step, whose action is then taken as it is; else a_good = a
@@ -56,6 +58,8 @@ class Mitigations:
     """The guard's bound on max |a - a_good| over the axes, a fraction of the fan limits."""
     guard_reset_after: int = 3
     """That many held actions in a row scrub the state at the next control step."""
+    compensate_dead: bool = False
+    """Replace each dead (or stuck) hidden neuron by its mean activation (``netx.fault_compensation``)."""
 
     def weight_scrub_steps(self, control_dt: float = CONTROL_DT_S) -> int:
         """M, control steps between weight rewrites (0: never)."""
@@ -71,6 +75,8 @@ class Mitigations:
             parts.append(f"weight scrub {self.weight_scrub_s:g} s")
         if self.guard:
             parts.append("guard")
+        if self.compensate_dead:
+            parts.append("compensation")
         return " + ".join(parts) or "none"
 
 
@@ -97,6 +103,7 @@ class FaultController(Controller):
         self.mitigations = mitigations or Mitigations()
         self.episode_length = int(episode_length or EnvConfig().episode_length)
         self.robots = [FaultyEmulator(self.net, meta=self.meta) for _ in self.seeds]
+        self.net_path = net_path
 
     def schedule_of(self, seed: int) -> F.Schedule:
         """The fault schedule of the episode of ``seed``."""
@@ -106,9 +113,17 @@ class FaultController(Controller):
         )
 
     def reset(self) -> None:
-        for emu, seed in zip(self.robots, self.seeds, strict=True):
-            emu.start(self.schedule_of(seed))
         b = len(self.robots)
+        self._y_offset = np.zeros((b, self.net.n_out))
+        means = None
+        for r, (emu, seed) in enumerate(zip(self.robots, self.seeds, strict=True)):
+            emu.start(self.schedule_of(seed))
+            if self.mitigations.compensate_dead:
+                from neuroflyer.netx.fault_compensation import compensation, mean_activations
+
+                means = mean_activations(self.net_path) if means is None else means
+                bias, self._y_offset[r] = compensation(emu, emu.schedule, means)
+                emu.add_bias(bias)
         self._enc = [None] * b
         self._good = [None] * b
         self._held_run = np.zeros(b, np.int64)
@@ -145,7 +160,7 @@ class FaultController(Controller):
             message, act, residue, _ = self.codec.delta_encode(q, *self._enc[b], self.host_vth)
             self._enc[b] = (act, residue)
             y = emu.step(message)
-        return self.codec.decode(y)
+        return self.codec.decode(y + self._y_offset[b])
 
     def _guarded(self, b: int, a: np.ndarray) -> np.ndarray:
         m = self.mitigations

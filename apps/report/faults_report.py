@@ -57,7 +57,9 @@ def markdown(result: dict, figure_name: str = "faults.png") -> str:
         "models are `neuroflyer.netx.faults`' (its docstring), the mitigations `neuroflyer.netx.fault_controller`'s: "
         "state scrub every 10 control steps (1 s) with the start's pre-roll, weight scrub (weights and thresholds "
         "from the file) every control step (0.1 s), the output guard (a change beyond 0.76 of the fan limit in "
-        "one step held, 3 in a row reset the network). Success: within 2 cm and 1 degree after 20 s.",
+        "one step held, 3 in a row reset the network), dead-neuron compensation (a dead or stuck hidden neuron "
+        "replaced by its mean activation over 16 nominal flights, folded into the next layer's bias; the host "
+        "is assumed to know which neurons failed). Success: within 2 cm and 1 degree after 20 s.",
         "",
         f"![success and median final error against the fault rate]({figure_name})",
         "",
@@ -77,9 +79,9 @@ def markdown(result: dict, figure_name: str = "faults.png") -> str:
             else:
                 cells.append(f"{below:g} ({held:g})" if held is not None else f"{below:g}")
         lines.append(f"| {kind} | {UNITS[kind]} | " + " | ".join(cells) + " |")
-    lines += ["", "## The targets (SDNN with all three mitigations)", ""]
-    lines += ["| fault | rate | ANN | SDNN | SDNN + all three | met |", "|---|---:|---:|---:|---:|---|"]
-    best = variants[-1]
+    lines += ["", "## The targets (the SDNN with every mitigation)", ""]
+    lines += ["| fault | rate | ANN | SDNN | SDNN + all | met |", "|---|---:|---:|---:|---:|---|"]
+    best = "SDNN + all"
     for kind, rate in TARGETS:
         if kind not in kinds:
             continue

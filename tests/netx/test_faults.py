@@ -270,3 +270,24 @@ def test_the_guard_holds_nothing_in_a_clean_flight():
     guarded = FaultController(DEFAULT_NET, [1], [], mitigations=Mitigations(guard=True))
     assert np.array_equal(flown(plain, obs), flown(guarded, obs))
     assert guarded.episode_counts()[0]["held_actions"] == 0
+
+
+def test_compensation_gives_a_dead_neuron_s_mean_share_back(net):
+    from neuroflyer.netx.fault_compensation import compensation
+
+    emu = FaultyEmulator(net)
+    means = np.zeros(128)
+    means[5], means[64 + 7] = 3 * 2**18, 2**18  # layer 0's neuron 5 and layer 1's neuron 7
+    events = np.concatenate(
+        [F.events(1, F.DEAD, 0, 5), F.events(1, F.STUCK, 1, 7, 0, 0.25), F.events(1, F.DEAD, 1, 9)]
+    )
+    bias, y = compensation(emu, F.Schedule(events, 10), means)
+    w1, w2 = net.layers[1].weight, net.layers[2].weight
+    assert np.array_equal(bias[:64], np.zeros(64))
+    assert np.array_equal(bias[64:], np.rint(w1[:, 5] * 3 * 2**18 / 64 / 4))  # weight_exp -2
+    assert np.array_equal(y, np.rint(w2[:, 7] * 0.75 * 2**18 / 64 / 4)), "a stuck one: mean - held value"
+    emu.start(F.Schedule(events, 10))
+    emu.add_bias(bias)
+    assert np.array_equal(emu._bias[64:, 0] - emu._file_bias[64:, 0], bias[64:])
+    emu.start(None)
+    assert np.array_equal(emu._bias, emu._file_bias), "a new episode starts from the file's biases"
