@@ -97,7 +97,9 @@ def markdown(result: dict, figure_name: str = "faults.png") -> str:
         "",
         "Dead, stuck and core faults hit the same neurons in the ANN and the SDNN (one draw from the same seed). No "
         "scrub brings back a neuron that never sends: where the ANN with the same dead neurons misses the target "
-        "too, the loss is the trained network's lack of redundancy, not the chip's arithmetic.",
+        "too, the loss is the trained network's lack of redundancy, not the chip's arithmetic. A stuck neuron "
+        "is held at 1.0 in its own network's activation units, which the conversion rescales, so the two "
+        "networks' stuck rows are not one fault.",
     ]
     bits, episode_s = result.get("bits"), result.get("episode_s")
     if bits and episode_s:
@@ -115,19 +117,18 @@ def markdown(result: dict, figure_name: str = "faults.png") -> str:
     lines += ["", "## What the mitigations cost (nominal flight, no faults)", ""]
     lines += [
         "| controller | synaptic ops per action | vs SDNN | Lava steps per action | state scrubs | weight "
-        "rewrites | host ms per Lava step |",
-        "|---|---:|---:|---:|---:|---:|---:|",
+        "rewrites |",
+        "|---|---:|---:|---:|---:|---:|",
     ]
     base = _find(result, "nominal", 0.0, "SDNN")
     for v in variants[1:]:
         r = _find(result, "nominal", 0.0, v)
         if r is None or base is None:
             continue
-        ms = 1000 * r["host_s_per_episode"] / r["lava_steps_per_episode"]
         lines.append(
             f"| {v} | {r['synops_per_action']:.0f} | {100 * r['synops_per_action'] / base['synops_per_action']:.0f} % "
             f"| {r['lava_steps_per_action']:.2f} | {r['state_scrubs_per_episode']:.0f} | "
-            f"{r['weight_rewrites_per_episode']:.0f} | {ms:.3f} |"
+            f"{r['weight_rewrites_per_episode']:.0f} |"
         )
     lines += [
         "",
@@ -135,7 +136,8 @@ def markdown(result: dict, figure_name: str = "faults.png") -> str:
         "from zero) every 10 control steps: 0.8 Lava steps per action on average, and the scrubbed action itself "
         "waits P + K = 12 Lava steps instead of K = 4. The weight scrub sends no message (it costs the host's "
         "writes: 5248 weights and 128 thresholds per rewrite). The guard is host arithmetic on the action "
-        "alone. Host ms per Lava step is the emulator's wall time on this machine (loaded), not a chip latency.",
+        "alone; the compensation writes the biases once per episode. None of them changes the work of a Lava "
+        "step on the chip.",
         "",
     ]
     return "\n".join(lines) + "\n"
