@@ -9,6 +9,7 @@ from neuroflyer.apps.cli import main
 from neuroflyer.apps.report.faults_report import first_below, markdown
 
 
+@pytest.mark.slow  # 28 short rows and the compensation's 16 calibration flights: about 40 s on 2 loaded cores
 def test_every_row_is_flown_and_written(tmp_path):
     result = faults.sweep(["dead"], [100000], progress=None, episode_length=10)
     cases = 1 + len(faults.SWEEP["dead"])
