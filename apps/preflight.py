@@ -25,7 +25,13 @@ from pathlib import Path
 import numpy as np
 
 from neuroflyer.apps import bounds
-from neuroflyer.apps.lava_args import add_backend_arg, add_board_args, add_run_args, board_from_args, stall_s
+from neuroflyer.apps.lava_args import (
+    add_backend_arg,
+    add_board_args,
+    add_run_args,
+    board_from_args,
+    lava_options,
+)
 
 PEER_FILES = ("network.net", "act0.npy", "output.npy")
 """lava-dl's ``tests/lava/lib/dl/netx/gts/pilotnet_sdnn`` files stage 1 reads."""
@@ -61,13 +67,14 @@ def run(args: argparse.Namespace) -> int:
     if args.steps < 1 or args.power_steps < 1:
         raise NeuroflyerError("--steps and --power-steps must be at least 1")
     options = board_from_args(args, [args.backend])
-    args.stall_s = stall_s(args)
+    args.lava = lava_options(args, [args.backend])
     if args.peer is not None:
         missing = [f for f in PEER_FILES if not (args.peer / f).is_file()]
         if missing:
             raise NeuroflyerError(
                 f"--peer {args.peer} lacks {', '.join(missing)} (lava-dl's pilotnet_sdnn data)"
             )
+        args.peer_data = peer_data(args.peer)
     args.net, _ = load_checked(args.net)
     if args.backend == "loihi2":
         apply_host(options)
@@ -84,6 +91,38 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def peer_data(peer: Path) -> tuple[np.ndarray, np.ndarray]:
+    """``act0.npy`` and ``output.npy``, checked, with ``network.net`` opened and read as a netx file.
+
+    Raises:
+        NeuroflyerError: a file that is no NumPy array of finite real numbers (a pickle or an object array is
+            never loaded), an ``output.npy`` without a step axis, a ``network.net`` that is no netx file.
+    """
+    from neuroflyer.errors import NeuroflyerError
+    from neuroflyer.netx.network import has_delta_input
+
+    arrays = []
+    for name, least_dims in (("act0.npy", 1), ("output.npy", 1)):
+        path = peer / name
+        try:
+            array = np.load(path, allow_pickle=False)
+        except (OSError, ValueError, EOFError) as exc:
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+            raise NeuroflyerError(f"--peer {path} is not a NumPy array (.npy) file: {first}") from None
+        if not isinstance(array, np.ndarray):  # an .npz archive under the name
+            array.close()
+            raise NeuroflyerError(f"--peer {path} is a NumPy archive (.npz), not one array (.npy)")
+        if array.dtype.kind not in "iuf":
+            raise NeuroflyerError(f"--peer {path} holds {array.dtype} values; expected integers or floats")
+        if array.ndim < least_dims or array.size == 0:
+            raise NeuroflyerError(f"--peer {path} has shape {array.shape}; expected (..., steps) values")
+        if not np.isfinite(array).all():
+            raise NeuroflyerError(f"--peer {path} holds NaN or infinite values")
+        arrays.append(array)
+    has_delta_input(peer / "network.net")  # NetxError (a NeuroflyerError) for a damaged or foreign file
+    return arrays[0], arrays[1]
+
+
 def _largest(a, b) -> int:
     return int(np.abs(np.asarray(a, np.int64) - np.asarray(b, np.int64)).max())
 
@@ -93,8 +132,7 @@ def stage_ground_truth(args, options) -> str:
 
     if args.peer is None:
         return "skipped (no --peer: give lava-dl's pilotnet_sdnn ground truth folder)"
-    expect = np.load(args.peer / "output.npy")
-    data = np.load(args.peer / "act0.npy")
+    data, expect = args.peer_data
     steps = expect.shape[-1]
     out = run_netx(args.peer / "network.net", data, steps, skip_layers=1, backend=args.backend).outputs
     if out.shape != expect.shape:
@@ -141,9 +179,7 @@ def stage_closed_loop(args, options) -> str:
     from neuroflyer.processes.closed_loop import fly_lava_episodes
 
     cfg, ref, _ = _emulator_flight(args, args.steps)
-    lava = fly_lava_episodes(
-        args.backend, args.net, cfg, [args.seed], input_path=args.input_path, stall_s=args.stall_s
-    )[0]
+    lava = fly_lava_episodes(args.lava, args.net, cfg, [args.seed])[0]
     diff = float(np.abs(lava.actions - ref.actions).max())
     bad = np.flatnonzero(np.any(lava.actions != ref.actions, axis=1))
     numbers = (
@@ -157,15 +193,15 @@ def stage_closed_loop(args, options) -> str:
 
 def stage_timing(args, options) -> str:
     from neuroflyer.netx.loihi2 import loihi2_session
-    from neuroflyer.netx.validate import load_actor
+    from neuroflyer.netx.validate import load_astrobee_sdnn
     from neuroflyer.processes.closed_loop import fly_lava_episodes
 
-    meta = load_actor(args.net)[1]
+    meta = load_astrobee_sdnn(args.net)[1]
     length = max(-(-args.power_steps // meta.codec.steps_per_control), 1)
     cfg, _, _ = _emulator_flight(args, 1)
     cfg = dataclasses.replace(cfg, episode_length=length)
     t0 = time.perf_counter()
-    episode = fly_lava_episodes(args.backend, args.net, cfg, [args.seed], input_path=args.input_path)[0]
+    episode = fly_lava_episodes(args.lava, args.net, cfg, [args.seed])[0]
     wall = time.perf_counter() - t0
     t = episode.timing
     steps, run_s, per_step_ms = t["lava_steps"], t["run_s"], t["ms_per_lava_step"]
@@ -181,7 +217,7 @@ def stage_timing(args, options) -> str:
     if args.backend != "loihi2":
         return f"pass: {timing}; no power pass on lava-cpu (no profiler: the timing part only)"
     with loihi2_session(options, profile=True):
-        power = fly_lava_episodes("loihi2", args.net, cfg, [args.seed], input_path=args.input_path)[0]
+        power = fly_lava_episodes(args.lava, args.net, cfg, [args.seed])[0]
     figures, p = power.timing.get("loihi2", {}), power.timing
     avg_us = figures.get("chip_us_per_step")
     if avg_us is None or figures.get("total_power_w") is None:

@@ -18,7 +18,7 @@ import numpy as np
 from neuroflyer.envs.controller import Controller
 from neuroflyer.netx.emulator import Emulator
 from neuroflyer.netx.metadata import SdnnMetadata
-from neuroflyer.netx.network import NetxNetwork, load_network
+from neuroflyer.netx.network import NetxNetwork
 from neuroflyer.netx.run_config import HOST_INPUT, NETX_INPUT, check_input_path
 from neuroflyer.netx.sigma_delta import DEFAULT_MODEL
 
@@ -37,7 +37,8 @@ class EmulatorController(Controller):
         self.input_path = NETX_INPUT if host_vth is None else HOST_INPUT
         self.messages_saturated = 0
         """Host encoder: messages saturated at 16 bits since ``reset``."""
-        self._enc = None
+        self._enc = self._enc_q = self._silence = None
+        self._enc_saturated = 0
         self.trace: list | None = None
         """Set to a list to record each Lava step's ``(host message, output)`` on the host input path."""
 
@@ -50,16 +51,16 @@ class EmulatorController(Controller):
         sigma_delta: str = DEFAULT_MODEL,
         input_path: str = NETX_INPUT,
     ) -> EmulatorController:
-        """A converted actor's netx file, checked as every backend checks it (``netx.validate.load_actor``).
+        """A converted actor's netx file, checked as every backend checks it (``netx.validate.load_astrobee_sdnn``).
 
         ``steps_per_control`` overrides the file's K (1 is the pipelined mode), as the Lava closed loop allows;
         ``sigma_delta`` picks the SigmaDelta arithmetic (``neuroflyer.netx.sigma_delta``; default ``chip``, lava
         0.10.0's stock model, which reproduces lava-dl's hardware-test ground truth); ``input_path`` is ``host``
         (the chip's, as every Lava backend flies by default) or ``netx`` (``neuroflyer.netx.run_config``).
         """
-        from neuroflyer.netx.validate import load_actor
+        from neuroflyer.netx.validate import load_astrobee_sdnn
 
-        net, meta = load_actor(net_path)
+        net, meta = load_astrobee_sdnn(net_path)
         if steps_per_control is not None:
             meta = dataclasses.replace(meta, codec=meta.codec.replace(steps_per_control=steps_per_control))
         return cls.of_network(net_path, net, meta, batch, sigma_delta, input_path)
@@ -78,28 +79,57 @@ class EmulatorController(Controller):
         host_vth = None
         if check_input_path("emulator", input_path) == HOST_INPUT:
             host_vth = int(net.layers[0].vth)
-            net = load_network(net_path, first_layer=1)  # the Dense layers, fed by the host's messages
+            net = net.without_input()  # the Dense layers, fed by the host's messages
         return cls(Emulator(net, batch=batch, sigma_delta=sigma_delta, meta=meta), host_vth)
 
     def reset(self) -> None:
         """Zero the network state, as a freshly started Lava network is."""
         self.emulator.reset()
-        self._enc, self.messages_saturated = None, 0
+        self._enc, self._enc_q, self.messages_saturated = None, None, 0
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         if self.host_vth is None:
             return self.emulator.act(obs)
         emu = self.emulator
         for q in emu.control_inputs(obs):
-            if self._enc is None:
-                self._enc = (np.zeros(q.shape, np.int32), np.zeros(q.shape, np.int32))
-            message, act, residue, n = emu.meta.codec.delta_encode(q, *self._enc, self.host_vth)
-            self._enc = (act, residue)
-            self.messages_saturated += n
+            message = self._host_messages(q)
             y = emu.step(message)
             if self.trace is not None:
                 self.trace.append((message, y))
         return emu.meta.codec.decode(y)
+
+    def _host_messages(self, q: np.ndarray) -> np.ndarray:
+        """The host Delta encoder's messages for input ``q`` (``HostCodec.delta_encode``), its state carried.
+
+        Fed the same ``q`` again (``control_inputs`` yields one array while the observation is held), an entry
+        whose residue is 0 or below the threshold sends nothing and keeps its state (its delta is its residue),
+        as after a step that saturated nothing every entry does: either it sent its whole delta (residue 0) or
+        nothing (residue = delta below the threshold). So the call is skipped after such a step, and otherwise
+        made for the robots with a residue at the threshold only; a test checks both against the encoder run
+        every step.
+        """
+        codec = self.emulator.meta.codec
+        if q is self._enc_q:
+            if not self._enc_saturated:
+                return self._silence
+            # Only robots left with a residue at or above the threshold can send: encode those alone.
+            act, residue = self._enc
+            rows = np.flatnonzero((np.abs(residue) >= self.host_vth).any(axis=-1))
+            message, act_r, residue_r, n = codec.delta_encode(
+                q[rows], act[rows], residue[rows], self.host_vth
+            )
+            out = np.zeros(q.shape, np.int32)
+            out[rows], act[rows], residue[rows] = message, act_r, residue_r
+            self._enc_saturated = n
+            self.messages_saturated += n
+            return out
+        if self._enc is None:
+            self._enc = (np.zeros(q.shape, np.int32), np.zeros(q.shape, np.int32))
+            self._silence = np.zeros(q.shape, np.int32)
+        message, act, residue, n = codec.delta_encode(q, *self._enc, self.host_vth)
+        self._enc, self._enc_q, self._enc_saturated = (act, residue), q, n
+        self.messages_saturated += n
+        return message
 
     def episode_counts(self) -> list[dict]:
         """Per robot: ``sigma_delta_model``, ``input_path`` and the limit violations since ``reset``
@@ -116,14 +146,21 @@ def replay_counts(
     steps_per_control: int,
     sigma_delta: str = DEFAULT_MODEL,
     input_path: str = NETX_INPUT,
+    loaded: tuple[NetxNetwork, SdnnMetadata] | None = None,
 ) -> dict:
     """The emulator's ``episode_counts`` of one robot for an episode flown elsewhere (a Lava run).
 
     The episode's observations go through ``act``, which feeds the network exactly what the Lava closed loop
     fed it (the two are bit-exact), so the counts are those of the network inside that run, hidden layers
-    included, which no host process sees.
+    included, which no host process sees. ``loaded``: the file's network and metadata, already read and
+    checked (None: read here).
     """
-    controller = EmulatorController.from_file(net_path, 1, steps_per_control, sigma_delta, input_path)
+    if loaded is None:
+        controller = EmulatorController.from_file(net_path, 1, steps_per_control, sigma_delta, input_path)
+    else:
+        net, meta = loaded
+        meta = dataclasses.replace(meta, codec=meta.codec.replace(steps_per_control=steps_per_control))
+        controller = EmulatorController.of_network(net_path, net, meta, 1, sigma_delta, input_path)
     for obs in np.asarray(observations):
         controller(obs[None])
     return controller.episode_counts()[0]

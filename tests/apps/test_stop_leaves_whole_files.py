@@ -63,8 +63,8 @@ def save_observations(path: Path) -> None:
         return
     import numpy as np
 
+    from neuroflyer.apps.calibration import CALIBRATION_SEED0, record_observations
     from neuroflyer.models.actor import load_policy
-    from neuroflyer.netx.calibration import CALIBRATION_SEED0, record_observations
 
     actor = load_policy(DEFAULT_POLICY).actor
     np.save(path, record_observations(actor, range(CALIBRATION_SEED0, CALIBRATION_SEED0 + 4)))
