@@ -99,7 +99,7 @@ class FaultyEmulator(Emulator):
         (P Lava steps) runs outside the fault clock, so a schedule lands on the same flight steps with or
         without scrubs."""
         self.reset()
-        self.extra_steps = self.meta.codec.preroll_steps if self.meta is not None else 0
+        self.extra_steps = self.meta.codec.clock.preroll_steps if self.meta is not None else 0
 
     def rewrite(self) -> None:
         """The weight scrub: weights and thresholds written back from the file."""
@@ -197,23 +197,25 @@ class _MaskedSynapses:
     def reset(self, cols=None) -> None:
         self.inner.reset(cols)
 
-    def step(self, s_out: np.ndarray, x: np.ndarray, sent) -> bool:
+    def step(self, src: np.ndarray, sent: np.ndarray) -> bool:
+        """``Synapses.step`` of the stacked sources ``src`` = [external input where it feeds a Dense |
+        messages], after this step's dead neurons and lost messages are zeroed in place."""
         emu = self.emu
+        x, s_out = src[: emu._n_ext], src[emu._n_ext :]
         if emu._silent.any():
             s_out[emu._silent] = 0
         lost = getattr(emu, "_lost", None)
         if lost is not None:
             inputs, rows = lost
-            if inputs.size:
+            if inputs.size and x.size:  # on the Delta input path the input link is the Delta layer's rows
                 x[inputs] = 0
             if rows.size:
                 s_out[rows] = 0
-        if sent is not None:
-            np.not_equal(s_out, 0, out=sent)
+        np.not_equal(src, 0, out=sent)
         for rows, fan_out in self._sources:
-            src = x if rows is None else s_out[rows]
-            emu.synops += int(np.count_nonzero(src)) * fan_out
-        return self.inner.step(s_out, x, sent)
+            part = x if rows is None else s_out[rows]
+            emu.synops += int(np.count_nonzero(part)) * fan_out
+        return self.inner.step(src, sent)
 
 
 def _row_maps(net: NetxNetwork) -> tuple[dict, dict, dict]:

@@ -93,9 +93,9 @@ class FaultController(Controller):
         episode_length: int | None = None,
     ) -> None:
         from neuroflyer.netx.network import load_network
-        from neuroflyer.netx.validate import load_actor
+        from neuroflyer.netx.validate import load_astrobee_sdnn
 
-        net_file, self.meta = load_actor(net_path)
+        net_file, self.meta = load_astrobee_sdnn(net_path)
         self.host_vth = int(net_file.layers[0].vth)
         self.net = load_network(net_path, first_layer=1)  # the chip's graph: the host encodes
         self.codec = self.meta.codec
@@ -107,7 +107,7 @@ class FaultController(Controller):
 
     def schedule_of(self, seed: int) -> F.Schedule:
         """The fault schedule of the episode of ``seed``."""
-        steps = self.codec.episode_steps(self.episode_length)
+        steps = self.codec.clock.episode_steps(self.episode_length)
         return F.schedule(
             self.specs, self.net, self.fault_seed, seed, steps, self.episode_length * CONTROL_DT_S
         )

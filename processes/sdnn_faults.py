@@ -51,7 +51,7 @@ def weight_scrub_schedule(schedule: F.Schedule, codec, every_control_steps: int)
     """``schedule`` with the weight scrub's rewrites at the first Lava step of control steps M, 2M, ...."""
     if not every_control_steps:
         return schedule
-    k, p = int(codec.steps_per_control), int(codec.preroll_steps)
+    k, p = int(codec.clock.steps_per_control), int(codec.clock.preroll_steps)
     steps = [p + k * c + 1 for c in range(every_control_steps, schedule.num_steps, every_control_steps)]
     steps = [t for t in steps if t <= schedule.num_steps]
     return schedule.with_events(F.rewrite_events(steps))
