@@ -75,6 +75,23 @@ def configure(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="fly the stress suite instead (neuroflyer.envs.stress): --out/stress.json, stress.md",
     )
+    parser.add_argument(
+        "--faults",
+        action="store_true",
+        help="fly the hardware-fault sweep instead (neuroflyer.apps.faults; goals 100000 + --seed-offset on): "
+        "--out/faults.json, faults.md, faults.png",
+    )
+    parser.add_argument(
+        "--fault-kinds",
+        default="weight,threshold,state,drop,dead,stuck,core",
+        help="--faults: the fault kinds to sweep, comma-separated (default all)",
+    )
+    parser.add_argument(
+        "--fault-seed",
+        type=bounds.FIRST_SEED,
+        default=0,
+        help="--faults: seed of the fault schedules (default 0)",
+    )
     from neuroflyer.apps.lava_args import add_board_args, add_run_args, add_sdnn_model_arg
 
     add_run_args(parser)
@@ -330,6 +347,10 @@ def run(args: argparse.Namespace) -> int:
 
         return eval_gym.run(args)
     plan = plan_from_args(args)
+    if args.faults:
+        from neuroflyer.apps.faults import run_checked
+
+        return run_checked(args, plan)
     if args.stress:
         from neuroflyer.apps.stress import run_from_args
         from neuroflyer.folder_lock import check_free, lock_folder
