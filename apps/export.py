@@ -32,6 +32,9 @@ def calibration_observations(actor, args: argparse.Namespace, recipe=None) -> np
     """Observations for calibration: from ``--calibration-obs`` or recorded by flying the float actor
     (the recipe's calibrate stage)."""
     if args.calibration_obs is not None:
+        from neuroflyer.paths import check_input_file
+
+        check_input_file(args.calibration_obs, "--calibration-obs")  # a FIFO would block np.load
         try:
             return np.load(args.calibration_obs)
         except (OSError, ValueError) as exc:

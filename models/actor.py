@@ -14,8 +14,9 @@ import torch
 from torch import nn
 
 from neuroflyer.envs import ACTION_DIM, OBS_DIM, Controller
+from neuroflyer.models.checkpoint_file import load_checkpoint_file
 from neuroflyer.models.checkpoint_state import CheckpointError, check_structure
-from neuroflyer.paths import file_sha256
+from neuroflyer.paths import file_sha256, not_a_file
 
 HIDDEN_DIMS = (64, 64)
 ACTIVATION = "relu"
@@ -86,18 +87,13 @@ def _activations(actor: nn.Module) -> list[nn.Module]:
 
 
 def read_checkpoint(path: str | Path) -> dict:
-    """The dict saved in an rsl-rl checkpoint file, its structure checked (``checkpoint_state``), or
-    ``CheckpointError`` saying why it cannot be one."""
+    """The dict saved in an rsl-rl checkpoint file, loaded as plain data (``checkpoint_file``), its structure
+    checked (``checkpoint_state``), or ``CheckpointError`` saying why it cannot be one."""
     path = Path(path)
-    if not path.is_file():
-        what = "is a directory, not a checkpoint file" if path.is_dir() else "does not exist"
-        raise CheckpointError(f"policy checkpoint {path} {what}")
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as exc:  # torch raises several unrelated types for corrupt files
-        raise CheckpointError(
-            f"{path} is not a readable torch checkpoint ({type(exc).__name__}: {exc})"
-        ) from exc
+    kind = not_a_file(path)
+    if kind is not None:
+        raise CheckpointError(f"policy checkpoint {path} {kind}")
+    ckpt = load_checkpoint_file(path)  # plain data only: nothing in the file runs
     check_structure(ckpt, path)  # before anything is built from it
     return ckpt
 

@@ -20,7 +20,9 @@ from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.attrs import as_bool, as_float, as_floats, as_int, as_json, as_str, shown
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.host import HostCodec
+from neuroflyer.netx.self_contained import check_self_contained
 from neuroflyer.netx.sigma_delta import CHIP, CORRECTED, DEFAULT_MODEL
+from neuroflyer.paths import not_a_file
 
 GROUP = "neuroflyer"
 """HDF5 group holding the metadata; netx ignores everything outside ``layer/``."""
@@ -196,8 +198,9 @@ def open_netx(path: str | Path):
     """Open a netx file read-only; h5py's errors, on opening and on every read inside the block, become a
     ``NetxError`` that names the file and the problem (a damaged container raises many unrelated types)."""
     path = Path(path)
-    if not path.is_file():
-        raise NetxError(f"netx file {path} does not exist")
+    kind = not_a_file(path)
+    if kind is not None:
+        raise NetxError(f"netx file {path} {kind}")
     try:
         is_hdf5 = h5py.is_hdf5(path)
     except OSError as exc:
@@ -210,6 +213,7 @@ def open_netx(path: str | Path):
         raise NetxError(f"{path} could not be opened as HDF5: {_first_line(exc)}") from exc
     try:
         with h5:
+            check_self_contained(h5, path)  # nothing read from another file
             yield h5
     except NetxError:
         raise

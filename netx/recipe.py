@@ -233,7 +233,8 @@ def convert(
 
     Args:
         actor: ``nn.Sequential`` of Linear and ReLU layers (any depth and widths), e.g. the shipped actor.
-        out: the file to write.
+        out: the file to write, in an existing folder; not a link, nor in the package's data (the shipped
+            files). Written whole or not at all: a failed conversion leaves what was there.
         recipe: the conversion (``DEFAULT`` unless given).
         calibration: (n, obs_dim) observations the actor sees (one sequence), or (episodes, steps, obs_dim)
             equally long episodes, whose boundaries no per-step change is counted across. None: recorded by
@@ -243,12 +244,18 @@ def convert(
     Raises:
         NetxError: not a ReLU MLP, bad recipe or calibration, weights that saturate without rescaling, or a
             layer the thresholds silence on the calibration observations.
+        OutputPathError: ``out`` cannot be written (see above).
     """
+    from neuroflyer.atomic import atomic_path
     from neuroflyer.netx.convert import convert_actor
+    from neuroflyer.paths import HDF5, check_destination
 
+    out = check_destination(out, "out", HDF5)  # before any work: not the package's data, no link, a folder
     if calibration is None:
         calibration = calibrate(actor, recipe)
-    return convert_actor(actor, calibration, out, recipe, source_sha256, source_path).path
+    with atomic_path(out) as tmp:  # a failed conversion leaves the file that was there
+        convert_actor(actor, calibration, tmp, recipe, source_sha256, source_path)
+    return out
 
 
 def calibrate(actor: nn.Module, recipe: ConversionRecipe = DEFAULT) -> np.ndarray:

@@ -10,6 +10,11 @@
   file; a write that fails part-way is cut back off, so the file still ends after its last whole record.
 - An ``OSError`` while writing (a full disk, a read-only file system) is raised as ``OutputWriteError``, a
   ``NeuroflyerError``: the command prints one line naming the file and exits with 2.
+- Nothing is written through a link: a final name that is a symbolic link (even a dangling one), a FIFO, a
+  socket or a device is refused with ``OutputWriteError`` before anything is written (replacing it would
+  hide what was planted; appending through it would write outside the folder), a temporary name someone
+  planted is removed first and created with ``O_EXCL``, and records are appended with ``O_NOFOLLOW |
+  O_NONBLOCK`` to a descriptor checked to be a regular file.
 - Temporaries of a process that no longer exists (one killed by SIGKILL) are removed the next time a file of
   the same name is written into that folder.
 """
@@ -19,6 +24,7 @@ from __future__ import annotations
 import errno
 import os
 import re
+import stat
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -34,6 +40,55 @@ class OutputWriteError(NeuroflyerError):
         self.errno = exc.errno
         reason = exc.strerror or str(exc) or type(exc).__name__
         super().__init__(f"cannot write {self.path}: {reason}; what was complete is kept")
+
+
+NOT_REGULAR = errno.EINVAL
+"""The errno a refused final name (a link, a FIFO, ...) is reported with."""
+
+
+def _refused(path: Path, kind: str) -> OutputWriteError:
+    return OutputWriteError(
+        path,
+        OSError(NOT_REGULAR, f"it is {kind}, not a regular file (refused: nothing is written through it)"),
+    )
+
+
+def check_replaceable(path: str | Path) -> Path:
+    """Raise ``OutputWriteError`` if ``path`` exists and is not a regular file itself (a symbolic link, even a
+    dangling one, a FIFO, a socket, a device; a directory is left to the rename's own error)."""
+    from neuroflyer.paths import special_kind
+
+    path = Path(path)
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        return path
+    except OSError as exc:
+        raise OutputWriteError(path, exc) from exc
+    if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)):
+        raise _refused(path, special_kind(mode))
+    return path
+
+
+def open_regular(path: str | Path, flags: int, mode: int = 0o666) -> int:
+    """``os.open(path, flags)`` that never follows a link in the last component nor waits (``O_NOFOLLOW |
+    O_NONBLOCK``), and raises ``OutputWriteError`` unless the file opened is a regular file."""
+    from neuroflyer.paths import special_kind
+
+    path = Path(path)
+    try:
+        fd = os.open(path, flags | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC, mode)
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise _refused(path, "a symbolic link") from None
+        if exc.errno == errno.ENXIO:  # a FIFO opened to write, without a reader
+            raise _refused(path, "a FIFO (named pipe)") from None
+        raise OutputWriteError(path, exc) from exc
+    st_mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(st_mode):
+        os.close(fd)
+        raise _refused(path, "a directory" if stat.S_ISDIR(st_mode) else special_kind(st_mode))
+    return fd
 
 
 def pid_alive(pid: int) -> bool:
@@ -73,8 +128,21 @@ def remove_stale_temporaries(path: Path) -> list[Path]:
     return removed
 
 
+def _fresh_temporary(path: Path) -> Path:
+    """This process's temporary name for ``path``, with whatever was planted there removed (a link is
+    removed, not followed)."""
+    tmp = temporary_name(path)
+    try:
+        tmp.unlink()
+    except FileNotFoundError:
+        pass
+    except OSError as exc:
+        raise OutputWriteError(tmp, exc) from exc
+    return tmp
+
+
 def _fsync(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
+    fd = open_regular(path, os.O_RDONLY)
     try:
         os.fsync(fd)
     finally:
@@ -89,9 +157,9 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         OutputWriteError: an ``OSError`` in the block or in the rename (a full disk, say); ``path`` is left
             as it was and the temporary is removed.
     """
-    path = Path(path)
+    path = check_replaceable(path)
     remove_stale_temporaries(path)
-    tmp = temporary_name(path)
+    tmp = _fresh_temporary(path)
     try:
         yield tmp
         _fsync(tmp)
@@ -110,7 +178,7 @@ def scratch_path(path: str | Path) -> Iterator[Path]:
     """Yield a temporary name beside ``path`` for a file needed only within the block; removed at its end."""
     path = Path(path)
     remove_stale_temporaries(path)
-    tmp = temporary_name(path)
+    tmp = _fresh_temporary(path)
     try:
         yield tmp
     except OSError as exc:
@@ -135,7 +203,7 @@ def write_bytes(path: str | Path, data: bytes) -> Path:
     """Write ``data`` to ``path`` through ``atomic_path``."""
     path = Path(path)
     with atomic_path(path) as tmp:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+        fd = open_regular(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
         try:
             _write_all(fd, data)
         finally:
@@ -160,10 +228,7 @@ def append_record(path: str | Path, data: bytes) -> None:
     path = Path(path)
     if not data.endswith(b"\n"):
         raise ValueError("an appended record ends in a newline")
-    try:
-        fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
-    except OSError as exc:
-        raise OutputWriteError(path, exc) from exc
+    fd = open_regular(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
     try:
         end = os.fstat(fd).st_size
         try:

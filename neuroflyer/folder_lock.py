@@ -9,12 +9,18 @@ re-entrant: a command that checks a folder twice holds it once. Processes forked
 the descriptor (Lava's model processes die with their parent); programs started with ``exec`` do not inherit
 it. The lock file stays in the folder (removing it would let a third writer lock a new file while a second
 still waits on the old one).
+
+The lock file is opened with ``O_NOFOLLOW | O_NONBLOCK`` and must be a regular file: a symbolic link planted
+at its name (whose target the pid would overwrite, or create), a FIFO (whose opening would wait for a writer)
+or anything else is refused with ``LockFileError``, one line, before a byte is written.
 """
 
 from __future__ import annotations
 
+import errno
 import fcntl
 import os
+import stat
 from pathlib import Path
 
 from neuroflyer.errors import NeuroflyerError
@@ -25,6 +31,47 @@ LOCK_NAME = ".neuroflyer.lock"
 
 class FolderBusyError(NeuroflyerError):
     """Another process holds the folder's lock."""
+
+
+class LockFileError(FolderBusyError):
+    """The folder's lock file is not a regular file (a symbolic link, a FIFO, a folder, ...)."""
+
+
+def _open_lock_file(path: Path, flags: int, what: str) -> int:
+    """``path`` opened with ``flags`` (never through a link, never waiting); ``LockFileError`` unless it is a
+    regular file. ``FileNotFoundError`` passes through."""
+    try:
+        fd = os.open(path, flags | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC, 0o666)
+    except FileNotFoundError:
+        raise
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise LockFileError(_in_the_way(path, what, "a symbolic link")) from None
+        if exc.errno in (errno.EISDIR, errno.ENXIO):  # ENXIO: a FIFO opened to write with no reader
+            raise LockFileError(_in_the_way(path, what, _kind(path))) from None
+        raise
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        raise LockFileError(_in_the_way(path, what, _kind(path)))
+    return fd
+
+
+def _kind(path: Path) -> str:
+    from neuroflyer.paths import special_kind
+
+    try:
+        mode = os.lstat(path).st_mode
+    except OSError:
+        return "not a regular file"
+    return "a directory" if stat.S_ISDIR(mode) else special_kind(mode)
+
+
+def _in_the_way(path: Path, what: str, kind: str) -> str:
+    return (
+        f"the lock file {path} of {what} {path.parent} is {kind}, not a regular file; refused (a run writes "
+        "nothing through it): remove it"
+    )
 
 
 class FolderLock:
@@ -59,9 +106,15 @@ _held: dict[Path, FolderLock] = {}
 def holder_pid(folder: str | Path) -> int | None:
     """The pid written in ``folder``'s lock file (the last process that held it), if any."""
     try:
-        text = (Path(folder) / LOCK_NAME).read_text().strip()
+        fd = _open_lock_file(Path(folder) / LOCK_NAME, os.O_RDONLY, "the folder")
+    except (OSError, LockFileError):
+        return None
+    try:
+        text = os.read(fd, 64).decode(errors="replace").strip()
     except OSError:
         return None
+    finally:
+        os.close(fd)
     return int(text) if text.isdigit() else None
 
 
@@ -83,7 +136,7 @@ def check_free(folder: str | Path, what: str = "output folder") -> None:
     if key in _held:
         return
     try:
-        fd = os.open(key / LOCK_NAME, os.O_RDONLY | os.O_CLOEXEC)
+        fd = _open_lock_file(key / LOCK_NAME, os.O_RDONLY, what)
     except OSError:
         return  # no lock file (or no folder): nobody holds it; ``lock_folder`` says what else is wrong
     try:
@@ -105,7 +158,7 @@ def lock_folder(folder: str | Path, what: str = "output folder") -> FolderLock:
         return held
     path = key / LOCK_NAME
     try:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
+        fd = _open_lock_file(path, os.O_RDWR | os.O_CREAT, what)
     except OSError as exc:
         raise FolderBusyError(f"cannot lock {what} {key}: {exc.strerror or exc}") from exc
     try:

@@ -8,9 +8,11 @@ suffix), and one inside the installed package's data (``models/policies/``) unle
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import importlib.util
 import os
+import stat
 import tempfile
 import zipfile
 from collections.abc import Iterable
@@ -35,10 +37,23 @@ def check_output_file(path: str | Path, what: str = "output file") -> Path:
     path = Path(path)
     if path.is_dir():
         raise OutputPathError(f"{what} {path} is a directory; give a file name")
+    why = in_the_way(path)
+    if why is not None:  # a link (even a dangling one), a FIFO, ...: nothing is written through it
+        raise OutputPathError(f"{what} {path} {why}; remove it or give another path")
     if path.exists() and not os.access(path, os.W_OK):
         raise OutputPathError(f"{what} {path} is not writable")
     _check_parent(path, what)
     return path
+
+
+def check_destination(path: str | Path, what: str, kind: str | None = None) -> Path:
+    """The guard of a file a Python API call writes (``nf.convert(out=...)``): ``check_output``'s checks with
+    the package's data always refused, and the folder must exist (an API call creates none). Write it through
+    ``atomic.atomic_path``. Raises ``OutputPathError``."""
+    path = Path(path)
+    if not os.path.isdir(path.parent if str(path.parent) else "."):
+        raise OutputPathError(f"{what} {path}: its folder {path.parent} does not exist (or is not a folder)")
+    return check_output(path, what, kind)
 
 
 def check_output_dir(path: str | Path, what: str = "output directory") -> Path:
@@ -80,13 +95,77 @@ def file_sha256(path: str | Path) -> str:
 
 
 def check_input_file(path: str | Path, what: str) -> Path:
-    """Raise ``InputPathError`` unless ``path`` is an existing file."""
+    """Raise ``InputPathError`` unless ``path`` is an existing regular file (a link to one counts).
+
+    A directory, a FIFO, a socket or a device is named as what it is (opening a FIFO would wait for a writer).
+    """
     path = Path(path)
-    if path.is_dir():
-        raise InputPathError(f"{what} {path} is a directory, not a file")
-    if not path.exists():
-        raise InputPathError(f"{what} {path} does not exist")
+    kind = not_a_file(path)
+    if kind is not None:
+        raise InputPathError(f"{what} {path} {kind}")
     return path
+
+
+def not_a_file(path: str | Path) -> str | None:
+    """None when ``path`` is (or links to) a regular file, else what it is instead, as a phrase ("is a
+    directory, not a file", "does not exist", ...)."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return "is a symbolic link to nothing" if os.path.islink(path) else "does not exist"
+    except OSError as exc:
+        return f"cannot be read ({exc.strerror or exc})"
+    if stat.S_ISREG(st.st_mode):
+        return None
+    if stat.S_ISDIR(st.st_mode):
+        return "is a directory, not a file"
+    return f"is {special_kind(st.st_mode)}, not a regular file"
+
+
+def special_kind(mode: int) -> str:
+    """What a file that is neither regular nor a directory is, with its article ("a FIFO (named pipe)")."""
+    for test, name in (
+        (stat.S_ISFIFO, "a FIFO (named pipe)"),
+        (stat.S_ISSOCK, "a socket"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISLNK, "a symbolic link"),
+    ):
+        if test(mode):
+            return name
+    return "not a regular file"
+
+
+def in_the_way(path: str | Path, folder: bool = False) -> str | None:
+    """Why an existing name a run writes in its folder cannot be used, as a phrase, or None (missing, or a
+    regular file, or a real directory when ``folder``): links, even dangling ones, are not followed."""
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        return f"cannot be examined ({exc.strerror or exc})"
+    if stat.S_ISDIR(mode):
+        return None if folder else "is a directory, not a file"
+    if stat.S_ISREG(mode) and not folder:
+        return None
+    found = "a file" if stat.S_ISREG(mode) else special_kind(mode)
+    return f"is {found}, not a {'folder' if folder else 'regular file'}"
+
+
+def read_regular(path: str | Path) -> bytes:
+    """The bytes of ``path``, opened without following a link or waiting (``O_NOFOLLOW | O_NONBLOCK``);
+    ``OSError`` (``ELOOP``, ``EINVAL``) unless it is a regular file."""
+    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise OSError(errno.EINVAL, "not a regular file", str(path))
+        chunks = []
+        while chunk := os.read(fd, 1 << 20):
+            chunks.append(chunk)
+        return b"".join(chunks)
+    finally:
+        os.close(fd)
 
 
 class InputPathError(NeuroflyerError, ValueError):

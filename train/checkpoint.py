@@ -25,6 +25,8 @@ class TrainingCheckpoint:
     """The iteration a resumed run starts with (the one after the checkpoint's)."""
     curriculum: dict | None
     """The curriculum's progress when it was saved; None in checkpoints from before it was recorded."""
+    state: dict
+    """The checkpoint's dict as read (plain data, checked); what the runner is resumed from."""
 
 
 def read_training_checkpoint(path: Path) -> TrainingCheckpoint:
@@ -62,7 +64,9 @@ def read_training_checkpoint(path: Path) -> TrainingCheckpoint:
     curriculum = block.get("curriculum")
     if curriculum is not None and not _valid_curriculum(curriculum):
         raise CheckpointError(f"{path}: its saved curriculum state {curriculum!r} cannot be read")
-    return TrainingCheckpoint(path=path, config=config, first_iteration=start, curriculum=curriculum)
+    return TrainingCheckpoint(
+        path=path, config=config, first_iteration=start, curriculum=curriculum, state=ckpt
+    )
 
 
 def check_types(value, default, where: str) -> None:

@@ -170,7 +170,7 @@ def _learn(runner: AstrobeeRunner, cfg: TrainConfig, fresh: bool) -> None:
 
 def _resume(runner: AstrobeeRunner, env: AstrobeeVecEnv, saved) -> None:
     try:
-        rsl_rl.resume(runner, saved.path)
+        rsl_rl.resume(runner, saved.state)  # never rsl-rl's own load: it unpickles anything
     except Exception as exc:  # torch and rsl-rl raise KeyError, RuntimeError or ValueError for a bad state
         reason = (str(exc).strip().splitlines() or [repr(exc)])[0]
         raise CheckpointError(

@@ -80,10 +80,12 @@ def check_output_dir(
         )
     for name in (MANIFEST, EPISODES, *REPORT_FILES, "figures"):
         path = out / name
+        why = paths.in_the_way(path, folder=name == "figures")  # links are not followed, FIFOs not opened
+        if why is not None:
+            raise OutputError(f"{path} is in the way: it {why} (nothing is written through it; remove it)")
         if not path.exists():
             continue
-        is_ok = path.is_dir() if name == "figures" else path.is_file()
-        if not is_ok or not os.access(path, os.W_OK):
+        if not os.access(path, os.W_OK):
             raise OutputError(
                 f"{path} is in the way: it is not a writable {'folder' if name == 'figures' else 'file'}"
             )
@@ -103,7 +105,7 @@ def clear_report(out: Path) -> None:
 
 def read_manifest(out: Path) -> dict | None:
     try:
-        return json.loads((out / MANIFEST).read_text())
+        return json.loads(paths.read_regular(out / MANIFEST))
     except (OSError, ValueError):
         return None
 
@@ -140,9 +142,11 @@ class EpisodeLog:
 
     def _lines(self) -> tuple[list[bytes], int]:
         try:
-            raw = self.path.read_bytes()
+            raw = paths.read_regular(self.path)
         except FileNotFoundError:
             return [], 0
+        except OSError as exc:
+            raise OutputError(f"cannot read {self.path}: {exc.strerror or exc}") from exc
         whole, _, torn = raw.rpartition(b"\n")
         return (whole.split(b"\n") if whole or raw.startswith(b"\n") else []), len(torn)
 

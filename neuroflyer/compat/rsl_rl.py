@@ -6,9 +6,11 @@
   reads the few local variables of ``learn()`` the project uses there and hands them on as ``IterationStats``.
 - ``checkpoint_bytes``: rsl-rl's ``save`` builds its checkpoint dict and passes the path only to ``torch.save``,
   so a buffer in place of the path gives the exact bytes it would write, without writing them.
-- ``resume``: rsl-rl 2.3.3 stores the index of the last *finished* iteration as ``iter`` and ``learn()`` starts
-  at ``current_learning_iteration``, so continuing a run needs the ``+ 1``. It also leaves PPO's adaptive
-  learning rate (``alg.learning_rate``) at its initial value; the optimiser's parameter group holds the real one.
+- ``resume``: rsl-rl's ``load`` takes only a path and reads it with ``torch.load(weights_only=False)``; the
+  shim hands the runner the state the project read safely, as ``load`` would. rsl-rl 2.3.3 stores the index
+  of the last *finished* iteration as ``iter`` and ``learn()`` starts at ``current_learning_iteration``, so
+  continuing a run needs the ``+ 1``. It also leaves PPO's adaptive learning rate (``alg.learning_rate``) at
+  its initial value; the optimiser's parameter group holds the real one.
 
 Nothing else in the project reads ``learn()``'s local variables or relies on these details.
 """
@@ -18,7 +20,6 @@ from __future__ import annotations
 import contextlib
 import io
 from dataclasses import dataclass
-from pathlib import Path
 
 from neuroflyer.compat import require_version
 
@@ -82,9 +83,21 @@ def first_iteration(checkpoint: dict) -> int:
     return int(checkpoint["iter"]) + 1
 
 
-def resume(runner: OnPolicyRunner, path: Path) -> int:
-    """Load a checkpoint into ``runner`` to continue it; returns the index of the first iteration to run."""
-    runner.load(str(path))
+def resume(runner: OnPolicyRunner, checkpoint: dict) -> int:
+    """Load a checkpoint, already read (as plain data, by the project), into ``runner`` to continue it;
+    returns the index of the first iteration to run.
+
+    Does what 2.3.3's ``OnPolicyRunner.load`` does for a resumed PPO run, from the dict: ``load`` would read
+    the file again with ``torch.load(weights_only=False)``, which runs whatever the file's pickle calls.
+    """
+    if runner.alg.rnd:
+        raise ValueError("resuming a run with random network distillation is not supported")
+    if not runner.alg.policy.load_state_dict(checkpoint["model_state_dict"]):
+        raise ValueError("the policy did not take the checkpoint's state as a resumed training")
+    if runner.empirical_normalization:
+        runner.obs_normalizer.load_state_dict(checkpoint["obs_norm_state_dict"])
+        runner.privileged_obs_normalizer.load_state_dict(checkpoint["privileged_obs_norm_state_dict"])
+    runner.alg.optimizer.load_state_dict(checkpoint["optimizer_state_dict"])
     runner.alg.learning_rate = runner.alg.optimizer.param_groups[0]["lr"]
-    runner.current_learning_iteration = first_iteration({"iter": runner.current_learning_iteration})
+    runner.current_learning_iteration = first_iteration(checkpoint)
     return runner.current_learning_iteration
