@@ -3,7 +3,8 @@
 - ``atomic_path(path)`` yields a temporary name in ``path``'s folder, ``.<stem>.<pid>.tmp<suffix>`` (the
   suffix kept, so writers that pick a format from it still do). When the block ends without an error the
   temporary is flushed to disk and renamed over ``path`` (``os.replace``): a reader, or a command stopped at
-  any moment, finds the old file or the new one, never a part. On an error the temporary is removed.
+  any moment, finds the old file or the new one, never a part. On an error the temporary is removed (and a
+  ``NeuroflyerError`` from the block that names the temporary names ``path`` instead).
 - ``write_bytes`` / ``write_text``: one file written that way; ``scratch_path``: a temporary that is always
   removed.
 - ``append_record(path, data)``: one ``os.write`` of a whole record (ending in a newline) to an append-only
@@ -166,6 +167,10 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         os.replace(tmp, path)
     except OSError as exc:
         raise OutputWriteError(path, exc) from exc
+    except NeuroflyerError as exc:  # a writer's refusal names the file the caller asked for, not ours
+        if len(exc.args) == 1 and isinstance(exc.args[0], str):
+            exc.args = (exc.args[0].replace(str(tmp), str(path)),)
+        raise
     finally:
         try:
             tmp.unlink()

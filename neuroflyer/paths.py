@@ -51,9 +51,16 @@ def check_destination(path: str | Path, what: str, kind: str | None = None) -> P
     the package's data always refused, and the folder must exist (an API call creates none). Write it through
     ``atomic.atomic_path``. Raises ``OutputPathError``."""
     path = Path(path)
-    if not os.path.isdir(path.parent if str(path.parent) else "."):
+    data = package_data_dir()
+    real = _real(path)
+    if data is not None and (real == data or real.is_relative_to(data)):
+        raise OutputPathError(
+            f"{what} {path} lies in the installed package's data ({data}), which holds the shipped files; give "
+            "another path"
+        )
+    if not os.path.isdir(path.parent):
         raise OutputPathError(f"{what} {path}: its folder {path.parent} does not exist (or is not a folder)")
-    return check_output(path, what, kind)
+    return check_output(path, what, kind, allow_package_data=True)
 
 
 def check_output_dir(path: str | Path, what: str = "output directory") -> Path:

@@ -335,3 +335,257 @@ def outcome_ok(rc: int, output: str) -> str | None:
 
 def json_line(**fields) -> str:
     return json.dumps(fields, sort_keys=True)
+
+
+# ----------------------------------------------------------------------------------------- hostile files
+class _Payload:
+    """Pickled as a call of ``func(*args)``: what a hostile checkpoint runs when it is unpickled."""
+
+    def __init__(self, func, *args):
+        self.func, self.args = func, args
+
+    def __reduce__(self):
+        return self.func, self.args
+
+
+def _marker_calls(marker: Path) -> dict:
+    import builtins
+    import os
+
+    code = f"open({str(marker)!r}, 'w').write('ran')"
+    return {
+        "os.system": _Payload(os.system, f"echo ran > {marker}"),
+        "builtins.exec": _Payload(builtins.exec, code),
+        "builtins.eval": _Payload(builtins.eval, code),
+        "Path.write_text": _Payload(Path.write_text, marker, "ran"),  # pickled through builtins.getattr
+    }
+
+
+def _saved(obj, dst: Path, **kwargs) -> None:
+    import torch
+
+    torch.save(obj, dst, **kwargs)
+
+
+def _swap_pickle(dst: Path, data_pkl: bytes) -> None:
+    """Rewrite the zip checkpoint ``dst`` with its ``data.pkl`` replaced by ``data_pkl`` (same layout)."""
+    import zipfile
+
+    with zipfile.ZipFile(dst) as z:
+        members = [(i, z.read(i.filename)) for i in z.infolist()]
+    with zipfile.ZipFile(dst, "w", zipfile.ZIP_STORED) as z:
+        for info, data in members:
+            z.writestr(info, data_pkl if info.filename.endswith("/data.pkl") else data)
+
+
+def hostile_checkpoint_cases(marker: Path) -> list[tuple[str, Make]]:
+    """Checkpoints whose loading would write ``marker`` (or run other code) if anything in them ran.
+
+    Payloads alone and riding in a copy of the shipped checkpoint (which passes every structure check
+    after loading), in torch's zip format, torch's legacy format, a protocol-4 pickle (``STACK_GLOBAL``) and
+    a TorchScript archive (which ``torch.load`` hands to ``torch.jit.load``)."""
+    import pickle
+
+    import torch
+
+    calls = _marker_calls(marker)
+    cases: list[tuple[str, Make]] = []
+    for name, payload in calls.items():
+        cases.append((f"pickle_{name}", lambda src, dst, p=payload: _saved({"model_state_dict": p}, dst)))
+
+        def riding(src, dst, p=payload):
+            ckpt = torch.load(src, map_location="cpu", weights_only=True)
+            ckpt["infos"]["neuroflyer"]["note"] = p
+            _saved(ckpt, dst)
+
+        cases.append((f"shipped_plus_{name}", riding))
+    payload = calls["builtins.exec"]
+    cases.append(
+        (
+            "legacy_format_exec",
+            lambda src, dst: _saved({"model_state_dict": payload}, dst, _use_new_zipfile_serialization=False),
+        )
+    )
+
+    def protocol4(src, dst):
+        _saved({"model_state_dict": {}}, dst)
+        _swap_pickle(dst, pickle.dumps({"model_state_dict": payload}, protocol=4))
+
+    cases.append(("stack_global_exec", protocol4))
+
+    def raw_pickle(src, dst):
+        dst.write_bytes(pickle.dumps({"model_state_dict": payload}, protocol=2))
+
+    cases.append(("bare_pickle_exec", raw_pickle))
+
+    def torchscript(src, dst):
+        torch.jit.save(torch.jit.script(torch.nn.Linear(12, 6)), str(dst))
+
+    cases.append(("torchscript_archive", torchscript))
+
+    def extra_record(src, dst):
+        import zipfile
+
+        shutil.copy(src, dst)
+        with zipfile.ZipFile(dst, "a") as z:
+            prefix = z.namelist()[0].split("/")[0]
+            z.writestr(f"{prefix}/constants.pkl", pickle.dumps(payload, protocol=2))
+
+    cases.append(("shipped_plus_constants_pkl", extra_record))
+    return cases
+
+
+def hostile_netx_cases(outside: Path) -> list[tuple[str, Make]]:
+    """netx files that take data from outside themselves (``outside``, a folder for the other files): an
+    external link, external storage, a virtual dataset, a soft link, a plugin filter."""
+
+    def other(dst: Path, src: Path) -> Path:
+        path = outside / f"{dst.stem}.other.net"
+        shutil.copy(src, path)
+        return path
+
+    def weight(src: Path) -> np.ndarray:
+        with h5py.File(src, "r") as h5:
+            return h5["layer/1/weight"][()]
+
+    def external_link(src, dst):
+        target = other(dst, src)
+
+        def edit(h5):
+            del h5["layer/1/weight"]
+            h5["layer/1/weight"] = h5py.ExternalLink(str(target), "layer/1/weight")
+
+        _copy_then(edit)(src, dst)
+
+    def external_group(src, dst):
+        target = other(dst, src)
+
+        def edit(h5):
+            del h5["layer/2"]
+            h5["layer/2"] = h5py.ExternalLink(str(target), "layer/2")
+
+        _copy_then(edit)(src, dst)
+
+    def external_storage(src, dst):
+        w = weight(src)
+        raw = outside / f"{dst.stem}.raw"
+        w.tofile(raw)
+
+        def edit(h5):
+            del h5["layer/1/weight"]
+            h5.create_dataset(
+                "layer/1/weight", shape=w.shape, dtype=w.dtype, external=[(str(raw), 0, w.nbytes)]
+            )
+
+        _copy_then(edit)(src, dst)
+
+    def virtual(src, dst):
+        target, w = other(dst, src), weight(src)
+
+        def edit(h5):
+            del h5["layer/1/weight"]
+            layout = h5py.VirtualLayout(shape=w.shape, dtype=w.dtype)
+            layout[:] = h5py.VirtualSource(str(target), "layer/1/weight", shape=w.shape)
+            h5.create_virtual_dataset("layer/1/weight", layout)
+
+        _copy_then(edit)(src, dst)
+
+    def soft(src, dst):
+        def edit(h5):
+            h5["layer/1/weight_data"] = h5["layer/1/weight"][()]
+            del h5["layer/1/weight"]
+            h5["layer/1/weight"] = h5py.SoftLink("/layer/1/weight_data")
+
+        _copy_then(edit)(src, dst)
+
+    def plugin_filter(src, dst):
+        w = weight(src)
+
+        def edit(h5):
+            del h5["layer/1/weight"]
+            h5.create_dataset(
+                "layer/1/weight", data=w, chunks=w.shape, compression="lzf"
+            )  # h5py's own plugin
+
+        _copy_then(edit)(src, dst)
+
+    return [
+        ("external_link", external_link),
+        ("external_link_group", external_group),
+        ("external_storage", external_storage),
+        ("virtual_dataset", virtual),
+        ("soft_link", soft),
+        ("plugin_filter", plugin_filter),
+    ]
+
+
+PLANTS = ("link", "dangling", "fifo")
+"""What is planted at a name a run writes in its folder: a symbolic link to a file outside the folder, a link
+to a name outside that does not exist yet, a FIFO."""
+
+
+def plant(path: Path, kind: str, outside: Path) -> Path:
+    """Plant ``kind`` (one of ``PLANTS``, or ``dir_link``: a link to a folder outside) at ``path``; returns
+    the outside file or folder it points to (``outside/<name>.victim``, which holds text, or is missing for
+    ``dangling``)."""
+    import os
+
+    victim = outside / f"{path.name}.{kind}.victim"
+    if kind == "link":
+        victim.write_text("IMPORTANT USER DATA\n")
+        path.symlink_to(victim)
+    elif kind == "dangling":
+        path.symlink_to(victim)
+    elif kind == "fifo":
+        os.mkfifo(path)
+    elif kind == "dir_link":
+        victim.mkdir()
+        (victim / "keep.txt").write_text("IMPORTANT USER DATA\n")
+        path.symlink_to(victim, target_is_directory=True)
+    else:
+        raise ValueError(kind)
+    return victim
+
+
+def tree_digests(folder: Path) -> dict[str, str]:
+    """sha256 of every regular file under ``folder`` (links not followed), and the names of the rest."""
+    import hashlib
+    import os
+    import stat
+
+    out = {}
+    for root, dirs, files in os.walk(folder):
+        for name in dirs + files:
+            p = Path(root) / name
+            mode = os.lstat(p).st_mode
+            key = str(p.relative_to(folder))
+            out[key] = (
+                hashlib.sha256(p.read_bytes()).hexdigest() if stat.S_ISREG(mode) else stat.filemode(mode)
+            )
+    return out
+
+
+class Hung(Exception):
+    """A call ran past its ``deadline``."""
+
+
+def deadline(seconds: int):
+    """A context manager raising ``Hung`` in the main thread if its block runs past ``seconds`` (SIGALRM): an
+    open of a FIFO that waits for a writer fails the test instead of hanging it."""
+    import contextlib
+    import signal
+
+    @contextlib.contextmanager
+    def bound():
+        def ring(signum, frame):
+            raise Hung(f"still running after {seconds} s")
+
+        old = signal.signal(signal.SIGALRM, ring)
+        signal.alarm(seconds)
+        try:
+            yield
+        finally:
+            signal.alarm(0)
+            signal.signal(signal.SIGALRM, old)
+
+    return bound()

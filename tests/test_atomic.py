@@ -69,3 +69,37 @@ def test_a_failing_append_is_cut_back_to_the_last_whole_record(tmp_path, monkeyp
     assert log.read_bytes() == b'{"seed": 0}\n'
     with pytest.raises(ValueError):
         append_record(log, b'{"seed": 2}')  # a record without its newline is refused
+
+
+# ---------------------------------------------------------- nothing written through a link (issue 28, 3)
+from damage import PLANTS, deadline, plant, tree_digests  # noqa: E402
+
+
+@pytest.mark.parametrize("kind", PLANTS)
+@pytest.mark.parametrize("how", ["write_text", "atomic_path", "append_record"])
+def test_no_write_goes_through_a_link_or_a_fifo(tmp_path, kind, how):
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    target = tmp_path / "out.json"
+    victim = plant(target, kind, outside)
+    before = tree_digests(outside)
+    with deadline(10), pytest.raises(OutputWriteError, match="not a regular file") as refused:
+        if how == "write_text":
+            write_text(target, "{}")
+        elif how == "append_record":
+            append_record(target, b"{}\n")
+        else:
+            with atomic_path(target) as tmp:
+                tmp.write_text("{}")
+    assert "\n" not in str(refused.value) and str(target) in str(refused.value)
+    assert tree_digests(outside) == before and victim.exists() == (kind == "link")
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+
+
+def test_a_link_planted_at_the_temporary_name_is_removed_not_followed(tmp_path):
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    target = tmp_path / "out.json"
+    victim = plant(atomic.temporary_name(target), "link", outside)
+    write_text(target, "{}")
+    assert target.read_text() == "{}" and victim.read_text() == "IMPORTANT USER DATA\n"

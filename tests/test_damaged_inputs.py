@@ -10,7 +10,15 @@ from __future__ import annotations
 import time
 
 import pytest
-from damage import checkpoint_cases, netx_cases, outcome_ok, sample, v2_copy
+from damage import (
+    checkpoint_cases,
+    hostile_checkpoint_cases,
+    hostile_netx_cases,
+    netx_cases,
+    outcome_ok,
+    sample,
+    v2_copy,
+)
 from damage_matrix import run_command
 
 from neuroflyer.errors import NeuroflyerError
@@ -106,3 +114,126 @@ def test_the_commands_refuse_damaged_files_in_one_line(kind, case, argv, tmp_pat
     cases[case](src, path)
     rc, output, seconds = run_command([a.format(f=path, tmp=tmp_path) for a in argv], timeout_s=120)
     assert rc == 2 and outcome_ok(rc, output) is None and path.name in output, output
+
+
+# ------------------------------------------------------------------------- hostile files (issue 28, 1 and 8)
+@pytest.fixture(scope="module")
+def hostile(tmp_path_factory):
+    """Every hostile checkpoint (``damage.hostile_checkpoint_cases``), written once, and the marker file its
+    payload would write."""
+    d = tmp_path_factory.mktemp("hostile")
+    marker = d / "MARKER"
+    files = {}
+    for name, make in hostile_checkpoint_cases(marker):
+        files[name] = d / f"{name}.pt"
+        make(DEFAULT_POLICY, files[name])
+    assert not marker.exists()
+    return marker, files
+
+
+def _trim(path):
+    from neuroflyer.models.trim import trim_checkpoint
+
+    trim_checkpoint(path, path.with_name(f"{path.stem}.trimmed.pt"))
+
+
+def _nf_load_actor(path):
+    import neuroflyer as nf
+
+    nf.load_actor(path)
+
+
+CHECKPOINT_READERS = {
+    "load_policy": _load_policy,
+    "read_training_checkpoint": _read_for_resuming,
+    "nf.load_actor": _nf_load_actor,
+    "trim_checkpoint": _trim,
+}
+"""Every function that reads a checkpoint (export, fly, eval, finetune, sweep, the study and trim read
+through these)."""
+
+
+def test_the_hostile_payloads_are_live(hostile, tmp_path):
+    """The probe is real: torch's unrestricted load of one of them writes its marker."""
+    import torch
+    from damage import hostile_checkpoint_cases
+
+    marker = tmp_path / "MARKER"
+    make = dict(hostile_checkpoint_cases(marker))["shipped_plus_os.system"]
+    make(DEFAULT_POLICY, tmp_path / "live.pt")
+    torch.load(tmp_path / "live.pt", weights_only=False)
+    assert marker.exists()
+
+
+@pytest.mark.parametrize("reader", CHECKPOINT_READERS, ids=list(CHECKPOINT_READERS))
+def test_no_checkpoint_runs_code_in_any_reader(hostile, reader):
+    marker, files = hostile
+    for name, path in files.items():
+        with pytest.raises(NeuroflyerError) as refused:
+            CHECKPOINT_READERS[reader](path)
+        text = str(refused.value)
+        assert "\n" not in text and path.name in text, (name, text)
+        assert not marker.exists(), f"{reader} ran the payload of {name}"
+    assert not list(marker.parent.glob("*.trimmed.pt"))
+
+
+HOSTILE_COMMANDS = [
+    ("export", ["export", "--policy", "{f}", "--out", "{d}/out.net"]),
+    (
+        "train --resume",
+        ["train", "--resume", "{f}", "--num-envs", "16", "--iterations", "1", "--out", "{d}/run"],
+    ),
+    ("fly torch", ["fly", "--backend", "torch", "--policy", "{f}"]),
+    pytest.param(
+        "eval",
+        [
+            "eval",
+            "--backends",
+            "torch",
+            "--tasks",
+            "undock",
+            "--seeds",
+            "1",
+            "--policy",
+            "{f}",
+            "--out",
+            "{d}/e",
+        ],
+        marks=pytest.mark.slow,
+    ),
+    pytest.param("finetune", ["finetune", "--policy", "{f}", "--out", "{d}/ft.net"], marks=pytest.mark.slow),
+    pytest.param("sweep", ["sweep", "--policy", "{f}", "--out", "{d}/sweep"], marks=pytest.mark.slow),
+]
+
+
+@pytest.mark.parametrize(("label", "argv"), HOSTILE_COMMANDS, ids=lambda v: v if isinstance(v, str) else "")
+def test_no_command_runs_code_from_a_checkpoint(label, argv, hostile, tmp_path):
+    marker, files = hostile
+    path = files["shipped_plus_os.system"]  # passes every structure check once loaded
+    rc, output, _ = run_command([a.format(f=path, d=tmp_path) for a in argv], timeout_s=180)
+    assert rc == 2 and outcome_ok(rc, output) is None and path.name in output, output
+    assert not marker.exists(), f"{label} ran the payload"
+    assert not (tmp_path / "out.net").exists() and not (tmp_path / "run").exists()
+
+
+def test_hostile_netx_files_are_refused_in_one_line(tmp_path):
+    """External links, external or virtual storage, soft links, plugin filters: refused by every reader."""
+    from neuroflyer.processes.policy import SdnnPolicy
+
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    cases = hostile_netx_cases(outside)
+    refused = _check_reader(_read_netx, cases, DEFAULT_NET, tmp_path)
+    assert refused == len(cases)
+    for name, _ in cases:
+        with pytest.raises(NeuroflyerError, match="must hold all its data itself"):
+            SdnnPolicy.load(tmp_path / f"{name}.bin")
+
+
+def test_a_hostile_netx_file_is_refused_by_fly(tmp_path):
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    path = tmp_path / "ext.net"
+    dict(hostile_netx_cases(outside))["external_link"](DEFAULT_NET, path)
+    rc, output, _ = run_command(["fly", "--backend", "emulator", "--policy", str(path)], timeout_s=120)
+    assert rc == 2 and outcome_ok(rc, output) is None and "external link" in output, output

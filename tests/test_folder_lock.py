@@ -62,3 +62,32 @@ def test_the_lock_is_reentrant_within_a_process_and_released_at_the_end(tmp_path
         probe = check_free_elsewhere(tmp_path)
         assert probe.returncode != 0 and "in use by process" in probe.stderr  # still held
     assert check_free_elsewhere(tmp_path).returncode == 0
+
+
+# ---------------------------------------------------------- a planted lock file (issue 28, 3)
+from damage import PLANTS, deadline, plant, tree_digests  # noqa: E402
+
+from neuroflyer.folder_lock import LockFileError, holder_pid, release_all  # noqa: E402
+
+
+@pytest.mark.parametrize("kind", [*PLANTS, "dir"])
+def test_a_lock_file_that_is_not_a_regular_file_is_refused_and_nothing_outside_changes(tmp_path, kind):
+    folder, outside = tmp_path / "out", tmp_path / "outside"
+    folder.mkdir()
+    outside.mkdir()
+    victim = (folder / LOCK_NAME).mkdir() if kind == "dir" else plant(folder / LOCK_NAME, kind, outside)
+    before = tree_digests(outside)
+    try:
+        with deadline(10):
+            assert holder_pid(folder) is None
+            for call in (check_free, lock_folder):
+                with pytest.raises(LockFileError, match="not a regular file") as refused:
+                    call(folder, "output folder")
+                assert "\n" not in str(refused.value) and LOCK_NAME in str(refused.value)
+    finally:
+        release_all()
+    assert tree_digests(outside) == before
+    if kind == "link":
+        assert victim.read_text() == "IMPORTANT USER DATA\n"
+    if kind == "dangling":
+        assert not victim.exists()

@@ -82,3 +82,52 @@ def test_the_package_data_needs_the_flag(args):
     after = digests(POLICIES)
     assert after == before and sorted(os.listdir(POLICIES)) == names
     print(f"\n{args[0]} into {POLICIES}: exit 2, " + ", ".join(f"{k} {v[:12]}" for k, v in after.items()))
+
+
+# ---------------------------------------------------------- planted links and FIFOs (issue 28, 3)
+from damage import plant, tree_digests  # noqa: E402
+
+EVAL = ["eval", "--backends", "pd", "--tasks", "undock", "--seeds", "1", "--no-progress", "--no-figures"]
+
+PLANTED = [
+    ("eval", ".neuroflyer.lock", "fifo", [*EVAL, "--out", "{out}"]),
+    ("eval", "episodes.jsonl", "link", [*EVAL, "--resume", "--out", "{out}"]),
+    (
+        "train",
+        ".neuroflyer.lock",
+        "link",
+        ["train", "--num-envs", "16", "--iterations", "1", "--out", "{out}"],
+    ),
+    pytest.param("eval", ".neuroflyer.lock", "dangling", [*EVAL, "--out", "{out}"], marks=pytest.mark.slow),
+    pytest.param(
+        "eval", "results.json", "link", [*EVAL, "--overwrite", "--out", "{out}"], marks=pytest.mark.slow
+    ),
+    pytest.param(
+        "eval", "figures", "dir_link", [*EVAL[:-1], "--resume", "--out", "{out}"], marks=pytest.mark.slow
+    ),
+    pytest.param(
+        "sweep",
+        ".neuroflyer.lock",
+        "fifo",
+        ["sweep", "--policy", str(DEFAULT_POLICY), "--out", "{out}"],
+        marks=pytest.mark.slow,
+    ),
+]
+
+
+@pytest.mark.parametrize(
+    ("command", "name", "kind", "argv"), PLANTED, ids=lambda v: v if isinstance(v, str) else ""
+)
+def test_a_planted_link_or_fifo_is_refused_and_nothing_outside_the_folder_changes(
+    tmp_path, command, name, kind, argv
+):
+    out, outside = tmp_path / "out", tmp_path / "outside"
+    out.mkdir()
+    outside.mkdir()
+    victim = plant(out / name, kind, outside)
+    before = tree_digests(outside)
+    done = neuroflyer(*[a.format(out=out) for a in argv])  # a hang ends in TimeoutExpired, failing the test
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 2 and len(lines) == 1 and name in lines[0], done.stderr
+    assert "Traceback" not in done.stderr + done.stdout
+    assert tree_digests(outside) == before and victim.exists() == (kind in ("link", "dir_link"))

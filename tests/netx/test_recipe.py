@@ -3,6 +3,7 @@ exporting the shipped policy with it reproduces the shipped network bit for bit.
 
 import argparse
 import dataclasses
+import os
 
 import h5py
 import numpy as np
@@ -80,3 +81,78 @@ def test_exporting_the_shipped_policy_with_the_default_recipe_reproduces_its_net
     shipped = layer_contents(DEFAULT_NET)
     assert len(shipped) > 20
     assert layer_contents(again) == shipped
+
+
+# ------------------------------------------------------------------ nf.convert's destination (issue 28, 2 and 4)
+def _small_actor(nan: bool = False):
+    import torch
+
+    torch.manual_seed(0)
+    actor = torch.nn.Sequential(torch.nn.Linear(12, 16), torch.nn.ReLU(), torch.nn.Linear(16, 6))
+    if nan:
+        with torch.no_grad():
+            actor[2].weight[0, 0] = float("nan")
+    return actor
+
+
+OBS = np.random.default_rng(0).normal(size=(200, 12))
+
+
+def _sha(path) -> str:
+    import hashlib
+
+    return hashlib.sha256(open(path, "rb").read()).hexdigest()
+
+
+def test_convert_never_writes_the_shipped_files(tmp_path):
+    import neuroflyer as nf
+    from neuroflyer.errors import NeuroflyerError
+
+    shipped = {p: _sha(p) for p in (nf.SHIPPED_SDNN, nf.SHIPPED_POLICY)}
+    link_dir = tmp_path / "policies"
+    link_dir.symlink_to(nf.SHIPPED_SDNN.parent)  # the package's data reached through a link
+    for out in (nf.SHIPPED_SDNN, nf.SHIPPED_POLICY, link_dir / nf.SHIPPED_SDNN.name, link_dir / "new.net"):
+        for actor in (_small_actor(), _small_actor(nan=True)):  # a conversion that would work, one that fails
+            with pytest.raises(NeuroflyerError, match="package's data") as refused:
+                convert(actor, out=out, recipe=PLAIN, calibration=OBS)
+            assert "\n" not in str(refused.value)
+    assert {p: _sha(p) for p in shipped} == shipped
+    assert not (nf.SHIPPED_SDNN.parent / "new.net").exists()
+
+
+def test_a_failed_conversion_leaves_the_destination_as_it_was(tmp_path):
+    from neuroflyer.netx.errors import NetxError
+
+    out = convert(_small_actor(), out=tmp_path / "actor.net", recipe=PLAIN, calibration=OBS)
+    before = _sha(out)
+    with pytest.raises(NetxError, match="not finite") as refused:
+        convert(_small_actor(nan=True), out=out, recipe=PLAIN, calibration=OBS)
+    assert str(out) in str(refused.value) and ".tmp" not in str(refused.value)
+    assert _sha(out) == before and sorted(p.name for p in tmp_path.iterdir()) == ["actor.net"]
+
+
+def test_convert_refuses_a_link_a_folder_or_a_missing_folder_in_one_line(tmp_path):
+    from neuroflyer.errors import NeuroflyerError
+
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    victim = elsewhere / "victim.net"
+    victim.write_bytes(b"")  # an empty file: any other kind would be refused as such
+    (tmp_path / "link.net").symlink_to(victim)
+    (tmp_path / "dangling.net").symlink_to(elsewhere / "created.net")
+    (tmp_path / "dir_link").symlink_to(elsewhere)
+    os.mkfifo(tmp_path / "fifo.net")
+    cases = {
+        "link.net": "symbolic link",
+        "dangling.net": "symbolic link",
+        "fifo.net": "FIFO",
+        "elsewhere": "directory",
+        "missing/x.net": "does not exist",
+        "victim.net/x.net": "does not exist",
+    }
+    for name, message in cases.items():
+        with pytest.raises(NeuroflyerError, match=message) as refused:
+            convert(_small_actor(), out=tmp_path / name, recipe=PLAIN, calibration=OBS)
+        assert "\n" not in str(refused.value), name
+    assert victim.read_bytes() == b"" and not (elsewhere / "created.net").exists()
+    assert sorted(p.name for p in elsewhere.iterdir()) == ["victim.net"]

@@ -73,3 +73,63 @@ def test_arrays_round_trip_exactly_and_json_stays_strict():
         "b": [None, 3],
         "c": [0, 1],
     }
+
+
+# ---------------------------------------------------------- planted links and FIFOs (issue 28, 3)
+from damage import PLANTS, deadline, plant, tree_digests  # noqa: E402
+
+from neuroflyer.apps.report.store import EPISODES, MANIFEST, REPORT_FILES  # noqa: E402
+from neuroflyer.errors import NeuroflyerError  # noqa: E402
+from neuroflyer.folder_lock import LOCK_NAME, release_all  # noqa: E402
+
+RUN_NAMES = (LOCK_NAME, MANIFEST, EPISODES, *REPORT_FILES)
+
+
+@pytest.mark.parametrize("kind", PLANTS)
+@pytest.mark.parametrize("name", RUN_NAMES)
+def test_a_link_or_fifo_planted_at_a_report_name_is_refused_before_anything_is_written(tmp_path, name, kind):
+    out, outside = tmp_path / "out", tmp_path / "outside"
+    out.mkdir()
+    outside.mkdir()
+    victim = plant(out / name, kind, outside)
+    before = tree_digests(outside)
+    try:
+        for resume in (False, True):
+            with deadline(10), pytest.raises(NeuroflyerError) as refused:
+                check_output_dir(out, overwrite=not resume, resume=resume)
+            text = str(refused.value)
+            assert "\n" not in text and name in text and "regular file" in text, text
+            release_all()
+    finally:
+        release_all()
+    assert tree_digests(outside) == before and victim.exists() == (kind == "link")
+
+
+def test_a_linked_figures_folder_is_refused(tmp_path):
+    out, outside = tmp_path / "out", tmp_path / "outside"
+    out.mkdir()
+    outside.mkdir()
+    plant(out / "figures", "dir_link", outside)
+    before = tree_digests(outside)
+    try:
+        with pytest.raises(OutputError, match="figures .*symbolic link"):
+            check_output_dir(out, resume=True)
+    finally:
+        release_all()
+    assert tree_digests(outside) == before
+
+
+@pytest.mark.parametrize("kind", PLANTS)
+def test_episodes_are_never_appended_through_a_link(tmp_path, kind):
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    log = EpisodeLog(tmp_path)
+    victim = plant(log.path, kind, outside)
+    before = tree_digests(outside)
+    record = {"backend": "pd", "task": "undock", "seed": 1, "complete": True}
+    with deadline(10):
+        with pytest.raises(NeuroflyerError, match="regular file"):
+            log.append([record])
+        with pytest.raises(NeuroflyerError):
+            log.read()
+    assert tree_digests(outside) == before and victim.exists() == (kind == "link")
