@@ -9,9 +9,10 @@ from pathlib import Path
 from neuroflyer import atomic
 from neuroflyer.errors import NeuroflyerError
 from neuroflyer.folder_lock import FolderLock, lock_folder
-from neuroflyer.paths import check_output
+from neuroflyer.paths import check_output, in_the_way
 
 _CHECKPOINT = re.compile(r"model_(\d+)\.pt")
+_CONFIG = re.compile(r"config(\.\d+)?\.json")
 
 
 class RunDirError(NeuroflyerError, ValueError):
@@ -32,6 +33,11 @@ def check(out_dir: Path, first_iteration: int, resuming: bool, allow_package_dat
     """
     check_output(out_dir, "run directory (--out)", allow_package_data=allow_package_data, folder=True)
     names = [p.name for p in out_dir.iterdir()] if out_dir.is_dir() else []
+    for name in names:
+        if _CHECKPOINT.fullmatch(name) or _CONFIG.fullmatch(name):
+            why = in_the_way(out_dir / name)  # links are not followed, FIFOs not opened
+            if why is not None:
+                raise RunDirError(f"{out_dir / name} is in the way: it {why} (nothing is written through it)")
     taken = sorted(int(m.group(1)) for name in names if (m := _CHECKPOINT.fullmatch(name)) is not None)
     if taken and not resuming:
         raise RunDirError(

@@ -91,6 +91,10 @@ def check_output_dir(
             )
         if name != "figures":
             paths.check_output(path, "report file", KINDS.get(path.suffix, paths.TEXT), inputs, True)
+    for path in sorted((out / "figures").glob("*.png")) if (out / "figures").is_dir() else ():
+        why = paths.in_the_way(path)  # a figure is written over its old self: it must be a plain file too
+        if why is not None:
+            raise OutputError(f"{path} is in the way: it {why} (nothing is written through it; remove it)")
     return out
 
 

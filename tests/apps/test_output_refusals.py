@@ -91,27 +91,36 @@ EVAL = ["eval", "--backends", "pd", "--tasks", "undock", "--seeds", "1", "--no-p
 
 PLANTED = [
     ("eval", ".neuroflyer.lock", "fifo", [*EVAL, "--out", "{out}"]),
+    ("eval", ".neuroflyer.lock", "dangling", [*EVAL, "--out", "{out}"]),
     ("eval", "episodes.jsonl", "link", [*EVAL, "--resume", "--out", "{out}"]),
+    ("eval", "results.json", "link", [*EVAL, "--overwrite", "--out", "{out}"]),
+    ("eval", "figures", "dir_link", [*EVAL[:-1], "--resume", "--out", "{out}"]),
+    (
+        "eval",
+        "figures/fig1_position_error.png",
+        "link",
+        [*EVAL[:-1], "--out", "{out}"],
+    ),  # refused at the write
     (
         "train",
         ".neuroflyer.lock",
         "link",
         ["train", "--num-envs", "16", "--iterations", "1", "--out", "{out}"],
     ),
-    pytest.param("eval", ".neuroflyer.lock", "dangling", [*EVAL, "--out", "{out}"], marks=pytest.mark.slow),
-    pytest.param(
-        "eval", "results.json", "link", [*EVAL, "--overwrite", "--out", "{out}"], marks=pytest.mark.slow
+    (
+        "train",
+        "config.json",
+        "dangling",
+        ["train", "--num-envs", "16", "--iterations", "1", "--out", "{out}"],
     ),
-    pytest.param(
-        "eval", "figures", "dir_link", [*EVAL[:-1], "--resume", "--out", "{out}"], marks=pytest.mark.slow
+    ("fly", "flight.json", "link", ["fly", "--backend", "pd", "--json", "{out}/flight.json"]),
+    (
+        "export",
+        "actor.net",
+        "dangling",
+        ["export", "--policy", str(DEFAULT_POLICY), "--out", "{out}/actor.net"],
     ),
-    pytest.param(
-        "sweep",
-        ".neuroflyer.lock",
-        "fifo",
-        ["sweep", "--policy", str(DEFAULT_POLICY), "--out", "{out}"],
-        marks=pytest.mark.slow,
-    ),
+    ("sweep", ".neuroflyer.lock", "fifo", ["sweep", "--policy", str(DEFAULT_POLICY), "--out", "{out}"]),
 ]
 
 
@@ -122,12 +131,12 @@ def test_a_planted_link_or_fifo_is_refused_and_nothing_outside_the_folder_change
     tmp_path, command, name, kind, argv
 ):
     out, outside = tmp_path / "out", tmp_path / "outside"
-    out.mkdir()
+    (out / name).parent.mkdir(parents=True)
     outside.mkdir()
     victim = plant(out / name, kind, outside)
     before = tree_digests(outside)
     done = neuroflyer(*[a.format(out=out) for a in argv])  # a hang ends in TimeoutExpired, failing the test
     lines = done.stderr.strip().splitlines()
-    assert done.returncode == 2 and len(lines) == 1 and name in lines[0], done.stderr
+    assert done.returncode == 2 and len(lines) == 1 and Path(name).name in lines[0], done.stderr
     assert "Traceback" not in done.stderr + done.stdout
     assert tree_digests(outside) == before and victim.exists() == (kind in ("link", "dir_link"))
