@@ -524,15 +524,19 @@ PLANTS = ("link", "dangling", "fifo")
 to a name outside that does not exist yet, a FIFO."""
 
 
+VICTIM_TEXT = "IMPORTANT USER DATA\n"
+VICTIM_JSON = '{"note": "IMPORTANT USER DATA"}\n'
+
+
 def plant(path: Path, kind: str, outside: Path) -> Path:
     """Plant ``kind`` (one of ``PLANTS``, or ``dir_link``: a link to a folder outside) at ``path``; returns
-    the outside file or folder it points to (``outside/<name>.victim``, which holds text, or is missing for
-    ``dangling``)."""
+    the outside file or folder it points to (``outside/<name>.<kind>.victim``: for ``link`` a file of the kind
+    the name holds, JSON or text; for ``dangling`` missing)."""
     import os
 
     victim = outside / f"{path.name}.{kind}.victim"
-    if kind == "link":
-        victim.write_text("IMPORTANT USER DATA\n")
+    if kind == "link":  # of the kind the name holds, so that only the link itself can be the reason to refuse
+        victim.write_text(VICTIM_JSON if path.suffix in (".json", ".jsonl") else VICTIM_TEXT)
         path.symlink_to(victim)
     elif kind == "dangling":
         path.symlink_to(victim)

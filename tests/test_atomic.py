@@ -101,5 +101,6 @@ def test_a_link_planted_at_the_temporary_name_is_removed_not_followed(tmp_path):
     outside.mkdir()
     target = tmp_path / "out.json"
     victim = plant(atomic.temporary_name(target), "link", outside)
+    before = tree_digests(outside)
     write_text(target, "{}")
-    assert target.read_text() == "{}" and victim.read_text() == "IMPORTANT USER DATA\n"
+    assert target.read_text() == "{}" and victim.exists() and tree_digests(outside) == before

@@ -138,5 +138,6 @@ def test_a_planted_link_or_fifo_is_refused_and_nothing_outside_the_folder_change
     done = neuroflyer(*[a.format(out=out) for a in argv])  # a hang ends in TimeoutExpired, failing the test
     lines = done.stderr.strip().splitlines()
     assert done.returncode == 2 and len(lines) == 1 and Path(name).name in lines[0], done.stderr
+    assert "symbolic link" in lines[0] or "FIFO" in lines[0], lines[0]  # refused for what was planted
     assert "Traceback" not in done.stderr + done.stdout
     assert tree_digests(outside) == before and victim.exists() == (kind in ("link", "dir_link"))
