@@ -237,3 +237,45 @@ def test_a_hostile_netx_file_is_refused_by_fly(tmp_path):
     dict(hostile_netx_cases(outside))["external_link"](DEFAULT_NET, path)
     rc, output, _ = run_command(["fly", "--backend", "emulator", "--policy", str(path)], timeout_s=120)
     assert rc == 2 and outcome_ok(rc, output) is None and "external link" in output, output
+
+
+# ------------------------------------------------------ inputs that are not files (issue 28, 14 and 15)
+def _not_files(tmp_path):
+    import os
+
+    (tmp_path / "a_dir").mkdir()
+    os.mkfifo(tmp_path / "a_fifo")
+    (tmp_path / "a_link").symlink_to(tmp_path / "nothing")
+    return {"a_dir": "is a directory", "a_fifo": "is a FIFO", "a_link": "symbolic link to nothing"}
+
+
+def test_an_input_that_is_not_a_file_is_named_as_what_it_is(tmp_path):
+    from damage import deadline
+
+    import neuroflyer.models.actor  # noqa: F401 - imported before the deadline, which bounds the reads only
+    import neuroflyer.netx.validate  # noqa: F401
+    from neuroflyer.paths import check_input_file
+
+    for name, said in _not_files(tmp_path).items():
+        for read in (check_input_file, lambda p, what: _load_policy(p), lambda p, what: _read_netx(p)):
+            with deadline(10), pytest.raises(NeuroflyerError, match=said) as refused:
+                read(tmp_path / name, "--policy")
+            assert "\n" not in str(refused.value) and "does not exist" not in str(refused.value)
+
+
+EVAL_NET = ["eval", "--backends", "emulator", "--tasks", "undock", "--seeds", "1", "--out", "{d}/e", "--net"]
+NOT_FILE_COMMANDS = [
+    ("a_fifo", ["export", "--policy", str(DEFAULT_POLICY), "--calibration-obs", "{p}", "--out", "{d}/o.net"]),
+    ("a_fifo", ["fly", "--backend", "emulator", "--policy", "{p}"]),
+    ("a_dir", [*EVAL_NET, "{p}"]),
+]
+
+
+@pytest.mark.parametrize(
+    ("name", "argv"), NOT_FILE_COMMANDS, ids=[f"{n}-{a[0]}" for n, a in NOT_FILE_COMMANDS]
+)
+def test_a_fifo_or_a_folder_given_as_an_input_is_refused_at_once(tmp_path, name, argv):
+    said = _not_files(tmp_path)[name]
+    rc, output, _ = run_command([a.format(p=tmp_path / name, d=tmp_path) for a in argv], timeout_s=120)
+    assert rc == 2 and outcome_ok(rc, output) is None and said in output, output
+    assert not (tmp_path / "o.net").exists()
