@@ -1,6 +1,6 @@
 """One shim per library whose private parts the project relies on; each checks the version it was written for.
 
-Nothing outside these modules touches a private attribute of lava-nc, lava-dl or rsl-rl-lib.
+Nothing outside these modules touches a private attribute of lava-nc, lava-dl, rsl-rl-lib or torch.
 """
 
 from __future__ import annotations
