@@ -148,8 +148,8 @@ def in_the_way(path: str | Path, folder: bool = False) -> str | None:
     regular file, or a real directory when ``folder``): links, even dangling ones, are not followed."""
     try:
         mode = os.lstat(path).st_mode
-    except FileNotFoundError:
-        return None
+    except (FileNotFoundError, NotADirectoryError):  # a missing name, or a file in the way of its folder
+        return None  # (the folder checks say which)
     except OSError as exc:
         return f"cannot be examined ({exc.strerror or exc})"
     if stat.S_ISDIR(mode):

@@ -2,9 +2,11 @@
 reads them, each run in its own process with a time bound; prints one JSON line per run and a summary.
 
     ./nf python tests/damage_matrix.py --netx 160 --checkpoints 60 --out /tmp/damage.jsonl
+    ./nf python tests/damage_matrix.py --netx 0 --checkpoints 0 --hostile    # issue 28's hostile files alone
 
 A run is handled when it exits 0 (the file is still valid) or 2 with one error line, with no traceback, within
-``--timeout`` seconds.
+``--timeout`` seconds. A hostile file (``--hostile``: checkpoints whose pickle writes a marker file, netx files
+that read other files) is handled only when refused (exit 2, one line) and the marker was never written.
 """
 
 from __future__ import annotations
@@ -21,7 +23,15 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from damage import checkpoint_cases, netx_cases, outcome_ok, sample, v2_copy  # noqa: E402
+from damage import (  # noqa: E402
+    checkpoint_cases,
+    hostile_checkpoint_cases,
+    hostile_netx_cases,
+    netx_cases,
+    outcome_ok,
+    sample,
+    v2_copy,
+)
 from lava_probe import neuroflyer_command  # noqa: E402
 
 
@@ -143,6 +153,29 @@ CHECKPOINT_COMMANDS = {
 }
 
 
+HOSTILE_CHECKPOINT_COMMANDS = {
+    **{label: argv for label, (argv, _) in CHECKPOINT_COMMANDS.items()},
+    "eval torch": [
+        "eval",
+        "--backends",
+        "torch",
+        "--tasks",
+        "undock",
+        "--seeds",
+        "1",
+        "--policy",
+        "{f}",
+        "--out",
+        "{d}/eval",
+        "--no-figures",
+        "--no-progress",
+    ],
+    "finetune": ["finetune", "--policy", "{f}", "--out", "{d}/ft.net"],
+    "sweep": ["sweep", "--policy", "{f}", "--out", "{d}/sweep"],
+}
+"""Every command that reads a checkpoint, each run on every hostile checkpoint."""
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--netx", type=int, default=160, help="damaged netx files (half each layout)")
@@ -150,6 +183,9 @@ def main() -> int:
     parser.add_argument("--timeout", type=float, default=60.0, help="seconds a run may take")
     parser.add_argument("--jobs", type=int, default=2, help="runs at once")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--hostile", action="store_true", help="also every hostile checkpoint and netx file (issue 28)"
+    )
     parser.add_argument("--out", type=Path, default=None, help="also write the JSON lines here")
     parser.add_argument(
         "--fork", action="store_true", help="fork each run from this process (shared imports)"
@@ -170,6 +206,11 @@ def main() -> int:
         ]
     ckpts = sample(checkpoint_cases(DEFAULT_POLICY), args.checkpoints, args.seed)
     files += [("ckpt", name, DEFAULT_POLICY, make) for name, make in ckpts]
+    marker = work / "MARKER"
+    if args.hostile:
+        (work / "outside").mkdir()
+        files += [("netx", f"hostile:{n}", DEFAULT_NET, m) for n, m in hostile_netx_cases(work / "outside")]
+        files += [("ckpt", f"hostile:{n}", DEFAULT_POLICY, m) for n, m in hostile_checkpoint_cases(marker)]
     runs = []
     for i, (kind, name, src, make) in enumerate(files):
         d = work / f"case{i}"
@@ -177,6 +218,12 @@ def main() -> int:
         path = d / ("damaged.pt" if kind == "ckpt" else "damaged.net")
         make(src, path)
         commands = NETX_COMMANDS if kind == "netx" else CHECKPOINT_COMMANDS
+        if name.startswith("hostile:"):  # every command on every hostile file
+            every = (
+                HOSTILE_CHECKPOINT_COMMANDS if kind == "ckpt" else {k: a for k, (a, _) in commands.items()}
+            )
+            runs += [(label, name, [a.format(f=path, d=d) for a in argv]) for label, argv in every.items()]
+            continue
         for label, (argv, fraction) in commands.items():
             of_kind = [j for j, f in enumerate(files) if f[0] == kind]
             position = of_kind.index(i)
@@ -190,6 +237,10 @@ def main() -> int:
         label, name, argv = run
         rc, output, seconds = runner(argv, args.timeout)
         why = "no answer" if rc is None else outcome_ok(rc, output)
+        if name.startswith("hostile:") and why is None and rc != 2:
+            why = "hostile file accepted"
+        if marker.exists():
+            why = "payload ran"
         return label, name, rc, why, seconds, output.strip().splitlines()[-1:] if output.strip() else []
 
     with ThreadPoolExecutor(args.jobs) as pool:
