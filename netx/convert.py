@@ -65,7 +65,8 @@ def convert(
     Args:
         actor: ``nn.Sequential`` of exactly ``nn.Linear`` and ``nn.ReLU`` (any depth and widths), float32,
             optionally ending in ``nn.Tanh`` (the host applies it after decoding).
-        out: the file to write.
+        out: the file to write, in an existing folder; not a link, nor in the package's data (the shipped
+            files). Written whole or not at all: a failed conversion leaves what was there.
         recipe: the conversion (``DEFAULT``: fitted to the actor), or a preset's name (``netx.recipe.PRESETS``).
         calibration: (n, obs_dim) observations the actor sees (one sequence), or (episodes, steps, obs_dim)
             equally long episodes, whose boundaries no per-step change is counted across; the recipe's
@@ -75,14 +76,21 @@ def convert(
     Raises:
         NetxError: not such an actor, a bad recipe or calibration, weights that saturate without rescaling,
             a layer the thresholds silence, or a limit the check episodes violate (unless the recipe allows it).
+        OutputPathError: ``out`` cannot be written (see above).
     """
+    from neuroflyer.atomic import atomic_path
+    from neuroflyer.paths import HDF5, check_destination
+
     recipe = as_recipe(recipe)
+    out = check_destination(out, "out", HDF5)  # before any work: not the package's data, no link, a folder
     if calibration is None:
         raise NetxError(
             "convert needs calibration: observations the actor sees, (n, obs_dim) or (episodes, steps, obs_dim) "
             "(for an Astrobee actor, `neuroflyer export` flies them)"
         )
-    return convert_actor(actor, calibration, out, recipe, source_sha256, source_path).path
+    with atomic_path(out) as tmp:  # a failed conversion leaves the file that was there
+        convert_actor(actor, calibration, tmp, recipe, source_sha256, source_path)
+    return out
 
 
 @dataclass

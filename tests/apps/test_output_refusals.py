@@ -82,3 +82,62 @@ def test_the_package_data_needs_the_flag(args):
     after = digests(POLICIES)
     assert after == before and sorted(os.listdir(POLICIES)) == names
     print(f"\n{args[0]} into {POLICIES}: exit 2, " + ", ".join(f"{k} {v[:12]}" for k, v in after.items()))
+
+
+# ---------------------------------------------------------- planted links and FIFOs (issue 28, 3)
+from damage import plant, tree_digests  # noqa: E402
+
+EVAL = ["eval", "--backends", "pd", "--tasks", "undock", "--seeds", "1", "--no-progress", "--no-figures"]
+
+PLANTED = [
+    ("eval", ".neuroflyer.lock", "fifo", [*EVAL, "--out", "{out}"]),
+    ("eval", ".neuroflyer.lock", "dangling", [*EVAL, "--out", "{out}"]),
+    ("eval", "episodes.jsonl", "link", [*EVAL, "--resume", "--out", "{out}"]),
+    ("eval", "results.json", "link", [*EVAL, "--overwrite", "--out", "{out}"]),
+    ("eval", "figures", "dir_link", [*EVAL[:-1], "--resume", "--out", "{out}"]),
+    (
+        "eval",
+        "figures/fig1_position_error.png",
+        "link",
+        [*EVAL[:-1], "--out", "{out}"],
+    ),  # refused at the write
+    (
+        "train",
+        ".neuroflyer.lock",
+        "link",
+        ["train", "--num-envs", "16", "--iterations", "1", "--out", "{out}"],
+    ),
+    (
+        "train",
+        "config.json",
+        "dangling",
+        ["train", "--num-envs", "16", "--iterations", "1", "--out", "{out}"],
+    ),
+    ("fly", "flight.json", "link", ["fly", "--backend", "pd", "--json", "{out}/flight.json"]),
+    (
+        "export",
+        "actor.net",
+        "dangling",
+        ["export", "--policy", str(DEFAULT_POLICY), "--out", "{out}/actor.net"],
+    ),
+    ("sweep", ".neuroflyer.lock", "fifo", ["sweep", "--policy", str(DEFAULT_POLICY), "--out", "{out}"]),
+]
+
+
+@pytest.mark.parametrize(
+    ("command", "name", "kind", "argv"), PLANTED, ids=lambda v: v if isinstance(v, str) else ""
+)
+def test_a_planted_link_or_fifo_is_refused_and_nothing_outside_the_folder_changes(
+    tmp_path, command, name, kind, argv
+):
+    out, outside = tmp_path / "out", tmp_path / "outside"
+    (out / name).parent.mkdir(parents=True)
+    outside.mkdir()
+    victim = plant(out / name, kind, outside)
+    before = tree_digests(outside)
+    done = neuroflyer(*[a.format(out=out) for a in argv])  # a hang ends in TimeoutExpired, failing the test
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 2 and len(lines) == 1 and Path(name).name in lines[0], done.stderr
+    assert "symbolic link" in lines[0] or "FIFO" in lines[0], lines[0]  # refused for what was planted
+    assert "Traceback" not in done.stderr + done.stdout
+    assert tree_digests(outside) == before and victim.exists() == (kind in ("link", "dir_link"))
