@@ -4,8 +4,9 @@
 
     calibrate   fly the ANN on --calibration-episodes seeds from --calibration-seed; record its observations
     convert     nf.convert(actor, out=..., calibration=obs), the default recipe (nothing else given)
-    fly         on --seeds held-out seeds from --seed-offset: the ANN, the SDNN (the bit-exact emulator,
-                SdnnPolicy.act's arithmetic), the 8-bit-weight ANN (models.weight_floor) and a random policy
+    fly         on --seeds held-out seeds from --seed-offset (default HELD_OUT_SEED0 = 100000, away from
+                train --env's resets): the ANN, the SDNN (the bit-exact emulator, SdnnPolicy.act's
+                arithmetic), the 8-bit-weight ANN (models.weight_floor) and a random policy
 
 It prints the return of each (mean ± SD over the episodes, the SDNN's and the floor's as % of the ANN's), K,
 the SDNN's synaptic operations per Lava step as a fraction of the dense network's MACs, and the limit
@@ -24,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import time
 from pathlib import Path
 
 from neuroflyer.apps import bounds
@@ -31,7 +33,8 @@ from neuroflyer.errors import NeuroflyerError
 from neuroflyer.netx.run_config import HOST_INPUT
 
 CALIBRATION_SEED = 1_000_000
-"""First calibration seed, away from the held-out episodes' (``eval``'s ``--seed-offset``, default 0)."""
+"""First calibration seed, away from the held-out episodes' (``eval --env``'s ``--seed-offset``, default
+``evaluate.GYM_SEED0`` = ``HELD_OUT_SEED0``) and from ``train --env``'s resets (seeds ``seed..seed+N-1``)."""
 
 
 class GymEvalError(NeuroflyerError, ValueError):
@@ -93,7 +96,7 @@ USED = (
 
 def checked(args: argparse.Namespace) -> dict:
     """Every input checked, in one line each (exit 2), before anything flies."""
-    from neuroflyer.apps.evaluate import configure
+    from neuroflyer.apps.evaluate import GYM_SEED0, configure
     from neuroflyer.apps.gym_args import refuse_unused
     from neuroflyer.apps.lava_args import lava_options
 
@@ -101,7 +104,7 @@ def checked(args: argparse.Namespace) -> dict:
     input_path = lava_options(args).input_path
     if args.actor is None:
         raise GymEvalError("--env needs --actor FILE (the actor.pt of `neuroflyer train --env`)")
-    first = args.seed_offset
+    first = GYM_SEED0 if args.seed_offset is None else args.seed_offset
     held_out = range(first, first + args.seeds)
     calibration = range(args.calibration_seed, args.calibration_seed + args.calibration_episodes)
     if set(held_out) & set(calibration):
@@ -160,12 +163,14 @@ def evaluate(
     from neuroflyer.envs.gym_env import fly_gym, stacked_observations
     from neuroflyer.models.actor import ActorController
     from neuroflyer.models.weight_floor import eight_bit_weights
-    from neuroflyer.netx.recipe import convert
+    from neuroflyer.netx.convert import convert
 
     ann = ActorController(actor)
     cal = fly_gym(ann, env_id, calibration, steps)
     obs = stacked_observations(cal)
+    start = time.perf_counter()
     path = convert(actor, out=out / NET, calibration=obs)
+    convert_s = time.perf_counter() - start
     sdnn, counts = _fly_sdnn(path, env_id, held_out, steps, input_path)
     ann_eps = fly_gym(ann, env_id, held_out, steps)
     floor_eps = fly_gym(ActorController(eight_bit_weights(actor)), env_id, held_out, steps)
@@ -182,6 +187,7 @@ def evaluate(
         "sdnn": _returns(sdnn),
         "floor_8bit": _returns(floor_eps),
         "random": _returns(random_eps),
+        "convert_s": convert_s,
         **counts,
     }
 
@@ -204,6 +210,7 @@ def _fly_sdnn(path, env_id, seeds, steps, input_path):
         flight_violations += int(episodes[-1].counts.get("limit_violations", 0))
     report = meta.report or {}
     warnings = [w for w in report.get("warnings", []) if "beyond" in w]
+    check = report.get("check", {})
     clock = meta.codec.clock
     return episodes, {
         "steps_per_control": clock.steps_per_control,
@@ -214,6 +221,12 @@ def _fly_sdnn(path, env_id, seeds, steps, input_path):
         "synops_fraction": synops / max(inferences, 1) / max(macs, 1.0),
         "report_limit_violations": int(report.get("limit_violations", len(warnings))),
         "report_warnings": list(report.get("warnings", [])),
+        "check_limit_violations": int(check.get("violations_total", 0)),
+        "check": {
+            key: check[key]
+            for key in ("on", "episodes", "action_error", "saturated_fraction", "vth_mant", "peak_fraction")
+            if key in check
+        },
         "flight_limit_violations": flight_violations,
     }
 
@@ -231,15 +244,16 @@ def format_table(rows: list[dict]) -> str:
     """The Markdown table of ``evaluate``'s rows."""
     lines = [
         "| task | ANN | SDNN (% of ANN) | 8-bit-weight ANN (% of ANN) | random | K | synops / dense MACs "
-        "| limit violations (report / flights) |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|",
+        "| limit violations (report / check / flights) | convert (s) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         ann = r["ann"]["mean"]
         lines.append(
             f"| {r['env']} | {ann:.1f} ± {r['ann']['sd']:.1f} | {_cell(r, 'sdnn')} | {_cell(r, 'floor_8bit')} "
             f"| {r['random']['mean']:.1f} | {r['steps_per_control']} | {100 * r['synops_fraction']:.1f} % "
-            f"| {r['report_limit_violations']} / {r['flight_limit_violations']} |"
+            f"| {r['report_limit_violations']} / {r['check_limit_violations']} / {r['flight_limit_violations']} "
+            f"| {r['convert_s']:.0f} |"
         )
     lines.append(
         f"{rows[0]['episodes']} held-out episodes (seeds {rows[0]['held_out_seeds'][0]}-"

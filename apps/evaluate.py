@@ -16,12 +16,18 @@ from pathlib import Path
 
 from neuroflyer.apps import bounds
 from neuroflyer.envs.config import TASKS
+from neuroflyer.envs.seeds import HELD_OUT_SEED0
 from neuroflyer.errors import NeuroflyerError
 from neuroflyer.netx.run_config import LavaOptions
 from neuroflyer.processes.backends import BACKENDS, LAVA_BACKENDS, SDNN_BACKENDS
 from neuroflyer.workers import WorkerPlan
 
 DEFAULT_BACKENDS = "torch,emulator,lava-cpu"
+ASTROBEE_SEED0 = 0
+"""``--seed-offset``'s default for the Astrobee tasks (their goals of seeds 0.. are no training's)."""
+GYM_SEED0 = HELD_OUT_SEED0
+"""``--seed-offset``'s default with ``--env``: ``train --env`` resets its N environments with seeds
+``seed..seed+N-1`` (small numbers), so a Gymnasium evaluation starts at the held-out seeds."""
 
 
 class EvalError(NeuroflyerError, ValueError):
@@ -39,7 +45,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--seeds", type=bounds.EPISODES, default=10, help="episodes per (backend, task) (default 10)"
     )
     parser.add_argument(
-        "--seed-offset", type=bounds.FIRST_SEED, default=0, help="first episode seed (default 0)"
+        "--seed-offset",
+        type=bounds.FIRST_SEED,
+        default=None,
+        help=f"first episode seed (default {ASTROBEE_SEED0}; with --env, {GYM_SEED0})",
     )
     parser.add_argument(
         "--policy", type=Path, default=None, help="torch checkpoint (default: the shipped one)"
@@ -162,8 +171,9 @@ def plan_from_args(args: argparse.Namespace) -> EvalPlan:
 
     if args.seeds < 1:
         raise EvalError(f"--seeds must be at least 1, not {args.seeds}")
-    if args.seed_offset < 0:
-        raise EvalError(f"--seed-offset must be 0 or more, not {args.seed_offset}")
+    first = ASTROBEE_SEED0 if args.seed_offset is None else args.seed_offset
+    if first < 0:
+        raise EvalError(f"--seed-offset must be 0 or more, not {first}")
     if args.loihi_power_steps < 0 or (args.loihi_chips is not None and args.loihi_chips < 1):
         raise EvalError("--loihi-power-steps must be 0 or more and --loihi-chips at least 1")
     backends = split(args.backends, BACKENDS, "backend")
@@ -175,7 +185,7 @@ def plan_from_args(args: argparse.Namespace) -> EvalPlan:
         backends=backends,
         steps_per_control=k,
         tasks=split(args.tasks, TASKS, "task"),
-        seeds=list(range(args.seed_offset, args.seed_offset + args.seeds)),
+        seeds=list(range(first, first + args.seeds)),
         out=args.out,
         scales=conditions,
         policy=args.policy,

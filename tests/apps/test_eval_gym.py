@@ -8,7 +8,7 @@ from neuroflyer.apps.cli import main
 from neuroflyer.models.shipped import POLICIES
 
 HOPPER = POLICIES / "gym" / "hopper_ppo.pt"
-SHORT = ["--seeds", "2", "--calibration-episodes", "1", "--steps", "40"]
+SHORT = ["--seeds", "2", "--calibration-episodes", "4", "--steps", "40"]
 
 
 def test_eval_env_prints_the_table_and_writes_its_figures(tmp_path, capsys):
@@ -16,9 +16,15 @@ def test_eval_env_prints_the_table_and_writes_its_figures(tmp_path, capsys):
     assert main(["eval", "--env", "Hopper-v4", "--actor", str(HOPPER), "--out", str(out), *SHORT]) == 0
     text = capsys.readouterr().out
     assert "| task | ANN | SDNN (% of ANN) | 8-bit-weight ANN (% of ANN) |" in text
-    assert "| Hopper-v4 |" in text and "seeds 0-1" in text and "calibration on seeds 1000000-1000000" in text
+    assert (
+        "| Hopper-v4 |" in text
+        and "seeds 100000-100001" in text
+        and "calibration on seeds 1000000-1000003" in text
+    )
     row = json.loads((out / "gym_eval.json").read_text())
-    assert row["episodes"] == 2 and row["steps_per_control"] >= 1
+    assert (
+        row["episodes"] == 2 and row["steps_per_control"] >= 1 and row["held_out_seeds"] == [100000, 100001]
+    )
     assert 0 < row["synops_fraction"] < 1 and row["dense_macs"] == 11 * 64 + 64 * 64 + 64 * 3
     assert row["ann"]["mean"] > row["random"]["mean"]  # the shipped actor hops; a random policy falls
     assert (out / "sdnn.net").stat().st_size > 0
@@ -75,6 +81,39 @@ def test_bad_input_is_one_line_and_exit_2_before_anything_flies(tmp_path, capsys
     err = capsys.readouterr().err.strip()
     assert err.startswith("neuroflyer eval: ") and message in err and "\n" not in err, err
     assert not out.exists()
+
+
+def _parsed(*argv):
+    import argparse
+
+    from neuroflyer.apps import evaluate
+
+    parser = argparse.ArgumentParser()
+    evaluate.configure(parser)  # eval's parser, its --env options included
+    return parser.parse_args(list(argv))
+
+
+def test_held_out_seeds_default_away_from_training_resets_and_astrobee_keeps_its_own(tmp_path):
+    from neuroflyer.apps.eval_gym import checked
+    from neuroflyer.apps.evaluate import plan_from_args
+    from neuroflyer.envs.seeds import HELD_OUT_SEED0
+    from neuroflyer.train.gym_config import GymTrainConfig
+
+    gym = ["--env", "Hopper-v4", "--actor", str(HOPPER), "--seeds", "3"]
+    plan = checked(_parsed(*gym, "--out", str(tmp_path / "a")))
+    assert plan["held_out"] == [HELD_OUT_SEED0 + i for i in range(3)]
+    # train --env resets env i with seed + i: the default held-out seeds are none of those.
+    cfg = GymTrainConfig(env="Hopper-v4")
+    assert not set(plan["held_out"]) & set(range(cfg.seed, cfg.seed + cfg.num_envs))
+    assert not set(plan["held_out"]) & set(plan["calibration"])
+    # --seed-offset, 0 included, is taken as given.
+    plan = checked(_parsed(*gym, "--seed-offset", "0", "--out", str(tmp_path / "b")))
+    assert plan["held_out"] == [0, 1, 2]
+    # Astrobee's eval keeps its default, 0.
+    assert plan_from_args(_parsed("--seeds", "2", "--out", str(tmp_path / "c"))).seeds == [0, 1]
+    assert plan_from_args(
+        _parsed("--seeds", "2", "--seed-offset", "7", "--out", str(tmp_path / "d"))
+    ).seeds == [7, 8]
 
 
 def test_a_file_that_is_not_an_actor_is_refused(tmp_path, capsys):
