@@ -134,7 +134,8 @@ def build_report(
     return {
         "n_observations": int(len(obs)),
         "sigma_delta_model": sigma_delta,
-        "input_gain": scales.input_gain,
+        "input_gain": float(np.min(scales.input_gain)),
+        "input_scales": (np.atleast_1d(scales.input_gain) / np.min(scales.input_gain)).tolist(),
         "layer_scales": [float(np.median(s)) for s in scales.hidden],  # per neuron: the median
         "output_scale": scales.output.tolist(),
         "rescale_float_error": rescale_error,

@@ -261,11 +261,14 @@ def host_codec(recipe, layout: ActorLayout, scales: Scales, host_limit: float, v
             f"the recipe's {signs.size} dither signs do not fit the actor's {layout.obs_dim} inputs"
         )
     clip = recipe.action_clip
+    gains = np.atleast_1d(np.asarray(scales.input_gain, dtype=np.float64))
+    common = float(gains.min())  # per-entry gains (netx.fit.entry_scales): the common one, times s_j >= 1
     return HostCodec(
-        input_gain=scales.input_gain,
+        input_gain=common,
+        input_scales=gains / common if gains.size > 1 else np.zeros(0),
         output_scale=scales.output,
         output_bias=layout.biases[-1].copy(),
-        obs_limit=min(host_limit or np.inf, fp.saturation_point(scales.input_gain)),
+        obs_limit=min(host_limit or np.inf, fp.saturation_point(common)),
         dither=dither,
         dither_signs=signs,
         ramp_steps=int(recipe.ramp_steps),

@@ -6,6 +6,8 @@ saturation) and their per-control-step changes dx within an episode (h = ``obs_h
 
     L = h * max |x|                                     # the host's saturation
     c = min(2047 / (64 L), message_target / (h * max |dx|))   # 12-bit input at L, a 16-bit input message
+    c_j = min(2047 / (64 h max |x_j|), message_target / (h max |dx_j|))   # entry j's own (entry_scales)
+    s_j = clip(c_j / c, 1, entry_gains)                 # the host feeds c * s_j * x_j
 
 A check run flies the exported network open loop on each check episode from reset (the whole episode one
 robot), and compares its actions with the ANN's (after the head and the clip): the p99 / median / max |error|,
@@ -106,6 +108,21 @@ def split_calibration(calibration, n_in: int, check_fraction: float) -> Calibrat
     return Calibration(seq[:-n_check], None, seq[-n_check:][None])
 
 
+def entry_scales(recipe: ConversionRecipe, obs: np.ndarray, episode_length, gain: float, shrink=1.0):
+    """The per-entry factors s_j on the common gain ``gain`` (module docstring) on the saturated fit
+    observations ``obs``; an entry that never changes keeps 1."""
+    h = recipe.obs_headroom
+    top = np.maximum(h * np.abs(obs).max(axis=0), 1.0 / fp.WEIGHT_SCALE)
+    own = fp.INPUT_INT_LIMIT / (fp.WEIGHT_SCALE * top)
+    change = h * step_changes(obs, episode_length).max(axis=0, initial=0.0)
+    if np.isfinite(recipe.message_target):
+        with np.errstate(divide="ignore"):
+            own = np.minimum(own, np.where(change > 0, recipe.message_target * shrink / change, np.inf))
+    own = np.where(change > 0, own, gain)
+    cap = min(float(recipe.entry_gains), fp.INPUT_INT_LIMIT / gain)
+    return np.clip(own / gain, 1.0, cap)
+
+
 def step_changes(obs: np.ndarray, episode_length: int | None) -> np.ndarray:
     """|x_t - x_{t-1}| within each episode of ``obs`` (n, n_in), never across two episodes."""
     if episode_length is None or len(obs) % episode_length:
@@ -116,8 +133,9 @@ def step_changes(obs: np.ndarray, episode_length: int | None) -> np.ndarray:
 def saturate(
     recipe: ConversionRecipe, cal: Calibration, shrink: float = 1.0
 ) -> tuple[float | None, np.ndarray, float]:
-    """The saturate stage: the input gain (None: the scale stage calibrates it), the fit observations as the
-    host will feed them, and the host's saturation point (0: none). ``shrink`` scales a fitted gain's message
+    """The saturate stage: the input gain (None: the scale stage calibrates it; with ``entry_gains`` > 1 and an
+    ``AUTO`` gain, one per entry, c * s_j), the fit observations as the host will feed them, and the host's
+    saturation point (0: none). ``shrink`` scales a fitted gain's message
     bound (a refit)."""
     obs, input_gain, host_limit = cal.fit, recipe.input_gain, 0.0
     limit = recipe.obs_limit
@@ -131,10 +149,13 @@ def saturate(
         if np.isfinite(recipe.message_target) and change > 0:
             gain = min(gain, recipe.message_target * shrink / change)
         input_gain = gain
+        # The gain of the widest, fastest entry, common to all, times each entry's own factor.
+        if recipe.entry_gains > 1 and recipe.rescale and recipe.neuron_scales:
+            input_gain = gain * entry_scales(recipe, fed, cal.fit_length, gain, shrink)
     if limit is not None:
         if input_gain is None:  # the largest gain whose own saturation point is the limit
             input_gain = fp.INPUT_INT_LIMIT / (fp.WEIGHT_SCALE * limit)
-        host_limit = min(limit, fp.saturation_point(input_gain))
+        host_limit = min(limit, fp.saturation_point(float(np.min(input_gain))))
         obs = np.clip(obs, -host_limit, host_limit)  # what the quantizer feeds
     return input_gain, obs, host_limit
 

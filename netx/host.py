@@ -7,7 +7,7 @@ R = ``ramp_steps``, P: R when pre-rolled, else 0; the clock of K and P is ``Cont
     c = max(t - 1 - P, 0) // K                  # the control step t belongs to (the pre-roll's are step 0)
     x = obs + dither * (-1)**c * dither_signs   # the dither, flipping every control step
     x = clip(x, +-obs_limit)                    # the host's saturation, before the gain (0: none)
-    q = rint(input_gain * x * min(1, t / R) * 2**6)   # the ramp, then the Delta neuron's a_in units
+    q = rint(input_gain * s * x * min(1, t / R) * 2**6)   # s: input_scales (1 each if empty)
     q = clip(q, +-INPUT_INT_LIMIT)              # 2047: (q << 12) stays inside the 24-bit state
 
 and after each control step's last Lava step (P + K (c + 1)), from the final Sigma's output y_int = y * 2**18::
@@ -44,7 +44,7 @@ from neuroflyer.numbers import is_int, is_number  # noqa: F401  (the codec's use
 SCHEMA_VERSION = 1
 """Version of the ``host`` subgroup's layout; a file with another is refused."""
 
-_ARRAYS = ("output_scale", "output_bias", "dither_signs", "action_low", "action_high")
+_ARRAYS = ("output_scale", "output_bias", "dither_signs", "action_low", "action_high", "input_scales")
 
 HEADS = ("", "tanh")
 """The squashing heads ``decode`` may apply after the output scale and bias ("": none)."""
@@ -172,6 +172,9 @@ class HostCodec:
     """Per action (or one for all), the clip's low end; without the clip, the actor's range on its calibration."""
     action_high: np.ndarray = field(default_factory=lambda: np.full(1, 1.0))
     """Per action (or one for all), the clip's high end."""
+    input_scales: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """Per observation entry, a factor s_j >= 1 on the gain: the network sees c * s_j * obs_j (folded out of
+    the first Dense's columns); empty: 1 for every entry."""
 
     def __post_init__(self) -> None:
         for name in _ARRAYS:
@@ -222,12 +225,14 @@ class HostCodec:
         """The saturation, ramp factor ``ramp``, gain and rounding of ``encode``, without the dither."""
         gain, limit = float(self.input_gain), float(self.obs_limit)
         x = np.asarray(x, dtype=np.float64)
-        n_saturated = 0
+        clipped = np.zeros(x.shape, dtype=bool)
         if limit and limit < fp.saturation_point(gain):
-            n_saturated = int(np.count_nonzero(np.abs(x) > limit))
+            clipped = np.abs(x) > limit
             x = np.clip(x, -limit, limit)
+        if self.input_scales.size:
+            gain = gain * self.input_scales
         scaled = np.rint(x * ramp * (gain * (1 << fp.INPUT_EXP)))
-        n_saturated += int(np.count_nonzero(np.abs(scaled) > fp.INPUT_INT_LIMIT))
+        n_saturated = int(np.count_nonzero(clipped | (np.abs(scaled) > fp.INPUT_INT_LIMIT)))
         return np.clip(scaled, -fp.INPUT_INT_LIMIT, fp.INPUT_INT_LIMIT).astype(np.int32), n_saturated
 
     def delta_encode(self, q: np.ndarray, act: np.ndarray, residue: np.ndarray, vth: int):
@@ -261,6 +266,9 @@ class HostCodec:
         as_floats(self.output_scale, where, "output_scale", low=np.finfo(float).tiny, sizes=(action_dim,))
         as_floats(self.output_bias, where, "output_bias", sizes=(action_dim,))
         as_floats(self.dither_signs, where, "dither_signs", -1.0, 1.0, sizes=(0, obs_dim))
+        scales = as_floats(self.input_scales, where, "input_scales", 1.0, sizes=(0, obs_dim))
+        if scales.size and float(self.input_gain) * scales.max() > MAX_INPUT_GAIN:
+            raise NetxError(f"{where}: input_gain * input_scales must stay within {MAX_INPUT_GAIN:g}")
         low = as_floats(self.action_low, where, "action_low", sizes=(1, action_dim))
         high = as_floats(self.action_high, where, "action_high", sizes=(1, action_dim))
         if self.clip_actions and not (low < high).all():

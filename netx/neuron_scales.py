@@ -55,7 +55,7 @@ def neuron_scales(
     """
     pre = float_layers(weights, biases, obs)
     startup = _startup_changes(weights, biases, obs, episode_length, startup_steps)
-    prev = np.full(weights[0].shape[1], float(input_gain))
+    prev = np.broadcast_to(np.asarray(input_gain, dtype=np.float64), (weights[0].shape[1],)).copy()
     hidden = []
     for li, (w, b, z) in enumerate(zip(weights[:-1], biases, pre[:-1], strict=False)):
         h = np.maximum(z, 0.0)
@@ -78,7 +78,8 @@ def neuron_scales(
         _bound((np.abs(weights[-1]) / prev[None, :]).max(axis=1), weight_limit),
     )
     out[~np.isfinite(out)] = 1.0
-    return Scales(float(input_gain), tuple(hidden), out)
+    gain = float(input_gain) if np.ndim(input_gain) == 0 else np.asarray(input_gain, dtype=np.float64)
+    return Scales(gain, tuple(hidden), out)
 
 
 def _startup_changes(weights, biases, obs, episode_length, startup_steps) -> list[np.ndarray] | None:

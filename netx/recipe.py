@@ -65,6 +65,11 @@ class ConversionRecipe:
     change (fit episodes, times ``obs_headroom``) stays within ``message_target``; a number: fixed (24 kept
     Astrobee's fastest change, 0.28 per control step, inside a 16-bit input message); None: the gain whose
     own 12-bit point is ``obs_limit``, or without a limit the calibrated one."""
+    entry_gains: float = 64.0
+    """With an ``AUTO`` gain: the largest factor s_j by which observation entry j's own gain may exceed the
+    common one (``netx.fit.entry_scales``: each entry's 12-bit point at ``obs_headroom`` times its own largest
+    |obs|, its own largest per-step change within ``message_target``), so an entry that spans a small range
+    is not quantized at the step of the one that changes fastest; 1: one gain for every entry."""
     max_input_gain: float = 4.0
     """Cap on the calibrated gain (used only where ``input_gain`` and ``obs_limit`` are both None)."""
     # scale
@@ -169,6 +174,8 @@ class ConversionRecipe:
                 raise NetxError(
                     f"{name.replace('_', ' ')} must be a positive number, {AUTO!r} or None, got {value!r}"
                 )
+        if not (_is_number(self.entry_gains) and self.entry_gains >= 1):
+            raise NetxError(f"entry gains must be a number >= 1, got {self.entry_gains!r}")
         for name in ("max_input_gain", "neuron_margin", "state_target", "action_error", "obs_headroom"):
             value = getattr(self, name)
             if not (_is_number(value) and value > 0):
@@ -219,6 +226,7 @@ calibration observations, limits and error budget judged on held-out check episo
 
 ASTROBEE = ConversionRecipe(
     check_fraction=0.0,
+    entry_gains=1.0,
     balance_scales=False,
     message_target=7.5,
     obs_limit=1.1,

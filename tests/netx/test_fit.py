@@ -6,7 +6,14 @@ import torch
 from torch import nn
 
 from neuroflyer.netx import fixed_point as fp
-from neuroflyer.netx.fit import THRESHOLD_LADDER, balance, fit_thresholds, saturate, split_calibration
+from neuroflyer.netx.fit import (
+    THRESHOLD_LADDER,
+    balance,
+    entry_scales,
+    fit_thresholds,
+    saturate,
+    split_calibration,
+)
 from neuroflyer.netx.neuron_scales import neuron_scales
 from neuroflyer.netx.recipe import DEFAULT
 from neuroflyer.netx.rescale import apply_scales, float_layers
@@ -27,12 +34,40 @@ def test_the_fitted_gain_keeps_the_12_bit_input_and_a_16_bit_input_message():
     rng = np.random.default_rng(0)
     obs = np.cumsum(rng.normal(scale=2.0, size=(3, 200, 5)), axis=1)
     cal = split_calibration(obs, 5, 0.0)
-    gain, fed, limit = saturate(DEFAULT, cal)
+    gain, fed, limit = saturate(DEFAULT.replace(entry_gains=1.0), cal)
     assert limit == pytest.approx(DEFAULT.obs_headroom * np.abs(obs).max())
     assert gain * limit * fp.WEIGHT_SCALE <= fp.INPUT_INT_LIMIT + 1e-9
     change = np.abs(np.diff(obs, axis=1)).max()
     assert gain * change * DEFAULT.obs_headroom <= DEFAULT.message_target + 1e-9
     assert np.abs(fed).max() <= limit
+
+
+def test_each_entry_gets_its_own_gain_within_its_12_bits_and_its_16_bit_message(tmp_path):
+    rng = np.random.default_rng(0)
+    obs = np.cumsum(rng.normal(scale=[2.0, 0.01, 0.1], size=(3, 200, 3)), axis=1)
+    obs[..., 2] = 0.3  # never changes: keeps the common gain
+    cal = split_calibration(obs, 3, 0.0)
+    common, _, _ = saturate(DEFAULT.replace(entry_gains=1.0), cal)
+    gains, fed, limit = saturate(DEFAULT, cal)
+    assert gains.shape == (3,) and gains[0] == pytest.approx(common) and gains[2] == pytest.approx(common)
+    assert gains[1] > 10 * common  # the slow, narrow entry is quantized finer
+    h = DEFAULT.obs_headroom
+    top = h * np.abs(obs).max(axis=(0, 1))
+    change = h * np.abs(np.diff(obs, axis=1)).max(axis=(0, 1))
+    assert (gains[:2] * top[:2] * fp.WEIGHT_SCALE <= fp.INPUT_INT_LIMIT + 1e-6).all()
+    assert (gains[:2] * change[:2] <= DEFAULT.message_target + 1e-9).all()
+    capped = entry_scales(DEFAULT.replace(entry_gains=4.0), fed, cal.fit_length, common)
+    assert capped[1] == 4.0 and capped.min() == 1.0
+    # A converted file's host applies them: the codec holds the common gain and the factors.
+    torch.manual_seed(0)
+    actor = nn.Sequential(nn.Linear(3, 16), nn.ReLU(), nn.Linear(16, 16), nn.ReLU(), nn.Linear(16, 2))
+    from neuroflyer.netx.convert import convert_actor
+
+    c = convert_actor(actor, obs, tmp_path / "a.net", DEFAULT.replace(allow_violations=True))
+    assert c.meta.codec.input_gain * c.meta.codec.input_scales == pytest.approx(
+        np.asarray(c.scales.input_gain)
+    )
+    assert c.meta.report["input_scales"] == pytest.approx(list(c.meta.codec.input_scales))
 
 
 def test_balancing_the_scales_rounds_the_network_no_worse_within_8_bits():

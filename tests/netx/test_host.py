@@ -40,6 +40,18 @@ def test_obs_limit_clips_before_the_gain_and_its_own_point_changes_nothing():
         assert got.tolist() == want.tolist() and n == 1
 
 
+def test_input_scales_give_each_entry_its_own_gain_and_saturate_at_its_own_point(tmp_path):
+    obs = np.array([[0.01, -0.01], [0.5, 20.0]])
+    per_entry = codec(input_scales=[1.0, 8.0])
+    x, n_sat = per_entry.encode(obs, 1)
+    assert x.tolist() == [[1, -10], [64, fp.INPUT_INT_LIMIT]]  # rint(obs * 2 * [1, 8] * 64), 12-bit clip
+    assert n_sat == 1
+    assert codec(input_scales=[1.0, 1.0]).encode(obs, 1)[0].tolist() == codec().encode(obs, 1)[0].tolist()
+    per_entry.check(2, 2)
+    assert HostCodec.from_attrs(per_entry.to_attrs(), "here").input_scales.tolist() == [1.0, 8.0]
+    assert HostCodec.from_attrs(codec().to_attrs(), "here").input_scales.size == 0
+
+
 def test_the_dither_adds_amplitude_times_signs_flipping_every_control_step():
     signs = np.array([1.0, -1.0])
     c = codec(dither=0.25, dither_signs=signs, steps_per_control=3)
@@ -127,6 +139,9 @@ def test_decode_undoes_the_output_scale_adds_the_bias_and_clips():
         ({"dither": np.nan}, "dither"),
         ({"dither_signs": [1.0, 1.0, 1.0]}, "dither_signs"),
         ({"message_bits": 0}, "message_bits"),
+        ({"input_scales": [1.0, 1.0, 1.0]}, "input_scales"),
+        ({"input_scales": [1.0, 0.5]}, "input_scales"),
+        ({"input_scales": [1.0, fp.INPUT_INT_LIMIT]}, "input_scales"),
     ],
 )
 def test_check_names_the_bad_setting(bad, field):
