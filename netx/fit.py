@@ -6,7 +6,7 @@ saturation) and their per-control-step changes dx within an episode (h = ``obs_h
 
     L = h * max |x|                                     # the host's saturation
     c = min(2047 / (64 L), message_target / (h * max |dx|))   # 12-bit input at L, a 16-bit input message
-    c_j = min(2047 / (64 h max |x_j|), message_target / (h max |dx_j|))   # entry j's own (entry_scales)
+    c_j = min(2047 / (64 L), message_target / (h max |dx_j|))   # entry j's own message bound (entry_scales)
     s_j = clip(c_j / c, 1, entry_gains)                 # the host feeds c * s_j * x_j
 
 A check run flies the exported network open loop on each check episode from reset (the whole episode one
@@ -108,19 +108,19 @@ def split_calibration(calibration, n_in: int, check_fraction: float) -> Calibrat
     return Calibration(seq[:-n_check], None, seq[-n_check:][None])
 
 
-def entry_scales(recipe: ConversionRecipe, obs: np.ndarray, episode_length, gain: float, shrink=1.0):
+def entry_scales(
+    recipe: ConversionRecipe, obs: np.ndarray, episode_length, gain: float, top: float, shrink=1.0
+) -> np.ndarray:
     """The per-entry factors s_j on the common gain ``gain`` (module docstring) on the saturated fit
-    observations ``obs``; an entry that never changes keeps 1."""
-    h = recipe.obs_headroom
-    top = np.maximum(h * np.abs(obs).max(axis=0), 1.0 / fp.WEIGHT_SCALE)
-    own = fp.INPUT_INT_LIMIT / (fp.WEIGHT_SCALE * top)
-    change = h * step_changes(obs, episode_length).max(axis=0, initial=0.0)
+    observations ``obs``, every entry's 12-bit point kept at the common limit ``top``; an entry that never
+    changes keeps 1."""
+    change = recipe.obs_headroom * step_changes(obs, episode_length).max(axis=0, initial=0.0)
+    own = np.full(obs.shape[1], fp.INPUT_INT_LIMIT / (fp.WEIGHT_SCALE * max(top, 1e-12)))
     if np.isfinite(recipe.message_target):
         with np.errstate(divide="ignore"):
             own = np.minimum(own, np.where(change > 0, recipe.message_target * shrink / change, np.inf))
     own = np.where(change > 0, own, gain)
-    cap = min(float(recipe.entry_gains), fp.INPUT_INT_LIMIT / gain)
-    return np.clip(own / gain, 1.0, cap)
+    return np.clip(own / gain, 1.0, min(float(recipe.entry_gains), fp.INPUT_INT_LIMIT / gain))
 
 
 def step_changes(obs: np.ndarray, episode_length: int | None) -> np.ndarray:
@@ -151,7 +151,7 @@ def saturate(
         input_gain = gain
         # The gain of the widest, fastest entry, common to all, times each entry's own factor.
         if recipe.entry_gains > 1 and recipe.rescale and recipe.neuron_scales:
-            input_gain = gain * entry_scales(recipe, fed, cal.fit_length, gain, shrink)
+            input_gain = gain * entry_scales(recipe, fed, cal.fit_length, gain, top, shrink)
     if limit is not None:
         if input_gain is None:  # the largest gain whose own saturation point is the limit
             input_gain = fp.INPUT_INT_LIMIT / (fp.WEIGHT_SCALE * limit)

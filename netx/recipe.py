@@ -67,9 +67,9 @@ class ConversionRecipe:
     own 12-bit point is ``obs_limit``, or without a limit the calibrated one."""
     entry_gains: float = 64.0
     """With an ``AUTO`` gain: the largest factor s_j by which observation entry j's own gain may exceed the
-    common one (``netx.fit.entry_scales``: each entry's 12-bit point at ``obs_headroom`` times its own largest
-    |obs|, its own largest per-step change within ``message_target``), so an entry that spans a small range
-    is not quantized at the step of the one that changes fastest; 1: one gain for every entry."""
+    common one (``netx.fit.entry_scales``: its own largest per-step change within ``message_target``, its
+    12-bit point kept at the common limit), so a slow entry is not quantized at the step of the one that
+    changes fastest; 1: one gain for every entry."""
     max_input_gain: float = 4.0
     """Cap on the calibrated gain (used only where ``input_gain`` and ``obs_limit`` are both None)."""
     # scale

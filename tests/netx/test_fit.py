@@ -44,20 +44,19 @@ def test_the_fitted_gain_keeps_the_12_bit_input_and_a_16_bit_input_message():
 
 def test_each_entry_gets_its_own_gain_within_its_12_bits_and_its_16_bit_message(tmp_path):
     rng = np.random.default_rng(0)
-    obs = np.cumsum(rng.normal(scale=[2.0, 0.01, 0.1], size=(3, 200, 3)), axis=1)
+    obs = np.cumsum(rng.normal(scale=[0.0, 0.05, 0.0], size=(3, 200, 3)), axis=1)
+    obs[..., 0] = rng.normal(scale=2.0, size=(3, 200))  # jumps every step: bounds the common gain
     obs[..., 2] = 0.3  # never changes: keeps the common gain
     cal = split_calibration(obs, 3, 0.0)
     common, _, _ = saturate(DEFAULT.replace(entry_gains=1.0), cal)
     gains, fed, limit = saturate(DEFAULT, cal)
     assert gains.shape == (3,) and gains[0] == pytest.approx(common) and gains[2] == pytest.approx(common)
-    assert gains[1] > 10 * common  # the slow, narrow entry is quantized finer
-    h = DEFAULT.obs_headroom
-    top = h * np.abs(obs).max(axis=(0, 1))
-    change = h * np.abs(np.diff(obs, axis=1)).max(axis=(0, 1))
-    assert (gains[:2] * top[:2] * fp.WEIGHT_SCALE <= fp.INPUT_INT_LIMIT + 1e-6).all()
+    assert gains[1] > 2 * common  # the slow entry is quantized finer
+    change = DEFAULT.obs_headroom * np.abs(np.diff(obs, axis=1)).max(axis=(0, 1))
+    assert (gains * limit * fp.WEIGHT_SCALE <= fp.INPUT_INT_LIMIT + 1e-6).all()  # none saturates before L
     assert (gains[:2] * change[:2] <= DEFAULT.message_target + 1e-9).all()
-    capped = entry_scales(DEFAULT.replace(entry_gains=4.0), fed, cal.fit_length, common)
-    assert capped[1] == 4.0 and capped.min() == 1.0
+    capped = entry_scales(DEFAULT.replace(entry_gains=1.5), fed, cal.fit_length, common, limit)
+    assert capped[1] == 1.5 and capped.min() == 1.0
     # A converted file's host applies them: the codec holds the common gain and the factors.
     torch.manual_seed(0)
     actor = nn.Sequential(nn.Linear(3, 16), nn.ReLU(), nn.Linear(16, 16), nn.ReLU(), nn.Linear(16, 2))
