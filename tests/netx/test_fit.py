@@ -112,3 +112,12 @@ def test_below_the_floor_the_search_keeps_near_the_best_error():
 
     mants, _ = fit_thresholds(evaluate, 2, budget=0.02)
     assert 0.3 + 0.0001 * sum(mants) <= 0.3 * 1.05 and max(mants) > 0
+
+
+@pytest.mark.parametrize("bad", [0.5, 0, float("nan"), True, "64"])
+def test_entry_gains_below_one_are_refused(bad):
+    from neuroflyer.netx.errors import NetxError
+
+    with pytest.raises(NetxError, match="entry gains must be a number >= 1"):
+        DEFAULT.replace(entry_gains=bad).check()
+    assert DEFAULT.entry_gains > 1 and DEFAULT.replace(entry_gains=1).check() is None
