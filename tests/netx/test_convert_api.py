@@ -182,9 +182,12 @@ def test_a_tanh_head_is_applied_by_the_host(tmp_path):
     sdnn = np.stack([policy.act(o) for o in obs[-1]])
     with torch.no_grad():
         ann = actor(torch.as_tensor(obs[-1], dtype=torch.float32)).double().numpy()
-    err = np.abs(sdnn - ann)  # obs[-1] is the check episode: within the budget as the report says
-    assert np.abs(sdnn).max() <= 1 and np.percentile(err, 99) <= 0.1 and err.mean() < 0.05
-    assert np.percentile(err, 99) == pytest.approx(conv.meta.report["check"]["action_error"]["p99"])
+    err = np.abs(sdnn - ann)  # obs[-1] is the check episode: the error is the one the report states
+    p99 = np.percentile(err, 99)
+    assert p99 == pytest.approx(conv.meta.report["check"]["action_error"]["p99"])
+    assert np.abs(sdnn).max() <= 1 and p99 < 0.2 and err.mean() < 0.05  # unsquashed, errors would reach ~1
+    missed = [w for w in conv.meta.report["warnings"] if "misses the budget 0.1" in w]
+    assert (p99 > 0.1) == bool(missed)  # a budget the 8-bit floor does not allow is said, not hidden
     assert np.abs(ann).max() > 0.8  # the pre-tanh range was wide: the head squashed it
 
 
