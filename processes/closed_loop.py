@@ -301,41 +301,52 @@ def fly_lava_episode(
             record_path=record_path,
             progress_path=progress_path,
         )
-        run_cfg, profilers = options.run_config(graph.num_steps)
 
         def read() -> Episode:
             return read_record(record_path, env_cfg.task.name, seed, env_cfg.control_dt)
 
-        try:
-            counts, timing = run_graph(
-                graph.env,
-                run_cfg,
-                graph.num_steps,
-                lambda: read_counts(graph, options.model == ONE_PROCESS),
-                progress=lambda: read_progress(progress_path),
-                stall_s=options.stall_s,
-            )
-        except (LavaRunError, LavaInterrupted) as exc:
-            exc.partial = read()
-            done = 0 if exc.partial is None else len(exc.partial.steps)
-            exc.args = (
-                f"Lava closed loop, {env_cfg.task.name} seed {seed}: stopped after {done} of "
-                f"{graph.episode_length} control steps: {exc.args[0]}",
-            )
-            raise
-        episode = read()
+        def stopped(partial: Episode | None) -> str:
+            done = 0 if partial is None else len(partial.steps)
+            return f"{env_cfg.task.name} seed {seed}: stopped after {done} of {graph.episode_length} control steps"
+
+        return run_episode(graph, options, flown, progress_path, read, stopped)
+
+
+def run_episode(graph, options: LavaOptions, flown: Flown, progress_path: str, read, stopped):
+    """Run a built closed-loop ``graph`` (this module's or ``gym_loop``'s) for its ``num_steps`` Lava steps and
+    return ``read()``'s episode with its ``counts`` and ``timing``.
+
+    The counts are the host processes' and the network's limit violations: read from the ``Sdnn`` process's
+    Vars under the one-process model; netx's blocks count nothing, so under ``netx`` the emulator replays the
+    episode's observations (``netx.emulator_controller.replay_counts``, bit-exact with the run).
+
+    Raises:
+        LavaRunError / LavaInterrupted: as ``run_graph``; ``.partial`` is ``read()``, and the message starts
+            with ``stopped(partial)``.
+    """
+    run_cfg, profilers = options.run_config(graph.num_steps)
+    try:
+        counts, timing = run_graph(
+            graph.env,
+            run_cfg,
+            graph.num_steps,
+            lambda: read_counts(graph, options.model == ONE_PROCESS),
+            progress=lambda: read_progress(progress_path),
+            stall_s=options.stall_s,
+        )
+    except (LavaRunError, LavaInterrupted) as exc:
+        exc.partial = read()
+        exc.args = (f"Lava closed loop, {stopped(exc.partial)}: {exc.args[0] if exc.args else exc}",)
+        raise
+    episode = read()
     k = graph.clock.steps_per_control
     if options.model != ONE_PROCESS:  # netx's blocks count nothing: the emulator replays what they were fed
         from neuroflyer.netx.emulator_controller import replay_counts
 
+        loaded = (flown.net, flown.meta)
         counts.update(
             replay_counts(
-                flown.path,
-                episode.observations,
-                k,
-                options.sigma_delta,
-                options.input_path,
-                (flown.net, flown.meta),
+                flown.path, episode.observations, k, options.sigma_delta, options.input_path, loaded
             )
         )
     episode.counts = {**counts, "sigma_delta_model": options.sigma_delta, "input_path": options.input_path}

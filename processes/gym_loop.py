@@ -22,18 +22,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from neuroflyer.envs.gym_env import GymEpisode, new_gym_record, read_gym_record
-from neuroflyer.lava_runtime import LavaInterrupted, LavaRunError, run_graph
+from neuroflyer.lava_runtime import LavaInterrupted, LavaRunError
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.host import ControlClock
-from neuroflyer.netx.run_config import ONE_PROCESS, LavaOptions, lava_options, require_backend
+from neuroflyer.netx.run_config import LavaOptions, lava_options, require_backend
 from neuroflyer.netx.validate import load_converted
-from neuroflyer.processes.closed_loop import (
-    Flown,
-    connect_sdnn,
-    new_progress_file,
-    read_counts,
-    read_progress,
-)
+from neuroflyer.processes.closed_loop import Flown, connect_sdnn, new_progress_file, run_episode
 from neuroflyer.tempdirs import run_tempdir
 
 
@@ -166,47 +160,15 @@ def _fly_one(options, flown, env_id, seed, length, env_kwargs, dims) -> GymEpiso
             progress_path=progress_path,
             dims=dims,
         )
-        run_cfg, profilers = options.run_config(graph.num_steps)
-        try:
-            counts, timing = run_graph(
-                graph.env,
-                run_cfg,
-                graph.num_steps,
-                lambda: read_counts(graph, options.model == ONE_PROCESS),
-                progress=lambda: read_progress(progress_path),
-                stall_s=options.stall_s,
-            )
-        except (LavaRunError, LavaInterrupted) as exc:
-            exc.partial = read_gym_record(record_path, env_id, seed)
-            done = 0 if exc.partial is None else exc.partial.length
-            exc.args = (
-                f"Lava closed loop, {env_id} seed {seed}: stopped after {done} of {length} control steps: "
-                f"{exc.args[0] if exc.args else exc}",
-            )
-            raise
-        episode = read_gym_record(record_path, env_id, seed)
-    k = graph.clock.steps_per_control
-    if options.model != ONE_PROCESS:  # netx's blocks count nothing: the emulator replays what they were fed
-        from neuroflyer.netx.emulator_controller import replay_counts
 
-        counts.update(
-            replay_counts(
-                flown.path,
-                episode.observations,
-                k,
-                options.sigma_delta,
-                options.input_path,
-                (flown.net, flown.meta),
-            )
-        )
-    episode.counts = {**counts, "sigma_delta_model": options.sigma_delta, "input_path": options.input_path}
-    episode.timing = {
-        **timing,
-        **options.timing(),
-        "steps_per_control": k,
-        **(profilers.summary() if profilers is not None else {}),
-    }
-    return episode
+        def read() -> GymEpisode:
+            return read_gym_record(record_path, env_id, seed)
+
+        def stopped(partial: GymEpisode | None) -> str:
+            done = 0 if partial is None else partial.length
+            return f"{env_id} seed {seed}: stopped after {done} of {length} control steps"
+
+        return run_episode(graph, options, flown, progress_path, read, stopped)
 
 
 def _check_dims(flown: Flown, env_id: str, dims: tuple[int, int]) -> None:

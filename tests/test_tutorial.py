@@ -36,7 +36,11 @@ def test_the_notebook_runs_on_this_projects_python(tmp_path):
         nb, km=kernel, timeout=CELL_TIMEOUT_S, resources={"metadata": {"path": str(tmp_path)}}
     )
     t0 = time.perf_counter()
-    client.execute()  # raises CellExecutionError, with the cell and its traceback, where a cell fails
+    try:
+        client.execute()  # raises CellExecutionError, with the cell and its traceback, where a cell fails
+    finally:
+        if kernel.has_kernel:  # nbclient leaves a kernel it was handed running; later tests count children
+            kernel.shutdown_kernel(now=True)
     wall = time.perf_counter() - t0
 
     def text(cell) -> str:
