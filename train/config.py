@@ -150,18 +150,7 @@ class TrainConfig:
         return self
 
     def to_rsl_rl(self) -> dict:
-        """A fresh dict each call: rsl-rl pops ``class_name`` out of it while it builds the runner."""
-        return copy.deepcopy(
-            {
-                "seed": self.seed,
-                "num_steps_per_env": self.num_steps_per_env,
-                "save_interval": self.save_interval,
-                "empirical_normalization": self.empirical_normalization,
-                "logger": "tensorboard",
-                "policy": {"class_name": "ActorCritic", **dataclasses.asdict(self.policy)},
-                "algorithm": {"class_name": "PPO", **dataclasses.asdict(self.algorithm)},
-            }
-        )
+        return rsl_rl_dict(self)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -223,3 +212,20 @@ def _from_dict(cls, d: dict):
         return cls(**kwargs)
     except TypeError as exc:  # a section given as a plain value, or a required field missing
         raise ConfigError(f"{cls.__name__}: {exc}") from exc
+
+
+def rsl_rl_dict(cfg) -> dict:
+    """The runner's dict of a training config (``TrainConfig`` or ``GymTrainConfig``: seed, rollout length,
+    save interval, normalisation, policy and algorithm); a fresh one each call, since rsl-rl pops
+    ``class_name`` out of it while it builds the runner."""
+    return copy.deepcopy(
+        {
+            "seed": cfg.seed,
+            "num_steps_per_env": cfg.num_steps_per_env,
+            "save_interval": cfg.save_interval,
+            "empirical_normalization": cfg.empirical_normalization,
+            "logger": "tensorboard",
+            "policy": {"class_name": "ActorCritic", **dataclasses.asdict(cfg.policy)},
+            "algorithm": {"class_name": "PPO", **dataclasses.asdict(cfg.algorithm)},
+        }
+    )

@@ -8,12 +8,11 @@ observation normalisation, which the exported actor carries folded into its firs
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 from dataclasses import dataclass, field
 
 from neuroflyer.models.actor import ACTIVATION
-from neuroflyer.train.config import AlgorithmConfig, ConfigError, PolicyConfig
+from neuroflyer.train.config import AlgorithmConfig, ConfigError, PolicyConfig, rsl_rl_dict
 
 
 def gym_algorithm() -> AlgorithmConfig:
@@ -74,18 +73,7 @@ class GymTrainConfig:
         return self
 
     def to_rsl_rl(self) -> dict:
-        """A fresh dict each call: rsl-rl pops ``class_name`` out of it while it builds the runner."""
-        return copy.deepcopy(
-            {
-                "seed": self.seed,
-                "num_steps_per_env": self.num_steps_per_env,
-                "save_interval": self.save_interval,
-                "empirical_normalization": self.empirical_normalization,
-                "logger": "tensorboard",
-                "policy": {"class_name": "ActorCritic", **dataclasses.asdict(self.policy)},
-                "algorithm": {"class_name": "PPO", **dataclasses.asdict(self.algorithm)},
-            }
-        )
+        return rsl_rl_dict(self)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
