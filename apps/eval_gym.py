@@ -6,7 +6,12 @@
     convert     nf.convert(actor, out=..., calibration=obs), the default recipe (nothing else given)
     fly         on --seeds held-out seeds from --seed-offset (default HELD_OUT_SEED0 = 100000, away from
                 train --env's resets): the ANN, the SDNN (the bit-exact emulator, SdnnPolicy.act's
-                arithmetic), the 8-bit-weight ANN (models.weight_floor) and a random policy
+                arithmetic), the 8-bit-weight ANN (models.weight_floor: one scale per output neuron), the file's
+                own 8-bit weights as a float ANN (netx.finetune.netx_file.float_actor: the conversion's scales
+                and rounding, no time steps) and a random policy
+
+With ``--finetune-rounds N`` the conversion's finetune stage runs N DAgger rounds flying the task itself
+(``recipe.finetune_rounds``, ``convert(..., rollout=NAME)``).
 
 It prints the return of each (mean ± SD over the episodes, the SDNN's and the floor's as % of the ANN's), K,
 the SDNN's synaptic operations per Lava step as a fraction of the dense network's MACs, and the limit
@@ -58,6 +63,12 @@ def add_args(parser: argparse.ArgumentParser) -> None:
         help=f"with --env: first calibration seed (default {CALIBRATION_SEED})",
     )
     parser.add_argument(
+        "--finetune-rounds",
+        type=bounds.ROUNDS_OR_OFF,
+        default=0,
+        help="with --env: DAgger rounds of the conversion's finetune stage, flying the task (default 0: none)",
+    )
+    parser.add_argument(
         "--steps",
         type=bounds.CONTROL_STEPS,
         default=None,
@@ -84,6 +95,7 @@ USED = (
     "--calibration-episodes",
     "--calibration-seed",
     "--steps",
+    "--finetune-rounds",
     "--seeds",
     "--seed-offset",
     "--out",
@@ -142,6 +154,7 @@ def checked(args: argparse.Namespace) -> dict:
         "held_out": list(held_out),
         "calibration": list(calibration),
         "steps": args.steps,
+        "finetune_rounds": args.finetune_rounds,
         "out": out,
         "input_path": input_path,
     }
@@ -155,6 +168,7 @@ def evaluate(
     out: Path,
     steps=None,
     input_path: str = HOST_INPUT,
+    finetune_rounds: int = 0,
 ) -> dict:
     """Calibrate, convert into ``out / NET``, fly (the SDNN on ``input_path``, ``netx.run_config.INPUT_PATHS``);
     the table's row (JSON-ready)."""
@@ -164,16 +178,23 @@ def evaluate(
     from neuroflyer.models.actor import ActorController
     from neuroflyer.models.weight_floor import eight_bit_weights
     from neuroflyer.netx.convert import convert
+    from neuroflyer.netx.finetune.netx_file import float_actor, read_params
+    from neuroflyer.netx.recipe import DEFAULT
 
     ann = ActorController(actor)
     cal = fly_gym(ann, env_id, calibration, steps)
     obs = stacked_observations(cal)
     start = time.perf_counter()
-    path = convert(actor, out=out / NET, calibration=obs)
+    if finetune_rounds:
+        recipe = DEFAULT.replace(finetune_rounds=finetune_rounds)
+        path = convert(actor, out=out / NET, calibration=obs, recipe=recipe, rollout=env_id)
+    else:
+        path = convert(actor, out=out / NET, calibration=obs)
     convert_s = time.perf_counter() - start
     sdnn, counts = _fly_sdnn(path, env_id, held_out, steps, input_path)
     ann_eps = fly_gym(ann, env_id, held_out, steps)
     floor_eps = fly_gym(ActorController(eight_bit_weights(actor)), env_id, held_out, steps)
+    file_floor_eps = fly_gym(ActorController(float_actor(read_params(path)[0])), env_id, held_out, steps)
     rng = np.random.default_rng(held_out[0])
     random_eps = fly_gym(
         lambda o: rng.uniform(-1.0, 1.0, (len(o), actor[-1].out_features)), env_id, held_out, steps
@@ -186,6 +207,8 @@ def evaluate(
         "ann": _returns(ann_eps),
         "sdnn": _returns(sdnn),
         "floor_8bit": _returns(floor_eps),
+        "floor_file": _returns(file_floor_eps),
+        "finetune_rounds": finetune_rounds,
         "random": _returns(random_eps),
         "convert_s": convert_s,
         **counts,
@@ -243,14 +266,15 @@ def _returns(episodes) -> dict:
 def format_table(rows: list[dict]) -> str:
     """The Markdown table of ``evaluate``'s rows."""
     lines = [
-        "| task | ANN | SDNN (% of ANN) | 8-bit-weight ANN (% of ANN) | random | K | synops / dense MACs "
-        "| limit violations (report / check / flights) | convert (s) |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| task | ANN | SDNN (% of ANN) | 8-bit-weight ANN (% of ANN) | file's weights, float (% of ANN) "
+        "| random | K | synops / dense MACs | limit violations (report / check / flights) | convert (s) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         ann = r["ann"]["mean"]
         lines.append(
             f"| {r['env']} | {ann:.1f} ± {r['ann']['sd']:.1f} | {_cell(r, 'sdnn')} | {_cell(r, 'floor_8bit')} "
+            f"| {_cell(r, 'floor_file')} "
             f"| {r['random']['mean']:.1f} | {r['steps_per_control']} | {100 * r['synops_fraction']:.1f} % "
             f"| {r['report_limit_violations']} / {r['check_limit_violations']} / {r['flight_limit_violations']} "
             f"| {r['convert_s']:.0f} |"

@@ -57,6 +57,7 @@ def convert(
     recipe: ConversionRecipe | str = DEFAULT,
     calibration: np.ndarray | None = None,
     *,
+    rollout=None,
     source_sha256: str = "",
     source_path: str = "",
 ) -> Path:
@@ -71,6 +72,9 @@ def convert(
         calibration: (n, obs_dim) observations the actor sees (one sequence), or (episodes, steps, obs_dim)
             equally long episodes, whose boundaries no per-step change is counted across; the recipe's
             ``check_fraction`` of them is held out to check the limits and the error budget.
+        rollout: what the finetune stage (``recipe.finetune_rounds`` > 0) flies the SDNN in: a Gymnasium id
+            or ``gymnasium.Env``, or a callable (``netx.finetune.distil``); None: it trains on the fit
+            episodes alone.
         source_sha256, source_path: provenance recorded in the file.
 
     Raises:
@@ -89,7 +93,7 @@ def convert(
             "(for an Astrobee actor, `neuroflyer export` flies them)"
         )
     with atomic_path(out) as tmp:  # a failed conversion leaves the file that was there
-        convert_actor(actor, calibration, tmp, recipe, source_sha256, source_path)
+        convert_actor(actor, calibration, tmp, recipe, source_sha256, source_path, rollout=rollout)
     return out
 
 
@@ -112,6 +116,7 @@ def convert_actor(
     recipe: ConversionRecipe | str = DEFAULT,
     source_sha256: str = "",
     source_path: str = "",
+    rollout=None,
 ) -> Converted:
     """Convert ``actor`` by ``recipe`` into the netx file ``out_path``, calibrated on ``calibration``
     (``convert``'s arguments); returns the file, its metadata and its scales."""
@@ -154,6 +159,14 @@ def convert_actor(
     if recipe.output_trim:
         at_zero = actions_of(layout.body, np.zeros((1, layout.obs_dim)))[0]
         meta.codec = trim(load_network(out_path), meta, at_zero, recipe.sigma_delta)
+    finetuned = None
+    if recipe.finetune_rounds:
+        from neuroflyer.netx.finetune.distil import finetune_stage
+
+        meta, params, finetuned = finetune_stage(
+            layout.body, out_path, meta, cal, check, recipe, rollout, latent=(sw, sb)
+        )
+        sw, sb = params.weights, params.biases
     meta.report = build_report(
         out_path,
         meta,
@@ -167,6 +180,8 @@ def convert_actor(
         fit_pre,
         cal.fit_length,
     )
+    if finetuned is not None:
+        meta.report["finetune"] = finetuned
     silent = silent_layers(meta.report)
     if silent:
         out_path.unlink(missing_ok=True)

@@ -10,6 +10,9 @@
                 error within ``action_error`` (``threshold = AUTO``)
     export      the host codec (ramp, pre-roll, K, dither, head, clip) and lava-dl's blocks into ``layer/``
     trim        the host's output bias, so the SDNN's steady action at obs = 0 is the ANN's (``models.trim``)
+    finetune    distil the ANN's actions into the 8-bit network on the states the SDNN visits, on the chip's
+                arithmetic (``netx.finetune.distil``; ``finetune_rounds``, 0: off); the best round by the check
+                episodes' error is kept, the unfine-tuned file among the candidates
     report      the open-loop report on the fit observations and on the check episodes; a layer that never
                 sends is refused, and so is a limit violated on the check episodes unless ``allow_violations``
 
@@ -129,6 +132,20 @@ class ConversionRecipe:
     # trim
     output_trim: bool = False
     """Set the host's output bias so the SDNN's steady action at obs = 0 is the ANN's."""
+    # finetune
+    finetune_rounds: int = 0
+    """DAgger rounds of the fine-tuning stage (``netx.finetune.distil``): each flies the current network
+    through ``convert``'s ``rollout`` (without one, trains on the fit episodes alone), labels the states with
+    the ANN and trains on every round's; 0: no fine-tuning."""
+    finetune_episodes: int = 4
+    """Episodes the rollout flies per round."""
+    finetune_epochs: int = 4
+    """Passes over the aggregated episodes per round."""
+    finetune_batch: int = 2
+    """Episodes per gradient step."""
+    finetune_lr: float = 1e-3
+    """Adam learning rate of the weights, hidden biases and output bias (float units of the scaled network;
+    one 8-bit weight step is 1/32)."""
     # report
     allow_violations: bool = False
     """Convert even where the check episodes reach beyond 16-bit messages or 24-bit states; the violations
@@ -163,7 +180,8 @@ class ConversionRecipe:
             fp.threshold_mant(self.input_threshold, "input threshold")
         if self.input_threshold is None and self.threshold == AUTO:
             raise NetxError("an automatic threshold needs a numeric input threshold (0: every change sent)")
-        ints = (("calibration_seeds", 1), ("refits", 0))  # K and the ramp: the codec's table below
+        ints = (("calibration_seeds", 1), ("refits", 0), ("finetune_rounds", 0))  # K, ramp: the codec's table
+        ints += (("finetune_episodes", 1), ("finetune_epochs", 1), ("finetune_batch", 1))
         for name, low in ints:
             value = getattr(self, name)
             if not _is_int(value) or value < low:
@@ -176,7 +194,8 @@ class ConversionRecipe:
                 )
         if not (_is_number(self.entry_gains) and self.entry_gains >= 1):
             raise NetxError(f"entry gains must be a number >= 1, got {self.entry_gains!r}")
-        for name in ("max_input_gain", "neuron_margin", "state_target", "action_error", "obs_headroom"):
+        positive = ("max_input_gain", "neuron_margin", "state_target", "action_error", "obs_headroom")
+        for name in (*positive, "finetune_lr"):
             value = getattr(self, name)
             if not (_is_number(value) and value > 0):
                 raise NetxError(f"{name.replace('_', ' ')} must be a positive number, got {value!r}")

@@ -39,7 +39,7 @@ class ChipParams:
     """A converted SDNN in float units (file integers / 64), plus what the host does around it."""
 
     weights: list[np.ndarray]
-    """(out, in) weights of the three Dense layers, file integers / 64."""
+    """(out, in) weights of the Dense layers (one per hidden layer, then the output's), file integers / 64."""
     biases: list[np.ndarray]
     """Hidden biases, file integers / 64."""
     vth_mant: list[int]
@@ -79,7 +79,7 @@ def quantized_inputs(obs: np.ndarray, p: ChipParams) -> np.ndarray:
 
 
 class ChipSdnn(nn.Module):
-    """Learnable weights, hidden biases, per-layer thresholds and output bias of a 3-Dense SDNN."""
+    """Learnable weights, hidden biases, per-layer thresholds and output bias of an SDNN of any depth."""
 
     def __init__(self, p: ChipParams, corrected: bool = False, learn_thresholds: bool = True, tau_grad=0.5):
         super().__init__()
@@ -169,7 +169,7 @@ class ChipSdnn(nn.Module):
         """Run (B, T, n_in) input integers (``quantized_inputs``) through the chip arithmetic.
 
         Returns a dict: ``y`` (B, T, n_out) output sigma in float units (exact), ``actions`` (B, T // K,
-        n_out) the host's actions at each control step's last Lava step (clipped), ``acts``/``msgs`` per hidden
+        n_out) the host's actions at each control step's last Lava step (``finish``), ``acts``/``msgs`` per hidden
         layer (for penalties), all carrying the straight-through gradients.
         """
         ws, bs, vths = self.q_weights(), self.q_biases(), self.q_thresholds()
@@ -195,8 +195,18 @@ class ChipSdnn(nn.Module):
         y = _delayed(recon) @ ws[-1].T
         y = _ste(y, ys_x)  # equal up to float rounding; the exact value keeps the forward bit-exact
         y_ctrl = y[:, self.p.codec.clock.readout()]
-        actions = torch.clamp(y_ctrl / self.output_scale + self.output_bias, -1.0, 1.0)
+        actions = self.finish(y_ctrl / self.output_scale + self.output_bias)
         return {"y": y, "actions": actions, "acts": acts, "msgs": msgs}
+
+    def finish(self, a: torch.Tensor) -> torch.Tensor:
+        """The host's head and clip (``HostCodec.finish``) on pre-head actions, differentiably."""
+        codec = self.p.codec
+        if codec.head == "tanh":
+            a = torch.tanh(a)
+        if not codec.clip_actions:
+            return a
+        low, high = (torch.as_tensor(v, dtype=a.dtype) for v in (codec.action_low, codec.action_high))
+        return torch.minimum(torch.maximum(a, low), high)
 
     def _threshold_term(self, delta: torch.Tensor, vth: torch.Tensor) -> torch.Tensor:
         """Zero in value; its gradient with respect to the threshold is slayer's, summed over time."""

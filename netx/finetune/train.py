@@ -151,20 +151,15 @@ def _finetune(actor, params: ChipParams, cfg: FinetuneConfig, progress) -> Finet
         weights = torch.ones(obs.shape[1], dtype=torch.float64)
         weights[obs.shape[1] // 2 :] += cfg.tail_weight
         weights[: cfg.skip_steps] = 0.0
-        losses = []
-        for _ in range(cfg.epochs):
-            for idx in torch.randperm(len(obs)).split(cfg.batch):
-                out = model(x[idx])
-                loss = ((out["actions"] - target[idx]) ** 2).mean(dim=2) @ weights / weights.sum()
-                loss = loss.mean() + limit_penalty(out, cfg)
-                if cfg.rate_penalty > 0:
-                    loss = loss + cfg.rate_penalty * torch.stack([m.abs().mean() for m in out["msgs"]]).mean()
-                opt.zero_grad()
-                loss.backward()
-                opt.step()
-                with torch.no_grad():
-                    model.thresholds.clamp_(min=0.0)
-                losses.append(float(loss))
+
+        def episode_loss(out, idx, target=target, weights=weights):
+            loss = ((out["actions"] - target[idx]) ** 2).mean(dim=2) @ weights / weights.sum()
+            loss = loss.mean() + limit_penalty(out, cfg.state_target, cfg.message_target)
+            if cfg.rate_penalty > 0:
+                loss = loss + cfg.rate_penalty * torch.stack([m.abs().mean() for m in out["msgs"]]).mean()
+            return loss
+
+        losses = train_epochs(model, opt, x, episode_loss, cfg.epochs, cfg.batch)
         p = model.exported()
         score, fig = validate(p)
         if score < best_score:
@@ -187,11 +182,27 @@ def _finetune(actor, params: ChipParams, cfg: FinetuneConfig, progress) -> Finet
     return FinetuneResult(params=best, history=history, kept_round=kept)
 
 
-def limit_penalty(out: dict, cfg: FinetuneConfig) -> torch.Tensor:
+def train_epochs(model: ChipSdnn, opt, x: torch.Tensor, loss_of, epochs: int, batch: int) -> list[float]:
+    """``epochs`` passes over the episodes ``x`` (E, T, n_in) in random minibatches of ``batch``: the loss
+    ``loss_of(model(x[idx]), idx)`` minimised by ``opt``, thresholds kept >= 0; each step's loss."""
+    losses = []
+    for _ in range(epochs):
+        for idx in torch.randperm(len(x)).split(batch):
+            loss = loss_of(model(x[idx]), idx)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            with torch.no_grad():
+                model.thresholds.clamp_(min=0.0)
+            losses.append(float(loss))
+    return losses
+
+
+def limit_penalty(out: dict, state_target: float, message_target: float) -> torch.Tensor:
     """Squared excess of hidden states and messages over their targets (keeps Loihi 2's 24/16-bit limits)."""
     pen = torch.zeros((), dtype=torch.float64)
     for act, msg in zip(out["acts"], out["msgs"], strict=True):
-        pen = pen + torch.relu(act - cfg.state_target).pow(2).mean()
-        pen = pen + torch.relu(msg.abs() - cfg.message_target).pow(2).mean()
-    pen = pen + torch.relu(out["y"].abs() - cfg.state_target).pow(2).mean()
+        pen = pen + torch.relu(act - state_target).pow(2).mean()
+        pen = pen + torch.relu(msg.abs() - message_target).pow(2).mean()
+    pen = pen + torch.relu(out["y"].abs() - state_target).pow(2).mean()
     return pen * fp.WEIGHT_SCALE

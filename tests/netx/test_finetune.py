@@ -11,8 +11,8 @@ from neuroflyer.envs import OBS_DIM
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.dither import DITHER_SIGNS
 from neuroflyer.netx.finetune.chip_model import ChipParams, ChipSdnn, quantized_inputs
-from neuroflyer.netx.finetune.netx_file import read_params, write_params
-from neuroflyer.netx.finetune.rollouts import chip_controller, fly_sdnn, observation_batch
+from neuroflyer.netx.finetune.netx_file import chip_controller, read_params, write_params
+from neuroflyer.netx.finetune.rollouts import fly_sdnn, observation_batch
 from neuroflyer.netx.finetune.train import FinetuneConfig, finetune, validation_score
 from neuroflyer.netx.host import HostCodec
 from neuroflyer.netx.metadata import SdnnMetadata

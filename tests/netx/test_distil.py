@@ -1,0 +1,128 @@
+"""The conversion's finetune stage (``netx.finetune.distil``) on a tiny tanh-headed actor flown in a toy loop:
+it lowers the check episodes' action error against the same conversion without it, keeps the unfine-tuned
+file when no round does better, and its file runs in netx exactly as the emulator flies it."""
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from neuroflyer.errors import NeuroflyerError
+from neuroflyer.netx.convert import convert_actor
+from neuroflyer.netx.finetune.distil import best_round, flights
+from neuroflyer.netx.recipe import DEFAULT
+
+SIZES = (6, 24, 24, 2)
+RECIPE = DEFAULT.replace(threshold=0.5, finetune_episodes=2, finetune_epochs=6, finetune_lr=3e-4)
+"""A fixed coarse threshold (no search: seconds; its dead band leaves an error to fine-tune away), two toy
+flights per round."""
+
+
+def actor() -> nn.Sequential:
+    torch.manual_seed(3)
+    a, b, c = (nn.Linear(i, o) for i, o in zip(SIZES[:-1], SIZES[1:], strict=True))
+    with torch.no_grad():
+        a.weight.mul_(2.0)
+    return nn.Sequential(a, nn.ReLU(), b, nn.ReLU(), c, nn.Tanh())
+
+
+def toy_rollout(controller, steps=60, seed=0):
+    """A damped linear system the controller steers: x' = 0.9 x + 0.5 B a + noise (same noise every call)."""
+    rng = np.random.default_rng(seed)
+    n = controller.batch if isinstance(controller, Flown) else controller.emulator.batch
+    mix = rng.normal(size=(SIZES[-1], SIZES[0]))
+    x = rng.normal(scale=1.5, size=(n, SIZES[0]))
+    controller.reset()
+    seen = []
+    for _ in range(steps):
+        seen.append(x.copy())
+        x = 0.9 * x + 0.5 * controller(x) @ mix + rng.normal(scale=0.3, size=x.shape)
+    return np.stack(seen, axis=1)
+
+
+class Flown:
+    """The ANN flown in the toy loop, for calibration."""
+
+    def __init__(self, module, n):
+        self.module, self.batch = module, n
+
+    def reset(self):
+        pass
+
+    def __call__(self, x):
+        with torch.no_grad():
+            return self.module(torch.as_tensor(x, dtype=torch.float32)).double().numpy()
+
+
+@pytest.fixture(scope="module")
+def converted(tmp_path_factory):
+    net = actor()
+    cal = toy_rollout(Flown(net, 4), seed=1)
+    folder = tmp_path_factory.mktemp("distil")
+    plain = convert_actor(net, cal, folder / "plain.net", RECIPE)
+    tuned = convert_actor(
+        net, cal, folder / "tuned.net", RECIPE.replace(finetune_rounds=2), rollout=toy_rollout
+    )
+    return plain, tuned
+
+
+def test_finetuning_lowers_the_check_error_of_the_same_conversion(converted):
+    plain, tuned = converted
+    block = tuned.meta.report["finetune"]
+    before = plain.meta.report["check"]["action_error"]["mean"]
+    after = tuned.meta.report["check"]["action_error"]["mean"]
+    assert block["history"][0]["error_mean"] == pytest.approx(before)  # round 0 is the plain conversion
+    assert block["kept_round"] >= 1 and after < 0.9 * before
+    assert after == pytest.approx(block["history"][block["kept_round"]]["error_mean"])
+    assert tuned.meta.report["check"]["violations_total"] == 0
+
+
+def test_finetuned_file_runs_in_netx_and_in_memory_as_the_emulator(converted, tmp_path):
+    from neuroflyer.netx.emulator import Emulator
+    from neuroflyer.netx.finetune.netx_file import chip_controller, read_params
+    from neuroflyer.netx.lava_run import run_in_lava
+
+    path = converted[1].path
+    params, meta = read_params(path)
+    assert meta.codec.head == "tanh" and not meta.codec.clip_actions
+    emu = Emulator.from_file(path, batch=2, sigma_delta=meta.sigma_delta_model)
+    mem = chip_controller(params, 2, meta.sigma_delta_model)
+    mem.reset()
+    obs = toy_rollout(Flown(actor(), 2), steps=20, seed=5)
+    for t in range(obs.shape[1]):
+        np.testing.assert_array_equal(emu.act(obs[:, t]), mem(obs[:, t]))
+    x, _ = meta.codec.encode(np.repeat(obs[0], 4, axis=0), np.arange(1, 81))
+    emulated = Emulator.from_file(path, sigma_delta=meta.sigma_delta_model).run(x)
+    lava = run_in_lava(path, x, sigma_delta=meta.sigma_delta_model).outputs
+    assert np.abs(emulated).max() > 0
+    np.testing.assert_array_equal(emulated, lava)
+
+
+def test_the_unfinetuned_round_is_kept_when_no_round_beats_it():
+    rounds = [
+        {"round": 0, "error_mean": 0.02, "violations_total": 0, "score": 100.0},
+        {"round": 1, "error_mean": 0.01, "violations_total": 1, "score": 100.0},  # a limit broken
+        {"round": 2, "error_mean": 0.015, "violations_total": 0, "score": 90.0},  # flies worse
+        {"round": 3, "error_mean": 0.03, "violations_total": 0, "score": 120.0},  # errs more open loop
+    ]
+    assert best_round(rounds) == 0
+    rounds[2]["score"] = 99.5  # within SCORE_SLACK of round 0's
+    assert best_round(rounds) == 2
+    assert best_round([{**r, "score": None} for r in rounds]) == 2
+
+
+@pytest.mark.parametrize(
+    "answer, says",
+    [
+        (np.zeros((2, 5, 3)), "(steps, 6)"),
+        ((np.zeros((2, 5, 6)), float("nan")), "finite"),
+        ([], "no episode"),
+    ],
+)
+def test_a_bad_rollout_answer_is_one_line(answer, says):
+    class Params:
+        weights = [np.zeros((SIZES[1], SIZES[0]))]
+
+    with pytest.raises(NeuroflyerError) as exc:
+        flights(answer, Params())
+    assert says in str(exc.value) and "\n" not in str(exc.value)
