@@ -251,6 +251,7 @@ def _fly_sdnn(path, env_id, seeds, steps, input_path):
             if key in check
         },
         "flight_limit_violations": flight_violations,
+        "finetune": report.get("finetune"),
     }
 
 

@@ -130,7 +130,7 @@ def float_actor(params: ChipParams):
         lin = nn.Linear(w.shape[1], w.shape[0])
         with torch.no_grad():
             lin.weight.copy_(torch.as_tensor(w))
-            lin.bias.copy_(torch.as_tensor(np.asarray(b)))
+            lin.bias.copy_(torch.as_tensor(np.array(b, dtype=np.float64)))
         mods += [lin] if i == len(weights) - 1 else [lin, nn.ReLU()]
     if codec.head == "tanh":
         mods.append(nn.Tanh())

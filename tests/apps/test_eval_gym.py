@@ -27,6 +27,9 @@ def test_eval_env_prints_the_table_and_writes_its_figures(tmp_path, capsys):
     )
     assert 0 < row["synops_fraction"] < 1 and row["dense_macs"] == 11 * 64 + 64 * 64 + 64 * 3
     assert row["ann"]["mean"] > row["random"]["mean"]  # the shipped actor hops; a random policy falls
+    assert (
+        "| file's weights, float (% of ANN) |" in text and row["floor_file"]["mean"] > row["random"]["mean"]
+    )
     assert (out / "sdnn.net").stat().st_size > 0
     assert row["input_path"] == "host" and row["preroll_steps"] >= 0
     # --input-path reaches the emulator that flies the SDNN (its counts name the path it ran).

@@ -126,3 +126,28 @@ def test_a_bad_rollout_answer_is_one_line(answer, says):
     with pytest.raises(NeuroflyerError) as exc:
         flights(answer, Params())
     assert says in str(exc.value) and "\n" not in str(exc.value)
+
+
+@pytest.mark.parametrize(
+    "field, bad, says",
+    [
+        ("finetune_rounds", -1, "finetune rounds must be an integer >= 0"),
+        ("finetune_episodes", 0, "finetune episodes must be an integer >= 1"),
+        ("finetune_epochs", 1.5, "finetune epochs must be an integer >= 1"),
+        ("finetune_batch", True, "finetune batch must be an integer >= 1"),
+        ("finetune_lr", 0.0, "finetune lr must be a positive number"),
+    ],
+)
+def test_the_recipes_finetune_fields_are_checked(field, bad, says):
+    with pytest.raises(NeuroflyerError, match=says):
+        DEFAULT.replace(**{field: bad}).check()
+    assert DEFAULT.finetune_rounds == 0  # off by default: it costs flights and rarely moves the return
+
+
+def test_the_files_float_floor_is_the_ann_up_to_its_8bit_weights(converted):
+    from neuroflyer.netx.finetune.netx_file import float_actor, read_params
+
+    params, _ = read_params(converted[0].path)
+    obs = toy_rollout(Flown(actor(), 3), seed=7).reshape(-1, SIZES[0])
+    ann, floor = Flown(actor(), 0)(obs), Flown(float_actor(params), 0)(obs)
+    assert 0 < np.abs(floor - ann).mean() < 0.02 and np.abs(floor).max() <= 1.0  # the tanh head kept
