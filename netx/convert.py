@@ -121,6 +121,14 @@ def convert_actor(
     """Convert ``actor`` by ``recipe`` into the netx file ``out_path``, calibrated on ``calibration``
     (``convert``'s arguments); returns the file, its metadata and its scales."""
     recipe = as_recipe(recipe)
+    if rollout is not None:  # before any work: a rollout no stage would fly is a mistake, not a no-op
+        from neuroflyer.netx.finetune.distil import rollout_of
+
+        if not recipe.finetune_rounds:
+            raise NetxError(
+                "a rollout is flown only by the finetune stage; the recipe's finetune_rounds is 0"
+            )
+        rollout_of(rollout, recipe.finetune_episodes, recipe.sigma_delta)
     layout = actor_layout(actor)
     cal = split_calibration(calibration, layout.obs_dim, recipe.check_fraction)
     out_path = Path(out_path)

@@ -151,3 +151,16 @@ def test_the_files_float_floor_is_the_ann_up_to_its_8bit_weights(converted):
     obs = toy_rollout(Flown(actor(), 3), seed=7).reshape(-1, SIZES[0])
     ann, floor = Flown(actor(), 0)(obs), Flown(float_actor(params), 0)(obs)
     assert 0 < np.abs(floor - ann).mean() < 0.02 and np.abs(floor).max() <= 1.0  # the tanh head kept
+
+
+@pytest.mark.parametrize(
+    "recipe, rollout, says",
+    [
+        (RECIPE, toy_rollout, "finetune_rounds is 0"),
+        (RECIPE.replace(finetune_rounds=1), 3, "rollout must be a Gymnasium id or Env, or a callable"),
+    ],
+)
+def test_a_rollout_is_checked_before_any_work(tmp_path, recipe, rollout, says):
+    with pytest.raises(NeuroflyerError, match=says):
+        convert_actor(actor(), np.zeros((2, 5, SIZES[0])), tmp_path / "x.net", recipe, rollout=rollout)
+    assert not (tmp_path / "x.net").exists()
