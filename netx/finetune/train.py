@@ -1,4 +1,5 @@
-"""Astrobee's DAgger loop (``neuroflyer finetune``): fly the SDNN, label its states with the ANN, train on the chip's arithmetic, repeat."""
+"""Astrobee's DAgger loop (``neuroflyer finetune``): fly the SDNN, label its states with the ANN, train on the
+chip's arithmetic, repeat."""
 
 from __future__ import annotations
 
