@@ -89,11 +89,12 @@ class ConversionRecipe:
     round the float network more finely (``netx.fit.balance``)."""
     search_scales: bool = True
     """With per-layer scales: search them for the smallest quantized error (False: the largest allowed)."""
-    state_target: float = 30.0
-    """Largest |state| on the fit observations (the 24-bit limit is 32)."""
-    message_target: float = 6.0
-    """Largest per-step change on the fit observations (the 16-bit limit is 8; 6 leaves unseen episodes a
-    third more); inf ignores the width (simulation only)."""
+    state_target: float = 24.0
+    """Largest |state| on the fit observations (the 24-bit limit is 32: unseen episodes may reach a third
+    more)."""
+    message_target: float = 5.0
+    """Largest per-step change on the fit observations (the 16-bit limit is 8: unseen episodes may reach 1.6
+    times more); inf ignores the width (simulation only)."""
     refits: int = 4
     """Times the scale stage may shrink its targets (by ``refit_shrink``) while the check episodes violate a
     limit (with check episodes and an ``AUTO`` gain only)."""
@@ -248,6 +249,7 @@ ASTROBEE = ConversionRecipe(
     entry_gains=1.0,
     balance_scales=False,
     message_target=7.5,
+    state_target=30.0,
     obs_limit=1.1,
     input_gain=24.0,
     threshold=0.1,

@@ -13,9 +13,16 @@ from neuroflyer.netx.finetune.distil import best_round, flights
 from neuroflyer.netx.recipe import DEFAULT
 
 SIZES = (6, 24, 24, 2)
-RECIPE = DEFAULT.replace(threshold=0.5, finetune_episodes=2, finetune_epochs=6, finetune_lr=3e-4)
-"""A fixed coarse threshold (no search: seconds; its dead band leaves an error to fine-tune away), two toy
-flights per round."""
+RECIPE = DEFAULT.replace(
+    threshold=0.5,
+    state_target=30.0,
+    message_target=6.0,
+    finetune_episodes=2,
+    finetune_epochs=6,
+    finetune_lr=3e-4,
+)
+"""A fixed coarse threshold (no search: seconds; its dead band leaves an error to fine-tune away), scales near
+the limits, two toy flights per round."""
 
 
 def actor() -> nn.Sequential:
