@@ -27,9 +27,18 @@ from pathlib import Path
 import numpy as np
 
 from neuroflyer.netx import fixed_point as fp
-from neuroflyer.netx.emulator_counts import COUNT_CHUNK, Counts, LimitMonitor, LimitViolations, layer_names
+from neuroflyer.netx.emulator_counts import (
+    COUNT_CHUNK,
+    Counts,
+    LimitMonitor,
+    LimitViolations,
+    layer_names,
+    limit_violations,
+)
 from neuroflyer.netx.emulator_synapses import Synapses
+from neuroflyer.netx.episode_clock import EpisodeClock
 from neuroflyer.netx.errors import NetxError
+from neuroflyer.netx.host_plan import HostPlan
 from neuroflyer.netx.metadata import SdnnMetadata
 from neuroflyer.netx.network import DELTA, SIGMA, SIGMA_DELTA, NetxNetwork
 from neuroflyer.netx.sigma_delta import DEFAULT_MODEL, check_model, is_corrected
@@ -124,6 +133,7 @@ class Emulator:
         # Counting: each step writes the sources' nonzero mask into the next slot; full chunks are summed at once.
         self._nonzero = np.zeros((COUNT_CHUNK, *self._src.shape), bool)
         self._row_counts = np.zeros(self._src.shape, np.int64)
+        self._plan: HostPlan | None = None
         self.reset()
 
     @classmethod
@@ -154,7 +164,7 @@ class Emulator:
                 arr[:, cols] = 0
             self._syn.reset(cols)
             self._limits.reset(cols)
-            self._episode_steps[cols] = 0
+            self._clock.reset(cols)
             return
         for arr in (self._mon, self._r, self._row_counts, self._nonzero):
             arr.fill(0)
@@ -162,7 +172,7 @@ class Emulator:
         self._limits.reset()
         self._slot = 0
         self._steps = 0
-        self._episode_steps = np.zeros(self.batch, np.int64)  # Lava steps since each robot's reset (ramp)
+        self._clock = EpisodeClock(self.batch)  # Lava steps since each robot's reset (ramp, dither)
         self._peak_state = np.zeros(len(self.net.layers), np.int64)
         self._peak_message = np.zeros(len(self.net.layers), np.int64)
         self.saturated = 0
@@ -248,7 +258,7 @@ class Emulator:
             (B, action_dim) float actions in [-1, 1].
         """
         y = self.control_output(obs)  # refuses a network without metadata
-        return self.meta.codec.decode(y)
+        return self.host_plan().decode(y)
 
     def control_output(self, obs: np.ndarray) -> np.ndarray:
         """One control step's Lava steps (``control_inputs``); the output integers of the last, (B, n_out)."""
@@ -263,27 +273,30 @@ class Emulator:
         entries saturated at the control step's last step. ``act`` and anything replaying a flight step by
         step go through here, so they feed the network alike.
         """
-        if self.meta is None:
-            raise NetxError(f"{self.net.path}: no neuroflyer metadata, so observations cannot be quantized")
-        codec = self.meta.codec
-        clock = codec.clock
-        first = self._episode_steps.min() == 0
-        if first and clock.preroll_steps and self._episode_steps.max():
+        plan = self.host_plan()  # refuses a network without metadata
+        codec, clock = self.meta.codec, self._clock
+        first = clock.min() == 0
+        if first and codec.clock.preroll_steps and clock.max():
             raise NetxError(f"{self.net.path}: a pre-rolled start-up ramp needs every robot reset together")
-        x_step, n_sat = None, 0
-        for _ in range(clock.steps_of_control(first)):
-            self._episode_steps += 1
+        # The plan encodes a (B, n) float array at one step for all robots; anything else goes to the codec.
+        planned = type(obs) is np.ndarray and obs.shape == plan.obs_shape and obs.dtype == np.float64
+        x_step, n_sat, ramp = None, 0, codec.ramp_steps
+        for _ in range(codec.clock.steps_of_control(first)):
+            clock.advance()
             # Within a control step the input changes only while the ramp rises.
-            if x_step is None or (codec.ramp_steps and self._episode_steps.min() <= codec.ramp_steps):
-                x_step, n_sat = codec.encode(obs, self._clock())
+            if x_step is None or (ramp and clock.min() <= ramp):
+                t = clock.now()
+                x_step, n_sat = plan.encode(obs, t) if planned and type(t) is int else codec.encode(obs, t)
             yield x_step
         self.saturated += n_sat
 
-    def _clock(self) -> int | np.ndarray:
-        """Each robot's Lava step, as one int where they all agree (the codec's cheaper scalar path; the same
-        numbers)."""
-        t = self._episode_steps
-        return int(t[0]) if self.batch == 1 or t.min() == t.max() else t
+    def host_plan(self) -> HostPlan:
+        """The host codec's encode and decode at this batch (``netx.host_plan``), made once per codec."""
+        if self.meta is None:
+            raise NetxError(f"{self.net.path}: no neuroflyer metadata, so observations cannot be quantized")
+        if self._plan is None or self._plan.codec is not self.meta.codec:
+            self._plan = HostPlan(self.meta.codec, self.batch, self.meta.obs_dim, self.n_out)
+        return self._plan
 
     def counts(self) -> Counts:
         """Messages and synaptic operations per layer per inference since the last full ``reset``.
@@ -338,34 +351,7 @@ class Emulator:
 
     def limit_violations(self) -> LimitViolations:
         """Messages beyond 16 bits and states beyond 24 bits per layer and robot since the last reset."""
-        c = self._limits.counts
-        n_in, n_spk = self.n_in, self.n_delta + self.n_sd
-        x_rows, msg, act, sigma = (
-            c[:n_in],
-            c[self._msg_rows],
-            c[n_in + n_spk : n_in + 2 * n_spk],
-            c[n_in + 2 * n_spk :],
-        )
-        names = layer_names(self.net)
-        messages = np.zeros((len(names), self.batch), np.int64)
-        states = np.zeros_like(messages)
-        spk, den = 0, 0
-        for i, layer in enumerate(self.net.layers):
-            rows = slice(spk, spk + layer.n_out)
-            if layer.neuron == DELTA:  # its act is a_in << 12, which the 12-bit input rows already check
-                states[i] = x_rows.sum(axis=0)
-                messages[i] = msg[rows].sum(axis=0)
-                spk += layer.n_out
-                continue
-            if i == 0:  # a Dense fed from outside: its input messages
-                messages[i] += x_rows.sum(axis=0)
-            states[i] += sigma[den : den + layer.n_out].sum(axis=0)
-            den += layer.n_out
-            if layer.neuron == SIGMA_DELTA:
-                states[i] += act[rows].sum(axis=0)
-                messages[i] += msg[rows].sum(axis=0)
-                spk += layer.n_out
-        return LimitViolations(names, messages, states)
+        return limit_violations(self.net, self._limits.counts, self.n_in, self.n_delta + self.n_sd)
 
     def peaks(self) -> dict[str, np.ndarray]:
         """Largest |state| (act, and sigma for SigmaDelta/Sigma) and |message| per layer, as floats."""

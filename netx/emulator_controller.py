@@ -17,6 +17,7 @@ import numpy as np
 
 from neuroflyer.envs.controller import Controller
 from neuroflyer.netx.emulator import Emulator
+from neuroflyer.netx.host_encoder import HostEncoder, ReferenceEncoder, host_encoder
 from neuroflyer.netx.metadata import SdnnMetadata
 from neuroflyer.netx.network import NetxNetwork
 from neuroflyer.netx.run_config import HOST_INPUT, NETX_INPUT, check_input_path
@@ -37,7 +38,8 @@ class EmulatorController(Controller):
         self.input_path = NETX_INPUT if host_vth is None else HOST_INPUT
         self.messages_saturated = 0
         """Host encoder: messages saturated at 16 bits since ``reset``."""
-        self._enc = self._enc_q = self._silence = None
+        self._enc: HostEncoder | ReferenceEncoder | None = None
+        self._enc_q = self._silence = None
         self._enc_saturated = 0
         self.trace: list | None = None
         """Set to a list to record each Lava step's ``(host message, output)`` on the host input path."""
@@ -85,49 +87,40 @@ class EmulatorController(Controller):
     def reset(self) -> None:
         """Zero the network state, as a freshly started Lava network is."""
         self.emulator.reset()
-        self._enc, self._enc_q, self.messages_saturated = None, None, 0
+        if self._enc is not None:
+            self._enc.reset()
+        self._enc_q, self.messages_saturated = None, 0
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         if self.host_vth is None:
             return self.emulator.act(obs)
-        emu = self.emulator
+        emu, trace = self.emulator, self.trace
         for q in emu.control_inputs(obs):
             message = self._host_messages(q)
             y = emu.step(message)
-            if self.trace is not None:
-                self.trace.append((message, y))
-        return emu.meta.codec.decode(y)
+            if trace is not None:
+                trace.append((message if message is self._silence else message.copy(), y))
+        return emu.host_plan().decode(y)
 
     def _host_messages(self, q: np.ndarray) -> np.ndarray:
-        """The host Delta encoder's messages for input ``q`` (``HostCodec.delta_encode``), its state carried.
+        """The host Delta encoder's messages for input ``q`` (``HostCodec.delta_encode``), its state carried
+        (``netx.host_encoder``: in place; a scratch array, or ``_silence``).
 
         Fed the same ``q`` again (``control_inputs`` yields one array while the observation is held), an entry
         whose residue is 0 or below the threshold sends nothing and keeps its state (its delta is its residue),
         as after a step that saturated nothing every entry does: either it sent its whole delta (residue 0) or
-        nothing (residue = delta below the threshold). So the call is skipped after such a step, and otherwise
-        made for the robots with a residue at the threshold only; a test checks both against the encoder run
-        every step.
+        nothing (residue = delta below the threshold). So the call is skipped after such a step; after one that
+        saturated, the encoder runs again (for the entries below the threshold a no-op). A test checks both
+        against the encoder run every step.
         """
-        codec = self.emulator.meta.codec
-        if q is self._enc_q:
-            if not self._enc_saturated:
-                return self._silence
-            # Only robots left with a residue at or above the threshold can send: encode those alone.
-            act, residue = self._enc
-            rows = np.flatnonzero((np.abs(residue) >= self.host_vth).any(axis=-1))
-            message, act_r, residue_r, n = codec.delta_encode(
-                q[rows], act[rows], residue[rows], self.host_vth
-            )
-            out = np.zeros(q.shape, np.int32)
-            out[rows], act[rows], residue[rows] = message, act_r, residue_r
-            self._enc_saturated = n
-            self.messages_saturated += n
-            return out
-        if self._enc is None:
-            self._enc = (np.zeros(q.shape, np.int32), np.zeros(q.shape, np.int32))
-            self._silence = np.zeros(q.shape, np.int32)
-        message, act, residue, n = codec.delta_encode(q, *self._enc, self.host_vth)
-        self._enc, self._enc_q, self._enc_saturated = (act, residue), q, n
+        if q is self._enc_q and not self._enc_saturated:
+            return self._silence
+        if self._enc is None or self._enc.act.shape != q.shape:
+            codec = self.emulator.meta.codec
+            self._enc = host_encoder(q.shape, self.host_vth, int(codec.message_bits))
+            self._silence = self._enc.silence
+        message, n = self._enc.encode(q)
+        self._enc_q, self._enc_saturated = q, n
         self.messages_saturated += n
         return message
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from neuroflyer.netx.network import DELTA, SIGMA, NetxNetwork
+from neuroflyer.netx.network import DELTA, SIGMA, SIGMA_DELTA, NetxNetwork
 
 COUNT_CHUNK = 32
 """Steps of nonzero-message masks kept before they are summed (one cheap numpy call per step)."""
@@ -157,3 +157,30 @@ def layer_names(net: NetxNetwork) -> list[str]:
             k += 1
             names.append(f"dense{k}")
     return names
+
+
+def limit_violations(net: NetxNetwork, counts: np.ndarray, n_in: int, n_spk: int) -> LimitViolations:
+    """The per-layer tally of a ``LimitMonitor``'s ``counts`` over the emulator's stacked rows
+    [input (n_in) | messages (n_spk) | act (n_spk) | sigma]."""
+    x_rows, msg = counts[:n_in], counts[n_in : n_in + n_spk]
+    act, sigma = counts[n_in + n_spk : n_in + 2 * n_spk], counts[n_in + 2 * n_spk :]
+    names = layer_names(net)
+    messages = np.zeros((len(names), counts.shape[1]), np.int64)
+    states = np.zeros_like(messages)
+    spk, den = 0, 0
+    for i, layer in enumerate(net.layers):
+        rows = slice(spk, spk + layer.n_out)
+        if layer.neuron == DELTA:  # its act is a_in << 12, which the 12-bit input rows already check
+            states[i] = x_rows.sum(axis=0)
+            messages[i] = msg[rows].sum(axis=0)
+            spk += layer.n_out
+            continue
+        if i == 0:  # a Dense fed from outside: its input messages
+            messages[i] += x_rows.sum(axis=0)
+        states[i] += sigma[den : den + layer.n_out].sum(axis=0)
+        den += layer.n_out
+        if layer.neuron == SIGMA_DELTA:
+            states[i] += act[rows].sum(axis=0)
+            messages[i] += msg[rows].sum(axis=0)
+            spk += layer.n_out
+    return LimitViolations(names, messages, states)
