@@ -232,7 +232,9 @@ class Emulator:
             self._slot += 1
             if self._slot == COUNT_CHUNK:
                 self._flush_counts()
-        self._quiet = self._syn.step(self._src, sent)
+        self._quiet = self._syn.step(
+            self._src, sent, self._limits.source_bound if self.check_limits else None
+        )
         self._steps += 1
         return self._y.T.copy()
 

@@ -104,14 +104,27 @@ class LimitMonitor:
         self._screen = batch > SCREEN_MIN_BATCH
         self.counts = np.zeros(shape, np.int64)
         """(rows, B) violations so far."""
-        self._last_states: np.ndarray | None = None
+        self._sources = message_rows.stop
+        self.source_bound: int | None = None
+        """After a screened ``check``: the largest |value| in the rows up to the messages' end, else None."""
+        self._last_states: tuple | None = None  # (rows, robots, their out-of-range states) of the last check
 
     def check(self, stacked: np.ndarray) -> None:
-        """Count this step's out-of-range values of ``stacked`` (rows, B)."""
+        """Count this step's out-of-range values of ``stacked`` (rows, B).
+
+        Where it screens, ``source_bound`` is then the largest |value| of the rows before the message rows'
+        end (the Dense layers' sources), else None.
+        """
         rows = slice(None)
         if self._screen:
+            ranges = [(int(stacked[r].min()), int(stacked[r].max())) for r, _, _ in self._blocks]
+            self.source_bound = max(
+                max(-lo, hi)
+                for (r, _, _), (lo, hi) in zip(self._blocks, ranges, strict=True)
+                if r.stop <= self._sources
+            )
             failing = [
-                r for r, lo, hi in self._blocks if not lo <= stacked[r].min() <= stacked[r].max() <= hi
+                r for (r, lo, hi), (a, b) in zip(self._blocks, ranges, strict=True) if not lo <= a <= b <= hi
             ]
             if not failing:
                 self._last_states = None
@@ -123,16 +136,22 @@ class LimitMonitor:
         if not np.count_nonzero(tmp):
             self._last_states = None
             return
-        bad = np.zeros(self.counts.shape, bool)
-        np.not_equal(tmp, 0, out=bad[rows])
-        self.counts[rows] += bad[rows]
-        bad[self._message_rows] = False
-        self._last_states = bad if bad[rows].any() else None
+        # Only the robots with something out of range (few, where any) are tallied.
+        cols = np.flatnonzero(tmp.any(axis=0))
+        bad = tmp[:, cols] != 0
+        counts = self.counts[rows]
+        counts[:, cols] += bad
+        start = rows.start or 0
+        m = self._message_rows
+        bad[max(m.start - start, 0) : max(m.stop - start, 0)] = False
+        self._last_states = (rows, cols, bad) if bad.any() else None
 
     def repeat_states(self) -> None:
         """A step that changed no state (the emulator's no-op step): its states are counted again."""
         if self._last_states is not None:
-            self.counts += self._last_states
+            rows, cols, bad = self._last_states
+            counts = self.counts[rows]
+            counts[:, cols] += bad
 
     def reset(self, cols=None) -> None:
         """Zero the counts of robots ``cols`` (all when None)."""
@@ -142,7 +161,10 @@ class LimitMonitor:
         else:
             self.counts[:, cols] = 0
             if self._last_states is not None:
-                self._last_states[:, cols] = False
+                reset = np.zeros(self.counts.shape[1], bool)
+                reset[cols] = True
+                _, last_cols, bad = self._last_states
+                bad[:, reset[last_cols]] = False
 
 
 def layer_names(net: NetxNetwork) -> list[str]:

@@ -197,9 +197,10 @@ class _MaskedSynapses:
     def reset(self, cols=None) -> None:
         self.inner.reset(cols)
 
-    def step(self, src: np.ndarray, sent: np.ndarray) -> bool:
+    def step(self, src: np.ndarray, sent: np.ndarray, bound: int | None = None) -> bool:
         """``Synapses.step`` of the stacked sources ``src`` = [external input where it feeds a Dense |
-        messages], after this step's dead neurons and lost messages are zeroed in place."""
+        messages], after this step's dead neurons and lost messages are zeroed in place (``bound`` stays a
+        bound)."""
         emu = self.emu
         x, s_out = src[: emu._n_ext], src[emu._n_ext :]
         if emu._silent.any():
@@ -215,7 +216,7 @@ class _MaskedSynapses:
         for rows, fan_out in self._sources:
             part = x if rows is None else s_out[rows]
             emu.synops += int(np.count_nonzero(part)) * fan_out
-        return self.inner.step(src, sent)
+        return self.inner.step(src, sent, bound)
 
 
 def _row_maps(net: NetxNetwork) -> tuple[dict, dict, dict]:

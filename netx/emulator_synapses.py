@@ -25,6 +25,8 @@ from neuroflyer.netx.network import Layer
 
 MAX_FLOAT_FAN_IN = 1 << 13
 """Largest fan-in whose float64 matmul is provably exact (see the module docstring)."""
+FLOAT32_EXACT = 1 << 24
+"""float32 holds every integer of magnitude up to 2**24."""
 SPARSE_MAX_BATCH = 8
 """Up to this batch the Dense step multiplies only the rows that sent a message (the union over robots)."""
 FUSED_MAX_BATCH = 64
@@ -74,6 +76,7 @@ class Synapses:
             exact = d.n_in <= MAX_FLOAT_FAN_IN
             self._weights.append(d.weight.astype(np.float64 if exact else np.int64))
         self._float_ok = all(w.dtype == np.float64 for w in self._weights)
+        self._f32 = [_float32_weights(d) for d in dense]
         graded = all(d.graded_input for d in dense)
 
         self._fused = None
@@ -99,17 +102,23 @@ class Synapses:
         self._s_f = np.zeros((n_src, b), np.float64)
         self._buf_flat = self.buf.reshape(-1)
         self._tmp_den = np.zeros(n_den, i32)
+        n_max = max(d.n_in for d in dense)
+        layered = self._fused is None and self._float_ok
+        self._s_32 = np.zeros((n_max, b), np.float32) if layered else None
+        self._acc_32 = np.zeros((n_den, b), np.float32) if layered else None
+        self._written: list = [None] * len(dense)  # per layer: None (its buf rows are 0), robots, or "all"
 
-    def step(self, src: np.ndarray, sent: np.ndarray | None) -> bool:
+    def step(self, src: np.ndarray, sent: np.ndarray | None, bound: int | None = None) -> bool:
         """Fill ``buf`` from this step's stacked source messages ``src`` (n_src, B).
 
-        ``sent`` is ``src != 0`` (needed on the event-driven path). Returns True when nothing was sent (the
-        buffer is zero): then the next step is a no-op if its input is unchanged.
+        ``sent`` is ``src != 0`` (needed on the event-driven path); ``bound``, where known, is at least every
+        |src| (it lets the large-batch path multiply in float32 where that is exact). Returns True when nothing
+        was sent (the buffer is zero): then the next step is a no-op if its input is unchanged.
         """
         if self.sparse:
             return self._sparse_step(src, sent)
         if self._fused is None and self._float_ok:
-            self._layered_step(src, sent)
+            self._layered_step(src, sent, bound)
         else:
             self._dense_step(src)
         return False
@@ -118,6 +127,7 @@ class Synapses:
         """Zero the buffers of robots ``cols`` (all when None)."""
         if cols is None:
             self.buf.fill(0)
+            self._written = [None] * len(self.dense)
         else:
             self.buf[:, cols] = 0
 
@@ -142,36 +152,69 @@ class Synapses:
         self._shift()
         return False
 
-    def _layered_step(self, src_int: np.ndarray, sent: np.ndarray) -> None:
+    def _layered_step(self, src_int: np.ndarray, sent: np.ndarray, bound: int | None) -> None:
         # Layer by layer, only over the source rows that sent anything (in a held control step most layers
         # are nearly silent at most steps), and only over the robots that did where those are few. Every term
-        # left out is zero, so the integer sums are those of the full product.
-        np.copyto(self._s_f, src_int)
+        # left out is zero, so the integer sums are those of the full product. Each layer's rows are shifted by
+        # its weight exponent as they are written (a silent layer's zeros need none).
+        buf = self.buf
         for k, d in enumerate(self.dense):
             src_rows, rows = self._src_rows[k], self._den_rows[k]
             block_sent = sent[src_rows]
             active = np.flatnonzero(block_sent.any(axis=1))
             if active.size == 0:
-                self.buf[rows] = 0
+                self._clear(k, rows)
                 continue
-            src = self._s_f[src_rows]
-            w = self._weights[k] if active.size == d.n_in else self._weights[k][:, active]
-            robots = np.flatnonzero(block_sent[active].any(axis=0))
-            if robots.size * 4 <= self.batch:
+            robots = np.flatnonzero(block_sent.any(axis=0))
+            few = robots.size * 4 <= self.batch
+            src = src_int[src_rows]
+            if few:
                 src = src[np.ix_(active, robots)] if active.size < d.n_in else src[:, robots]
             elif active.size < d.n_in:
                 src = src[active]
-            if not d.graded_input:
-                src = (src != 0).astype(np.float64)
-            if robots.size * 4 <= self.batch:
-                self.buf[rows] = 0
-                self.buf[rows.start : rows.stop, robots] = (w @ src).astype(np.int64)  # wraps to int32
+            f32 = self._f32[k]
+            if f32 is not None and bound is not None and f32[1] * bound < FLOAT32_EXACT:
+                w, shift, dtype = f32[0], f32[2], np.float32  # exact: see _float32_weights
             else:
+                w, shift, dtype = self._weights[k], d.weight_exp, np.float64
+            if active.size < d.n_in:
+                w = w[:, active]
+            if not d.graded_input:
+                src = src != 0
+            if few:
+                out = (w @ src.astype(dtype)).astype(np.int64 if dtype == np.float64 else np.int32)
+                out = _shifted(out.astype(np.int32, copy=False), shift)  # int64 -> int32 wraps like Lava
+                self._clear(k, rows)
+                buf[rows.start : rows.stop, robots] = out
+                self._written[k] = robots
+                continue
+            block = buf[rows]
+            if dtype == np.float32:
+                s32 = self._s_32[: src.shape[0]]
+                np.copyto(s32, src, casting="unsafe")
+                acc = self._acc_32[rows]
+                np.matmul(w, s32, out=acc)
+                np.copyto(block, acc, casting="unsafe")  # |sum| < 2**24: exact
+            else:
+                s_f = self._s_f[: src.shape[0]]
+                np.copyto(s_f, src, casting="unsafe")
                 acc = self._acc_f[rows]
-                np.matmul(w, src, out=acc)
+                np.matmul(w, s_f, out=acc)
                 np.copyto(self._acc_i[rows], acc, casting="unsafe")
-                np.copyto(self.buf[rows], self._acc_i[rows], casting="unsafe")
-        self._shift()
+                np.copyto(block, self._acc_i[rows], casting="unsafe")  # int64 -> int32 wraps like Lava
+            _shifted(block, shift)
+            self._written[k] = "all"
+
+    def _clear(self, k: int, rows: slice) -> None:
+        """Zero layer ``k``'s buffer rows where a past step wrote them."""
+        written = self._written[k]
+        if written is None:
+            return
+        if isinstance(written, str):
+            self.buf[rows] = 0
+        else:
+            self.buf[rows.start : rows.stop, written] = 0
+        self._written[k] = None
 
     def _dense_step(self, src_int: np.ndarray) -> None:
         np.copyto(self._s_f, src_int)
@@ -202,3 +245,31 @@ class Synapses:
             np.left_shift(self.buf, self._lshift, out=self.buf)
         if self._rshift is not None:
             np.right_shift(self.buf, self._rshift, out=self.buf)
+
+
+def _shifted(block: np.ndarray, shift: int) -> np.ndarray:
+    """``block`` (int32) shifted in place: left by ``shift`` where positive, right (floor) where negative."""
+    if shift > 0:
+        np.left_shift(block, shift, out=block)
+    elif shift < 0:
+        np.right_shift(block, -shift, out=block)
+    return block
+
+
+def _float32_weights(d: Layer) -> tuple[np.ndarray, int, int] | None:
+    """A Dense layer's weights for an exact float32 matmul: ``(w', row_bound, shift)`` with w = 2**p w' (p <= 7,
+    the weights' common power of two), row_bound the largest row sum of |w'|, and shift = p + weight_exp.
+
+    With every |message| <= M and row_bound * M < 2**24, each partial sum of w' @ m is an integer below 2**24,
+    which float32 holds exactly, so the float32 result S' is exact; the int32 sum Lava computes is S = 2**p S'
+    (|S| < 2**31: no wrap), and its shift by weight_exp <= 0 is S' shifted by p + weight_exp (floor division
+    by powers of two composes). None for a layer of binary input or a positive weight exponent.
+    """
+    if not d.graded_input or d.weight_exp > 0:
+        return None
+    w = d.weight.astype(np.int64)
+    nonzero = w[w != 0]
+    p = min(int(np.bitwise_and(nonzero, -nonzero).min()).bit_length() - 1, 7) if nonzero.size else 0
+    reduced = w >> p  # exact: every weight is a multiple of 2**p
+    row_bound = int(np.abs(reduced).sum(axis=1).max()) if reduced.size else 0
+    return np.ascontiguousarray(reduced, np.float32), row_bound, p + d.weight_exp
