@@ -3,8 +3,9 @@ every value beyond Loihi 2's widths (messages beyond 16 bits, states beyond 24 b
 
 Limit checks cost three numpy calls per step on one stacked array of everything checked: a value fits ``n``
 signed bits exactly when ``(v + 2**(n-1)) >> n`` is 0 (an int32 sum that wraps lands outside as well). At
-large batch a min/max screen per block of rows comes first. Only a step where something does not fit pays
-for the per-row tally.
+large batch a min/max screen per run of rows (``SCREEN_ROWS``) comes first, and only the runs with something
+out of range take the exact test; only a step where something does not fit pays for the tally, over the robots
+concerned.
 
 What is checked, and why that is everything: the input (a Delta layer's ``a_in``, as a state: ``a_in << 12``
 must fit 24 bits; a Dense fed from outside, as 16-bit messages), every message sent, and every ``act`` and
@@ -24,6 +25,8 @@ COUNT_CHUNK = 32
 """Steps of nonzero-message masks kept before they are summed (one cheap numpy call per step)."""
 SCREEN_MIN_BATCH = 32
 """Above this batch the limit check screens each step with min/max reductions first."""
+SCREEN_ROWS = 64
+"""Rows per piece of the screen: a piece with a value out of range is tested exactly, alone."""
 MESSAGES = "messages_16bit"
 STATES = "states_24bit"
 
@@ -94,7 +97,14 @@ class LimitMonitor:
     def __init__(self, blocks: list[tuple[slice, int]], batch: int, message_rows: slice) -> None:
         bits = np.concatenate([np.full(r.stop - r.start, n, np.int32) for r, n in blocks])
         shape = (len(bits), batch)
-        self._blocks = [(r, -(1 << (n - 1)), (1 << (n - 1)) - 1) for r, n in blocks if r.stop > r.start]
+        # The screen's pieces: each block in runs of at most SCREEN_ROWS rows, so a value out of range sends
+        # only its run to the exact test.
+        self._blocks = [
+            (slice(start, min(start + SCREEN_ROWS, r.stop)), -(1 << (n - 1)), (1 << (n - 1)) - 1)
+            for r, n in blocks
+            for start in range(r.start, r.stop, SCREEN_ROWS)
+        ]
+        self._all = [slice(0, len(bits))]
         self._offset = np.ascontiguousarray(np.broadcast_to((np.int32(1) << (bits - 1))[:, None], shape))
         self._shift = np.ascontiguousarray(np.broadcast_to(bits[:, None], shape))
         self._tmp = np.zeros(shape, np.int32)
@@ -107,7 +117,7 @@ class LimitMonitor:
         self._sources = message_rows.stop
         self.source_bound: int | None = None
         """After a screened ``check``: the largest |value| in the rows up to the messages' end, else None."""
-        self._last_states: tuple | None = None  # (rows, robots, their out-of-range states) of the last check
+        self._last_states: list[tuple] = []  # (rows, robots, their out-of-range states) of the last check
 
     def check(self, stacked: np.ndarray) -> None:
         """Count this step's out-of-range values of ``stacked`` (rows, B).
@@ -115,41 +125,34 @@ class LimitMonitor:
         Where it screens, ``source_bound`` is then the largest |value| of the rows before the message rows'
         end (the Dense layers' sources), else None.
         """
-        rows = slice(None)
+        tests = self._all
         if self._screen:
             ranges = [(int(stacked[r].min()), int(stacked[r].max())) for r, _, _ in self._blocks]
-            self.source_bound = max(
-                max(-lo, hi)
-                for (r, _, _), (lo, hi) in zip(self._blocks, ranges, strict=True)
-                if r.stop <= self._sources
-            )
-            failing = [
-                r for (r, lo, hi), (a, b) in zip(self._blocks, ranges, strict=True) if not lo <= a <= b <= hi
-            ]
-            if not failing:
-                self._last_states = None
-                return
-            rows = slice(failing[0].start, failing[-1].stop)  # only the blocks with something out of range
-        tmp = self._tmp[rows]
-        np.add(stacked[rows], self._offset[rows], out=tmp)
-        np.right_shift(tmp, self._shift[rows], out=tmp)
-        if not np.count_nonzero(tmp):
-            self._last_states = None
-            return
-        # Only the robots with something out of range (few, where any) are tallied.
-        cols = np.flatnonzero(tmp.any(axis=0))
-        bad = tmp[:, cols] != 0
-        counts = self.counts[rows]
-        counts[:, cols] += bad
-        start = rows.start or 0
+            pieces = zip(self._blocks, ranges, strict=True)
+            self.source_bound = max(max(-a, b) for (r, _, _), (a, b) in pieces if r.stop <= self._sources)
+            pieces = zip(self._blocks, ranges, strict=True)
+            tests = [r for (r, lo, hi), (a, b) in pieces if not lo <= a <= b <= hi]
+        last = []
         m = self._message_rows
-        bad[max(m.start - start, 0) : max(m.stop - start, 0)] = False
-        self._last_states = (rows, cols, bad) if bad.any() else None
+        for rows in tests:
+            tmp = self._tmp[rows]
+            np.add(stacked[rows], self._offset[rows], out=tmp)
+            np.right_shift(tmp, self._shift[rows], out=tmp)
+            if not np.count_nonzero(tmp):
+                continue
+            # Only the robots with something out of range (few, where any) are tallied.
+            cols = np.flatnonzero(tmp.any(axis=0))
+            bad = tmp[:, cols] != 0
+            counts = self.counts[rows]
+            counts[:, cols] += bad
+            bad[max(m.start - rows.start, 0) : max(m.stop - rows.start, 0)] = False  # messages do not repeat
+            if bad.any():
+                last.append((rows, cols, bad))
+        self._last_states = last
 
     def repeat_states(self) -> None:
         """A step that changed no state (the emulator's no-op step): its states are counted again."""
-        if self._last_states is not None:
-            rows, cols, bad = self._last_states
+        for rows, cols, bad in self._last_states:
             counts = self.counts[rows]
             counts[:, cols] += bad
 
@@ -157,13 +160,12 @@ class LimitMonitor:
         """Zero the counts of robots ``cols`` (all when None)."""
         if cols is None:
             self.counts.fill(0)
-            self._last_states = None
+            self._last_states = []
         else:
             self.counts[:, cols] = 0
-            if self._last_states is not None:
-                reset = np.zeros(self.counts.shape[1], bool)
-                reset[cols] = True
-                _, last_cols, bad = self._last_states
+            reset = np.zeros(self.counts.shape[1], bool)
+            reset[cols] = True
+            for _, last_cols, bad in self._last_states:
                 bad[:, reset[last_cols]] = False
 
 
