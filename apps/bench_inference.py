@@ -51,9 +51,13 @@ def _rate(fn, seconds: float, chunk: int = 64) -> float:
 
 
 def run(args: argparse.Namespace) -> int:
+    from threadpoolctl import threadpool_limits
+
     from neuroflyer.models.threads import torch_threads
 
-    with torch_threads(1):  # a robot's actor gets one core; keeps torch from fighting the other jobs
+    # A robot's controller gets one core: torch's threads and numpy's BLAS (the emulator's matmuls) alike,
+    # which also keeps either from fighting the machine's other jobs.
+    with torch_threads(1), threadpool_limits(1, user_api="blas"):
         return _run(args)
 
 
@@ -111,6 +115,7 @@ def _run(args: argparse.Namespace) -> int:
             torch_rate_b = _rate(lambda: actor(ob), args.seconds) * args.batch
 
     print("inference = one Lava time step of the whole network for one robot (torch: one forward pass)")
+    print("one thread each: torch's intra-op threads and numpy's BLAS")
     print(f"SigmaDelta model: {args.sigma_delta}")
     print(f"{'backend':34s} {'inferences/s':>14s} {'us/inference':>13s} {'vs Lava':>9s}")
     rows = [

@@ -119,6 +119,7 @@ def test_bench_inference_reports_act_beside_torch_and_the_network_step(capsys):
     args = ["bench", "inference", "--lava-steps", "20", "--seconds", "0.05", "--batch", "32"]
     assert main(args) == 0
     out = capsys.readouterr().out
+    assert "one thread each: torch's intra-op threads and numpy's BLAS" in out
     rates = {}
     for name in (
         "emulator, batch 1",
