@@ -178,17 +178,18 @@ class Emulator:
         self.saturated = 0
         """Observation entries ``act`` saturated at the input limit since the last full reset."""
 
-    def step(self, x_int: np.ndarray) -> np.ndarray:
+    def step(self, x_int: np.ndarray, output: bool = True) -> np.ndarray | None:
         """One Lava time step.
 
         Args:
             x_int: (B, n_in) integers: for a Delta input layer its ``a_in`` (x * 2**6), else the first Dense's
                 input spikes. Cast to int32 like Lava's int32 source.
+            output: return the output (False: None, for a step whose output nobody reads; ``output()``).
 
         Returns:
             (B, n_out) int32 output of the final Sigma at this step (a new array).
         """
-        x = np.asarray(x_int)
+        x = x_int if type(x_int) is np.ndarray else np.asarray(x_int)
         key = (x.dtype, x.shape, x.tobytes())
         if self._quiet and key == self._last_x:
             # Nothing was sent last step and the input is unchanged: every state would come out as it is, so
@@ -196,7 +197,7 @@ class Emulator:
             self._steps += 1
             if self.check_limits:
                 self._limits.repeat_states()
-            return self._y.T.copy()
+            return self._y.T.copy() if output else None
         self._last_x = key
         nd, nsd = self.n_delta, self.n_sd
         act, delta, s, s_out, sigma = self._act, self._delta, self._s, self._s_out, self._sigma
@@ -236,6 +237,10 @@ class Emulator:
             self._src, sent, self._limits.source_bound if self.check_limits else None
         )
         self._steps += 1
+        return self._y.T.copy() if output else None
+
+    def output(self) -> np.ndarray:
+        """(B, n_out) int32 output of the final Sigma at the last step (a new array)."""
         return self._y.T.copy()
 
     def run(self, x_seq: np.ndarray) -> np.ndarray:
@@ -265,8 +270,8 @@ class Emulator:
     def control_output(self, obs: np.ndarray) -> np.ndarray:
         """One control step's Lava steps (``control_inputs``); the output integers of the last, (B, n_out)."""
         for x_step in self.control_inputs(obs):
-            y = self.step(x_step)
-        return y
+            self.step(x_step, output=False)
+        return self.output()
 
     def control_inputs(self, obs: np.ndarray):
         """The integer input of each Lava step of one control step, as the host feeds them: K arrays, and the

@@ -97,10 +97,10 @@ class EmulatorController(Controller):
         emu, trace = self.emulator, self.trace
         for q in emu.control_inputs(obs):
             message = self._host_messages(q)
-            y = emu.step(message)
+            y = emu.step(message, output=trace is not None)  # only the last step's output is read
             if trace is not None:
                 trace.append((message if message is self._silence else message.copy(), y))
-        return emu.host_plan().decode(y)
+        return emu.host_plan().decode(emu.output())
 
     def _host_messages(self, q: np.ndarray) -> np.ndarray:
         """The host Delta encoder's messages for input ``q`` (``HostCodec.delta_encode``), its state carried
@@ -110,11 +110,16 @@ class EmulatorController(Controller):
         whose residue is 0 or below the threshold sends nothing and keeps its state (its delta is its residue),
         as after a step that saturated nothing every entry does: either it sent its whole delta (residue 0) or
         nothing (residue = delta below the threshold). So the call is skipped after such a step; after one that
-        saturated, the encoder runs again (for the entries below the threshold a no-op). A test checks both
-        against the encoder run every step.
+        saturated, only the robots with a residue at the threshold are encoded again (``encode_again``). A test
+        checks both against the encoder run every step.
         """
-        if q is self._enc_q and not self._enc_saturated:
-            return self._silence
+        if q is self._enc_q:
+            if not self._enc_saturated:
+                return self._silence
+            message, n = self._enc.encode_again(q)
+            self._enc_saturated = n
+            self.messages_saturated += n
+            return message
         if self._enc is None or self._enc.act.shape != q.shape:
             codec = self.emulator.meta.codec
             self._enc = host_encoder(q.shape, self.host_vth, int(codec.message_bits))

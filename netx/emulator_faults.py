@@ -110,7 +110,7 @@ class FaultyEmulator(Emulator):
             self._weights_changed = False
         np.copyto(self._vth, self._file_vth)
 
-    def step(self, x_int: np.ndarray) -> np.ndarray:
+    def step(self, x_int: np.ndarray, output: bool = True) -> np.ndarray | None:
         self.steps_run += 1
         if self.extra_steps > 0:  # a scrub's pre-roll: the fault clock waits, no new event lands
             self.extra_steps -= 1
@@ -125,7 +125,7 @@ class FaultyEmulator(Emulator):
             self._lost = self._drops.get(t)
         self._hold_stuck()
         self._quiet = False  # a fault may have changed a state the skip would keep
-        return super().step(x_int)
+        return super().step(x_int, output)
 
     # -------------------------------------------------------------------------------------------- events
     def _apply(self, e) -> None:
