@@ -1,6 +1,7 @@
 """The emulator's fast paths against the reference paths on random inputs, bit for bit: the event-driven
-synapses on the host input path (batch 1), the layer-by-layer synapses at large batch, the fused matmul in
-between, and the controller's skipped host-encoder calls against the encoder run at every Lava step."""
+synapses on the host input path (batch 1), the layer-by-layer synapses at large batch (float32 where the limit
+screen's bound makes it exact), the fused matmul in between, the limit screen in pieces against the unscreened
+check, and the controller's skipped host-encoder calls against the encoder run at every Lava step."""
 
 import numpy as np
 import pytest
@@ -50,20 +51,26 @@ def test_every_synapse_path_gives_the_same_integers(batch):
 
 
 def test_the_layered_path_equals_an_int64_matmul_reference():
-    """Batch 200 against Lava's arithmetic written plainly: int64 products, wrapped to int32."""
+    """Batch 200 against Lava's arithmetic written plainly: int64 products, wrapped to int32; with the bound on
+    the sources the limit screen gives, with a tighter one, and with none (float32 where exact, float64 else)."""
     rng = np.random.default_rng(3)
     net = load_network(DEFAULT_NET, first_layer=1)
     emu = Emulator(net, batch=200)
     syn = emu._syn
-    for _ in range(30):
+    exact32 = []
+    for t in range(90):
         emu.step(host_messages(rng, 1, 200)[0])
         src = emu._src.copy()
-        syn.step(src, src != 0)
+        bound = [emu._limits.source_bound, int(np.abs(src).max()), None][t % 3]
+        assert emu._limits.source_bound >= np.abs(src).max()
+        syn.step(src, src != 0, bound)
+        exact32 += [bound is not None and f32[1] * bound < (1 << 24) for f32 in syn._f32]
         for k, layer in enumerate(net.layers):
             want = (layer.weight.astype(np.int64) @ src[syn._src_rows[k]].astype(np.int64)).astype(np.int32)
             if layer.weight_exp:
                 want = want << layer.weight_exp if layer.weight_exp > 0 else want >> -layer.weight_exp
             np.testing.assert_array_equal(syn.buf[syn._den_rows[k]], want)
+    assert any(exact32) and not all(exact32), "both the float32 and the float64 matmuls must be exercised"
 
 
 @pytest.mark.parametrize(
