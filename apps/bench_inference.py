@@ -2,8 +2,9 @@
 and one action of ``SdnnPolicy.act`` beside the torch actor's.
 
 An inference is one Lava time step of the whole network for one robot; an action is one control step of
-``act`` (encode, K Lava steps, decode) for one robot. All timings run in this process, one after another, so
-their ratios are comparable on a shared machine. Printed ratios: ``act`` at batch 1 against K network steps
+``act`` (encode, K Lava steps, decode) for one robot. All timings run in this process, on one thread each
+(torch's and numpy's BLAS), in interleaved rounds whose best counts (``_best_rates``), so their ratios are
+comparable on a shared machine. Printed ratios: ``act`` at batch 1 against K network steps
 of the emulator at batch 1, and ``act``'s actions per second at the large batch against torch's.
 """
 
@@ -37,6 +38,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     add_sigma_delta_argument(parser)
 
 
+ROUNDS = 3
+"""Rounds of every timing (``_best_rates``)."""
+
+
 def _rate(fn, seconds: float, chunk: int = 64) -> float:
     """Calls of ``fn`` per second over about ``seconds``, after a warm-up; the clock is read every ``chunk``
     calls so its own cost stays out of sub-10-microsecond timings."""
@@ -48,6 +53,17 @@ def _rate(fn, seconds: float, chunk: int = 64) -> float:
             fn()
         n += chunk
     return n / elapsed
+
+
+def _best_rates(calls: dict, seconds: float, rounds: int = ROUNDS) -> dict[str, float]:
+    """Robots per second of each call, the best of ``rounds`` rounds that take the calls in turn, each for
+    ``seconds / rounds``: a burst of load on the shared machine then falls on one round of each call rather
+    than on one whole measurement, and the printed ratios compare rates taken side by side."""
+    best = dict.fromkeys(calls, 0.0)
+    for _ in range(rounds):
+        for name, (fn, robots, chunk) in calls.items():
+            best[name] = max(best[name], _rate(fn, seconds / rounds, chunk) * robots)
+    return best
 
 
 def run(args: argparse.Namespace) -> int:
@@ -98,21 +114,25 @@ def _run(args: argparse.Namespace) -> int:
         lava_rate = 1.0 / lava.seconds_per_step
 
         rows = itertools.cycle([x_seq[i : i + 1] for i in range(len(x_seq))])
-        emu_rate1 = _rate(lambda: emu1.step(next(rows)), args.seconds)
         emu_b = Emulator.from_file(path, batch=args.batch, sigma_delta=args.sigma_delta)
         # Robots at different points of the walk, so their messages differ.
         offsets = np.arange(args.batch) * 7 % len(x_seq)
         batches = itertools.cycle([x_seq[(offsets + t) % len(x_seq)] for t in range(len(x_seq))])
-        emu_rate_b = _rate(lambda: emu_b.step(next(batches)), args.seconds) * args.batch
-
-        act_rate1, act_rate_b = _act_rates(path, obs, offsets, args)
-
+        act1, act_b = _act_calls(path, obs, offsets, args)
         obs = obs[: len(x_seq)]
         o1 = torch.as_tensor(obs[:1], dtype=torch.float32)
         ob = torch.as_tensor(np.repeat(obs[:1], args.batch, axis=0), dtype=torch.float32)
+        calls = {  # (call, robots per call, calls between clock reads)
+            "emu1": (lambda: emu1.step(next(rows)), 1, 64),
+            "emu_b": (lambda: emu_b.step(next(batches)), args.batch, 64),
+            "act1": (act1, 1, 8),
+            "act_b": (act_b, args.batch, 8),
+            "torch1": (lambda: actor(o1), 1, 64),
+            "torch_b": (lambda: actor(ob), args.batch, 64),
+        }
         with torch.no_grad():
-            torch_rate1 = _rate(lambda: actor(o1), args.seconds)
-            torch_rate_b = _rate(lambda: actor(ob), args.seconds) * args.batch
+            rates = _best_rates(calls, args.seconds)
+        emu_rate1, emu_rate_b, act_rate1, act_rate_b, torch_rate1, torch_rate_b = rates.values()
 
     print("inference = one Lava time step of the whole network for one robot (torch: one forward pass)")
     print("one thread each: torch's intra-op threads and numpy's BLAS")
@@ -145,15 +165,15 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _act_rates(path: Path, obs: np.ndarray, offsets: np.ndarray, args) -> tuple[float, float]:
-    """Actions per second of ``SdnnPolicy.act`` at batch 1 and at ``args.batch``, on the observation walk (each
-    robot at its own point of it), as one long episode."""
+def _act_calls(path: Path, obs: np.ndarray, offsets: np.ndarray, args):
+    """One ``SdnnPolicy.act`` call at batch 1 and one at ``args.batch`` each, on the observation walk (each
+    robot at its own point of it), as one long episode per batch."""
     from neuroflyer.processes.policy import SdnnPolicy
 
-    rates = []
+    calls = []
     for batch in (1, args.batch):
         policy = SdnnPolicy.load(path, sigma_delta=args.sigma_delta)
         walk = [obs[(offsets[:batch] + t) % len(obs)] for t in range(len(obs))]
         feed = itertools.cycle([w[0] for w in walk] if batch == 1 else walk)
-        rates.append(_rate(lambda p=policy, f=feed: p.act(next(f)), args.seconds, chunk=8) * batch)
-    return rates[0], rates[1]
+        calls.append(lambda p=policy, f=feed: p.act(next(f)))
+    return calls[0], calls[1]
