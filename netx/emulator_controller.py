@@ -110,16 +110,11 @@ class EmulatorController(Controller):
         whose residue is 0 or below the threshold sends nothing and keeps its state (its delta is its residue),
         as after a step that saturated nothing every entry does: either it sent its whole delta (residue 0) or
         nothing (residue = delta below the threshold). So the call is skipped after such a step; after one that
-        saturated, only the robots with a residue at the threshold are encoded again (``encode_again``). A test
-        checks both against the encoder run every step.
+        saturated, the encoder runs again on all of them (cheaper than picking out the robots left with a
+        residue). A test checks both against the encoder run every step.
         """
-        if q is self._enc_q:
-            if not self._enc_saturated:
-                return self._silence
-            message, n = self._enc.encode_again(q)
-            self._enc_saturated = n
-            self.messages_saturated += n
-            return message
+        if q is self._enc_q and not self._enc_saturated:
+            return self._silence
         if self._enc is None or self._enc.act.shape != q.shape:
             codec = self.emulator.meta.codec
             self._enc = host_encoder(q.shape, self.host_vth, int(codec.message_bits))

@@ -57,7 +57,6 @@ class HostEncoder:
         self._state_exp = np.full(shape, fp.STATE_EXP, i32)
         self._low, self._high = -(1 << (message_bits - 1)), (1 << (message_bits - 1)) - 1
         self._fits = 1 << (message_bits - 1 + fp.STATE_EXP)
-        self._bits = int(message_bits)
 
     @staticmethod
     def exact_for(vth: int, message_bits: int) -> bool:
@@ -68,23 +67,6 @@ class HostEncoder:
         """The state of a fresh encoder (zeros)."""
         self.act.fill(0)
         self.residue.fill(0)
-
-    def encode_again(self, q: np.ndarray) -> tuple[np.ndarray, int]:
-        """``encode(q)`` for the ``q`` of the last call: only the robots left with a residue at the threshold
-        can send (for the others delta = residue, below it: nothing is sent and nothing changes), so only they
-        are encoded (``fixed_point.delta_encode``: the same integers)."""
-        np.abs(self.residue, out=self._tmp)
-        np.greater_equal(self._tmp, self._vth, out=self._mask, casting="unsafe")
-        rows = np.flatnonzero(self._mask.any(axis=-1))
-        message = self._message
-        message.fill(0)
-        if not rows.size:
-            return message, 0
-        sent, act, residue, n = fp.delta_encode(
-            q[rows], self.act[rows], self.residue[rows], int(self._vth.flat[0]), self._bits
-        )
-        message[rows], self.act[rows], self.residue[rows] = sent, act, residue
-        return message, n
 
     def encode(self, q: np.ndarray) -> tuple[np.ndarray, int]:
         """Messages for int32 ``q`` (|q| <= 2047, the codec's), and how many were saturated; the state advances.
@@ -129,5 +111,3 @@ class ReferenceEncoder:
     def encode(self, q: np.ndarray) -> tuple[np.ndarray, int]:
         message, self.act, self.residue, n = fp.delta_encode(q, self.act, self.residue, self._vth, self._bits)
         return message, n
-
-    encode_again = encode

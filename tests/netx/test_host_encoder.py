@@ -29,8 +29,8 @@ def test_the_in_place_encoder_equals_the_reference(bits, vth_mant, batch):
     ref = ReferenceEncoder((batch, 12), vth, bits)
     saturated = sent = 0
     for q in observations(rng, 60, batch):
-        for again in range(3):  # the observation held: the encoder runs again on the same q
-            got, n = (fast.encode_again if again else fast.encode)(q)
+        for _ in range(3):  # the observation held: the encoder runs again on the same q
+            got, n = fast.encode(q)
             want, n_want = ref.encode(q)
             np.testing.assert_array_equal(got, want)
             assert n == n_want
