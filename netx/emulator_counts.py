@@ -3,9 +3,9 @@ every value beyond Loihi 2's widths (messages beyond 16 bits, states beyond 24 b
 
 Limit checks cost three numpy calls per step on one stacked array of everything checked: a value fits ``n``
 signed bits exactly when ``(v + 2**(n-1)) >> n`` is 0 (an int32 sum that wraps lands outside as well). At
-large batch a min/max screen per run of rows (``SCREEN_ROWS``) comes first, and only the runs with something
-out of range take the exact test; only a step where something does not fit pays for the tally, over the robots
-concerned.
+large batch a min/max screen per run of rows (``SCREEN_ROWS``) comes first, and a run with something out of
+range is tested only on the robots whose extremes fall outside (two comparisons with the bounds, the same test);
+only a step where something does not fit pays for the tally, over the robots concerned.
 
 What is checked, and why that is everything: the input (a Delta layer's ``a_in``, as a state: ``a_in << 12``
 must fit 24 bits; a Dense fed from outside, as 16-bit messages), every message sent, and every ``act`` and
@@ -125,30 +125,38 @@ class LimitMonitor:
         Where it screens, ``source_bound`` is then the largest |value| of the rows before the message rows'
         end (the Dense layers' sources), else None.
         """
-        tests = self._all
-        if self._screen:
-            ranges = [(int(stacked[r].min()), int(stacked[r].max())) for r, _, _ in self._blocks]
-            pieces = zip(self._blocks, ranges, strict=True)
-            self.source_bound = max(max(-a, b) for (r, _, _), (a, b) in pieces if r.stop <= self._sources)
-            pieces = zip(self._blocks, ranges, strict=True)
-            tests = [r for (r, lo, hi), (a, b) in pieces if not lo <= a <= b <= hi]
         last = []
-        m = self._message_rows
-        for rows in tests:
-            tmp = self._tmp[rows]
-            np.add(stacked[rows], self._offset[rows], out=tmp)
-            np.right_shift(tmp, self._shift[rows], out=tmp)
-            if not np.count_nonzero(tmp):
+        if not self._screen:
+            tmp = self._tmp
+            np.add(stacked, self._offset, out=tmp)
+            np.right_shift(tmp, self._shift, out=tmp)
+            if np.count_nonzero(tmp):
+                # Only the robots with something out of range (few, where any) are tallied.
+                cols = np.flatnonzero(tmp.any(axis=0))
+                self._tally(last, slice(0, len(tmp)), cols, tmp[:, cols] != 0)
+            self._last_states = last
+            return
+        ranges = [(int(stacked[r].min()), int(stacked[r].max())) for r, _, _ in self._blocks]
+        pieces = zip(self._blocks, ranges, strict=True)
+        self.source_bound = max(max(-a, b) for (r, _, _), (a, b) in pieces if r.stop <= self._sources)
+        for (rows, lo, hi), (a, b) in zip(self._blocks, ranges, strict=True):
+            if lo <= a <= b <= hi:
                 continue
-            # Only the robots with something out of range (few, where any) are tallied.
-            cols = np.flatnonzero(tmp.any(axis=0))
-            bad = tmp[:, cols] != 0
-            counts = self.counts[rows]
-            counts[:, cols] += bad
-            bad[max(m.start - rows.start, 0) : max(m.stop - rows.start, 0)] = False  # messages do not repeat
-            if bad.any():
-                last.append((rows, cols, bad))
+            # The robots with a value out of range, from each robot's extremes; the test itself on them alone.
+            piece = stacked[rows]
+            cols = np.flatnonzero((piece.min(axis=0) < lo) | (piece.max(axis=0) > hi))
+            values = piece[:, cols]
+            self._tally(last, rows, cols, (values < lo) | (values > hi))
         self._last_states = last
+
+    def _tally(self, last: list, rows: slice, cols: np.ndarray, bad: np.ndarray) -> None:
+        """Count ``bad`` (rows, cols) and keep its states (not its messages) for ``repeat_states``."""
+        counts = self.counts[rows]
+        counts[:, cols] += bad
+        m = self._message_rows
+        bad[max(m.start - rows.start, 0) : max(m.stop - rows.start, 0)] = False  # messages do not repeat
+        if bad.any():
+            last.append((rows, cols, bad))
 
     def repeat_states(self) -> None:
         """A step that changed no state (the emulator's no-op step): its states are counted again."""
