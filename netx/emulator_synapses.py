@@ -14,7 +14,10 @@ buffer (``buf``). How that stays exact and fast:
 * At small batch all layers are one block matrix (zeros elsewhere): one call beats several small ones. A
   first Dense fed from outside (the host's messages) reads the input rows of the same block matrix.
 * At large batch each layer multiplies only the source rows that sent anything, and only the robots that did
-  where those are few: while an observation is held, each layer sends mostly at one of the K steps.
+  where those are few: while an observation is held, each layer sends mostly at one of the K steps. Where the
+  limit screen's bound on the sources (``LimitMonitor.source_bound``) proves it exact, a layer multiplies in
+  float32, twice as fast (``_float32_weights``: weights over their common power of two, row sums x bound <
+  2**24), else in float64.
 """
 
 from __future__ import annotations
