@@ -3,8 +3,9 @@ every value beyond Loihi 2's widths (messages beyond 16 bits, states beyond 24 b
 
 Limit checks cost three numpy calls per step on one stacked array of everything checked: a value fits ``n``
 signed bits exactly when ``(v + 2**(n-1)) >> n`` is 0 (an int32 sum that wraps lands outside as well). At
-large batch a min/max screen per block of rows comes first. Only a step where something does not fit pays
-for the per-row tally.
+large batch a min/max screen per run of rows (``SCREEN_ROWS``) comes first, and a run with something out of
+range is tested only on the robots whose extremes fall outside (two comparisons with the bounds, the same test);
+only a step where something does not fit pays for the tally, over the robots concerned.
 
 What is checked, and why that is everything: the input (a Delta layer's ``a_in``, as a state: ``a_in << 12``
 must fit 24 bits; a Dense fed from outside, as 16-bit messages), every message sent, and every ``act`` and
@@ -18,12 +19,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from neuroflyer.netx.network import DELTA, SIGMA, NetxNetwork
+from neuroflyer.netx.network import DELTA, SIGMA, SIGMA_DELTA, NetxNetwork
 
 COUNT_CHUNK = 32
 """Steps of nonzero-message masks kept before they are summed (one cheap numpy call per step)."""
 SCREEN_MIN_BATCH = 32
 """Above this batch the limit check screens each step with min/max reductions first."""
+SCREEN_ROWS = 64
+"""Rows per piece of the screen: a piece with a value out of range is tested exactly, alone."""
 MESSAGES = "messages_16bit"
 STATES = "states_24bit"
 
@@ -94,7 +97,14 @@ class LimitMonitor:
     def __init__(self, blocks: list[tuple[slice, int]], batch: int, message_rows: slice) -> None:
         bits = np.concatenate([np.full(r.stop - r.start, n, np.int32) for r, n in blocks])
         shape = (len(bits), batch)
-        self._blocks = [(r, -(1 << (n - 1)), (1 << (n - 1)) - 1) for r, n in blocks if r.stop > r.start]
+        # The screen's pieces: each block in runs of at most SCREEN_ROWS rows, so a value out of range sends
+        # only its run to the exact test.
+        self._blocks = [
+            (slice(start, min(start + SCREEN_ROWS, r.stop)), -(1 << (n - 1)), (1 << (n - 1)) - 1)
+            for r, n in blocks
+            for start in range(r.start, r.stop, SCREEN_ROWS)
+        ]
+        self._all = [slice(0, len(bits))]
         self._offset = np.ascontiguousarray(np.broadcast_to((np.int32(1) << (bits - 1))[:, None], shape))
         self._shift = np.ascontiguousarray(np.broadcast_to(bits[:, None], shape))
         self._tmp = np.zeros(shape, np.int32)
@@ -104,45 +114,67 @@ class LimitMonitor:
         self._screen = batch > SCREEN_MIN_BATCH
         self.counts = np.zeros(shape, np.int64)
         """(rows, B) violations so far."""
-        self._last_states: np.ndarray | None = None
+        self._sources = message_rows.stop
+        self.source_bound: int | None = None
+        """After a screened ``check``: the largest |value| in the rows up to the messages' end, else None."""
+        self._last_states: list[tuple] = []  # (rows, robots, their out-of-range states) of the last check
 
     def check(self, stacked: np.ndarray) -> None:
-        """Count this step's out-of-range values of ``stacked`` (rows, B)."""
-        rows = slice(None)
-        if self._screen:
-            failing = [
-                r for r, lo, hi in self._blocks if not lo <= stacked[r].min() <= stacked[r].max() <= hi
-            ]
-            if not failing:
-                self._last_states = None
-                return
-            rows = slice(failing[0].start, failing[-1].stop)  # only the blocks with something out of range
-        tmp = self._tmp[rows]
-        np.add(stacked[rows], self._offset[rows], out=tmp)
-        np.right_shift(tmp, self._shift[rows], out=tmp)
-        if not np.count_nonzero(tmp):
-            self._last_states = None
+        """Count this step's out-of-range values of ``stacked`` (rows, B).
+
+        Where it screens, ``source_bound`` is then the largest |value| of the rows before the message rows'
+        end (the Dense layers' sources), else None.
+        """
+        last = []
+        if not self._screen:
+            tmp = self._tmp
+            np.add(stacked, self._offset, out=tmp)
+            np.right_shift(tmp, self._shift, out=tmp)
+            if np.count_nonzero(tmp):
+                # Only the robots with something out of range (few, where any) are tallied.
+                cols = np.flatnonzero(tmp.any(axis=0))
+                self._tally(last, slice(0, len(tmp)), cols, tmp[:, cols] != 0)
+            self._last_states = last
             return
-        bad = np.zeros(self.counts.shape, bool)
-        np.not_equal(tmp, 0, out=bad[rows])
-        self.counts[rows] += bad[rows]
-        bad[self._message_rows] = False
-        self._last_states = bad if bad[rows].any() else None
+        ranges = [(int(stacked[r].min()), int(stacked[r].max())) for r, _, _ in self._blocks]
+        pieces = zip(self._blocks, ranges, strict=True)
+        self.source_bound = max(max(-a, b) for (r, _, _), (a, b) in pieces if r.stop <= self._sources)
+        for (rows, lo, hi), (a, b) in zip(self._blocks, ranges, strict=True):
+            if lo <= a <= b <= hi:
+                continue
+            # The robots with a value out of range, from each robot's extremes; the test itself on them alone.
+            piece = stacked[rows]
+            cols = np.flatnonzero((piece.min(axis=0) < lo) | (piece.max(axis=0) > hi))
+            values = piece[:, cols]
+            self._tally(last, rows, cols, (values < lo) | (values > hi))
+        self._last_states = last
+
+    def _tally(self, last: list, rows: slice, cols: np.ndarray, bad: np.ndarray) -> None:
+        """Count ``bad`` (rows, cols) and keep its states (not its messages) for ``repeat_states``."""
+        counts = self.counts[rows]
+        counts[:, cols] += bad
+        m = self._message_rows
+        bad[max(m.start - rows.start, 0) : max(m.stop - rows.start, 0)] = False  # messages do not repeat
+        if bad.any():
+            last.append((rows, cols, bad))
 
     def repeat_states(self) -> None:
         """A step that changed no state (the emulator's no-op step): its states are counted again."""
-        if self._last_states is not None:
-            self.counts += self._last_states
+        for rows, cols, bad in self._last_states:
+            counts = self.counts[rows]
+            counts[:, cols] += bad
 
     def reset(self, cols=None) -> None:
         """Zero the counts of robots ``cols`` (all when None)."""
         if cols is None:
             self.counts.fill(0)
-            self._last_states = None
+            self._last_states = []
         else:
             self.counts[:, cols] = 0
-            if self._last_states is not None:
-                self._last_states[:, cols] = False
+            reset = np.zeros(self.counts.shape[1], bool)
+            reset[cols] = True
+            for _, last_cols, bad in self._last_states:
+                bad[:, reset[last_cols]] = False
 
 
 def layer_names(net: NetxNetwork) -> list[str]:
@@ -157,3 +189,30 @@ def layer_names(net: NetxNetwork) -> list[str]:
             k += 1
             names.append(f"dense{k}")
     return names
+
+
+def limit_violations(net: NetxNetwork, counts: np.ndarray, n_in: int, n_spk: int) -> LimitViolations:
+    """The per-layer tally of a ``LimitMonitor``'s ``counts`` over the emulator's stacked rows
+    [input (n_in) | messages (n_spk) | act (n_spk) | sigma]."""
+    x_rows, msg = counts[:n_in], counts[n_in : n_in + n_spk]
+    act, sigma = counts[n_in + n_spk : n_in + 2 * n_spk], counts[n_in + 2 * n_spk :]
+    names = layer_names(net)
+    messages = np.zeros((len(names), counts.shape[1]), np.int64)
+    states = np.zeros_like(messages)
+    spk, den = 0, 0
+    for i, layer in enumerate(net.layers):
+        rows = slice(spk, spk + layer.n_out)
+        if layer.neuron == DELTA:  # its act is a_in << 12, which the 12-bit input rows already check
+            states[i] = x_rows.sum(axis=0)
+            messages[i] = msg[rows].sum(axis=0)
+            spk += layer.n_out
+            continue
+        if i == 0:  # a Dense fed from outside: its input messages
+            messages[i] += x_rows.sum(axis=0)
+        states[i] += sigma[den : den + layer.n_out].sum(axis=0)
+        den += layer.n_out
+        if layer.neuron == SIGMA_DELTA:
+            states[i] += act[rows].sum(axis=0)
+            messages[i] += msg[rows].sum(axis=0)
+            spk += layer.n_out
+    return LimitViolations(names, messages, states)

@@ -110,7 +110,7 @@ class FaultyEmulator(Emulator):
             self._weights_changed = False
         np.copyto(self._vth, self._file_vth)
 
-    def step(self, x_int: np.ndarray) -> np.ndarray:
+    def step(self, x_int: np.ndarray, output: bool = True) -> np.ndarray | None:
         self.steps_run += 1
         if self.extra_steps > 0:  # a scrub's pre-roll: the fault clock waits, no new event lands
             self.extra_steps -= 1
@@ -125,7 +125,7 @@ class FaultyEmulator(Emulator):
             self._lost = self._drops.get(t)
         self._hold_stuck()
         self._quiet = False  # a fault may have changed a state the skip would keep
-        return super().step(x_int)
+        return super().step(x_int, output)
 
     # -------------------------------------------------------------------------------------------- events
     def _apply(self, e) -> None:
@@ -197,9 +197,10 @@ class _MaskedSynapses:
     def reset(self, cols=None) -> None:
         self.inner.reset(cols)
 
-    def step(self, src: np.ndarray, sent: np.ndarray) -> bool:
+    def step(self, src: np.ndarray, sent: np.ndarray, bound: int | None = None) -> bool:
         """``Synapses.step`` of the stacked sources ``src`` = [external input where it feeds a Dense |
-        messages], after this step's dead neurons and lost messages are zeroed in place."""
+        messages], after this step's dead neurons and lost messages are zeroed in place (``bound`` stays a
+        bound)."""
         emu = self.emu
         x, s_out = src[: emu._n_ext], src[emu._n_ext :]
         if emu._silent.any():
@@ -215,7 +216,7 @@ class _MaskedSynapses:
         for rows, fan_out in self._sources:
             part = x if rows is None else s_out[rows]
             emu.synops += int(np.count_nonzero(part)) * fan_out
-        return self.inner.step(src, sent)
+        return self.inner.step(src, sent, bound)
 
 
 def _row_maps(net: NetxNetwork) -> tuple[dict, dict, dict]:
