@@ -44,7 +44,12 @@ class GymEvalError(NeuroflyerError, ValueError):
 def add_args(parser: argparse.ArgumentParser) -> None:
     """``eval``'s Gymnasium options (the others of ``eval`` are Astrobee's and refused with ``--env``)."""
     parser.add_argument("--env", default=None, metavar="NAME", help="evaluate on this Gymnasium task instead")
-    parser.add_argument("--actor", type=Path, default=None, help="with --env: the actor.pt of train --env")
+    parser.add_argument(
+        "--actor",
+        type=Path,
+        default=None,
+        help="with --env: the actor.pt of train --env, or a stable-baselines3 TD3/SAC .zip",
+    )
     parser.add_argument(
         "--calibration-episodes",
         type=bounds.EPISODES,
@@ -114,11 +119,12 @@ def checked(args: argparse.Namespace) -> dict:
         )
     from neuroflyer.envs.gym_env import env_dims, make_env
     from neuroflyer.models.gym_actor import load_gym_actor
+    from neuroflyer.models.sb3_actor import is_sb3_zip, load_sb3_actor
 
     env = make_env(args.env)
     dims = env_dims(env)
     env.close()
-    actor, info = load_gym_actor(args.actor)
+    actor, info = (load_sb3_actor if is_sb3_zip(args.actor) else load_gym_actor)(args.actor)
     if (int(info["obs_dim"]), int(info["action_dim"])) != dims:
         raise GymEvalError(
             f"{args.actor}: the actor is {info['obs_dim']} -> {info['action_dim']}, but {args.env} has "
@@ -159,6 +165,7 @@ def evaluate(
     """Calibrate, convert into ``out / NET``, fly (the SDNN on ``input_path``, ``netx.run_config.INPUT_PATHS``);
     the table's row (JSON-ready)."""
     import numpy as np
+    import torch
 
     from neuroflyer.envs.gym_env import fly_gym, stacked_observations
     from neuroflyer.models.actor import ActorController
@@ -175,9 +182,9 @@ def evaluate(
     ann_eps = fly_gym(ann, env_id, held_out, steps)
     floor_eps = fly_gym(ActorController(eight_bit_weights(actor)), env_id, held_out, steps)
     rng = np.random.default_rng(held_out[0])
-    random_eps = fly_gym(
-        lambda o: rng.uniform(-1.0, 1.0, (len(o), actor[-1].out_features)), env_id, held_out, steps
-    )
+    linears = [m for m in actor.modules() if isinstance(m, torch.nn.Linear)]  # a Tanh may end the actor
+    n_out = linears[-1].out_features
+    random_eps = fly_gym(lambda o: rng.uniform(-1.0, 1.0, (len(o), n_out)), env_id, held_out, steps)
     return {
         "env": env_id,
         "episodes": len(held_out),

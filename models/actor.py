@@ -174,7 +174,12 @@ class ActorController(Controller):
 
 def load_actor(path: str | Path | None = None) -> nn.Sequential:
     """The float ReLU actor of a ``neuroflyer train`` checkpoint (None: the shipped policy), observation
-    normaliser folded in: (N, 12) observations -> (N, 6) actions before clipping."""
+    normaliser folded in: (N, 12) observations -> (N, 6) actions before clipping. A stable-baselines3 TD3 or
+    SAC zip with a [-1, 1] action space gives its deterministic actor, ending in ``nn.Tanh``
+    (``neuroflyer.models.sb3_actor``: nothing in the zip runs)."""
+    from neuroflyer.models.sb3_actor import is_sb3_zip, load_sb3_actor
     from neuroflyer.models.shipped import DEFAULT_POLICY
 
+    if path is not None and is_sb3_zip(path):
+        return load_sb3_actor(path)[0]
     return load_policy(DEFAULT_POLICY if path is None else path).actor

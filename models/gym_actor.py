@@ -5,7 +5,8 @@ The file is a dict::
 
     {"actor_state_dict": {"0.weight": ..., "0.bias": ..., ...},     # Linear i at index 2 i (ReLU between)
      "neuroflyer": {"env": "Hopper-v4", "obs_dim": 11, "hidden_dims": [64, 64], "action_dim": 3,
-                    "activation": "relu", "command": ..., "seed": ..., "iteration": ...}}
+                    "activation": "relu", "command": ..., "seed": ..., "iteration": ...,
+                    "head": "tanh"}}                          # optional: nn.Tanh after the last Linear
 
 The observation normaliser is already folded into the first Linear (``neuroflyer.models.actor.fold_normalizer``),
 so the actor maps raw observations to actions before clipping, as the SDNN conversion needs.
@@ -21,14 +22,22 @@ from torch import nn
 from neuroflyer.models.actor import ACTIVATION
 from neuroflyer.models.checkpoint_state import CheckpointError
 
+HEADS = ("", "tanh")
+"""What the actor may end in after its last Linear (the ``neuroflyer`` block's ``head``; absent: "")."""
 
-def make_mlp(obs_dim: int, hidden_dims, action_dim: int) -> nn.Sequential:
-    """Linear + ReLU per hidden layer and a linear output (rsl-rl's ``ActorCritic.actor`` layout)."""
+
+def make_mlp(obs_dim: int, hidden_dims, action_dim: int, head: str = "") -> nn.Sequential:
+    """Linear + ReLU per hidden layer and a linear output (rsl-rl's ``ActorCritic.actor`` layout), then
+    ``nn.Tanh`` for ``head="tanh"`` (an actor of SB3's TD3 or SAC, ``neuroflyer.models.sb3_actor``)."""
+    if head not in HEADS:
+        raise ValueError(f"head must be one of {HEADS}, got {head!r}")
     layers: list[nn.Module] = []
     dims = (obs_dim, *hidden_dims)
     for d_in, d_out in zip(dims[:-1], dims[1:], strict=True):
         layers += [nn.Linear(d_in, d_out), nn.ReLU()]
     layers.append(nn.Linear(dims[-1], action_dim))
+    if head == "tanh":
+        layers.append(nn.Tanh())
     return nn.Sequential(*layers)
 
 
@@ -64,7 +73,8 @@ def load_gym_actor(path: str | Path) -> tuple[nn.Sequential, dict]:
     if info.get("activation") != ACTIVATION:
         raise CheckpointError(f"{path}: actor activation is {info.get('activation')!r}, not {ACTIVATION!r}")
     try:
-        actor = make_mlp(int(info["obs_dim"]), [int(d) for d in info["hidden_dims"]], int(info["action_dim"]))
+        sizes = int(info["obs_dim"]), [int(d) for d in info["hidden_dims"]], int(info["action_dim"])
+        actor = make_mlp(*sizes, head=info.get("head", ""))
         actor.load_state_dict(state)
     except (KeyError, TypeError, ValueError, RuntimeError) as exc:
         reason = (str(exc).strip().splitlines() or [repr(exc)])[0]
