@@ -78,7 +78,8 @@ def main(argv: list[str] | None = None) -> int:
         from neuroflyer.models.sb3_actor import export_sb3_actor
 
         command = shlex.join(["python", "-m", "neuroflyer.train.sb3_fixture", *(argv or sys.argv[1:])])
-        export_sb3_actor(args.out, args.export, {"command": command, "seed": args.seed, "steps": args.steps})
+        extra = {"env": args.env, "command": command, "seed": args.seed, "steps": args.steps}
+        export_sb3_actor(args.out, args.export, extra)
         print(f"wrote {args.export}")
     return 0
 
