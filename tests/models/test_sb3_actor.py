@@ -230,3 +230,17 @@ def test_the_exported_actor_file_flies_as_the_zip(zips, tmp_path):
     with pytest.raises(CheckpointError) as exc:  # [-2, 2] cannot be a plain actor file: refused, not rescaled
         export_sb3_actor(zips[("SAC", "Pendulum-v1")], tmp_path / "b.pt")
     assert "not [-1, 1]" in one_line(exc) and not (tmp_path / "b.pt").exists()
+
+
+def test_eval_env_takes_an_sb3_zip(zips, tmp_path, capsys):
+    from neuroflyer.apps.cli import main
+
+    out = tmp_path / "eval"
+    args = ["--seeds", "2", "--calibration-episodes", "4", "--steps", "40", "--out", str(out)]
+    assert main(["eval", "--env", "Hopper-v4", "--actor", str(zips[("TD3", "Hopper-v4")]), *args]) == 0
+    row = json.loads((out / "gym_eval.json").read_text())
+    assert row["dense_macs"] == 11 * 16 + 16 * 16 + 16 * 3 and row["episodes"] == 2
+    assert "| Hopper-v4 |" in capsys.readouterr().out
+    bad = ["eval", "--env", "Walker2d-v4", "--actor", str(zips[("TD3", "Hopper-v4")]), *args, "--overwrite"]
+    assert main(bad) == 2
+    assert "11 -> 3, but Walker2d-v4 has 17 observations" in capsys.readouterr().err
