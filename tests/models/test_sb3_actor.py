@@ -244,3 +244,21 @@ def test_eval_env_takes_an_sb3_zip(zips, tmp_path, capsys):
     bad = ["eval", "--env", "Walker2d-v4", "--actor", str(zips[("TD3", "Hopper-v4")]), *args, "--overwrite"]
     assert main(bad) == 2
     assert "11 -> 3, but Walker2d-v4 has 17 observations" in capsys.readouterr().err
+
+
+def test_the_docs_example_runs_as_written(zips, tmp_path, monkeypatch, capsys):
+    import re
+    import shutil
+    from pathlib import Path
+
+    docs = Path(__file__).resolve().parents[2] / "docs" / "gymnasium.md"
+    match = re.search(r"<!-- example: sb3 -->\s*```python\n(.*?)```", docs.read_text(), re.S)
+    assert match, "docs/gymnasium.md lost its SB3 example"
+    shutil.copy(
+        zips[("TD3", "Hopper-v4")], tmp_path / "hopper_td3.zip"
+    )  # the tiny TD3 stands in for a user's
+    monkeypatch.chdir(tmp_path)
+    exec(compile(match.group(1), str(docs), "exec"), {"__name__": "docs_example"})
+    printed = capsys.readouterr().out.splitlines()
+    assert printed[0] == "tanh" and re.fullmatch(r"-?\d+\.\d", printed[1]), printed
+    assert (tmp_path / "hopper_td3.net").is_file()
