@@ -35,6 +35,7 @@ import re
 import stat
 import tempfile
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -138,14 +139,17 @@ def read_sb3_actor(path: str | Path) -> Sb3Actor:
             policy = _read(zf, "policy.pth", MAX_ENTRY_BYTES, path)
             names = zf.namelist()
             version = _read(zf, VERSION, 64, path) if VERSION in names else b""
-    except zipfile.BadZipFile as exc:
-        raise CheckpointError(f"{path} is not a readable SB3 zip ({exc})") from exc
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, NotImplementedError) as exc:
+        raise CheckpointError(f"{path} is not a readable SB3 zip ({type(exc).__name__}: {exc})") from exc
     meta = _metadata(data, path)
     meta["version"] = version.decode() if re.fullmatch(rb"[0-9][0-9a-z.+]{0,30}", version) else "?"
     with tempfile.TemporaryDirectory(prefix="neuroflyer-sb3-") as tmp:
         copy = Path(tmp) / "policy.pth"
         copy.write_bytes(policy)
-        state = load_checkpoint_file(copy)
+        try:
+            state = load_checkpoint_file(copy)
+        except CheckpointError as exc:  # name the user's file, not the private copy
+            raise CheckpointError(str(exc).replace(str(copy), f"{path} (its policy.pth)")) from None
     if not isinstance(state, dict) or not all(isinstance(k, str) for k in state):
         raise CheckpointError(f"{path}: policy.pth is not a state dict")
     actor = _build(state, meta["algo"], path)

@@ -118,7 +118,11 @@ def test_a_policy_pth_whose_pickle_calls_a_function_is_refused_before_loading(zi
     hostile = rewrite(zips[("TD3", "Hopper-v4")], tmp_path / "h.zip", {"policy.pth": saved(Marker(marker))})
     with pytest.raises(CheckpointError) as exc:
         nf.load_actor(hostile)
-    assert "system" in one_line(exc) and "refused" in str(exc.value)
+    assert (
+        "system" in one_line(exc)
+        and "refused" in str(exc.value)
+        and f"{hostile} (its policy.pth)" in str(exc.value)
+    )
     assert not marker.exists()
 
 
@@ -159,6 +163,20 @@ def test_a_symlinked_policy_and_a_repeated_name_are_refused(zips, tmp_path):
     with pytest.raises(CheckpointError) as exc:
         read_sb3_actor(twice)
     assert "given twice" in one_line(exc)
+
+
+def test_a_damaged_zip_is_one_line(zips, tmp_path):
+    blob = bytearray(zips[("TD3", "Hopper-v4")].read_bytes())
+    at = blob.index(b"actor.mu.0.weight") if b"actor.mu.0.weight" in blob else len(blob) // 2
+    blob[at : at + 64] = bytes(64)  # inside policy.pth: its CRC no longer matches
+    (tmp_path / "d.zip").write_bytes(bytes(blob))
+    with pytest.raises(CheckpointError) as exc:
+        read_sb3_actor(tmp_path / "d.zip")
+    assert "not a readable" in one_line(exc)
+    (tmp_path / "t.zip").write_bytes(bytes(blob[:100]))  # cut short: no directory
+    with pytest.raises(CheckpointError) as exc:
+        read_sb3_actor(tmp_path / "t.zip")
+    assert "not a readable SB3 zip" in one_line(exc)
 
 
 def test_a_huge_entry_is_refused_without_inflating_it(zips, tmp_path):
