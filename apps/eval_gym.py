@@ -108,7 +108,9 @@ def checked(args: argparse.Namespace) -> dict:
     refuse_unused(args, configure, USED, "eval --env", GymEvalError)
     input_path = lava_options(args).input_path
     if args.actor is None:
-        raise GymEvalError("--env needs --actor FILE (the actor.pt of `neuroflyer train --env`)")
+        raise GymEvalError(
+            "--env needs --actor FILE (the actor.pt of `neuroflyer train --env`, or an SB3 TD3/SAC zip)"
+        )
     first = GYM_SEED0 if args.seed_offset is None else args.seed_offset
     held_out = range(first, first + args.seeds)
     calibration = range(args.calibration_seed, args.calibration_seed + args.calibration_episodes)
