@@ -66,8 +66,12 @@ FLATTEN = "<class 'stable_baselines3.common.torch_layers.FlattenExtractor'>"
 VERSION = "_stable_baselines3_version"
 """The entry holding the SB3 version that wrote the file (text)."""
 BOX = re.compile(r"<class 'gym(nasium)?\.spaces\.box\.Box'>")
-_NUMBER = r"[-+]?(?:\d+\.?\d*(?:[eE][-+]?\d+)?|\.\d+(?:[eE][-+]?\d+)?|inf)"
-_VECTOR = re.compile(rf"\[\s*(?:{_NUMBER}\s*)*\]|{_NUMBER}")
+_NUMBER = r"[-+]?(?:(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?|inf)"
+_VECTOR = re.compile(
+    rf"\[\s*(?:{_NUMBER}(?:\s+{_NUMBER})*)?\s*\]|{_NUMBER}"
+)  # one way to split: no backtracking blow-up
+MAX_BOUNDS_TEXT = 1 << 16
+"""The longest text of an action space's bounds read."""
 
 
 @dataclass
@@ -257,7 +261,7 @@ def _bounds(space: dict, path) -> tuple[np.ndarray, np.ndarray]:
     out = []
     for key in ("low", "high"):
         text = space.get(key)
-        if not isinstance(text, str) or not _VECTOR.fullmatch(text.strip()):
+        if not isinstance(text, str) or len(text) > MAX_BOUNDS_TEXT or not _VECTOR.fullmatch(text.strip()):
             raise CheckpointError(f"{path}: its action space's {key} is not a list of numbers")
         values = np.array([float(v) for v in re.findall(_NUMBER, text)], dtype=np.float64)
         values = np.broadcast_to(values, (n,)).copy() if values.size == 1 else values
