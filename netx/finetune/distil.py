@@ -11,10 +11,10 @@ Round 0 is the converted file. Per round r = 1 .. R (``ConversionRecipe.finetune
             with a the chip model's actions (straight-through 8-bit weights and biases, thresholds kept)
     check   the exported parameters' check run (``netx.fit.check_run``) on the check episodes
 
-Kept: among the rounds with no more limit violations and no larger mean |action error| on the check episodes
-than round 0, and, where the rollout gives scores, a score within ``SCORE_SLACK`` of round 0's, the one with
-the smallest mean error. Round 0 is a candidate, so the stage never returns a network worse than the
-unfine-tuned one by those measures.
+Kept: among the rounds with no more limit violations on the check episodes and, where a rollout flies, in
+their own flights, no larger mean |action error| on the check episodes than round 0, and, where the rollout
+gives scores, a score within ``SCORE_SLACK`` of round 0's, the one with the smallest mean error. Round 0 is
+a candidate, so the stage never returns a network worse than the unfine-tuned one by those measures.
 
 A rollout is a Gymnasium id or ``gymnasium.Env`` (flown on seeds ``FINETUNE_GYM_SEED0`` onwards, the same
 every round, its score the mean return), or a callable ``rollout(controller) -> observations`` that flies a
@@ -62,7 +62,8 @@ class DistilResult:
     """Per round: its training loss, check-episode error and violations, score, wall time."""
 
 
-Rollout = Callable[[ChipParams], tuple[list[np.ndarray], float | None]]
+Rollout = Callable[[ChipParams], tuple[list[np.ndarray], float | None, int]]
+"""Parameters -> the observation sequences flown, the score (or None) and the flights' limit violations."""
 """What ``rollout_of`` makes: parameters -> the observations their flights visit, and their score (or None)."""
 
 
@@ -115,7 +116,7 @@ def _distil(body, params, start, data, check, recipe, fly: Rollout | None, progr
     for r in range(1, recipe.finetune_rounds + 1):
         t0 = time.perf_counter()
         if fly is not None:
-            seen, history[-1]["score"] = fly(candidates[-1])
+            seen, history[-1]["score"], history[-1]["flight_violations"] = fly(candidates[-1])
             data += seen
         x, target, mask = training_batch(data, params, body)
         per_step = mask.sum()
@@ -131,7 +132,7 @@ def _distil(body, params, start, data, check, recipe, fly: Rollout | None, progr
         history[-1]["wall_s"] = time.perf_counter() - t0
         progress(_line(history[-1]))
     if fly is not None and recipe.finetune_rounds:
-        history[-1]["score"] = fly(candidates[-1])[1]
+        _, history[-1]["score"], history[-1]["flight_violations"] = fly(candidates[-1])
     kept = best_round(history)
     return DistilResult(params=candidates[kept], kept_round=kept, history=history)
 
@@ -145,6 +146,7 @@ def best_round(history: list[dict]) -> int:
         h["round"]
         for h in history
         if h["violations_total"] <= base["violations_total"]
+        and h.get("flight_violations", 0) <= base.get("flight_violations", 0)
         and h["error_mean"] <= base["error_mean"]
         and (not scored or h["score"] >= floor)
     ]
@@ -166,7 +168,7 @@ def training_batch(data: list[np.ndarray], params: ChipParams, body):
 
 
 def rollout_of(rollout, episodes: int, sigma_delta: str) -> Rollout | None:
-    """``rollout`` (module docstring) as parameters -> (observation sequences, score or None)."""
+    """``rollout`` (module docstring) as a ``Rollout``."""
     if rollout is None:
         return None
     if isinstance(rollout, str) or _is_gym_env(rollout):
@@ -175,7 +177,8 @@ def rollout_of(rollout, episodes: int, sigma_delta: str) -> Rollout | None:
         raise NetxError(f"rollout must be a Gymnasium id or Env, or a callable, got {type(rollout).__name__}")
 
     def fly(params: ChipParams):
-        return flights(rollout(chip_controller(params, episodes, sigma_delta)), params)
+        controller = chip_controller(params, episodes, sigma_delta)
+        return *flights(rollout(controller), params), _violations([controller])
 
     return fly
 
@@ -187,12 +190,20 @@ def _gym_rollout(env, episodes: int, sigma_delta: str) -> Rollout:
 
     def fly(params: ChipParams):
         if isinstance(env, str):
-            flown = fly_gym(chip_controller(params, episodes, sigma_delta), env, seeds)
+            controllers = [chip_controller(params, episodes, sigma_delta)]
+            flown = fly_gym(controllers[0], env, seeds)
         else:  # one instance flies one episode at a time
-            flown = [fly_gym(chip_controller(params, 1, sigma_delta), env, [s])[0] for s in seeds]
-        return [e.observations for e in flown], float(np.mean([e.return_ for e in flown]))
+            controllers = [chip_controller(params, 1, sigma_delta) for _ in seeds]
+            flown = [fly_gym(c, env, [s])[0] for c, s in zip(controllers, seeds, strict=True)]
+        score = float(np.mean([e.return_ for e in flown]))
+        return [e.observations for e in flown], score, _violations(controllers)
 
     return fly
+
+
+def _violations(controllers) -> int:
+    """Every message beyond 16 bits and state beyond 24 bits the controllers' emulators counted since reset."""
+    return sum(int(r.get("limit_violations", 0)) for c in controllers for r in c.episode_counts())
 
 
 def _is_gym_env(obj) -> bool:

@@ -116,6 +116,13 @@ def test_the_unfinetuned_round_is_kept_when_no_round_beats_it():
     rounds[2]["score"] = 99.5  # within SCORE_SLACK of round 0's
     assert best_round(rounds) == 2
     assert best_round([{**r, "score": None} for r in rounds]) == 2
+    rounds[2]["flight_violations"] = 3  # a limit broken in its own flights, not on the check episodes
+    assert best_round([{**r, "flight_violations": r.get("flight_violations", 0)} for r in rounds]) == 0
+
+
+def test_each_round_counts_the_limit_violations_of_its_own_flights(converted):
+    history = converted[1].meta.report["finetune"]["history"]
+    assert all(isinstance(h["flight_violations"], int) and h["flight_violations"] >= 0 for h in history)
 
 
 @pytest.mark.parametrize(
