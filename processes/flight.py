@@ -82,12 +82,12 @@ def fly(
             f"{', '.join(LAVA_BACKENDS)}"
         )
     seeds = check_seeds(seeds)
-    env_cfg = eval_env_config(task, episode_length=_checked_steps(steps), **_checked_conditions(conditions))
+    env_cfg = eval_env_config(task, episode_length=checked_steps(steps), **_checked_conditions(conditions))
     controller = _controller_of(controller, backend, env_cfg)
     if isinstance(controller, SdnnPolicy):
         controller.check_environment()
     if backend not in LAVA_BACKENDS:
-        return fly_batched(_in_process(controller), env_cfg, seeds)
+        return fly_batched(in_process(controller), env_cfg, seeds)
     from neuroflyer.processes.closed_loop import fly_lava_episodes
 
     # The policy's options (its SigmaDelta model and input path) and what it read: the file is not read again.
@@ -95,7 +95,9 @@ def fly(
     return fly_lava_episodes(options, controller.flown(), env_cfg, seeds)
 
 
-def _checked_steps(steps) -> int | None:
+def checked_steps(steps) -> int | None:
+    """``fly``'s ``steps``: None (the task's length) or a whole number from 1 to ``MAX_EPISODE_LENGTH``;
+    ``EnvError`` else. Shared by the Astrobee and the Gymnasium flights."""
     if steps is None:
         return None
     whole = isinstance(steps, int | np.integer) and not isinstance(steps, bool)
@@ -139,7 +141,9 @@ def _controller_of(controller, backend: str | None, env_cfg: EnvConfig):
     return controller
 
 
-def _in_process(controller):
+def in_process(controller):
+    """What flies in this process for ``controller``: a fresh episode of an ``SdnnPolicy`` (the caller's is
+    left where it was), an ``ActorController`` for a torch module, any other callable as it is."""
     if isinstance(controller, SdnnPolicy):
         return controller.fresh()  # the caller's episode stays where it was
     if isinstance(controller, nn.Module):

@@ -23,7 +23,7 @@ from neuroflyer.envs import EnvError
 from neuroflyer.envs.gym_env import GymEpisode, env_dims, env_name, fly_gym, make_env
 from neuroflyer.envs.seeds import HELD_OUT_SEED0, check_seeds
 from neuroflyer.processes.backends import LAVA_BACKENDS
-from neuroflyer.processes.flight import _checked_steps, _in_process
+from neuroflyer.processes.flight import checked_steps, in_process
 from neuroflyer.processes.policy import SdnnPolicy
 
 IN_PROCESS = {None: None, "torch": nn.Module, "emulator": SdnnPolicy}
@@ -65,7 +65,7 @@ def fly_env(
             unknown id, or a network whose sizes are not the task's. ``NetxError``: Lava options that cannot run.
     """
     seeds = check_seeds(seeds)
-    steps = _checked_steps(steps)
+    steps = checked_steps(steps)
     controller = _checked_controller(controller, backend)
     if conditions:
         raise EnvError(
@@ -77,7 +77,7 @@ def fly_env(
             raise EnvError(f"sdnn_model: Lava options need backend={' or '.join(map(repr, LAVA_BACKENDS))}")
         if isinstance(controller, SdnnPolicy):
             _check_sizes(controller, env)
-        return fly_gym(_in_process(controller), env, seeds, steps)
+        return fly_gym(in_process(controller), env, seeds, steps)
     options = controller.lava_options(backend, sdnn_model=sdnn_model)  # NetxError before any env is made
     _check_sizes(controller, env)
     env_id, kwargs = _spec_of(env)
