@@ -35,6 +35,7 @@ from neuroflyer.netx.emulator_counts import (
     layer_names,
     limit_violations,
 )
+from neuroflyer.netx.emulator_neurons import LayerwiseNeurons
 from neuroflyer.netx.emulator_synapses import Synapses
 from neuroflyer.netx.episode_clock import EpisodeClock
 from neuroflyer.netx.errors import NetxError
@@ -134,6 +135,8 @@ class Emulator:
         self._nonzero = np.zeros((COUNT_CHUNK, *self._src.shape), bool)
         self._row_counts = np.zeros(self._src.shape, np.int64)
         self._plan: HostPlan | None = None
+        # At large batch the neurons are updated layer by layer, only where they can change (exact: see there).
+        self._layerwise = LayerwiseNeurons(self) if self._syn.tracks_written else None
         self.reset()
 
     @classmethod
@@ -165,11 +168,15 @@ class Emulator:
             self._syn.reset(cols)
             self._limits.reset(cols)
             self._clock.reset(cols)
+            if self._layerwise is not None:
+                self._layerwise.reset(cols)
             return
         for arr in (self._mon, self._r, self._row_counts, self._nonzero):
             arr.fill(0)
         self._syn.reset()
         self._limits.reset()
+        if self._layerwise is not None:
+            self._layerwise.reset()
         self._slot = 0
         self._steps = 0
         self._clock = EpisodeClock(self.batch)  # Lava steps since each robot's reset (ramp, dither)
@@ -202,27 +209,30 @@ class Emulator:
         nd, nsd = self.n_delta, self.n_sd
         act, delta, s, s_out, sigma = self._act, self._delta, self._s, self._s_out, self._sigma
         np.copyto(self._x, x.T, casting="unsafe")  # wraps like Lava's int32 source
-        # Neuron dynamics of every population at once; inputs are last step's Dense buffers.
-        sigma += self._syn.buf
-        if self.has_delta:
-            np.left_shift(self._x, self._in_shift, out=act[:nd])
-        if nsd:
-            np.add(self._sigma_sd, self._bias, out=self._act_sd)
-            np.maximum(self._act_sd, self._zeros_sd, out=self._act_sd)
-        np.add(act, self._r, out=delta)  # = act_new - act + residue
-        if self._any_vth:
-            np.abs(delta, out=self._tmp)
-            np.greater_equal(self._tmp, self._vth, out=self._mask, casting="unsafe")
-            np.multiply(delta, self._mask, out=s)
+        if self._layerwise is not None:
+            self._layerwise.update()
         else:
-            s = delta  # |delta| >= 0 always holds
-        np.right_shift(s, self._state_exp, out=s_out)
-        if self.corrected:
-            # The bits dropped by >> state_exp were never sent, so they stay in the residue (lava PR #875).
-            np.left_shift(s_out, self._state_exp, out=self._tmp)
-            self._r -= self._tmp
-        else:
-            self._r -= s  # the chip's model: the dropped bits are gone
+            # Neuron dynamics of every population at once; inputs are last step's Dense buffers.
+            sigma += self._syn.buf
+            if self.has_delta:
+                np.left_shift(self._x, self._in_shift, out=act[:nd])
+            if nsd:
+                np.add(self._sigma_sd, self._bias, out=self._act_sd)
+                np.maximum(self._act_sd, self._zeros_sd, out=self._act_sd)
+            np.add(act, self._r, out=delta)  # = act_new - act + residue
+            if self._any_vth:
+                np.abs(delta, out=self._tmp)
+                np.greater_equal(self._tmp, self._vth, out=self._mask, casting="unsafe")
+                np.multiply(delta, self._mask, out=s)
+            else:
+                s = delta  # |delta| >= 0 always holds
+            np.right_shift(s, self._state_exp, out=s_out)
+            if self.corrected:
+                # The bits dropped by >> state_exp were never sent, so they stay in the residue (lava PR #875).
+                np.left_shift(s_out, self._state_exp, out=self._tmp)
+                self._r -= self._tmp
+            else:
+                self._r -= s  # the chip's model: the dropped bits are gone
         if self.check_limits:
             self._limits.check(self._mon)
         if self.track_peaks:

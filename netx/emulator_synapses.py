@@ -34,6 +34,8 @@ SPARSE_MAX_BATCH = 8
 """Up to this batch the Dense step multiplies only the rows that sent a message (the union over robots)."""
 FUSED_MAX_BATCH = 64
 """Up to this batch the layers' weights are multiplied as one block matrix."""
+ALL = "all"
+"""``Synapses.written`` of a layer whose buffer rows may be nonzero for any robot."""
 
 
 class Synapses:
@@ -109,7 +111,11 @@ class Synapses:
         layered = self._fused is None and self._float_ok
         self._s_32 = np.zeros((n_max, b), np.float32) if layered else None
         self._acc_32 = np.zeros((n_den, b), np.float32) if layered else None
-        self._written: list = [None] * len(dense)  # per layer: None (its buf rows are 0), robots, or "all"
+        self.written: list = [None] * len(dense)
+        """Per Dense, where its ``buf`` rows may be nonzero: None (nowhere), an array of robots, or ``ALL``; kept
+        on the layered path only (``tracks_written``)."""
+        self.tracks_written = self._fused is None and self._float_ok and not self.sparse
+        """Whether ``written`` is kept (the layered path at large batch)."""
 
     def step(self, src: np.ndarray, sent: np.ndarray | None, bound: int | None = None) -> bool:
         """Fill ``buf`` from this step's stacked source messages ``src`` (n_src, B).
@@ -130,7 +136,7 @@ class Synapses:
         """Zero the buffers of robots ``cols`` (all when None)."""
         if cols is None:
             self.buf.fill(0)
-            self._written = [None] * len(self.dense)
+            self.written = [None] * len(self.dense)
         else:
             self.buf[:, cols] = 0
 
@@ -189,7 +195,7 @@ class Synapses:
                 out = _shifted(out.astype(np.int32, copy=False), shift)  # int64 -> int32 wraps like Lava
                 self._clear(k, rows)
                 buf[rows.start : rows.stop, robots] = out
-                self._written[k] = robots
+                self.written[k] = robots
                 continue
             block = buf[rows]
             if dtype == np.float32:
@@ -206,18 +212,18 @@ class Synapses:
                 np.copyto(self._acc_i[rows], acc, casting="unsafe")
                 np.copyto(block, self._acc_i[rows], casting="unsafe")  # int64 -> int32 wraps like Lava
             _shifted(block, shift)
-            self._written[k] = "all"
+            self.written[k] = ALL
 
     def _clear(self, k: int, rows: slice) -> None:
         """Zero layer ``k``'s buffer rows where a past step wrote them."""
-        written = self._written[k]
+        written = self.written[k]
         if written is None:
             return
-        if isinstance(written, str):
+        if written is ALL:
             self.buf[rows] = 0
         else:
             self.buf[rows.start : rows.stop, written] = 0
-        self._written[k] = None
+        self.written[k] = None
 
     def _dense_step(self, src_int: np.ndarray) -> None:
         np.copyto(self._s_f, src_int)
