@@ -105,7 +105,9 @@ class Emulator:
         blocks = [
             (slice(0, n_in), in_bits),
             (self._msg_rows, fp.MESSAGE_BITS),
-            (slice(n_in + n_spk, len(self._mon)), fp.STATE_BITS),
+            (slice(n_in + n_spk, n_in + n_spk + self.n_delta), fp.STATE_BITS),
+            (slice(n_in + n_spk + self.n_delta, n_in + 2 * n_spk), fp.STATE_BITS, True),  # act = max(., 0)
+            (slice(n_in + 2 * n_spk, len(self._mon)), fp.STATE_BITS),
         ]
         self._limits = LimitMonitor(blocks, b, self._msg_rows)
         # r = residue - act folds Lava's two states into one: delta = act_new + r, and then r -= what was sent

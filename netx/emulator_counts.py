@@ -88,22 +88,26 @@ class LimitMonitor:
     """Counts out-of-range values in one stacked int32 array made of blocks of rows of one width each.
 
     Args:
-        blocks: ``(rows, bits)`` in order, covering the stacked array: rows whose values must fit ``bits``
-            signed bits (12 for a Delta layer's a_in, 16 for messages, 24 for states).
+        blocks: ``(rows, bits)`` or ``(rows, bits, nonnegative)`` in order, covering the stacked array: rows
+            whose values must fit ``bits`` signed bits (12 for a Delta layer's a_in, 16 for messages, 24 for
+            states); ``nonnegative`` rows (a SigmaDelta's act, a ReLU's output) cannot be below the range, so
+            the screen skips their minimum.
         batch: robots (columns).
         message_rows: the rows holding this step's messages (they do not carry over a no-op step).
     """
 
     def __init__(self, blocks: list[tuple[slice, int]], batch: int, message_rows: slice) -> None:
-        bits = np.concatenate([np.full(r.stop - r.start, n, np.int32) for r, n in blocks])
+        blocks = [(b[0], b[1], b[2] if len(b) > 2 else False) for b in blocks]
+        bits = np.concatenate([np.full(r.stop - r.start, n, np.int32) for r, n, _ in blocks])
         shape = (len(bits), batch)
         # The screen's pieces: each block in runs of at most SCREEN_ROWS rows, so a value out of range sends
         # only its run to the exact test.
         self._blocks = [
             (slice(start, min(start + SCREEN_ROWS, r.stop)), -(1 << (n - 1)), (1 << (n - 1)) - 1)
-            for r, n in blocks
+            for r, n, _ in blocks
             for start in range(r.start, r.stop, SCREEN_ROWS)
         ]
+        self._nonnegative = [nonneg for r, _, nonneg in blocks for _ in range(r.start, r.stop, SCREEN_ROWS)]
         self._all = [slice(0, len(bits))]
         self._offset = np.ascontiguousarray(np.broadcast_to((np.int32(1) << (bits - 1))[:, None], shape))
         self._shift = np.ascontiguousarray(np.broadcast_to(bits[:, None], shape))
@@ -136,7 +140,10 @@ class LimitMonitor:
                 self._tally(last, slice(0, len(tmp)), cols, tmp[:, cols] != 0)
             self._last_states = last
             return
-        ranges = [(int(stacked[r].min()), int(stacked[r].max())) for r, _, _ in self._blocks]
+        ranges = [
+            (0 if nonneg else int(stacked[r].min()), int(stacked[r].max()))
+            for (r, _, _), nonneg in zip(self._blocks, self._nonnegative, strict=True)
+        ]
         pieces = zip(self._blocks, ranges, strict=True)
         self.source_bound = max(max(-a, b) for (r, _, _), (a, b) in pieces if r.stop <= self._sources)
         for (rows, lo, hi), (a, b) in zip(self._blocks, ranges, strict=True):
