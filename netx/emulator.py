@@ -35,7 +35,7 @@ from neuroflyer.netx.emulator_counts import (
     layer_names,
     limit_violations,
 )
-from neuroflyer.netx.emulator_neurons import LayerwiseNeurons
+from neuroflyer.netx.emulator_neurons import LayerwiseNeurons, limit_blocks
 from neuroflyer.netx.emulator_synapses import Synapses
 from neuroflyer.netx.episode_clock import EpisodeClock
 from neuroflyer.netx.errors import NetxError
@@ -102,14 +102,7 @@ class Emulator:
         self._act = self._mon[n_in + n_spk : n_in + 2 * n_spk]
         self._sigma = self._mon[n_in + 2 * n_spk :]
         in_bits = fp.STATE_BITS - fp.STATE_SHIFT if self.has_delta else fp.MESSAGE_BITS
-        blocks = [
-            (slice(0, n_in), in_bits),
-            (self._msg_rows, fp.MESSAGE_BITS),
-            (slice(n_in + n_spk, n_in + n_spk + self.n_delta), fp.STATE_BITS),
-            (slice(n_in + n_spk + self.n_delta, n_in + 2 * n_spk), fp.STATE_BITS, True),  # act = max(., 0)
-            (slice(n_in + 2 * n_spk, len(self._mon)), fp.STATE_BITS),
-        ]
-        self._limits = LimitMonitor(blocks, b, self._msg_rows)
+        self._limits = LimitMonitor(limit_blocks(self.dense, n_in, self.n_delta, in_bits), b, self._msg_rows)
         # r = residue - act folds Lava's two states into one: delta = act_new + r, and then r -= what was sent
         # (residue' - act_new = delta - sent - act_new = r - sent).
         self._r = np.zeros((n_spk, b), i32)
@@ -236,7 +229,7 @@ class Emulator:
             else:
                 self._r -= s  # the chip's model: the dropped bits are gone
         if self.check_limits:
-            self._limits.check(self._mon)
+            self._limits.check(self._mon, None if self._layerwise is None else self._layerwise.changed)
         if self.track_peaks:
             self._record_peaks()
         sent = self._nonzero[self._slot]

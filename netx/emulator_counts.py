@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from neuroflyer.netx.emulator_synapses import ALL
 from neuroflyer.netx.network import DELTA, SIGMA, SIGMA_DELTA, NetxNetwork
 
 COUNT_CHUNK = 32
@@ -88,26 +89,29 @@ class LimitMonitor:
     """Counts out-of-range values in one stacked int32 array made of blocks of rows of one width each.
 
     Args:
-        blocks: ``(rows, bits)`` or ``(rows, bits, nonnegative)`` in order, covering the stacked array: rows
-            whose values must fit ``bits`` signed bits (12 for a Delta layer's a_in, 16 for messages, 24 for
-            states); ``nonnegative`` rows (a SigmaDelta's act, a ReLU's output) cannot be below the range, so
-            the screen skips their minimum.
+        blocks: ``(rows, bits[, nonnegative[, group]])`` in order, covering the stacked array: rows whose
+            values must fit ``bits`` signed bits (12 for a Delta layer's a_in, 16 for messages, 24 for states);
+            ``nonnegative`` rows (a SigmaDelta's act, a ReLU's output) cannot be below the range, so the screen
+            skips their minimum; ``group`` indexes ``check``'s ``changed`` (None: always screened whole).
         batch: robots (columns).
         message_rows: the rows holding this step's messages (they do not carry over a no-op step).
     """
 
     def __init__(self, blocks: list[tuple[slice, int]], batch: int, message_rows: slice) -> None:
-        blocks = [(b[0], b[1], b[2] if len(b) > 2 else False) for b in blocks]
-        bits = np.concatenate([np.full(r.stop - r.start, n, np.int32) for r, n, _ in blocks])
+        blocks = [(*b, False, None)[:4] for b in blocks]
+        bits = np.concatenate([np.full(r.stop - r.start, n, np.int32) for r, n, _, _ in blocks])
         shape = (len(bits), batch)
         # The screen's pieces: each block in runs of at most SCREEN_ROWS rows, so a value out of range sends
         # only its run to the exact test.
         self._blocks = [
             (slice(start, min(start + SCREEN_ROWS, r.stop)), -(1 << (n - 1)), (1 << (n - 1)) - 1)
-            for r, n, _ in blocks
+            for r, n, _, _ in blocks
             for start in range(r.start, r.stop, SCREEN_ROWS)
         ]
-        self._nonnegative = [nonneg for r, _, nonneg in blocks for _ in range(r.start, r.stop, SCREEN_ROWS)]
+        self._nonnegative = [nn for r, _, nn, _ in blocks for _ in range(r.start, r.stop, SCREEN_ROWS)]
+        self._groups = [g for r, _, _, g in blocks for _ in range(r.start, r.stop, SCREEN_ROWS)]
+        # Per piece, the robots with a value out of range at the last check: None (none), robots, or ALL (unknown).
+        self._dirty: list = [ALL] * len(self._blocks)
         self._all = [slice(0, len(bits))]
         self._offset = np.ascontiguousarray(np.broadcast_to((np.int32(1) << (bits - 1))[:, None], shape))
         self._shift = np.ascontiguousarray(np.broadcast_to(bits[:, None], shape))
@@ -123,11 +127,15 @@ class LimitMonitor:
         """After a screened ``check``: the largest |value| in the rows up to the messages' end, else None."""
         self._last_states: list[tuple] = []  # (rows, robots, their out-of-range states) of the last check
 
-    def check(self, stacked: np.ndarray) -> None:
+    def check(self, stacked: np.ndarray, changed: list | None = None) -> None:
         """Count this step's out-of-range values of ``stacked`` (rows, B).
 
         Where it screens, ``source_bound`` is then the largest |value| of the rows before the message rows'
-        end (the Dense layers' sources), else None.
+        end (the Dense layers' sources), else None. ``changed[group]`` (None: every group is ``ALL``) says
+        where each group's rows may differ from the last check: ``ALL``, an array of robots, or None (nowhere);
+        a group's source rows (messages) are zero elsewhere. A piece of sources is then screened on those
+        robots only (the values left out are zeros), a piece of states on those and the robots it had out of
+        range at the last check (the values left out are unchanged and were in range).
         """
         last = []
         if not self._screen:
@@ -140,20 +148,30 @@ class LimitMonitor:
                 self._tally(last, slice(0, len(tmp)), cols, tmp[:, cols] != 0)
             self._last_states = last
             return
-        ranges = [
-            (0 if nonneg else int(stacked[r].min()), int(stacked[r].max()))
-            for (r, _, _), nonneg in zip(self._blocks, self._nonnegative, strict=True)
-        ]
-        pieces = zip(self._blocks, ranges, strict=True)
-        self.source_bound = max(max(-a, b) for (r, _, _), (a, b) in pieces if r.stop <= self._sources)
-        for (rows, lo, hi), (a, b) in zip(self._blocks, ranges, strict=True):
+        bound = 0
+        for i, (rows, lo, hi) in enumerate(self._blocks):
+            group, source, dirty = self._groups[i], rows.stop <= self._sources, self._dirty[i]
+            cols = ALL if changed is None or group is None else changed[group]
+            if cols is not ALL and (source or dirty is not ALL):
+                if not source and dirty is not None:  # the robots out of range last time are tested again
+                    cols = dirty if cols is None else np.union1d(cols, dirty)
+                if cols is None:
+                    continue
+                piece = stacked[rows].take(cols, axis=1)
+            else:
+                cols, piece = None, stacked[rows]
+            a, b = 0 if self._nonnegative[i] else int(piece.min()), int(piece.max())
+            if source:
+                bound = max(bound, -a, b)
             if lo <= a <= b <= hi:
+                self._dirty[i] = None
                 continue
             # The robots with a value out of range, from each robot's extremes; the test itself on them alone.
-            piece = stacked[rows]
-            cols = np.flatnonzero((piece.min(axis=0) < lo) | (piece.max(axis=0) > hi))
-            values = piece[:, cols]
-            self._tally(last, rows, cols, (values < lo) | (values > hi))
+            out = np.flatnonzero((piece.min(axis=0) < lo) | (piece.max(axis=0) > hi))
+            values = piece[:, out]
+            self._dirty[i] = out if cols is None else cols[out]
+            self._tally(last, rows, self._dirty[i], (values < lo) | (values > hi))
+        self.source_bound = bound
         self._last_states = last
 
     def _tally(self, last: list, rows: slice, cols: np.ndarray, bad: np.ndarray) -> None:
@@ -176,6 +194,7 @@ class LimitMonitor:
         if cols is None:
             self.counts.fill(0)
             self._last_states = []
+            self._dirty = [ALL] * len(self._blocks)
         else:
             self.counts[:, cols] = 0
             reset = np.zeros(self.counts.shape[1], bool)

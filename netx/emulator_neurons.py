@@ -59,6 +59,9 @@ class LayerwiseNeurons:
     def reset(self, cols=None) -> None:
         """Robots ``cols`` (all when None) were reset: every layer updates them at its next step."""
         n = len(self._layers)
+        self.changed = [ALL] * n
+        """Per layer (index in ``dense``), where the last ``update`` changed its states or left messages:
+        ``ALL``, robots, or None (``LimitMonitor.check``'s ``changed``)."""
         if cols is None:
             self._stale = [ALL] * n
             self._sent = [None] * n  # per layer: where its messages may be nonzero (None, robots, ALL)
@@ -85,6 +88,7 @@ class LayerwiseNeurons:
             elif written is not None:
                 sigma[den.start : den.stop, written] += buf[den.start : den.stop, written]
             if rows is None:
+                self.changed[k] = written
                 continue
             cols = self._columns(k, written)
             if cols is ALL:
@@ -96,7 +100,7 @@ class LayerwiseNeurons:
                 if cols.size:
                     self._fire_gathered(den, rows, cols, vth, bias)
             self._stale[k] = None
-            self._sent[k] = cols if cols is ALL or cols.size else None
+            self._sent[k] = self.changed[k] = cols if cols is ALL or cols.size else None
 
     def _columns(self, k: int, written) -> np.ndarray | str:
         """The robots layer ``k`` must update: written or stale; ALL where that is most of them."""
@@ -159,3 +163,22 @@ class LayerwiseNeurons:
         emu._act[rows.start : rows.stop, cols] = act
         emu._r[rows.start : rows.stop, cols] = r
         emu._s_out[rows.start : rows.stop, cols] = sent
+
+
+def limit_blocks(dense: list, n_in: int, n_delta: int, in_bits: int) -> list[tuple]:
+    """The emulator's stacked rows [input | messages | act | sigma] as ``LimitMonitor`` blocks, each layer's in
+    the group of its index in ``dense`` (``LayerwiseNeurons.changed``); the input and a Delta's in none."""
+    n_sd = sum(d.n_out for d in dense[:-1])
+    n_spk = n_delta + n_sd
+    msg, act, sigma = n_in, n_in + n_spk, n_in + 2 * n_spk
+    blocks = [(slice(0, n_in), in_bits), (slice(msg, msg + n_delta), fp.MESSAGE_BITS)]
+    blocks.append((slice(act, act + n_delta), fp.STATE_BITS))
+    spk, den = n_delta, 0
+    for k, d in enumerate(dense):
+        if k < len(dense) - 1:
+            blocks.append((slice(msg + spk, msg + spk + d.n_out), fp.MESSAGE_BITS, False, k))
+            blocks.append((slice(act + spk, act + spk + d.n_out), fp.STATE_BITS, True, k))  # act = max(., 0)
+            spk += d.n_out
+        blocks.append((slice(sigma + den, sigma + den + d.n_out), fp.STATE_BITS, False, k))
+        den += d.n_out
+    return sorted(blocks, key=lambda b: b[0].start)
