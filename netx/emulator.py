@@ -238,9 +238,9 @@ class Emulator:
             self._slot += 1
             if self._slot == COUNT_CHUNK:
                 self._flush_counts()
-        self._quiet = self._syn.step(
-            self._src, sent, self._limits.source_bound if self.check_limits else None
-        )
+        bound = self._limits.source_bound if self.check_limits else None
+        sources = None if self._layerwise is None else self._layerwise.sources()
+        self._quiet = self._syn.step(self._src, sent, bound, sources)
         self._steps += 1
         return self._y.T.copy() if output else None
 

@@ -102,6 +102,11 @@ class LayerwiseNeurons:
             self._stale[k] = None
             self._sent[k] = self.changed[k] = cols if cols is ALL or cols.size else None
 
+    def sources(self) -> list:
+        """Per Dense, where its source rows may be nonzero after ``update`` (``Synapses.step``'s ``sources``):
+        the first reads the input or the Delta (``ALL``), the others the layer before."""
+        return [ALL, *self._sent[:-1]]
+
     def _columns(self, k: int, written) -> np.ndarray | str:
         """The robots layer ``k`` must update: written or stale; ALL where that is most of them."""
         stale = self._stale[k]

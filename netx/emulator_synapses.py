@@ -117,17 +117,21 @@ class Synapses:
         self.tracks_written = self._fused is None and self._float_ok and not self.sparse
         """Whether ``written`` is kept (the layered path at large batch)."""
 
-    def step(self, src: np.ndarray, sent: np.ndarray | None, bound: int | None = None) -> bool:
+    def step(
+        self, src: np.ndarray, sent: np.ndarray | None, bound: int | None = None, sources: list | None = None
+    ) -> bool:
         """Fill ``buf`` from this step's stacked source messages ``src`` (n_src, B).
 
         ``sent`` is ``src != 0`` (needed on the event-driven path); ``bound``, where known, is at least every
-        |src| (it lets the large-batch path multiply in float32 where that is exact). Returns True when nothing
-        was sent (the buffer is zero): then the next step is a no-op if its input is unchanged.
+        |src| (it lets the large-batch path multiply in float32 where that is exact); ``sources``, where known,
+        says per Dense where its source rows may be nonzero (``ALL``, robots, or None: nowhere), so the layered
+        path looks at those robots alone. Returns True when nothing was sent (the buffer is zero): then the
+        next step is a no-op if its input is unchanged.
         """
         if self.sparse:
             return self._sparse_step(src, sent)
         if self._fused is None and self._float_ok:
-            self._layered_step(src, sent, bound)
+            self._layered_step(src, sent, bound, sources)
         else:
             self._dense_step(src)
         return False
@@ -161,7 +165,7 @@ class Synapses:
         self._shift()
         return False
 
-    def _layered_step(self, src_int: np.ndarray, sent: np.ndarray, bound: int | None) -> None:
+    def _layered_step(self, src_int: np.ndarray, sent: np.ndarray, bound: int | None, sources) -> None:
         # Layer by layer, only over the source rows that sent anything (in a held control step most layers
         # are nearly silent at most steps), and only over the robots that did where those are few. Every term
         # left out is zero, so the integer sums are those of the full product. Each layer's rows are shifted by
@@ -169,16 +173,25 @@ class Synapses:
         buf = self.buf
         for k, d in enumerate(self.dense):
             src_rows, rows = self._src_rows[k], self._den_rows[k]
-            block_sent = sent[src_rows]
+            hint = ALL if sources is None else sources[k]
+            if hint is None:  # its sources sent nothing
+                self._clear(k, rows)
+                continue
+            src = src_int[src_rows]
+            if hint is ALL:
+                block_sent = sent[src_rows]
+            else:  # only these robots' sources can be nonzero: look at them alone
+                src = src.take(hint, axis=1)
+                block_sent = src != 0
             active = np.flatnonzero(block_sent.any(axis=1))
             if active.size == 0:
                 self._clear(k, rows)
                 continue
-            robots = np.flatnonzero(block_sent.any(axis=0))
-            few = robots.size * 4 <= self.batch
-            src = src_int[src_rows]
+            local = np.flatnonzero(block_sent.any(axis=0))
+            robots = local if hint is ALL else hint[local]
+            few = robots.size * 4 <= self.batch or hint is not ALL
             if few:
-                src = src[np.ix_(active, robots)] if active.size < d.n_in else src[:, robots]
+                src = src[np.ix_(active, local)] if active.size < d.n_in else src[:, local]
             elif active.size < d.n_in:
                 src = src[active]
             f32 = self._f32[k]
