@@ -110,8 +110,8 @@ class EmulatorController(Controller):
         whose residue is 0 or below the threshold sends nothing and keeps its state (its delta is its residue),
         as after a step that saturated nothing every entry does: either it sent its whole delta (residue 0) or
         nothing (residue = delta below the threshold). So the call is skipped after such a step; after one that
-        saturated, the encoder runs again on all of them (cheaper than picking out the robots left with a
-        residue). A test checks both against the encoder run every step.
+        saturated, the encoder runs again on the robots that saturated alone (``HostEncoder.encode_again``). A
+        test checks both against the encoder run every step.
         """
         if q is self._enc_q and not self._enc_saturated:
             return self._silence
@@ -119,7 +119,8 @@ class EmulatorController(Controller):
             codec = self.emulator.meta.codec
             self._enc = host_encoder(q.shape, self.host_vth, int(codec.message_bits))
             self._silence = self._enc.silence
-        message, n = self._enc.encode(q)
+        again = q is self._enc_q and hasattr(self._enc, "encode_again")
+        message, n = self._enc.encode_again() if again else self._enc.encode(q)
         self._enc_q, self._enc_saturated = q, n
         self.messages_saturated += n
         return message

@@ -57,6 +57,8 @@ class HostEncoder:
         self._state_exp = np.full(shape, fp.STATE_EXP, i32)
         self._low, self._high = -(1 << (message_bits - 1)), (1 << (message_bits - 1)) - 1
         self._fits = 1 << (message_bits - 1 + fp.STATE_EXP)
+        self._held = np.zeros(shape, i32)  # encode_again's messages: zero but on the rows it last wrote
+        self._held_rows = self._saturated = np.zeros(0, np.intp)
 
     @staticmethod
     def exact_for(vth: int, message_bits: int) -> bool:
@@ -67,6 +69,8 @@ class HostEncoder:
         """The state of a fresh encoder (zeros)."""
         self.act.fill(0)
         self.residue.fill(0)
+        self._held.fill(0)
+        self._held_rows = self._saturated = np.zeros(0, np.intp)
 
     def encode(self, q: np.ndarray) -> tuple[np.ndarray, int]:
         """Messages for int32 ``q`` (|q| <= 2047, the codec's), and how many were saturated; the state advances.
@@ -86,12 +90,35 @@ class HostEncoder:
         if self._tmp.max() < self._fits:  # |s| <= |delta| < 2**(b-1) << 6: every message fits b bits
             return message, 0
         sent = self._sent
-        np.clip(message, self._low, self._high, out=sent)
-        n_saturated = int(np.count_nonzero(sent != message))
+        np.minimum(message, self._high, out=sent)  # np.clip's Python wrapper costs more than the arithmetic
+        np.maximum(sent, self._low, out=sent)
+        clipped = sent != message
+        n_saturated = int(np.count_nonzero(clipped))
+        self._saturated = np.flatnonzero(clipped.any(axis=1))
         np.subtract(message, sent, out=message)
         np.left_shift(message, self._state_exp, out=message)
         self.residue += message
         return sent, n_saturated
+
+    def encode_again(self) -> tuple[np.ndarray, int]:
+        """``encode(q)`` for the ``q`` of the last call, after a call that saturated: the same messages, count
+        and state, computed on the rows (robots) that saturated alone.
+
+        With the same q, ``a = act`` and ``delta`` is the residue. An entry that sent without saturating kept
+        residue 0 and one that did not send kept one below vth, so neither sends nor changes; only a row with
+        a saturated entry can. The messages are a scratch array (zero elsewhere), overwritten by the next call.
+        """
+        rows, held = self._saturated, self._held
+        held[self._held_rows] = 0
+        delta = self.residue[rows]
+        s = delta * (np.abs(delta) >= self._vth[: len(rows)])
+        message = np.right_shift(s, fp.STATE_EXP)
+        sent = np.maximum(np.minimum(message, self._high), self._low)
+        clipped = sent != message
+        self.residue[rows] = delta - s + np.left_shift(message - sent, fp.STATE_EXP)
+        held[rows] = sent
+        self._held_rows, self._saturated = rows, rows[clipped.any(axis=1)]
+        return held, int(np.count_nonzero(clipped))
 
 
 class ReferenceEncoder:
