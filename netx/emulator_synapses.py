@@ -190,8 +190,10 @@ class Synapses:
             local = np.flatnonzero(block_sent.any(axis=0))
             robots = local if hint is ALL else hint[local]
             few = robots.size * 4 <= self.batch or hint is not ALL
-            if few:
-                src = src[np.ix_(active, local)] if active.size < d.n_in else src[:, local]
+            if (
+                few
+            ):  # every source row of these few robots: a gather of the active rows costs more than it saves
+                src = src.take(local, axis=1)
             elif active.size < d.n_in:
                 src = src[active]
             f32 = self._f32[k]
@@ -199,7 +201,7 @@ class Synapses:
                 w, shift, dtype = f32[0], f32[2], np.float32  # exact: see _float32_weights
             else:
                 w, shift, dtype = self._weights[k], d.weight_exp, np.float64
-            if active.size < d.n_in:
+            if active.size < d.n_in and not few:
                 w = w[:, active]
             if not d.graded_input:
                 src = src != 0

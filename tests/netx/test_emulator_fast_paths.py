@@ -1,7 +1,9 @@
 """The emulator's fast paths against the reference paths on random inputs, bit for bit: the event-driven
 synapses on the host input path (batch 1), the layer-by-layer synapses at large batch (float32 where the limit
 screen's bound makes it exact), the fused matmul in between, the limit screen in pieces against the unscreened
-check, and the controller's skipped host-encoder calls against the encoder run at every Lava step."""
+check, the controller's skipped host-encoder calls against the encoder run at every Lava step, and the neuron
+update layer by layer on the robots that can change (with the limit screen and synapses it informs) against
+the update of every neuron."""
 
 import numpy as np
 import pytest
@@ -75,8 +77,8 @@ def test_the_layered_path_equals_an_int64_matmul_reference():
 
 @pytest.mark.parametrize(
     ("scale", "batch"),
-    [(0.02, 1), (40.0, 1), (1.0, 8)],
-    ids=["small", "saturating", "some-robots-saturating"],
+    [(0.02, 1), (40.0, 1), (1.0, 8), (1.0, 100)],
+    ids=["small", "saturating", "some-robots-saturating", "large-batch"],
 )
 def test_the_skipped_encoder_calls_change_nothing(scale, batch):
     """The controller against the host encoder run at every Lava step, on random observations; the large ones
@@ -104,3 +106,44 @@ def test_the_skipped_encoder_calls_change_nothing(scale, batch):
     assert np.count_nonzero(np.stack(messages)) > 20, "a silent input would make the comparison vacuous"
     skipped = sum(m is fast._silence for m, _ in fast.trace)
     assert skipped > 0 if scale < 1 else skipped < len(fast.trace), skipped
+
+
+@pytest.mark.parametrize("sigma_delta", ["chip", "corrected"])
+@pytest.mark.parametrize("first_layer", [0, 1], ids=["netx-input", "host-input"])
+@pytest.mark.parametrize("batch", [1, 100, 300])
+def test_the_layerwise_neuron_update_equals_updating_every_neuron(batch, first_layer, sigma_delta):
+    """Held inputs (the network's pipeline leaves most layers idle at most steps), a few robots with bursts
+    (they keep some robots of idle layers busy), saturating values, robots reset mid-run: outputs, every state,
+    activity and limit counts of the layerwise update against the stacked update of every neuron."""
+    rng = np.random.default_rng(batch + first_layer)
+    held = np.repeat(host_messages(rng, 40, batch), 4, axis=0)  # each input held 4 steps
+    bursts = host_messages(rng, len(held), batch) * (rng.random((len(held), batch, 1)) < 0.03)
+    x = np.where(bursts != 0, bursts, held * (np.arange(len(held)) % 4 == 0)[:, None, None])
+    if first_layer == 0:
+        x = x >> 6  # a Delta layer's a_in: keep its a_in << 12 mostly within 24 bits
+    net = load_network(DEFAULT_NET, first_layer=first_layer)
+    fast, ref = (Emulator(net, batch=batch, sigma_delta=sigma_delta, track_peaks=True) for _ in range(2))
+    assert (fast._layerwise is not None) == (batch > 64)
+    ref._layerwise = None
+    gathered = []
+    if fast._layerwise is not None:
+        fire = fast._layerwise._fire_gathered
+        fast._layerwise._fire_gathered = lambda *a: gathered.append(a[2].size) or fire(*a)
+    for t, xt in enumerate(x):
+        if t == 70:
+            fast.reset([0, batch - 1])
+            ref.reset([0, batch - 1])
+        np.testing.assert_array_equal(fast.step(xt), ref.step(xt))
+    for name in ("_mon", "_r"):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(ref, name))
+    np.testing.assert_array_equal(np.stack(fast.activity_totals()), np.stack(ref.activity_totals()))
+    for kind in ("messages", "states"):
+        np.testing.assert_array_equal(
+            getattr(fast.limit_violations(), kind), getattr(ref.limit_violations(), kind)
+        )
+    for kind, peak in fast.peaks().items():
+        np.testing.assert_array_equal(peak, ref.peaks()[kind])
+    if first_layer == 1:  # messages beyond 16 bits from the host
+        assert fast.limit_violations().total().sum() > 0, "the out-of-range paths must be exercised"
+    if batch > 64:
+        assert gathered and min(gathered) < batch // 4, "the gathered update must be exercised"

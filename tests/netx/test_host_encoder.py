@@ -50,3 +50,28 @@ def test_settings_beyond_the_proof_go_to_the_reference():
     assert isinstance(host_encoder((1, 12), 4096, 25), ReferenceEncoder)
     with pytest.raises(ValueError):
         HostEncoder((1, 12), 1 << 23)
+
+
+@pytest.mark.parametrize("bits", [1, 8, 16])
+@pytest.mark.parametrize("vth_mant", [0, 6])
+@pytest.mark.parametrize("batch", [1, 200])
+def test_encode_again_on_the_saturated_robots_equals_the_reference(bits, vth_mant, batch):
+    """A held observation after a saturating call: ``encode_again`` (the rows that saturated alone) against
+    the reference encoder run on every robot, messages, counts and state."""
+    rng = np.random.default_rng(bits * 100 + vth_mant + batch)
+    vth = vth_mant << (fp.SPIKE_EXP + fp.STATE_EXP)
+    fast, ref = HostEncoder((batch, 12), vth, bits), ReferenceEncoder((batch, 12), vth, bits)
+    again = 0
+    for q in observations(rng, 40, batch):
+        got, n = fast.encode(q)
+        for i in range(4):  # the observation held
+            want, n_want = ref.encode(q)
+            np.testing.assert_array_equal(got, want)
+            assert n == n_want
+            np.testing.assert_array_equal(fast.act, ref.act)
+            np.testing.assert_array_equal(fast.residue, ref.residue)
+            if not n or i == 3:  # nothing saturated: a held observation sends nothing more (the controller
+                break  # skips it)
+            got, n = fast.encode_again()
+            again += 1
+    assert again > 0, "encode_again must be exercised"
