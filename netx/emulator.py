@@ -192,7 +192,7 @@ class Emulator:
             (B, n_out) int32 output of the final Sigma at this step (a new array).
         """
         x = x_int if type(x_int) is np.ndarray else np.asarray(x_int)
-        key = (x.dtype, x.shape, x.tobytes())
+        key = (x.dtype, x.shape, x.tobytes()) if self._sparse else None  # only the event-driven path is quiet
         if self._quiet and key == self._last_x:
             # Nothing was sent last step and the input is unchanged: every state would come out as it is, so
             # the step is a no-op (typical while an observation is held). Lava does the same work regardless.
@@ -233,7 +233,10 @@ class Emulator:
         if self.track_peaks:
             self._record_peaks()
         sent = self._nonzero[self._slot]
-        np.not_equal(self._src, self._src_zeros, out=sent)
+        if self._layerwise is None:
+            np.not_equal(self._src, self._src_zeros, out=sent)
+        else:
+            self._layerwise.nonzero(self._src, sent)
         if self.counting:
             self._slot += 1
             if self._slot == COUNT_CHUNK:
