@@ -197,10 +197,10 @@ class _MaskedSynapses:
     def reset(self, cols=None) -> None:
         self.inner.reset(cols)
 
-    def step(self, src: np.ndarray, sent: np.ndarray, bound: int | None = None) -> bool:
+    def step(self, src: np.ndarray, sent: np.ndarray, bound: int | None = None, sources=None) -> bool:
         """``Synapses.step`` of the stacked sources ``src`` = [external input where it feeds a Dense |
         messages], after this step's dead neurons and lost messages are zeroed in place (``bound`` stays a
-        bound)."""
+        bound; ``sources`` does too, but it is not passed on: the inner stage looks at every robot)."""
         emu = self.emu
         x, s_out = src[: emu._n_ext], src[emu._n_ext :]
         if emu._silent.any():
