@@ -18,6 +18,8 @@ How it stays exact and fast:
   calls on stacked (neurons, batch) arrays.
 * A step after a silent one with an unchanged input is skipped outright (every state would come out
   unchanged). A test checks this and the synapses' event-driven path against the dense ones and against Lava.
+* At large batch the neurons are updated layer by layer instead, only on the robots whose input or reset can
+  change them (``neuroflyer.netx.emulator_neurons``, with its proof); a test checks it against the stacked update.
 """
 
 from __future__ import annotations
