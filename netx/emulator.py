@@ -235,10 +235,7 @@ class Emulator:
         if self.track_peaks:
             self._record_peaks()
         sent = self._nonzero[self._slot]
-        if self._layerwise is None:
-            np.not_equal(self._src, self._src_zeros, out=sent)
-        else:
-            self._layerwise.nonzero(self._src, sent)
+        np.not_equal(self._src, self._src_zeros, out=sent)
         if self.counting:
             self._slot += 1
             if self._slot == COUNT_CHUNK:

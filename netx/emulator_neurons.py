@@ -107,16 +107,6 @@ class LayerwiseNeurons:
         the first reads the input or the Delta (``ALL``), the others the layer before."""
         return [ALL, *self._sent[:-1]]
 
-    def nonzero(self, src: np.ndarray, out: np.ndarray) -> None:
-        """``out = src != 0`` for the stacked sources (n_src, B), looking only where ``sources`` allows."""
-        for rows, where in zip(self._syn._src_rows, self.sources(), strict=True):
-            if where is ALL:
-                np.not_equal(src[rows], 0, out=out[rows])
-                continue
-            out[rows] = False
-            if where is not None:
-                out[rows.start : rows.stop, where] = src[rows.start : rows.stop, where] != 0
-
     def _columns(self, k: int, written) -> np.ndarray | str:
         """The robots layer ``k`` must update: written or stale; ALL where that is most of them."""
         stale = self._stale[k]
