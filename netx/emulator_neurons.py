@@ -83,14 +83,15 @@ class LayerwiseNeurons:
             self._fire(slice(0, nd))
         for k, (den, rows, vth, bias) in enumerate(self._layers):
             written = self._syn.written[k]
-            if written is ALL:
-                sigma[den] += buf[den]
-            elif written is not None:
-                sigma[den.start : den.stop, written] += buf[den.start : den.stop, written]
+            cols = ALL if rows is None else self._columns(k, written)
+            if cols is ALL:  # (else the gathered update adds the buffer: it is zero outside ``written``)
+                if written is ALL:
+                    sigma[den] += buf[den]
+                elif written is not None:
+                    sigma[den.start : den.stop, written] += buf[den.start : den.stop, written]
             if rows is None:
                 self.changed[k] = written
                 continue
-            cols = self._columns(k, written)
             if cols is ALL:
                 np.add(sigma[den], emu._bias[rows.start - nd : rows.stop - nd], out=emu._act[rows])
                 np.maximum(emu._act[rows], emu._zeros[rows], out=emu._act[rows])
@@ -158,9 +159,12 @@ class LayerwiseNeurons:
     ) -> None:
         """The whole update of one layer's ``rows`` for robots ``cols`` only (the same int32 operations)."""
         emu, exp = self._emu, np.int32(fp.STATE_EXP)
-        act = emu._sigma[den.start : den.stop, cols] + bias
+        sigma = emu._sigma[den].take(cols, axis=1)
+        sigma += self._syn.buf[den].take(cols, axis=1)  # every robot written is among cols
+        emu._sigma[den.start : den.stop, cols] = sigma
+        act = sigma + bias
         np.maximum(act, np.int32(0), out=act)
-        r = emu._r[rows.start : rows.stop, cols]
+        r = emu._r[rows].take(cols, axis=1)
         delta = act + r
         s = delta * (np.abs(delta) >= vth) if emu._any_vth else delta
         sent = np.right_shift(s, exp)
