@@ -18,6 +18,8 @@ How it stays exact and fast:
   calls on stacked (neurons, batch) arrays.
 * A step after a silent one with an unchanged input is skipped outright (every state would come out
   unchanged). A test checks this and the synapses' event-driven path against the dense ones and against Lava.
+* At large batch the neurons are updated layer by layer instead, only on the robots whose input or reset can
+  change them (``neuroflyer.netx.emulator_neurons``, with its proof); a test checks it against the stacked update.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from neuroflyer.netx.emulator_counts import (
     layer_names,
     limit_violations,
 )
+from neuroflyer.netx.emulator_neurons import LayerwiseNeurons, limit_blocks
 from neuroflyer.netx.emulator_synapses import Synapses
 from neuroflyer.netx.episode_clock import EpisodeClock
 from neuroflyer.netx.errors import NetxError
@@ -101,12 +104,7 @@ class Emulator:
         self._act = self._mon[n_in + n_spk : n_in + 2 * n_spk]
         self._sigma = self._mon[n_in + 2 * n_spk :]
         in_bits = fp.STATE_BITS - fp.STATE_SHIFT if self.has_delta else fp.MESSAGE_BITS
-        blocks = [
-            (slice(0, n_in), in_bits),
-            (self._msg_rows, fp.MESSAGE_BITS),
-            (slice(n_in + n_spk, len(self._mon)), fp.STATE_BITS),
-        ]
-        self._limits = LimitMonitor(blocks, b, self._msg_rows)
+        self._limits = LimitMonitor(limit_blocks(self.dense, n_in, self.n_delta, in_bits), b, self._msg_rows)
         # r = residue - act folds Lava's two states into one: delta = act_new + r, and then r -= what was sent
         # (residue' - act_new = delta - sent - act_new = r - sent).
         self._r = np.zeros((n_spk, b), i32)
@@ -134,6 +132,8 @@ class Emulator:
         self._nonzero = np.zeros((COUNT_CHUNK, *self._src.shape), bool)
         self._row_counts = np.zeros(self._src.shape, np.int64)
         self._plan: HostPlan | None = None
+        # At large batch the neurons are updated layer by layer, only where they can change (exact: see there).
+        self._layerwise = LayerwiseNeurons(self) if self._syn.tracks_written else None
         self.reset()
 
     @classmethod
@@ -165,11 +165,15 @@ class Emulator:
             self._syn.reset(cols)
             self._limits.reset(cols)
             self._clock.reset(cols)
+            if self._layerwise is not None:
+                self._layerwise.reset(cols)
             return
         for arr in (self._mon, self._r, self._row_counts, self._nonzero):
             arr.fill(0)
         self._syn.reset()
         self._limits.reset()
+        if self._layerwise is not None:
+            self._layerwise.reset()
         self._slot = 0
         self._steps = 0
         self._clock = EpisodeClock(self.batch)  # Lava steps since each robot's reset (ramp, dither)
@@ -190,7 +194,7 @@ class Emulator:
             (B, n_out) int32 output of the final Sigma at this step (a new array).
         """
         x = x_int if type(x_int) is np.ndarray else np.asarray(x_int)
-        key = (x.dtype, x.shape, x.tobytes())
+        key = (x.dtype, x.shape, x.tobytes()) if self._sparse else None  # only the event-driven path is quiet
         if self._quiet and key == self._last_x:
             # Nothing was sent last step and the input is unchanged: every state would come out as it is, so
             # the step is a no-op (typical while an observation is held). Lava does the same work regardless.
@@ -202,29 +206,32 @@ class Emulator:
         nd, nsd = self.n_delta, self.n_sd
         act, delta, s, s_out, sigma = self._act, self._delta, self._s, self._s_out, self._sigma
         np.copyto(self._x, x.T, casting="unsafe")  # wraps like Lava's int32 source
-        # Neuron dynamics of every population at once; inputs are last step's Dense buffers.
-        sigma += self._syn.buf
-        if self.has_delta:
-            np.left_shift(self._x, self._in_shift, out=act[:nd])
-        if nsd:
-            np.add(self._sigma_sd, self._bias, out=self._act_sd)
-            np.maximum(self._act_sd, self._zeros_sd, out=self._act_sd)
-        np.add(act, self._r, out=delta)  # = act_new - act + residue
-        if self._any_vth:
-            np.abs(delta, out=self._tmp)
-            np.greater_equal(self._tmp, self._vth, out=self._mask, casting="unsafe")
-            np.multiply(delta, self._mask, out=s)
+        if self._layerwise is not None:
+            self._layerwise.update()
         else:
-            s = delta  # |delta| >= 0 always holds
-        np.right_shift(s, self._state_exp, out=s_out)
-        if self.corrected:
-            # The bits dropped by >> state_exp were never sent, so they stay in the residue (lava PR #875).
-            np.left_shift(s_out, self._state_exp, out=self._tmp)
-            self._r -= self._tmp
-        else:
-            self._r -= s  # the chip's model: the dropped bits are gone
+            # Neuron dynamics of every population at once; inputs are last step's Dense buffers.
+            sigma += self._syn.buf
+            if self.has_delta:
+                np.left_shift(self._x, self._in_shift, out=act[:nd])
+            if nsd:
+                np.add(self._sigma_sd, self._bias, out=self._act_sd)
+                np.maximum(self._act_sd, self._zeros_sd, out=self._act_sd)
+            np.add(act, self._r, out=delta)  # = act_new - act + residue
+            if self._any_vth:
+                np.abs(delta, out=self._tmp)
+                np.greater_equal(self._tmp, self._vth, out=self._mask, casting="unsafe")
+                np.multiply(delta, self._mask, out=s)
+            else:
+                s = delta  # |delta| >= 0 always holds
+            np.right_shift(s, self._state_exp, out=s_out)
+            if self.corrected:
+                # The bits dropped by >> state_exp were never sent, so they stay in the residue (lava PR #875).
+                np.left_shift(s_out, self._state_exp, out=self._tmp)
+                self._r -= self._tmp
+            else:
+                self._r -= s  # the chip's model: the dropped bits are gone
         if self.check_limits:
-            self._limits.check(self._mon)
+            self._limits.check(self._mon, None if self._layerwise is None else self._layerwise.changed)
         if self.track_peaks:
             self._record_peaks()
         sent = self._nonzero[self._slot]
@@ -233,9 +240,9 @@ class Emulator:
             self._slot += 1
             if self._slot == COUNT_CHUNK:
                 self._flush_counts()
-        self._quiet = self._syn.step(
-            self._src, sent, self._limits.source_bound if self.check_limits else None
-        )
+        bound = self._limits.source_bound if self.check_limits else None
+        sources = None if self._layerwise is None else self._layerwise.sources()
+        self._quiet = self._syn.step(self._src, sent, bound, sources)
         self._steps += 1
         return self._y.T.copy() if output else None
 

@@ -34,6 +34,8 @@ SPARSE_MAX_BATCH = 8
 """Up to this batch the Dense step multiplies only the rows that sent a message (the union over robots)."""
 FUSED_MAX_BATCH = 64
 """Up to this batch the layers' weights are multiplied as one block matrix."""
+ALL = "all"
+"""``Synapses.written`` of a layer whose buffer rows may be nonzero for any robot."""
 
 
 class Synapses:
@@ -109,19 +111,27 @@ class Synapses:
         layered = self._fused is None and self._float_ok
         self._s_32 = np.zeros((n_max, b), np.float32) if layered else None
         self._acc_32 = np.zeros((n_den, b), np.float32) if layered else None
-        self._written: list = [None] * len(dense)  # per layer: None (its buf rows are 0), robots, or "all"
+        self.written: list = [None] * len(dense)
+        """Per Dense, where its ``buf`` rows may be nonzero: None (nowhere), an array of robots, or ``ALL``; kept
+        on the layered path only (``tracks_written``)."""
+        self.tracks_written = self._fused is None and self._float_ok and not self.sparse
+        """Whether ``written`` is kept (the layered path at large batch)."""
 
-    def step(self, src: np.ndarray, sent: np.ndarray | None, bound: int | None = None) -> bool:
+    def step(
+        self, src: np.ndarray, sent: np.ndarray | None, bound: int | None = None, sources: list | None = None
+    ) -> bool:
         """Fill ``buf`` from this step's stacked source messages ``src`` (n_src, B).
 
         ``sent`` is ``src != 0`` (needed on the event-driven path); ``bound``, where known, is at least every
-        |src| (it lets the large-batch path multiply in float32 where that is exact). Returns True when nothing
-        was sent (the buffer is zero): then the next step is a no-op if its input is unchanged.
+        |src| (it lets the large-batch path multiply in float32 where that is exact); ``sources``, where known,
+        says per Dense where its source rows may be nonzero (``ALL``, robots, or None: nowhere), so the layered
+        path looks at those robots alone. Returns True when nothing was sent (the buffer is zero): then the
+        next step is a no-op if its input is unchanged.
         """
         if self.sparse:
             return self._sparse_step(src, sent)
         if self._fused is None and self._float_ok:
-            self._layered_step(src, sent, bound)
+            self._layered_step(src, sent, bound, sources)
         else:
             self._dense_step(src)
         return False
@@ -130,7 +140,7 @@ class Synapses:
         """Zero the buffers of robots ``cols`` (all when None)."""
         if cols is None:
             self.buf.fill(0)
-            self._written = [None] * len(self.dense)
+            self.written = [None] * len(self.dense)
         else:
             self.buf[:, cols] = 0
 
@@ -155,7 +165,7 @@ class Synapses:
         self._shift()
         return False
 
-    def _layered_step(self, src_int: np.ndarray, sent: np.ndarray, bound: int | None) -> None:
+    def _layered_step(self, src_int: np.ndarray, sent: np.ndarray, bound: int | None, sources) -> None:
         # Layer by layer, only over the source rows that sent anything (in a held control step most layers
         # are nearly silent at most steps), and only over the robots that did where those are few. Every term
         # left out is zero, so the integer sums are those of the full product. Each layer's rows are shifted by
@@ -163,16 +173,27 @@ class Synapses:
         buf = self.buf
         for k, d in enumerate(self.dense):
             src_rows, rows = self._src_rows[k], self._den_rows[k]
-            block_sent = sent[src_rows]
+            hint = ALL if sources is None else sources[k]
+            if hint is None:  # its sources sent nothing
+                self._clear(k, rows)
+                continue
+            src = src_int[src_rows]
+            if hint is ALL:
+                block_sent = sent[src_rows]
+            else:  # only these robots' sources can be nonzero: look at them alone
+                src = src.take(hint, axis=1)
+                block_sent = src != 0
             active = np.flatnonzero(block_sent.any(axis=1))
             if active.size == 0:
                 self._clear(k, rows)
                 continue
-            robots = np.flatnonzero(block_sent.any(axis=0))
-            few = robots.size * 4 <= self.batch
-            src = src_int[src_rows]
-            if few:
-                src = src[np.ix_(active, robots)] if active.size < d.n_in else src[:, robots]
+            local = np.flatnonzero(block_sent.any(axis=0))
+            robots = local if hint is ALL else hint[local]
+            few = robots.size * 4 <= self.batch or hint is not ALL
+            if (
+                few
+            ):  # every source row of these few robots: a gather of the active rows costs more than it saves
+                src = src.take(local, axis=1)
             elif active.size < d.n_in:
                 src = src[active]
             f32 = self._f32[k]
@@ -180,7 +201,7 @@ class Synapses:
                 w, shift, dtype = f32[0], f32[2], np.float32  # exact: see _float32_weights
             else:
                 w, shift, dtype = self._weights[k], d.weight_exp, np.float64
-            if active.size < d.n_in:
+            if active.size < d.n_in and not few:
                 w = w[:, active]
             if not d.graded_input:
                 src = src != 0
@@ -189,7 +210,7 @@ class Synapses:
                 out = _shifted(out.astype(np.int32, copy=False), shift)  # int64 -> int32 wraps like Lava
                 self._clear(k, rows)
                 buf[rows.start : rows.stop, robots] = out
-                self._written[k] = robots
+                self.written[k] = robots
                 continue
             block = buf[rows]
             if dtype == np.float32:
@@ -206,18 +227,18 @@ class Synapses:
                 np.copyto(self._acc_i[rows], acc, casting="unsafe")
                 np.copyto(block, self._acc_i[rows], casting="unsafe")  # int64 -> int32 wraps like Lava
             _shifted(block, shift)
-            self._written[k] = "all"
+            self.written[k] = ALL
 
     def _clear(self, k: int, rows: slice) -> None:
         """Zero layer ``k``'s buffer rows where a past step wrote them."""
-        written = self._written[k]
+        written = self.written[k]
         if written is None:
             return
-        if isinstance(written, str):
+        if written is ALL:
             self.buf[rows] = 0
         else:
             self.buf[rows.start : rows.stop, written] = 0
-        self._written[k] = None
+        self.written[k] = None
 
     def _dense_step(self, src_int: np.ndarray) -> None:
         np.copyto(self._s_f, src_int)
