@@ -64,7 +64,6 @@ class DistilResult:
 
 Rollout = Callable[[ChipParams], tuple[list[np.ndarray], float | None, int]]
 """Parameters -> the observation sequences flown, the score (or None) and the flights' limit violations."""
-"""What ``rollout_of`` makes: parameters -> the observations their flights visit, and their score (or None)."""
 
 
 def distil(
