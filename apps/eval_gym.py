@@ -194,11 +194,10 @@ def evaluate(
     cal = fly_gym(ann, env_id, calibration, steps)
     obs = stacked_observations(cal)
     start = time.perf_counter()
-    if finetune_rounds:
-        recipe = DEFAULT.replace(finetune_rounds=finetune_rounds)
-        path = convert(actor, out=out / NET, calibration=obs, recipe=recipe, rollout=env_id)
-    else:
-        path = convert(actor, out=out / NET, calibration=obs)
+    recipe = DEFAULT.replace(finetune_rounds=finetune_rounds)  # 0: DEFAULT itself
+    path = convert(
+        actor, out=out / NET, calibration=obs, recipe=recipe, rollout=env_id if finetune_rounds else None
+    )
     convert_s = time.perf_counter() - start
     sdnn, counts = _fly_sdnn(path, env_id, held_out, steps, input_path)
     ann_eps = fly_gym(ann, env_id, held_out, steps)
