@@ -2,7 +2,8 @@
 and one action of ``SdnnPolicy.act`` beside the torch actor's.
 
 An inference is one Lava time step of the whole network for one robot; an action is one control step of
-``act`` (encode, K Lava steps, decode) for one robot. All timings run in this process, on one thread each
+``act`` (encode, K Lava steps, decode) for one robot. The SDNN's calls are fed an observation walk, cycled there
+and back (``there_and_back``), each robot at its own point of it. All timings run in this process, on one thread each
 (torch's and numpy's BLAS), in interleaved rounds whose best counts (``_best_rates``), so their ratios are
 comparable on a shared machine. Printed ratios: ``act`` at batch 1 against K network steps
 of the emulator at batch 1, and ``act``'s actions per second at the large batch against torch's.
@@ -113,13 +114,17 @@ def _run(args: argparse.Namespace) -> int:
         lava = run_in_lava(path, x_seq, sigma_delta=args.sigma_delta)
         lava_rate = 1.0 / lava.seconds_per_step
 
-        rows = itertools.cycle([x_seq[i : i + 1] for i in range(len(x_seq))])
+        # The timed calls cycle through the walk there and back: a cycle that jumped from its end to its start
+        # would teleport every robot once a lap, a change no flight makes (it overflows the hidden layers'
+        # 16-bit messages), and the event-driven emulator would be timed on that.
+        walk = obs[there_and_back(len(obs))]
+        x_walk, _ = meta.codec.quantize(np.repeat(walk, k, axis=0))
+        rows = itertools.cycle([x_walk[i : i + 1] for i in range(len(x_walk))])
         emu_b = Emulator.from_file(path, batch=args.batch, sigma_delta=args.sigma_delta)
         # Robots at different points of the walk, so their messages differ.
-        offsets = np.arange(args.batch) * 7 % len(x_seq)
-        batches = itertools.cycle([x_seq[(offsets + t) % len(x_seq)] for t in range(len(x_seq))])
-        act1, act_b = _act_calls(path, obs, offsets, args)
-        obs = obs[: len(x_seq)]
+        offsets = np.arange(args.batch) * 7 % len(x_walk)
+        batches = itertools.cycle([x_walk[(offsets + t) % len(x_walk)] for t in range(len(x_walk))])
+        act1, act_b = _act_calls(path, walk, np.arange(args.batch) * 7 % len(walk), args)
         o1 = torch.as_tensor(obs[:1], dtype=torch.float32)
         ob = torch.as_tensor(np.repeat(obs[:1], args.batch, axis=0), dtype=torch.float32)
         calls = {  # (call, robots per call, calls between clock reads)
@@ -163,6 +168,11 @@ def _run(args: argparse.Namespace) -> int:
         f"act's actions/s at batch {args.batch} / torch's: {act_rate_b / torch_rate_b:.3f}"
     )
     return 0
+
+
+def there_and_back(n: int) -> np.ndarray:
+    """Indices 0, 1, ..., n - 1, n - 2, ..., 1: a walk of n points that, cycled, never jumps."""
+    return np.r_[0:n, n - 2 : 0 : -1]
 
 
 def _act_calls(path: Path, obs: np.ndarray, offsets: np.ndarray, args):

@@ -2,6 +2,7 @@
 
 import re
 
+import numpy as np
 import pytest
 
 from neuroflyer.apps.cli import main
@@ -140,3 +141,12 @@ def test_bench_inference_reports_act_beside_torch_and_the_network_step(capsys):
     assert float(ratios.group(1)) == pytest.approx(want, rel=0.02, abs=0.006)
     want = rates["SdnnPolicy.act, batch 32"] / rates["torch float actor, batch 32"]
     assert float(ratios.group(2)) == pytest.approx(want, rel=0.02, abs=0.0006)
+
+
+def test_the_timed_walk_goes_there_and_back_without_a_jump():
+    from neuroflyer.apps.bench_inference import there_and_back
+
+    walk = there_and_back(5)
+    assert walk.tolist() == [0, 1, 2, 3, 4, 3, 2, 1]
+    lap = np.r_[walk, walk[:1]]  # cycled: the last point leads back to the first
+    assert np.abs(np.diff(lap)).max() == 1
