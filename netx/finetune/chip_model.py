@@ -169,8 +169,9 @@ class ChipSdnn(nn.Module):
         """Run (B, T, n_in) input integers (``quantized_inputs``) through the chip arithmetic.
 
         Returns a dict: ``y`` (B, T, n_out) output sigma in float units (exact), ``actions`` (B, T // K,
-        n_out) the host's actions at each control step's last Lava step (``finish``), ``acts``/``msgs`` per hidden
-        layer (for penalties), all carrying the straight-through gradients.
+        n_out) the host's actions at each control step's last Lava step (``finish``), ``acts``/``msgs``/``sigmas``
+        per hidden layer (for penalties: a sigma below -32 breaks the 24-bit state as one above does), all
+        carrying the straight-through gradients.
         """
         ws, bs, vths = self.q_weights(), self.q_biases(), self.q_thresholds()
         with torch.no_grad():
@@ -184,10 +185,11 @@ class ChipSdnn(nn.Module):
             )
         m0, acts_x, deltas_x, msgs_x, ys_x = (_batch_major(e) for e in exact)
         recon = torch.cumsum(m0, dim=1)  # what layer 1's Dense has received, exactly (no parameters)
-        acts, msgs = [], []
+        acts, msgs, sigmas = [], [], []
         for k in range(len(bs)):
             sigma = _delayed(recon) @ ws[k].T + bs[k]
             act = torch.clamp(sigma, min=0.0)
+            sigmas.append(sigma)
             err = (act - torch.cumsum(msgs_x[k], dim=1)).detach()
             recon = act - err + self._threshold_term(deltas_x[k], vths[k])
             acts.append(act)
@@ -196,7 +198,7 @@ class ChipSdnn(nn.Module):
         y = _ste(y, ys_x)  # equal up to float rounding; the exact value keeps the forward bit-exact
         y_ctrl = y[:, self.p.codec.clock.readout()]
         actions = self.finish(y_ctrl / self.output_scale + self.output_bias)
-        return {"y": y, "actions": actions, "acts": acts, "msgs": msgs}
+        return {"y": y, "actions": actions, "acts": acts, "msgs": msgs, "sigmas": sigmas}
 
     def finish(self, a: torch.Tensor) -> torch.Tensor:
         """The host's head and clip (``HostCodec.finish``) on pre-head actions, differentiably."""

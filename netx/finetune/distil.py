@@ -6,21 +6,31 @@ Round 0 is the converted file. Per round r = 1 .. R (``ConversionRecipe.finetune
     fly     the network of round r-1 (the bit-exact emulator) through the rollout: the observations it visits
             (and, where the rollout gives one, its closed-loop score)
     label   the ANN's finished actions a* = finish(ANN(x + dither)) on them (head and clip, as the host)
+    refit   with ``finetune_refit``, each hidden neuron and output shrunk until its states and messages on
+            the episodes trained on are within ``finetune_margin`` of the limits (``refit``)
     train   ``finetune_epochs`` passes of Adam over the fit episodes and every round's flights, minimising
-            sum_{e,c} m_ec |a_ec - a*_ec|^2 / (n_out sum m) + the limit penalty  (m: 1 where flown, 0 padding)
-            with a the chip model's actions (straight-through 8-bit weights and biases, thresholds kept)
-    check   the exported parameters' check run (``netx.fit.check_run``) on the check episodes
+            sum_{e,c} m_ec |a_ec - a*_ec|^2 / (n_out sum m) + w P  (m: 1 where flown, 0 padding)
+            with a the chip model's actions (straight-through 8-bit weights and biases, thresholds kept) and
+            P the limit penalty (``train.limit_penalty`` on |sigma|, messages and the output sigma beyond
+            ``finetune_margin`` of the 24-/16-bit limits), w = ``finetune_penalty``
+    check   the exported parameters' check run (``netx.fit.check_run``) on the check episodes, its own
+            flights and ``finetune_check_episodes`` more (flown, never trained on)
 
-Kept: among the rounds with no more limit violations on the check episodes and, where a rollout flies, in
-their own flights, no larger mean |action error| on the check episodes than round 0, and, where the rollout
-gives scores, a score within ``SCORE_SLACK`` of round 0's, the one with the smallest mean error. Round 0 is
-a candidate, so the stage never returns a network worse than the unfine-tuned one by those measures.
+Kept: round 0 (the converted file), or a later *clean* round (no limit violation and no message or state beyond
+``check_margin`` of its limit, on the check episodes and in every flight of its own) with no larger mean |action
+error| on the check episodes than round 0 and, where the rollout gives scores, a score within ``SCORE_SLACK``
+of round 0's (the mean over its own and its check flights); among those, the one with the smallest mean error.
+Where round 0 itself breaks a limit (on the check episodes or in its flights), the clean round of the best
+score (without scores: of the smallest mean error) is kept, if there is one. So the stage never returns a network worse
+than the unfine-tuned one by those measures unless that one breaks a limit, nor one nearer the limits than the
+conversion's own margin.
 
 A rollout is a Gymnasium id or ``gymnasium.Env`` (flown on seeds ``FINETUNE_GYM_SEED0`` onwards, the same
-every round, its score the mean return), or a callable ``rollout(controller) -> observations`` that flies a
-controller (``reset()``, then (N, obs_dim) -> (N, action_dim)) of ``finetune_episodes`` robots and returns
-what it saw: an (E, T, obs_dim) array, a list of (T_i, obs_dim) arrays, or either with a score,
-``(observations, score)``, higher better.
+every round, its check flights on ``FINETUNE_CHECK_SEED0`` onwards, its score the mean return), or a callable
+``rollout(controller) -> observations`` that flies a controller (``reset()``, then (N, obs_dim) ->
+(N, action_dim); N robots, ``controller.batch``: ``finetune_episodes``, or ``finetune_check_episodes`` for the
+check flights) and returns what it saw: an (E, T, obs_dim) array, a list of (T_i, obs_dim) arrays, or either
+with a score, ``(observations, score)``, higher better.
 """
 
 from __future__ import annotations
@@ -39,6 +49,7 @@ from neuroflyer.netx.actor_layout import actions_of
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.finetune.chip_model import ChipParams, ChipSdnn, dithered, quantized_inputs
 from neuroflyer.netx.finetune.netx_file import chip_controller
+from neuroflyer.netx.finetune.refit import refit
 from neuroflyer.netx.finetune.train import limit_penalty, train_epochs
 from neuroflyer.netx.sigma_delta import is_corrected
 
@@ -48,6 +59,8 @@ scatter by about that much: Hopper's 4 episodes moved by 0.3 % between rounds of
 FINETUNE_GYM_SEED0 = 2_000_000
 """First seed a Gymnasium rollout flies: away from the held-out episodes (100000 on) and from ``eval --env``'s
 calibration (1000000 on)."""
+FINETUNE_CHECK_SEED0 = 3_000_000
+"""First seed of a Gymnasium rollout's check flights (``finetune_check_episodes``), away from the others."""
 
 
 @dataclass
@@ -62,8 +75,23 @@ class DistilResult:
     """Per round: its training loss, check-episode error and violations, score, wall time."""
 
 
-Rollout = Callable[[ChipParams], tuple[list[np.ndarray], float | None, int]]
-"""Parameters -> the observation sequences flown, the score (or None) and the flights' limit violations."""
+@dataclass
+class Flight:
+    """What flying one network through a rollout gave."""
+
+    observations: list[np.ndarray]
+    """The observation sequences flown, (T_i, obs_dim) each."""
+    score: float | None
+    """The rollout's score (higher better), or None."""
+    violations: int
+    """Messages beyond 16 bits and states beyond 24 bits the emulator counted."""
+    peak: float
+    """Largest |message| or |state| of a hidden or output layer, as a fraction of its limit."""
+
+
+Rollout = Callable[[ChipParams, int], Flight]
+"""Parameters and a number of episodes (0: the rollout's own, ``finetune_episodes``; else check flights) ->
+the flight."""
 
 
 def distil(
@@ -108,46 +136,77 @@ def _distil(body, params, start, data, check, recipe, fly: Rollout | None, progr
     model = ChipSdnn(start, corrected=is_corrected(recipe.sigma_delta), learn_thresholds=False)
     opt = torch.optim.Adam([*model.weights, *model.biases, model.output_bias], lr=recipe.finetune_lr)
     candidates, history = [params], [_entry(0, check(params))]
-    # Penalised only near the limits the check judges (a refit's fraction of them): the scale stage's own
-    # targets are below what the SDNN's own flights reach, and their penalty outweighed the action error.
-    targets = (recipe.check_margin * fp.STATE_LIMIT, recipe.check_margin * fp.MESSAGE_LIMIT)
+    # Penalised below the limits (finetune_margin of them): the flights of a fine-tuned network reach beyond
+    # what it was trained on, and a round is kept only within check_margin of them.
+    targets = (recipe.finetune_margin * fp.STATE_LIMIT, recipe.finetune_margin * fp.MESSAGE_LIMIT)
     progress(_line(history[0]))
     for r in range(1, recipe.finetune_rounds + 1):
         t0 = time.perf_counter()
         if fly is not None:
-            seen, history[-1]["score"], history[-1]["flight_violations"] = fly(candidates[-1])
-            data += seen
+            data += judge_flights(history[-1], candidates[-1], fly, recipe.finetune_check_episodes)
+            progress(_flight_line(history[-1]))
         x, target, mask = training_batch(data, params, body)
         per_step = mask.sum()
+        shrunk = refit(model, x, *targets) if recipe.finetune_refit else []
 
         def loss_of(out, idx, target=target, mask=mask):
             sq = ((out["actions"] - target[idx]) ** 2).mean(dim=2)
-            pen = limit_penalty(out, *targets)
-            return (sq * mask[idx]).sum() / mask[idx].sum() + pen
+            pen = limit_penalty(out, *targets, pre_activations=True)
+            return (sq * mask[idx]).sum() / mask[idx].sum() + recipe.finetune_penalty * pen
 
         losses = train_epochs(model, opt, x, loss_of, recipe.finetune_epochs, recipe.finetune_batch)
         candidates.append(model.exported())
         history.append(_entry(r, check(candidates[-1]), loss=float(np.mean(losses)), steps=int(per_step)))
+        history[-1]["loss_first"], history[-1]["loss_last"] = float(losses[0]), float(losses[-1])
+        history[-1]["refit_neurons"] = shrunk
         history[-1]["wall_s"] = time.perf_counter() - t0
         progress(_line(history[-1]))
     if fly is not None and recipe.finetune_rounds:
-        _, history[-1]["score"], history[-1]["flight_violations"] = fly(candidates[-1])
-    kept = best_round(history)
+        judge_flights(history[-1], candidates[-1], fly, recipe.finetune_check_episodes)
+        progress(_flight_line(history[-1]))
+    kept = best_round(history, recipe.check_margin)
     return DistilResult(params=candidates[kept], kept_round=kept, history=history)
 
 
-def best_round(history: list[dict]) -> int:
-    """The kept round (module docstring) of ``history``'s entries."""
+def judge_flights(entry: dict, params: ChipParams, fly: Rollout, check_episodes: int) -> list[np.ndarray]:
+    """Fly ``params`` through the rollout and ``check_episodes`` check flights (round 0's too: its score is
+    the one a later round's is compared with); record in ``entry`` the score (their mean), the violations and
+    the peak fraction of all of them. Returns the rollout's own observations (the next round trains on them)."""
+    own = fly(params, 0)
+    flown = [own]
+    if check_episodes:
+        flown.append(fly(params, check_episodes))
+    scores = [f.score for f in flown]
+    weights = [len(f.observations) for f in flown]
+    entry["score"] = None if None in scores else float(np.average(scores, weights=weights))
+    entry["flight_violations"] = sum(f.violations for f in flown)
+    entry["flight_peak"] = max(f.peak for f in flown)
+    entry["flight_episodes"] = sum(weights)
+    return own.observations
+
+
+def best_round(history: list[dict], margin: float = 1.0) -> int:
+    """The kept round (module docstring) of ``history``'s entries; ``margin``: the recipe's ``check_margin``."""
     base = history[0]
     scored = all(h.get("score") is not None for h in history)
     floor = base["score"] - SCORE_SLACK * abs(base["score"]) if scored else None
-    ok = [
+
+    def clean(h: dict) -> bool:
+        return h["violations_total"] == 0 and h.get("flight_violations", 0) == 0
+
+    clean_rounds = [
         h["round"]
-        for h in history
-        if h["violations_total"] <= base["violations_total"]
-        and h.get("flight_violations", 0) <= base.get("flight_violations", 0)
-        and h["error_mean"] <= base["error_mean"]
-        and (not scored or h["score"] >= floor)
+        for h in history[1:]
+        if clean(h) and max(h.get("peak_fraction", 0.0), h.get("flight_peak", 0.0)) <= margin
+    ]
+    if not clean(base) and clean_rounds:  # a limit is a bound the chip computes within, not a score to trade
+        if scored:
+            return max(clean_rounds, key=lambda r: history[r]["score"])
+        return min(clean_rounds, key=lambda r: history[r]["error_mean"])
+    ok = [0] + [
+        r
+        for r in clean_rounds
+        if history[r]["error_mean"] <= base["error_mean"] and (not scored or history[r]["score"] >= floor)
     ]
     return min(ok, key=lambda r: history[r]["error_mean"])
 
@@ -167,7 +226,7 @@ def training_batch(data: list[np.ndarray], params: ChipParams, body):
 
 
 def rollout_of(rollout, episodes: int, sigma_delta: str) -> Rollout | None:
-    """``rollout`` (module docstring) as a ``Rollout``."""
+    """``rollout`` (module docstring) as a ``Rollout`` of ``episodes`` episodes a round."""
     if rollout is None:
         return None
     if isinstance(rollout, str) or _is_gym_env(rollout):
@@ -175,9 +234,10 @@ def rollout_of(rollout, episodes: int, sigma_delta: str) -> Rollout | None:
     if not callable(rollout):
         raise NetxError(f"rollout must be a Gymnasium id or Env, or a callable, got {type(rollout).__name__}")
 
-    def fly(params: ChipParams):
-        controller = chip_controller(params, episodes, sigma_delta)
-        return *flights(rollout(controller), params), _violations([controller])
+    def fly(params: ChipParams, n: int = 0) -> Flight:
+        controller = chip_controller(params, n or episodes, sigma_delta, track_peaks=True)
+        seen, score = flights(rollout(controller), params)
+        return Flight(seen, score, _violations([controller]), _peak([controller]))
 
     return fly
 
@@ -185,17 +245,17 @@ def rollout_of(rollout, episodes: int, sigma_delta: str) -> Rollout | None:
 def _gym_rollout(env, episodes: int, sigma_delta: str) -> Rollout:
     from neuroflyer.envs.gym_env import fly_gym
 
-    seeds = list(range(FINETUNE_GYM_SEED0, FINETUNE_GYM_SEED0 + episodes))
-
-    def fly(params: ChipParams):
+    def fly(params: ChipParams, n: int = 0) -> Flight:
+        first = FINETUNE_CHECK_SEED0 if n else FINETUNE_GYM_SEED0
+        seeds = list(range(first, first + (n or episodes)))
         if isinstance(env, str):
-            controllers = [chip_controller(params, episodes, sigma_delta)]
+            controllers = [chip_controller(params, len(seeds), sigma_delta, track_peaks=True)]
             flown = fly_gym(controllers[0], env, seeds)
         else:  # one instance flies one episode at a time
-            controllers = [chip_controller(params, 1, sigma_delta) for _ in seeds]
+            controllers = [chip_controller(params, 1, sigma_delta, track_peaks=True) for _ in seeds]
             flown = [fly_gym(c, env, [s])[0] for c, s in zip(controllers, seeds, strict=True)]
         score = float(np.mean([e.return_ for e in flown]))
-        return [e.observations for e in flown], score, _violations(controllers)
+        return Flight([e.observations for e in flown], score, _violations(controllers), _peak(controllers))
 
     return fly
 
@@ -203,6 +263,16 @@ def _gym_rollout(env, episodes: int, sigma_delta: str) -> Rollout:
 def _violations(controllers) -> int:
     """Every message beyond 16 bits and state beyond 24 bits the controllers' emulators counted since reset."""
     return sum(int(r.get("limit_violations", 0)) for c in controllers for r in c.episode_counts())
+
+
+def _peak(controllers) -> float:
+    """The largest |message| or |state| the controllers' emulators recorded in the layers fine-tuning changes
+    (hidden and output; the input's are the host's, the same every round), as a fraction of its limit."""
+    peak = 0.0
+    for c in controllers:
+        p = c.emulator.peaks()
+        peak = max(peak, p["message"][1:].max() / fp.MESSAGE_LIMIT, p["state"][1:].max() / fp.STATE_LIMIT)
+    return float(peak)
 
 
 def _is_gym_env(obj) -> bool:
@@ -242,10 +312,19 @@ def _entry(r: int, run: dict, **extra) -> dict:
         "error_mean": err["mean"],
         "error_p99": err["p99"],
         "violations_total": run["violations_total"],
+        "peak_fraction": run["peak_fraction"],
         "synops_per_lava_step": run["synops_per_lava_step"],
         "score": None,
         **extra,
     }
+
+
+def _flight_line(h: dict) -> str:
+    score = "" if h["score"] is None else f"score {h['score']:.1f}, "
+    return (
+        f"finetune: round {h['round']} flights ({h['flight_episodes']} episodes): {score}"
+        f"{h['flight_violations']} violations, peak {h['flight_peak']:.2f} of a limit"
+    )
 
 
 def _line(h: dict) -> str:

@@ -199,11 +199,19 @@ def train_epochs(model: ChipSdnn, opt, x: torch.Tensor, loss_of, epochs: int, ba
     return losses
 
 
-def limit_penalty(out: dict, state_target: float, message_target: float) -> torch.Tensor:
-    """Squared excess of hidden states and messages over their targets (keeps Loihi 2's 24/16-bit limits)."""
+def limit_penalty(
+    out: dict, state_target: float, message_target: float, pre_activations: bool = False
+) -> torch.Tensor:
+    """Squared excess of hidden states and messages over their targets (keeps Loihi 2's 24/16-bit limits)::
+
+        64 (sum_k mean relu(s_k - S)^2 + mean relu(|m_k| - M)^2) + 64 mean relu(|y| - S)^2
+
+    with s_k the hidden layer's act, or with ``pre_activations`` its |sigma| (a ReLU neuron's sigma far below
+    zero breaks the 24-bit state though its act stays 0)."""
     pen = torch.zeros((), dtype=torch.float64)
-    for act, msg in zip(out["acts"], out["msgs"], strict=True):
-        pen = pen + torch.relu(act - state_target).pow(2).mean()
+    states = out["sigmas"] if pre_activations else out["acts"]
+    for state, msg in zip(states, out["msgs"], strict=True):
+        pen = pen + torch.relu(state.abs() - state_target).pow(2).mean()
         pen = pen + torch.relu(msg.abs() - message_target).pow(2).mean()
     pen = pen + torch.relu(out["y"].abs() - state_target).pow(2).mean()
     return pen * fp.WEIGHT_SCALE
