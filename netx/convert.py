@@ -167,6 +167,10 @@ def convert_actor(
     if recipe.output_trim:
         at_zero = actions_of(layout.body, np.zeros((1, layout.obs_dim)))[0]
         meta.codec = trim(load_network(out_path), meta, at_zero, recipe.sigma_delta)
+    elif recipe.bias_correction:
+        episodes = cal.fit_episodes
+        ann = fit_pre.reshape(*episodes.shape[:2], -1)
+        meta.codec = correct_bias(load_network(out_path), meta, episodes, ann, recipe.sigma_delta)
     finetuned = None
     if recipe.finetune_rounds:
         from neuroflyer.netx.finetune.distil import finetune_stage
@@ -325,6 +329,25 @@ def trim(net: NetxNetwork, meta: SdnnMetadata, ann_at_zero: np.ndarray, sigma_de
         emu.act(zero)
     y = [fp.output_to_float(emu.control_output(zero))[0] for _ in range(2)]
     return meta.codec.replace(output_bias=bias_for(ann_at_zero, np.mean(y, axis=0), meta.codec.output_scale))
+
+
+def correct_bias(
+    net: NetxNetwork, meta: SdnnMetadata, episodes: np.ndarray, ann_pre: np.ndarray, sigma_delta: str
+) -> HostCodec:
+    """The bias-correction stage: the codec with the output bias that makes the SDNN's mean pre-head action
+    over ``episodes`` (E, T, n_in), flown open loop from a fresh start, the ANN's mean ``ann_pre`` (E, T, n_out)::
+
+        b' = mean(ann_pre) - mean(y) / output_scale        y: the Sigma's output at each control step's end
+    """
+    from neuroflyer.models.trim import bias_for
+    from neuroflyer.netx.emulator import Emulator
+
+    emu = Emulator(net, batch=len(episodes), sigma_delta=sigma_delta, meta=meta, counting=False)
+    y = [fp.output_to_float(emu.control_output(episodes[:, t])) for t in range(episodes.shape[1])]
+    mean_y = np.mean(y, axis=(0, 1))
+    return meta.codec.replace(
+        output_bias=bias_for(ann_pre.mean(axis=(0, 1)), mean_y, meta.codec.output_scale)
+    )
 
 
 def judge(meta: SdnnMetadata, run: dict, recipe: ConversionRecipe, tried, cal: Calibration, shrink, out_path):

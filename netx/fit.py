@@ -64,15 +64,16 @@ class Calibration:
     """(episodes, steps, n_in) check episodes; None: none held out."""
 
     @property
+    def fit_episodes(self) -> np.ndarray:
+        """(episodes, steps, n_in) the fit observations as episodes (one, where they are one sequence)."""
+        if self.fit_length is None:
+            return self.fit[None]
+        return self.fit.reshape(-1, self.fit_length, self.fit.shape[1])
+
+    @property
     def judged(self) -> np.ndarray:
         """The episodes limits and error budget are judged on: the check episodes, else the fit ones."""
-        if self.check is not None:
-            return self.check
-        return (
-            self.fit[None]
-            if self.fit_length is None
-            else self.fit.reshape(-1, self.fit_length, self.fit.shape[1])
-        )
+        return self.fit_episodes if self.check is None else self.check
 
 
 def split_calibration(calibration, n_in: int, check_fraction: float) -> Calibration:

@@ -9,10 +9,12 @@
     threshold   the hidden thresholds: given, or the sparsest that keep the check episodes' open-loop action
                 error within ``action_error`` (``threshold = AUTO``)
     export      the host codec (ramp, pre-roll, K, dither, head, clip) and lava-dl's blocks into ``layer/``
-    trim        the host's output bias, so the SDNN's steady action at obs = 0 is the ANN's (``models.trim``)
+    trim        the host's output bias, so the SDNN's steady action at obs = 0 is the ANN's (``models.trim``),
+                or its mean action over the fit episodes (``bias_correction``)
     finetune    distil the ANN's actions into the 8-bit network on the states the SDNN visits, on the chip's
                 arithmetic (``netx.finetune.distil``; ``finetune_rounds``, 0: off); the best round by the check
-                episodes' error is kept, the unfine-tuned file among the candidates
+                episodes' error is kept, the unfine-tuned file among the candidates (a clean round before it
+                where it breaks a limit in its flights)
     report      the open-loop report on the fit observations and on the check episodes; a layer that never
                 sends is refused, and so is a limit violated on the check episodes unless ``allow_violations``
 
@@ -99,7 +101,8 @@ class ConversionRecipe:
     """Times the scale stage may shrink its targets (by ``refit_shrink``) while the check episodes violate a
     limit (with check episodes and an ``AUTO`` gain only)."""
     check_margin: float = 0.9
-    """A refit follows while a message or state on the check episodes exceeds this fraction of its limit."""
+    """A refit follows while a message or state on the check episodes exceeds this fraction of its limit; a
+    fine-tuned round is kept only within it, on the check episodes and on its flights."""
     refit_shrink: float = 0.8
     """Factor on the state and message targets (and the fitted gain) per refit."""
     sigma_delta: str = DEFAULT_MODEL
@@ -133,6 +136,10 @@ class ConversionRecipe:
     # trim
     output_trim: bool = False
     """Set the host's output bias so the SDNN's steady action at obs = 0 is the ANN's."""
+    bias_correction: bool = True
+    """Without ``output_trim``: set the host's output bias so the SDNN's mean pre-head action over the fit
+    episodes, flown open loop, is the ANN's (post-training quantization's bias correction: the rounding of every
+    weight leaves a mean offset in each action, which the host, adding the bias anyway, removes for free)."""
     # finetune
     finetune_rounds: int = 0
     """DAgger rounds of the fine-tuning stage (``netx.finetune.distil``): each flies the current network
@@ -147,6 +154,19 @@ class ConversionRecipe:
     finetune_lr: float = 1e-3
     """Adam learning rate of the weights, hidden biases and output bias (float units of the scaled network;
     one 8-bit weight step is 1/32)."""
+    finetune_check_episodes: int = 8
+    """Episodes each fine-tuned round also flies, never trained on, before it may be kept (a Gymnasium rollout:
+    seeds ``FINETUNE_CHECK_SEED0`` on; a callable: one more call with that many robots); 0: its own flights
+    alone judge it."""
+    finetune_margin: float = 0.5
+    """Fraction of the 16-bit message and 24-bit state limits beyond which the distillation loss penalises a
+    hidden sigma (either sign), act, message or output sigma (``train.limit_penalty``)."""
+    finetune_penalty: float = 1.0
+    """Weight of that limit penalty in the distillation loss (0: none)."""
+    finetune_refit: bool = True
+    """Before each round's training, shrink each hidden neuron (ReLU homogeneity) until its |sigma| and
+    messages on the episodes trained on are within ``finetune_margin`` of the limits
+    (``netx.finetune.refit``)."""
     # report
     allow_violations: bool = False
     """Convert even where the check episodes reach beyond 16-bit messages or 24-bit states; the violations
@@ -183,6 +203,7 @@ class ConversionRecipe:
             raise NetxError("an automatic threshold needs a numeric input threshold (0: every change sent)")
         ints = (("calibration_seeds", 1), ("refits", 0), ("finetune_rounds", 0))  # K, ramp: the codec's table
         ints += (("finetune_episodes", 1), ("finetune_epochs", 1), ("finetune_batch", 1))
+        ints += (("finetune_check_episodes", 0),)
         for name, low in ints:
             value = getattr(self, name)
             if not _is_int(value) or value < low:
@@ -200,8 +221,17 @@ class ConversionRecipe:
             value = getattr(self, name)
             if not (_is_number(value) and value > 0):
                 raise NetxError(f"{name.replace('_', ' ')} must be a positive number, got {value!r}")
-        if not (_is_number(self.check_margin) and 0 < self.check_margin <= 1):
-            raise NetxError(f"check margin must be a number in (0, 1], got {self.check_margin!r}")
+        for name in ("check_margin", "finetune_margin"):
+            value = getattr(self, name)
+            if not (_is_number(value) and 0 < value <= 1):
+                raise NetxError(f"{name.replace('_', ' ')} must be a number in (0, 1], got {value!r}")
+        if not (_is_number(self.finetune_penalty) and self.finetune_penalty >= 0):
+            raise NetxError(f"finetune penalty must be a number >= 0, got {self.finetune_penalty!r}")
+        for name in ("finetune_refit", "bias_correction"):
+            if not isinstance(getattr(self, name), bool):
+                raise NetxError(
+                    f"{name.replace('_', ' ')} must be True or False, got {getattr(self, name)!r}"
+                )
         for name in ("check_fraction", "refit_shrink"):
             value = getattr(self, name)
             if not (_is_number(value) and 0 <= value < 1):
@@ -257,6 +287,7 @@ ASTROBEE = ConversionRecipe(
     dither_signs=tuple(DITHER_SIGNS.tolist()),
     action_clip=(-1.0, 1.0),
     output_trim=True,
+    bias_correction=False,
     allow_violations=True,
 )
 """The recipe tuned for the shipped Astrobee policy, each value chosen by flying closed loop on goals used

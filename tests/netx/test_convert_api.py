@@ -208,3 +208,27 @@ def test_the_printed_report_states_the_check_episodes(fitted):
 
     text = format_report(read_metadata(fitted[1]).report)
     assert "on the check episodes (1 x 150 steps): |action error| p99" in text and "per action" in text
+
+
+def test_bias_correction_zeroes_the_mean_action_error_on_the_fit_episodes(tmp_path):
+    from neuroflyer.netx.emulator import Emulator
+
+    obs, actor = episodes(), mlp()
+    fit = obs[:3]  # 4 episodes: 3 fit, 1 check
+    with torch.no_grad():
+        ann = actor(torch.as_tensor(fit, dtype=torch.float32)).double().numpy()
+
+    def mean_error(recipe):
+        conv = convert_actor(actor, obs, tmp_path / "b.net", recipe)
+        emu = Emulator.from_file(conv.path, batch=len(fit))
+        sdnn = np.stack([emu.act(fit[:, t]) for t in range(fit.shape[1])], axis=1)
+        return (sdnn - ann).mean(axis=(0, 1)), conv.meta.codec
+
+    recipe = DEFAULT.replace(action_error=BUDGET, threshold=0.1)  # thresholds fixed: both files alike
+    plain, codec = mean_error(recipe.replace(bias_correction=False))
+    corrected, corrected_codec = mean_error(recipe)
+    assert np.abs(plain).max() > 1e-3  # the rounding left an offset to remove
+    assert np.abs(corrected).max() < 1e-9  # the host's bias removes exactly the mean over the fit episodes
+    assert np.allclose(corrected_codec.output_bias, codec.output_bias - plain)
+    with pytest.raises(NeuroflyerError, match="bias correction must be True or False"):
+        DEFAULT.replace(bias_correction=1).check()
