@@ -85,6 +85,8 @@ def run(args: argparse.Namespace) -> int:
     plan = checked(args)
     rows = evaluate(**plan)
     print(format_table([rows]))
+    if rows.get("finetune"):
+        print(format_finetune(rows["finetune"]))
     from neuroflyer import atomic
 
     atomic.write_bytes(plan["out"] / RESULTS, json.dumps(rows, indent=2).encode())
@@ -177,9 +179,10 @@ def evaluate(
     steps=None,
     input_path: str = HOST_INPUT,
     finetune_rounds: int = 0,
+    recipe=None,
 ) -> dict:
-    """Calibrate, convert into ``out / NET``, fly (the SDNN on ``input_path``, ``netx.run_config.INPUT_PATHS``);
-    the table's row (JSON-ready)."""
+    """Calibrate, convert into ``out / NET`` by ``recipe`` (None: ``DEFAULT``) with ``finetune_rounds``, fly
+    (the SDNN on ``input_path``, ``netx.run_config.INPUT_PATHS``); the table's row (JSON-ready)."""
     import numpy as np
     import torch
 
@@ -194,7 +197,7 @@ def evaluate(
     cal = fly_gym(ann, env_id, calibration, steps)
     obs = stacked_observations(cal)
     start = time.perf_counter()
-    recipe = DEFAULT.replace(finetune_rounds=finetune_rounds)  # 0: DEFAULT itself
+    recipe = (recipe or DEFAULT).replace(finetune_rounds=finetune_rounds)  # 0: DEFAULT itself
     path = convert(
         actor, out=out / NET, calibration=obs, recipe=recipe, rollout=env_id if finetune_rounds else None
     )
@@ -293,6 +296,19 @@ def format_table(rows: list[dict]) -> str:
         f"{rows[0]['held_out_seeds'][1]}), mean ± SD of the return; calibration on seeds "
         f"{rows[0]['calibration_seeds'][0]}-{rows[0]['calibration_seeds'][1]}"
     )
+    return "\n".join(lines)
+
+
+def format_finetune(block: dict) -> str:
+    """The finetune stage's rounds (the report's ``finetune`` block), one line each, and the kept one."""
+    lines = [f"finetune: kept round {block['kept_round']} of {len(block['history']) - 1}"]
+    for h in block["history"]:
+        score = "-" if h.get("score") is None else f"{h['score']:.1f}"
+        lines.append(
+            f"  round {h['round']}: check error mean {h['error_mean']:.4f}, {h['violations_total']} violations, "
+            f"peak {h['peak_fraction']:.2f}; flights ({h.get('flight_episodes', 0)} episodes): score {score}, "
+            f"{h.get('flight_violations', 0)} violations, peak {h.get('flight_peak', 0.0):.2f} of a limit"
+        )
     return "\n".join(lines)
 
 

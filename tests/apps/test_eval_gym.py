@@ -126,3 +126,22 @@ def test_a_file_that_is_not_an_actor_is_refused(tmp_path, capsys):
         main(["eval", "--env", "Hopper-v4", "--actor", str(bad), "--out", str(tmp_path / "o"), *SHORT]) == 2
     )
     assert "is not a readable actor file" in capsys.readouterr().err
+
+
+def test_eval_env_with_finetune_rounds_prints_each_round_and_keeps_the_limits(tmp_path, capsys):
+    out = tmp_path / "eval-ft"
+    args = ["eval", "--env", "Hopper-v4", "--actor", str(HOPPER), "--out", str(out), *SHORT]
+    assert main([*args, "--finetune-rounds", "1"]) == 0
+    text = capsys.readouterr().out
+    row = json.loads((out / "gym_eval.json").read_text())
+    block = row["finetune"]
+    assert row["finetune_rounds"] == 1 and len(block["history"]) == 2
+    assert (
+        f"finetune: kept round {block['kept_round']} of 1" in text and "  round 1: check error mean" in text
+    )
+    # Each round flew its own 4 episodes and the recipe's 8 check flights, never trained on.
+    assert all(h["flight_episodes"] == 12 for h in block["history"])
+    kept = block["history"][block["kept_round"]]
+    if block["kept_round"]:  # a fine-tuned round is kept only clean and within the check margin
+        assert kept["flight_violations"] == 0 and kept["flight_peak"] <= 0.9
+    assert row["check_limit_violations"] == kept["violations_total"]
