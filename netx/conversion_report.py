@@ -193,6 +193,7 @@ def format_report(report: dict) -> str:
             f"median {e['median']:.4f} max {e['max']:.4f}; {bad} limit violations; "
             f"{check['saturated_fraction']:.2%} of entries saturated; synaptic ops {check['synops_per_lava_step']:.0f} "
             f"per Lava step, {check['synops_per_action']:.0f} per action; hidden vThMant {check['vth_mant']}"
+            + (f" (they add p99 {check['added_error']['p99']:.4f})" if "added_error" in check else "")
         )
     for w in report["warnings"]:
         lines.append(f"WARNING: {w}")

@@ -27,6 +27,7 @@ from neuroflyer.netx.fit import (
     balance,
     check_run,
     fit_thresholds,
+    flown_actions,
     meets,
     saturate,
     split_calibration,
@@ -141,8 +142,13 @@ def convert_actor(
     checking = cal.check is not None or recipe.fits_thresholds
     judged_pre = actions_of(layout.body, judged.reshape(-1, layout.obs_dim)).reshape(*judged.shape[:2], -1)
 
-    def check(net: NetxNetwork, meta: SdnnMetadata) -> dict:
-        return check_run(net, meta, judged, meta.codec.finish(judged_pre), recipe.sigma_delta)
+    def check(net: NetxNetwork, meta: SdnnMetadata, finest=None) -> dict:
+        return check_run(net, meta, judged, meta.codec.finish(judged_pre), recipe.sigma_delta, finest)
+
+    def finest_actions(
+        net: NetxNetwork, meta: SdnnMetadata
+    ) -> np.ndarray:  # the threshold search's reference
+        return flown_actions(with_hidden_thresholds(net, [0] * n_hidden), meta, judged, recipe.sigma_delta)[0]
 
     shrink, refits = 1.0, recipe.refits if cal.check is not None and recipe.input_gain == AUTO else 0
     for attempt in range(refits + 1):
@@ -156,8 +162,9 @@ def convert_actor(
     tried = []
     if recipe.fits_thresholds:
         net = load_network(out_path)
+        finest = finest_actions(net, meta)
         mants, tried = fit_thresholds(
-            lambda m: check(with_hidden_thresholds(net, m), meta), n_hidden, recipe.action_error
+            lambda m: check(with_hidden_thresholds(net, m), meta, finest), n_hidden, recipe.action_error
         )
         if list(mants) != vths:
             vths = list(mants)
@@ -203,7 +210,9 @@ def convert_actor(
             "them; lower the threshold"
         )
     if checking:
-        judge(meta, check(load_network(out_path), meta), recipe, tried, cal, shrink, out_path)
+        net = load_network(out_path)
+        finest = finest_actions(net, meta) if recipe.fits_thresholds else None
+        judge(meta, check(net, meta, finest), recipe, tried, cal, shrink, out_path)
     for text in meta.report["warnings"]:
         warnings.warn(f"{out_path}: {text}", ConversionWarning, stacklevel=3)
     with h5py.File(out_path, "r+") as h5:
@@ -358,6 +367,7 @@ def judge(meta: SdnnMetadata, run: dict, recipe: ConversionRecipe, tried, cal: C
         {
             "vth_mant": t["vth_mant"],
             "p99": t["action_error"]["p99"],
+            "added_p99": t["added_error"]["p99"],
             "violations": t["violations_total"],
             "synops_per_action": t["synops_per_action"],
         }
@@ -378,10 +388,10 @@ def judge(meta: SdnnMetadata, run: dict, recipe: ConversionRecipe, tried, cal: C
             f"on the {where}, {run['saturated_fraction']:.2%} of observation entries saturated at "
             f"|obs| > {meta.codec.obs_limit:.3g}"
         )
-    if recipe.fits_thresholds and not meets(run, recipe.action_error):
+    if recipe.fits_thresholds and not run["violations_total"] and not meets(run, recipe.action_error):
         meta.report["warnings"].append(
-            f"on the {where}, the open-loop action error's p99 {run['action_error']['p99']:.4f} misses the "
-            f"budget {recipe.action_error:g} even at the thresholds chosen {run['vth_mant']}"
+            f"on the {where}, the thresholds {run['vth_mant']} add a p99 of {run['added_error']['p99']:.4f} to "
+            f"the open-loop action error, over the budget {recipe.action_error:g}"
         )
 
 

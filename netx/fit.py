@@ -22,10 +22,13 @@ layer l+1's by 1 / a_l, and no state or message grows; per layer, in two coordin
 ``BALANCE_FACTORS`` whose 8-bit-rounded float network has the smallest mean |action error| on the fit
 observations is kept (one whose weights would leave the 8-bit range is not tried).
 
-The error-budget thresholds: the largest uniform vThMant on ``THRESHOLD_LADDER`` whose check run keeps the p99
-error within ``action_error`` and no limit violated (every rung is tried), then each hidden layer raised rung by
-rung while that holds (fewer messages from a layer are fewer synaptic operations in the next). Where no rung
-meets the budget, the budget becomes ``FLOOR_SLACK`` times the smallest p99 a uniform rung reached.
+The error-budget thresholds judge the dead band by the error it adds: the p99 of |SDNN at vThMants m - the
+same network at vThMant 0| on the check episodes, open loop (``added_error``), not the error against the ANN,
+which the 8-bit weights already set and to which a threshold's own error barely adds at the 99th percentile.
+The largest uniform vThMant on ``THRESHOLD_LADDER`` whose added error is within ``action_error`` and no limit
+violated (every rung is tried), then each hidden layer raised rung by rung while that holds (fewer messages from
+a layer are fewer synaptic operations in the next). Rung 0 adds nothing: it is chosen where every other rung
+misses, and where every rung breaks a limit.
 """
 
 from __future__ import annotations
@@ -47,9 +50,6 @@ BALANCE_FACTORS = (1.0, 0.7, 0.5, 0.35, 0.25, 0.18, 0.125, 0.09, 0.0625)
 """The factors the balance tries on each hidden layer's scales."""
 THRESHOLD_LADDER = (0, 1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64)
 """The hidden vThMant values (in 1/64) the error-budget search tries."""
-FLOOR_SLACK = 1.05
-"""Where no threshold meets the budget (it lies below the 8-bit floor), the search accepts this factor over
-the smallest p99 error any uniform threshold reached."""
 
 
 @dataclass
@@ -173,13 +173,33 @@ def with_hidden_thresholds(net: NetxNetwork, mants) -> NetxNetwork:
     return NetxNetwork(layers=layers, path=net.path)
 
 
+def flown_actions(net: NetxNetwork, meta: SdnnMetadata, episodes: np.ndarray, sigma_delta: str):
+    """``net``'s finished actions (E, T, n_out) on ``episodes`` (E, T, n_in), open loop, and its emulator."""
+    emu = Emulator(net, batch=len(episodes), sigma_delta=sigma_delta, meta=meta, track_peaks=True)
+    return np.stack([emu.act(episodes[:, t]) for t in range(episodes.shape[1])], axis=1), emu
+
+
+def _error(err: np.ndarray) -> dict:
+    return {
+        "p99": float(np.percentile(err, 99)),
+        "median": float(np.median(err)),
+        "mean": float(err.mean()),
+        "max": float(err.max()),
+    }
+
+
 def check_run(
-    net: NetxNetwork, meta: SdnnMetadata, episodes: np.ndarray, reference: np.ndarray, sigma_delta: str
+    net: NetxNetwork,
+    meta: SdnnMetadata,
+    episodes: np.ndarray,
+    reference: np.ndarray,
+    sigma_delta: str,
+    finest: np.ndarray | None = None,
 ) -> dict:
     """The check run (module docstring) of ``net`` on ``episodes`` (E, T, n_in) against the ANN's finished
-    actions ``reference`` (E, T, n_out); a JSON-ready dict."""
-    emu = Emulator(net, batch=len(episodes), sigma_delta=sigma_delta, meta=meta, track_peaks=True)
-    actions = np.stack([emu.act(episodes[:, t]) for t in range(episodes.shape[1])], axis=1)
+    actions ``reference`` (E, T, n_out), and against ``finest`` (the same network's actions with no dead band,
+    ``added_error``) where given; a JSON-ready dict."""
+    actions, emu = flown_actions(net, meta, episodes, sigma_delta)
     err = np.abs(actions - reference)
     limits, counts = emu.limit_violations(), emu.counts()
     n_actions = episodes.shape[0] * episodes.shape[1]
@@ -190,12 +210,8 @@ def check_run(
     return {
         "episodes": int(len(episodes)),
         "steps": int(episodes.shape[1]),
-        "action_error": {
-            "p99": float(np.percentile(err, 99)),
-            "median": float(np.median(err)),
-            "mean": float(err.mean()),
-            "max": float(err.max()),
-        },
+        "action_error": _error(err),
+        **({} if finest is None else {"added_error": _error(np.abs(actions - finest))}),
         "violations": {
             name: {"messages": int(m), "states": int(s)}
             for name, m, s in zip(
@@ -213,8 +229,8 @@ def check_run(
 
 
 def meets(run: dict, budget: float) -> bool:
-    """A check run within the error budget and every limit."""
-    return run["violations_total"] == 0 and run["action_error"]["p99"] <= budget
+    """A check run whose thresholds add at most ``budget`` (p99) and that keeps every limit."""
+    return run["violations_total"] == 0 and run["added_error"]["p99"] <= budget
 
 
 def fit_thresholds(
@@ -222,7 +238,7 @@ def fit_thresholds(
 ) -> tuple[tuple[int, ...], list[dict]]:
     """The error-budget thresholds (module docstring): per hidden layer vThMant, and every check run tried.
 
-    ``evaluate`` maps per-layer vThMants to a ``check_run``."""
+    ``evaluate`` maps per-layer vThMants to a ``check_run`` with its ``added_error``."""
     tried: dict[tuple[int, ...], dict] = {}
 
     def ok(mants: tuple[int, ...]) -> bool:
@@ -234,12 +250,8 @@ def fit_thresholds(
     # messages can mean less drift, and the error need not grow with the threshold.
     uniform = [(THRESHOLD_LADDER[i],) * n_hidden for i in range(len(THRESHOLD_LADDER))]
     good = [i for i, m in enumerate(uniform) if ok(m)]
-    if not good:  # the budget lies below the floor: the sparsest within FLOOR_SLACK of the best rung's error
-        clean = [tried[m]["action_error"]["p99"] for m in uniform if not tried[m]["violations_total"]]
-        if not clean:
-            return uniform[0], list(tried.values())
-        budget = min(clean) * FLOOR_SLACK
-        good = [i for i, m in enumerate(uniform) if ok(m)]
+    if not good:  # every rung breaks a limit: the refusal that follows names it
+        return uniform[0], list(tried.values())
     lo = good[-1]
     rungs = [lo] * n_hidden
     for i in range(n_hidden):

@@ -6,8 +6,8 @@
     saturate    the host's |obs| limit and the input gain c (fitted, fixed, the limit's own, or calibrated)
     scale       ReLU-homogeneous rescaling: one scale per hidden neuron (or per layer), within 8-bit weights,
                 24-bit states and 16-bit messages on the fit observations, shrunk until the check ones fit too
-    threshold   the hidden thresholds: given, or the sparsest that keep the check episodes' open-loop action
-                error within ``action_error`` (``threshold = AUTO``)
+    threshold   the hidden thresholds: given, or the sparsest whose own open-loop error on the check episodes
+                (against the same network with no dead band) is within ``action_error`` (``threshold = AUTO``)
     export      the host codec (ramp, pre-roll, K, dither, head, clip) and lava-dl's blocks into ``layer/``
     trim        the host's output bias, so the SDNN's steady action at obs = 0 is the ANN's (``models.trim``),
                 or its mean action over the fit episodes (``bias_correction``)
@@ -110,12 +110,13 @@ class ConversionRecipe:
     # threshold
     threshold: float | str = AUTO
     """Delta threshold of the hidden layers in activation units (slayer floors it to 1/64: 0.1 -> 6/64);
-    ``AUTO``: per layer, the sparsest that keeps the open-loop error within ``action_error``."""
+    ``AUTO``: per layer, the sparsest whose added open-loop error is within ``action_error``."""
     layer_thresholds: tuple[float, ...] | None = None
     """Threshold of each hidden layer; None gives every hidden layer ``threshold``."""
     action_error: float = 0.02
-    """The error budget of an ``AUTO`` threshold: the largest 99th percentile of |SDNN - ANN action| accepted
-    on the check episodes, open loop, in action units (after the head)."""
+    """The error budget of an ``AUTO`` threshold: the largest 99th percentile of |SDNN - the same SDNN with
+    no dead band| accepted on the check episodes, open loop, in action units (after the head): what the
+    thresholds add to the error the 8-bit weights already make (the report states both)."""
     input_threshold: float | None = 0.0
     """Threshold of the input Delta layer in units of c * obs (0: every change is sent); None: ``threshold``."""
     # export

@@ -135,7 +135,8 @@ def test_the_report_states_the_check_episodes(fitted):
     check = read_metadata(path).report["check"]
     assert check["on"] == "check episodes" and check["episodes"] == 1 and check["steps"] == 150
     assert check["violations_total"] == 0
-    assert check["action_error"]["p99"] <= BUDGET
+    assert check["added_error"]["p99"] <= BUDGET  # what the thresholds add; against the ANN it is stated
+    assert check["action_error"]["p99"] > 0 and check["thresholds_tried"][0]["added_p99"] == 0
     assert 0 < check["synops_per_lava_step"] < check["synops_per_action"]
     assert {"saturated_fraction", "synops_fraction", "vth_mant", "thresholds_tried"} <= set(check)
     # the sparsest thresholds that meet the budget: one rung more on any layer misses it or was not better
@@ -186,8 +187,7 @@ def test_a_tanh_head_is_applied_by_the_host(tmp_path):
     p99 = np.percentile(err, 99)
     assert p99 == pytest.approx(conv.meta.report["check"]["action_error"]["p99"])
     assert np.abs(sdnn).max() <= 1 and p99 < 0.2 and err.mean() < 0.05  # unsquashed, errors would reach ~1
-    missed = [w for w in conv.meta.report["warnings"] if "misses the budget 0.1" in w]
-    assert (p99 > 0.1) == bool(missed)  # a budget the 8-bit floor does not allow is said, not hidden
+    assert conv.meta.report["check"]["added_error"]["p99"] <= 0.1
     assert np.abs(ann).max() > 0.8  # the pre-tanh range was wide: the head squashed it
 
 
@@ -198,7 +198,7 @@ def test_the_output_range_is_the_actors_not_minus_one_one(tmp_path):
         actor[-1].bias.add_(5.0)  # actions near 5: a clip to [-1, 1] would lose them all
     conv = convert_actor(actor, obs, tmp_path / "r.net", DEFAULT.replace(action_error=BUDGET))
     assert (conv.meta.codec.action_low > 1).all()
-    assert conv.meta.report["check"]["action_error"]["p99"] <= BUDGET
+    assert conv.meta.report["check"]["action_error"]["p99"] < 0.1
     clipped = convert_actor(actor, obs, tmp_path / "c.net", DEFAULT.replace(action_clip=(-1.0, 1.0)))
     assert clipped.meta.codec.clip_actions and (clipped.meta.codec.action_high == 1).all()
 

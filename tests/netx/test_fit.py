@@ -91,10 +91,20 @@ def test_balancing_the_scales_rounds_the_network_no_worse_within_8_bits():
     assert all((bal <= gr + 1e-12).all() for bal, gr in zip(balanced.hidden, greedy.hidden, strict=True))
 
 
+def run_of(mants, added: float, against_ann: float = 0.3) -> dict:
+    return {
+        "action_error": {"p99": against_ann},
+        "added_error": {"p99": added},
+        "violations_total": 0,
+        "vth_mant": list(mants),
+    }
+
+
 def test_the_threshold_search_finds_the_sparsest_within_the_budget():
-    def evaluate(mants):  # an error growing with each layer's threshold, the second layer's twice as fast
-        p99 = 0.001 * mants[0] + 0.002 * mants[1]
-        return {"action_error": {"p99": p99}, "violations_total": 0, "vth_mant": list(mants)}
+    def evaluate(
+        mants,
+    ):  # an added error growing with each layer's threshold, the second layer's twice as fast
+        return run_of(mants, 0.001 * mants[0] + 0.002 * mants[1])
 
     mants, tried = fit_thresholds(evaluate, 2, budget=0.05)
     assert 0.001 * mants[0] + 0.002 * mants[1] <= 0.05
@@ -105,13 +115,19 @@ def test_the_threshold_search_finds_the_sparsest_within_the_budget():
     assert mants == (16, 16) and len(tried) <= len(THRESHOLD_LADDER) + 2
 
 
-def test_below_the_floor_the_search_keeps_near_the_best_error():
-    def evaluate(mants):
-        p99 = 0.3 + 0.0001 * sum(mants)  # the floor: no threshold reaches the budget
-        return {"action_error": {"p99": p99}, "violations_total": 0, "vth_mant": list(mants)}
+def test_the_search_judges_the_error_the_thresholds_add_not_the_weights_floor():
+    def evaluate(mants):  # against the ANN every rung misses 0.02 (the floor); the dead band adds little
+        return run_of(mants, 0.0005 * sum(mants), against_ann=0.3 + 0.0001 * sum(mants))
 
     mants, _ = fit_thresholds(evaluate, 2, budget=0.02)
-    assert 0.3 + 0.0001 * sum(mants) <= 0.3 * 1.05 and max(mants) > 0
+    assert 0.0005 * sum(mants) <= 0.02 and max(mants) > 0
+
+
+def test_where_every_rung_breaks_a_limit_the_search_takes_rung_zero():
+    def evaluate(mants):
+        return dict(run_of(mants, 0.0), violations_total=3)
+
+    assert fit_thresholds(evaluate, 2, budget=0.02)[0] == (0, 0)
 
 
 @pytest.mark.parametrize("bad", [0.5, 0, float("nan"), True, "64"])
