@@ -243,7 +243,6 @@ def _fly_sdnn(path, env_id, seeds, steps, input_path):
         inferences += c.inferences
         flight_violations += int(episodes[-1].counts.get("limit_violations", 0))
     report = meta.report or {}
-    warnings = [w for w in report.get("warnings", []) if "beyond" in w]
     check = report.get("check", {})
     clock = meta.codec.clock
     return episodes, {
@@ -253,7 +252,7 @@ def _fly_sdnn(path, env_id, seeds, steps, input_path):
         "synops_per_lava_step": synops / max(inferences, 1),
         "dense_macs": macs,
         "synops_fraction": synops / max(inferences, 1) / max(macs, 1.0),
-        "report_limit_violations": int(report.get("limit_violations", len(warnings))),
+        "report_limit_violations": report_limits(report),
         "report_warnings": list(report.get("warnings", [])),
         "check_limit_violations": int(check.get("violations_total", 0)),
         "check": {
@@ -264,6 +263,16 @@ def _fly_sdnn(path, env_id, seeds, steps, input_path):
         "flight_limit_violations": flight_violations,
         "finetune": report.get("finetune"),
     }
+
+
+def report_limits(report: dict) -> int:
+    """The conversion report's limits reached on the fit observations: one per layer and limit (its warnings
+    say the same in words, among others that are not limits)."""
+    return sum(
+        int(e["peak_state"] >= e["state_limit"])
+        + int(e.get("peak_message", 0.0) >= e.get("message_limit", 1e300))
+        for e in report.get("layers", [])
+    )
 
 
 def _returns(episodes) -> dict:

@@ -11,6 +11,21 @@ HOPPER = POLICIES / "gym" / "hopper_ppo.pt"
 SHORT = ["--seeds", "2", "--calibration-episodes", "4", "--steps", "40"]
 
 
+def test_the_report_column_counts_limits_reached_not_other_warnings():
+    from neuroflyer.apps.eval_gym import report_limits
+
+    layers = [
+        {"peak_state": 1.0, "state_limit": 32.0},  # the input block: no messages of its own in the report
+        {"peak_state": 33.0, "state_limit": 32.0, "peak_message": 9.0, "message_limit": 8.0},
+        {"peak_state": 20.0, "state_limit": 32.0, "peak_message": 8.0, "message_limit": 8.0},
+    ]
+    warnings = [
+        "on the check episodes, the thresholds [1, 3] add a p99 of 0.0254 to the open-loop action error"
+    ]
+    assert report_limits({"layers": layers, "warnings": warnings}) == 3
+    assert report_limits({"layers": layers[:1], "warnings": warnings}) == 0
+
+
 def test_eval_env_prints_the_table_and_writes_its_figures(tmp_path, capsys):
     out = tmp_path / "eval"
     assert main(["eval", "--env", "Hopper-v4", "--actor", str(HOPPER), "--out", str(out), *SHORT]) == 0
