@@ -90,7 +90,9 @@ def test_nf_load_actor_and_convert_a_mujoco_actor_the_host_applies_the_tanh(zips
         x = torch.as_tensor(check, dtype=torch.float32)
         ann, pre = actor(x).double().numpy(), actor[:-1](x).double().numpy()
     err = np.abs(sdnn - ann)
-    assert np.percentile(err, 99) == pytest.approx(policy.meta.report["check"]["action_error"]["p99"])
+    # the report's reference is float32 pre-actions through a float64 tanh; this one is torch's float32 tanh
+    stated = policy.meta.report["check"]["action_error"]["p99"]
+    assert np.percentile(err, 99) == pytest.approx(stated, rel=1e-5)
     assert np.abs(sdnn).max() <= 1.0 < np.abs(pre).max()  # pre-tanh values beyond 1: the head squashed them
     assert err.mean() < np.abs(sdnn - pre).mean()
 

@@ -185,7 +185,7 @@ def test_a_tanh_head_is_applied_by_the_host(tmp_path):
         ann = actor(torch.as_tensor(obs[-1], dtype=torch.float32)).double().numpy()
     err = np.abs(sdnn - ann)  # obs[-1] is the check episode: the error is the one the report states
     p99 = np.percentile(err, 99)
-    assert p99 == pytest.approx(conv.meta.report["check"]["action_error"]["p99"])
+    assert p99 == pytest.approx(conv.meta.report["check"]["action_error"]["p99"], rel=1e-5)  # float32 tanh
     assert np.abs(sdnn).max() <= 1 and p99 < 0.2 and err.mean() < 0.05  # unsquashed, errors would reach ~1
     assert conv.meta.report["check"]["added_error"]["p99"] <= 0.1
     assert np.abs(ann).max() > 0.8  # the pre-tanh range was wide: the head squashed it
