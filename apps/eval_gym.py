@@ -221,6 +221,7 @@ def evaluate(
         "floor_file": _returns(file_floor_eps),
         "finetune_rounds": finetune_rounds,
         "random": _returns(random_eps),
+        "paired": paired(_returns(sdnn), _returns(ann_eps)),
         "convert_s": convert_s,
         **counts,
     }
@@ -281,6 +282,24 @@ def _returns(episodes) -> dict:
         "mean": statistics.fmean(values),
         "sd": statistics.stdev(values) if len(values) > 1 else 0.0,
         "mean_length": statistics.fmean(e.length for e in episodes),
+        "returns": values,
+    }
+
+
+def paired(sdnn: dict, ann: dict) -> dict:
+    """SDNN - ANN return per held-out seed (both fly the same seeds): mean and standard error, and both as a
+    fraction of the ANN's mean. The seeds' own difficulty cancels, so the SE is of the conversion's effect::
+
+        d_i = R_sdnn(seed_i) - R_ann(seed_i),   mean d,   SE = sd(d) / sqrt(n)
+    """
+    d = [s - a for s, a in zip(sdnn["returns"], ann["returns"], strict=True)]
+    se = statistics.stdev(d) / len(d) ** 0.5 if len(d) > 1 else 0.0
+    scale = abs(ann["mean"]) or 1.0
+    return {
+        "mean": statistics.fmean(d),
+        "se": se,
+        "fraction": statistics.fmean(d) / scale,
+        "fraction_se": se / scale,
     }
 
 
@@ -299,6 +318,12 @@ def format_table(rows: list[dict]) -> str:
             f"| {r['random']['mean']:.1f} | {r['steps_per_control']} | {100 * r['synops_fraction']:.1f} % "
             f"| {r['report_limit_violations']} / {r['check_limit_violations']} / {r['flight_limit_violations']} "
             f"| {r['convert_s']:.0f} |"
+        )
+    for r in rows:
+        p = r["paired"]
+        lines.append(
+            f"{r['env']}: SDNN - ANN per held-out seed {p['mean']:+.1f} ± {p['se']:.1f} (SE), "
+            f"{100 * p['fraction']:+.1f} ± {100 * p['fraction_se']:.1f} % of the ANN's mean"
         )
     lines.append(
         f"{rows[0]['episodes']} held-out episodes (seeds {rows[0]['held_out_seeds'][0]}-"

@@ -26,6 +26,16 @@ def test_the_report_column_counts_limits_reached_not_other_warnings():
     assert report_limits({"layers": layers[:1], "warnings": warnings}) == 0
 
 
+def test_the_paired_difference_is_per_seed_and_its_se_is_of_the_differences():
+    from neuroflyer.apps.eval_gym import paired
+
+    ann = {"mean": 200.0, "returns": [100.0, 300.0, 200.0]}  # the seeds differ by far more than the SDNN does
+    sdnn = {"mean": 195.0, "returns": [95.0, 296.0, 194.0]}
+    p = paired(sdnn, ann)
+    assert p["mean"] == pytest.approx(-5.0) and p["fraction"] == pytest.approx(-0.025)
+    assert p["se"] == pytest.approx(1.0 / 3**0.5)  # sd of (-5, -4, -6) is 1; the returns' own sd is 100
+
+
 def test_eval_env_prints_the_table_and_writes_its_figures(tmp_path, capsys):
     out = tmp_path / "eval"
     assert main(["eval", "--env", "Hopper-v4", "--actor", str(HOPPER), "--out", str(out), *SHORT]) == 0
@@ -42,6 +52,8 @@ def test_eval_env_prints_the_table_and_writes_its_figures(tmp_path, capsys):
     )
     assert 0 < row["synops_fraction"] < 1 and row["dense_macs"] == 11 * 64 + 64 * 64 + 64 * 3
     assert row["ann"]["mean"] > row["random"]["mean"]  # the shipped actor hops; a random policy falls
+    assert row["paired"]["mean"] == pytest.approx(row["sdnn"]["mean"] - row["ann"]["mean"])
+    assert "Hopper-v4: SDNN - ANN per held-out seed" in text and "% of the ANN's mean" in text
     assert (
         "| file's weights, float (% of ANN) |" in text and row["floor_file"]["mean"] > row["random"]["mean"]
     )
