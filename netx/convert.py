@@ -145,9 +145,8 @@ def convert_actor(
     def check(net: NetxNetwork, meta: SdnnMetadata, finest=None) -> dict:
         return check_run(net, meta, judged, meta.codec.finish(judged_pre), recipe.sigma_delta, finest)
 
-    def finest_actions(
-        net: NetxNetwork, meta: SdnnMetadata
-    ) -> np.ndarray:  # the threshold search's reference
+    def finest_actions(net: NetxNetwork, meta: SdnnMetadata) -> np.ndarray:
+        """``net``'s actions with no dead band: what the threshold search measures each rung against."""
         return flown_actions(with_hidden_thresholds(net, [0] * n_hidden), meta, judged, recipe.sigma_delta)[0]
 
     shrink, refits = 1.0, recipe.refits if cal.check is not None and recipe.input_gain == AUTO else 0
