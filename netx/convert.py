@@ -37,15 +37,11 @@ from neuroflyer.netx.host import HostCodec
 from neuroflyer.netx.metadata import SdnnMetadata, write_metadata
 from neuroflyer.netx.network import NetxNetwork, load_network
 from neuroflyer.netx.neuron_scales import neuron_scales
+from neuroflyer.netx.output_bias import correct_bias, trim
 from neuroflyer.netx.recipe import AUTO, DEFAULT, ConversionRecipe, as_recipe
 from neuroflyer.netx.rescale import ScaleLimits, Scales, SdnnTarget, apply_scales, choose_scales
 from neuroflyer.netx.sigma_delta import CORRECTED
-
-TRIM_CONTROL_STEPS = 50
-"""Control steps the network holds obs = 0 before the trim reads its output (it is steady long before); even,
-so the host's dither has flipped back to its first sign. Under the dither the neurons near their thresholds
-keep sending, and the stock model's truncation of each message moves the output a little with every one, so
-there the trim holds at this point of the hold, and fine-tuning learns the output bias over whole episodes."""
+from neuroflyer.netx.threshold_score import score_thresholds
 
 
 class ConversionWarning(UserWarning):
@@ -122,14 +118,18 @@ def convert_actor(
     """Convert ``actor`` by ``recipe`` into the netx file ``out_path``, calibrated on ``calibration``
     (``convert``'s arguments); returns the file, its metadata and its scales."""
     recipe = as_recipe(recipe)
+    fly = None
     if rollout is not None:  # before any work: a rollout no stage would fly is a mistake, not a no-op
         from neuroflyer.netx.finetune.distil import rollout_of
 
-        if not recipe.finetune_rounds:
+        if not (recipe.finetune_rounds or recipe.score_episodes):
             raise NetxError(
-                "a rollout is flown only by the finetune stage; the recipe's finetune_rounds is 0"
+                "a rollout is flown only by the finetune stage and the threshold score; the recipe's "
+                "finetune_rounds and score_episodes are 0"
             )
-        rollout_of(rollout, recipe.finetune_episodes, recipe.sigma_delta)
+        fly = rollout_of(rollout, recipe.finetune_episodes, recipe.sigma_delta)
+    elif recipe.score_episodes:
+        raise NetxError("the recipe's score_episodes judge thresholds by a rollout; give convert a rollout")
     layout = actor_layout(actor)
     cal = split_calibration(calibration, layout.obs_dim, recipe.check_fraction)
     out_path = Path(out_path)
@@ -158,13 +158,18 @@ def convert_actor(
         if run is None or (run["violations_total"] == 0 and run["peak_fraction"] <= recipe.check_margin):
             break
         shrink *= recipe.refit_shrink
-    tried = []
+    tried, scored = [], []
     if recipe.fits_thresholds:
         net = load_network(out_path)
         finest = finest_actions(net, meta)
         mants, tried = fit_thresholds(
             lambda m: check(with_hidden_thresholds(net, m), meta, finest), n_hidden, recipe.action_error
         )
+        if recipe.score_episodes:
+            from neuroflyer.netx.finetune.netx_file import read_params
+
+            params, episodes = read_params(out_path)[0], recipe.score_episodes
+            mants, scored = score_thresholds(params, mants, tried, fly, episodes, recipe.score_slack)
         if list(mants) != vths:
             vths = list(mants)
             scales, meta, sw, sb = export(
@@ -212,6 +217,8 @@ def convert_actor(
         net = load_network(out_path)
         finest = finest_actions(net, meta) if recipe.fits_thresholds else None
         judge(meta, check(net, meta, finest), recipe, tried, cal, shrink, out_path)
+        if scored:
+            meta.report["check"]["thresholds_scored"] = scored
     for text in meta.report["warnings"]:
         warnings.warn(f"{out_path}: {text}", ConversionWarning, stacklevel=3)
     with h5py.File(out_path, "r+") as h5:
@@ -321,40 +328,6 @@ def host_codec(recipe, layout: ActorLayout, scales: Scales, host_limit: float, v
         clip_actions=clip is not None,
         action_low=np.full(1, -1.0 if clip is None else float(clip[0])),
         action_high=np.full(1, 1.0 if clip is None else float(clip[1])),
-    )
-
-
-def trim(net: NetxNetwork, meta: SdnnMetadata, ann_at_zero: np.ndarray, sigma_delta: str) -> HostCodec:
-    """The trim stage: the codec with the output bias that makes the SDNN's pre-head action at obs = 0 equal
-    ``ann_at_zero`` (``models.trim.bias_for``), its output read at the last Lava step of a control step after
-    ``TRIM_CONTROL_STEPS``, averaged over the two signs of the dither (equal without one)."""
-    from neuroflyer.models.trim import bias_for
-    from neuroflyer.netx.emulator import Emulator
-
-    emu = Emulator(net, batch=1, sigma_delta=sigma_delta, meta=meta, counting=False)
-    zero = np.zeros((1, meta.obs_dim))
-    for _ in range(TRIM_CONTROL_STEPS):
-        emu.act(zero)
-    y = [fp.output_to_float(emu.control_output(zero))[0] for _ in range(2)]
-    return meta.codec.replace(output_bias=bias_for(ann_at_zero, np.mean(y, axis=0), meta.codec.output_scale))
-
-
-def correct_bias(
-    net: NetxNetwork, meta: SdnnMetadata, episodes: np.ndarray, ann_pre: np.ndarray, sigma_delta: str
-) -> HostCodec:
-    """The bias-correction stage: the codec with the output bias that makes the SDNN's mean pre-head action
-    over ``episodes`` (E, T, n_in), flown open loop from a fresh start, the ANN's mean ``ann_pre`` (E, T, n_out)::
-
-        b' = mean(ann_pre) - mean(y) / output_scale        y: the Sigma's output at each control step's end
-    """
-    from neuroflyer.models.trim import bias_for
-    from neuroflyer.netx.emulator import Emulator
-
-    emu = Emulator(net, batch=len(episodes), sigma_delta=sigma_delta, meta=meta, counting=False)
-    y = [fp.output_to_float(emu.control_output(episodes[:, t])) for t in range(episodes.shape[1])]
-    mean_y = np.mean(y, axis=(0, 1))
-    return meta.codec.replace(
-        output_bias=bias_for(ann_pre.mean(axis=(0, 1)), mean_y, meta.codec.output_scale)
     )
 
 

@@ -7,7 +7,8 @@
     scale       ReLU-homogeneous rescaling: one scale per hidden neuron (or per layer), within 8-bit weights,
                 24-bit states and 16-bit messages on the fit observations, shrunk until the check ones fit too
     threshold   the hidden thresholds: given, or the sparsest whose own open-loop error on the check episodes
-                (against the same network with no dead band) is within ``action_error`` (``threshold = AUTO``)
+                (against the same network with no dead band) is within ``action_error`` (``threshold = AUTO``),
+                optionally judged again by a rollout's score (``score_episodes``, ``netx.threshold_score``)
     export      the host codec (ramp, pre-roll, K, dither, head, clip) and lava-dl's blocks into ``layer/``
     trim        the host's output bias, so the SDNN's steady action at obs = 0 is the ANN's (``models.trim``),
                 or its mean action over the fit episodes (``bias_correction``)
@@ -117,6 +118,11 @@ class ConversionRecipe:
     """The error budget of an ``AUTO`` threshold: the largest 99th percentile of |SDNN - the same SDNN with
     no dead band| accepted on the check episodes, open loop, in action units (after the head): what the
     thresholds add to the error the 8-bit weights already make (the report states both)."""
+    score_episodes: int = 0
+    """Where ``convert`` is given a rollout with a score: episodes each threshold candidate flies, the sparsest
+    within ``score_slack`` of the best score kept (``netx.threshold_score``); 0: the open-loop budget alone."""
+    score_slack: float = 0.02
+    """Fraction of the best candidate's |score| a sparser candidate may lose and still be kept."""
     input_threshold: float | None = 0.0
     """Threshold of the input Delta layer in units of c * obs (0: every change is sent); None: ``threshold``."""
     # export
@@ -204,7 +210,7 @@ class ConversionRecipe:
             raise NetxError("an automatic threshold needs a numeric input threshold (0: every change sent)")
         ints = (("calibration_seeds", 1), ("refits", 0), ("finetune_rounds", 0))  # K, ramp: the codec's table
         ints += (("finetune_episodes", 1), ("finetune_epochs", 1), ("finetune_batch", 1))
-        ints += (("finetune_check_episodes", 0),)
+        ints += (("finetune_check_episodes", 0), ("score_episodes", 0))
         for name, low in ints:
             value = getattr(self, name)
             if not _is_int(value) or value < low:
@@ -226,6 +232,10 @@ class ConversionRecipe:
             value = getattr(self, name)
             if not (_is_number(value) and 0 < value <= 1):
                 raise NetxError(f"{name.replace('_', ' ')} must be a number in (0, 1], got {value!r}")
+        if not (_is_number(self.score_slack) and 0 <= self.score_slack < 1):
+            raise NetxError(f"score slack must be a number in [0, 1), got {self.score_slack!r}")
+        if self.score_episodes and not self.fits_thresholds:
+            raise NetxError("score episodes judge automatic thresholds only; the recipe's threshold is fixed")
         if not (_is_number(self.finetune_penalty) and self.finetune_penalty >= 0):
             raise NetxError(f"finetune penalty must be a number >= 0, got {self.finetune_penalty!r}")
         for name in ("finetune_refit", "bias_correction"):

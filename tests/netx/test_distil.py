@@ -121,7 +121,7 @@ def test_the_files_float_floor_is_the_ann_up_to_its_8bit_weights(converted):
 @pytest.mark.parametrize(
     "recipe, rollout, says",
     [
-        (RECIPE, toy_rollout, "finetune_rounds is 0"),
+        (RECIPE, toy_rollout, "finetune_rounds and score_episodes are 0"),
         (RECIPE.replace(finetune_rounds=1), 3, "rollout must be a Gymnasium id or Env, or a callable"),
     ],
 )

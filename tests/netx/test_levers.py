@@ -7,10 +7,11 @@ import torch
 
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.actor_layout import actor_parameters
-from neuroflyer.netx.convert import TRIM_CONTROL_STEPS, convert_actor
+from neuroflyer.netx.convert import convert_actor
 from neuroflyer.netx.emulator import Emulator
 from neuroflyer.netx.errors import NetxError
 from neuroflyer.netx.neuron_scales import neuron_scales
+from neuroflyer.netx.output_bias import TRIM_CONTROL_STEPS
 from neuroflyer.netx.recipe import PLAIN
 from neuroflyer.netx.rescale import scaled_float_actions
 
