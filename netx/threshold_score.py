@@ -9,7 +9,8 @@ episodes of the rollout (its check seeds, never trained on), and the one kept is
 
 with synops the open-loop synaptic operations per action on the check episodes, best the highest score of a
 candidate that keeps every limit, and slack ``recipe.score_slack``. Where no candidate keeps the limits, m*
-stays. The rollout must give a score (a Gymnasium rollout's is the mean return).
+stays. The rollout must give a score (a Gymnasium rollout's is the mean return). The candidates fly before the
+trim stage: each with the output bias of the exported file, not the one the trim would give it.
 """
 
 from __future__ import annotations
