@@ -210,7 +210,7 @@ def evaluate(
     linears = [m for m in actor.modules() if isinstance(m, torch.nn.Linear)]  # a Tanh may end the actor
     n_out = linears[-1].out_features
     random_eps = fly_gym(lambda o: rng.uniform(-1.0, 1.0, (len(o), n_out)), env_id, held_out, steps)
-    return {
+    row = {
         "env": env_id,
         "episodes": len(held_out),
         "held_out_seeds": [held_out[0], held_out[-1]],
@@ -221,10 +221,11 @@ def evaluate(
         "floor_file": _returns(file_floor_eps),
         "finetune_rounds": finetune_rounds,
         "random": _returns(random_eps),
-        "paired": paired(_returns(sdnn), _returns(ann_eps)),
         "convert_s": convert_s,
         **counts,
     }
+    row["paired"] = paired(row["sdnn"], row["ann"])
+    return row
 
 
 def _fly_sdnn(path, env_id, seeds, steps, input_path):
@@ -271,7 +272,7 @@ def report_limits(report: dict) -> int:
     say the same in words, among others that are not limits)."""
     return sum(
         int(e["peak_state"] >= e["state_limit"])
-        + int(e.get("peak_message", 0.0) >= e.get("message_limit", 1e300))
+        + int("peak_message" in e and e["peak_message"] >= e["message_limit"])
         for e in report.get("layers", [])
     )
 
