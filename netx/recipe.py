@@ -232,8 +232,6 @@ class ConversionRecipe:
             value = getattr(self, name)
             if not (_is_number(value) and 0 < value <= 1):
                 raise NetxError(f"{name.replace('_', ' ')} must be a number in (0, 1], got {value!r}")
-        if not (_is_number(self.score_slack) and 0 <= self.score_slack < 1):
-            raise NetxError(f"score slack must be a number in [0, 1), got {self.score_slack!r}")
         if self.score_episodes and not self.fits_thresholds:
             raise NetxError("score episodes judge automatic thresholds only; the recipe's threshold is fixed")
         if not (_is_number(self.finetune_penalty) and self.finetune_penalty >= 0):
@@ -243,7 +241,7 @@ class ConversionRecipe:
                 raise NetxError(
                     f"{name.replace('_', ' ')} must be True or False, got {getattr(self, name)!r}"
                 )
-        for name in ("check_fraction", "refit_shrink"):
+        for name in ("check_fraction", "refit_shrink", "score_slack"):
             value = getattr(self, name)
             if not (_is_number(value) and 0 <= value < 1):
                 raise NetxError(f"{name.replace('_', ' ')} must be a number in [0, 1), got {value!r}")
