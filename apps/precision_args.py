@@ -50,8 +50,8 @@ def add_recipe_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--input-gain",
         type=bounds.INPUT_GAIN,
-        help=f"fixed input gain (default {d.input_gain:g} with the default --obs-limit, that limit's own with "
-        "another, calibrated with --plain)",
+        help="fixed input gain (default: calibrated on the observations, at most "
+        f"{d.max_input_gain:g}; with --obs-limit, that limit's own)",
     )
     parser.add_argument(
         "--no-rescale",
@@ -111,7 +111,7 @@ def add_recipe_args(parser: argparse.ArgumentParser) -> None:
         "--obs-limit",
         type=_limit,
         help="saturate |obs| here before the input gain, which then rises to match; 'none' calibrates the "
-        f"gain on the raw observations (default {d.obs_limit})",
+        "gain on the raw observations (default none)",
     )
     g.add_argument(
         "--neuron-scales",
@@ -129,7 +129,7 @@ def add_recipe_args(parser: argparse.ArgumentParser) -> None:
         "--plain",
         action="store_true",
         help="start from the conversion without the levers (netx.recipe.PLAIN: input threshold = --threshold, "
-        "no ramp, trim, saturation, per-neuron scales or dither), then apply the options above",
+        "no ramp, trim, per-neuron scales or dither), then apply the options above",
     )
 
 

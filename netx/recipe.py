@@ -68,9 +68,9 @@ class ConversionRecipe:
     """With ``AUTO`` limits and gain: the margin over the fit episodes' largest |obs| and per-step change."""
     input_gain: float | str | None = AUTO
     """Input gain c. ``AUTO``: the largest whose 12-bit point is the limit and whose largest per-step input
-    change (fit episodes, times ``obs_headroom``) stays within ``message_target``; a number: fixed (24 kept
-    Astrobee's fastest change, 0.28 per control step, inside a 16-bit input message); None: the gain whose
-    own 12-bit point is ``obs_limit``, or without a limit the calibrated one."""
+    change (fit episodes, times ``obs_headroom``) stays within ``message_target``; a number: fixed; None: the
+    gain whose own 12-bit point is ``obs_limit``, or without a limit the calibrated one (at most
+    ``max_input_gain``)."""
     entry_gains: float = 64.0
     """With an ``AUTO`` gain: the largest factor s_j by which observation entry j's own gain may exceed the
     common one (``netx.fit.entry_scales``: its own largest per-step change within ``message_target``, its
@@ -289,9 +289,9 @@ ASTROBEE = ConversionRecipe(
     balance_scales=False,
     message_target=7.5,
     state_target=30.0,
-    obs_limit=1.1,
-    input_gain=24.0,
-    threshold=0.1,
+    obs_limit=None,
+    input_gain=None,
+    threshold=0.05,
     dither=None,
     dither_signs=tuple(DITHER_SIGNS.tolist()),
     action_clip=(-1.0, 1.0),
@@ -303,8 +303,6 @@ ASTROBEE = ConversionRecipe(
 neither in calibration nor in evaluation (``models/policies/README.md``); it reproduces the shipped file."""
 
 PLAIN = ASTROBEE.replace(
-    obs_limit=None,
-    input_gain=None,
     neuron_scales=False,
     state_target=24.0,
     input_threshold=None,
@@ -313,8 +311,8 @@ PLAIN = ASTROBEE.replace(
     dither=0.0,
     output_trim=False,
 )
-"""``ASTROBEE`` without the precision levers: calibrated gain, one scale per layer, states to 24, input
-threshold = hidden, no saturation, ramp, dither or trim."""
+"""``ASTROBEE`` without the precision levers: one scale per layer, states to 24, input threshold = hidden,
+no ramp, dither or trim."""
 
 LEVERS = tuple(
     f.name for f in dataclasses.fields(PLAIN) if getattr(PLAIN, f.name) != getattr(ASTROBEE, f.name)

@@ -1,5 +1,5 @@
 """The shipped SDNN (models/policies/astrobee_sdnn.net) flies the undock in Lava to the figure its README
-documents, with the chip's SigmaDelta arithmetic and the host's saturation, pre-rolled ramp and dither, and the
+documents, with the chip's SigmaDelta arithmetic and the host's pre-rolled ramp and dither, and the
 emulator flies it the same to the last bit."""
 
 import numpy as np
@@ -9,9 +9,9 @@ from neuroflyer.models.shipped import DEFAULT_NET
 from neuroflyer.netx.emulator_controller import EmulatorController
 from neuroflyer.processes.closed_loop import fly_lava_episodes
 
-UNDOCK_FINAL_POSITION_M = 0.000867
-"""models/policies/README.md: the shipped SDNN ends the undock 0.087 cm and 0.050 deg from the goal."""
-UNDOCK_FINAL_ORIENTATION_DEG = 0.0497
+UNDOCK_FINAL_POSITION_M = 0.000582
+"""models/policies/README.md: the shipped SDNN ends the undock 0.058 cm and 0.033 deg from the goal."""
+UNDOCK_FINAL_ORIENTATION_DEG = 0.0332
 
 
 def test_shipped_sdnn_flies_the_undock_to_its_documented_figure_in_lava():

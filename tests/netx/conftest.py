@@ -25,4 +25,5 @@ def exported(tmp_path_factory, actor, calibration_obs):
     from neuroflyer.netx.recipe import PLAIN
 
     path = tmp_path_factory.mktemp("netx") / "actor.net"
-    return convert_actor(actor, calibration_obs, path, PLAIN, source_sha256="ab" * 32)
+    paper = PLAIN.replace(threshold=0.1)  # the paper's threshold, vThMant 6, that the tests of this file name
+    return convert_actor(actor, calibration_obs, path, paper, source_sha256="ab" * 32)

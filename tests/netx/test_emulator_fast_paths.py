@@ -77,7 +77,7 @@ def test_the_layered_path_equals_an_int64_matmul_reference():
 
 @pytest.mark.parametrize(
     ("scale", "batch"),
-    [(0.02, 1), (40.0, 1), (1.0, 8), (1.0, 100)],
+    [(0.02, 1), (40.0, 1), (6.0, 8), (1.0, 100)],
     ids=["small", "saturating", "some-robots-saturating", "large-batch"],
 )
 def test_the_skipped_encoder_calls_change_nothing(scale, batch):

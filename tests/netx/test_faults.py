@@ -84,7 +84,14 @@ def test_a_weight_flip_needs_8_bit_words(net):
     odd = type(layer)(**{**vars(layer), "weight": layer.weight + 1})
     with pytest.raises(NetxError, match="8-bit"):
         F.weight_shift(odd)
-    assert F.weight_shift(layer) == 3  # weight_exp -2: m << 3
+    for layer in net.layers:  # slayer's words: weight = m << (1 - weight_exp), m in 8 bits
+        u = F.weight_shift(layer)
+        m = np.asarray(layer.weight, np.int64) >> u
+        assert (
+            u == 1 - layer.weight_exp
+            and np.array_equal(m << u, layer.weight)
+            and -128 <= m.min() < m.max() < 128
+        )
 
 
 def test_bad_specs_are_refused():
@@ -282,10 +289,10 @@ def test_compensation_gives_a_dead_neuron_s_mean_share_back(net):
         [F.events(1, F.DEAD, 0, 5), F.events(1, F.STUCK, 1, 7, 0, 0.25), F.events(1, F.DEAD, 1, 9)]
     )
     bias, y = compensation(emu, F.Schedule(events, 10), means)
-    w1, w2 = net.layers[1].weight, net.layers[2].weight
+    (w1, e1), (w2, e2) = ((net.layers[i].weight, 2.0 ** net.layers[i].weight_exp) for i in (1, 2))
     assert np.array_equal(bias[:64], np.zeros(64))
-    assert np.array_equal(bias[64:], np.rint(w1[:, 5] * 3 * 2**18 / 64 / 4))  # weight_exp -2
-    assert np.array_equal(y, np.rint(w2[:, 7] * 0.75 * 2**18 / 64 / 4)), "a stuck one: mean - held value"
+    assert np.array_equal(bias[64:], np.rint(w1[:, 5] * 3 * 2**18 / 64 * e1))
+    assert np.array_equal(y, np.rint(w2[:, 7] * 0.75 * 2**18 / 64 * e2)), "a stuck one: mean - held value"
     emu.start(F.Schedule(events, 10))
     emu.add_bias(bias)
     assert np.array_equal(emu._bias[64:, 0] - emu._file_bias[64:, 0], bias[64:])

@@ -218,11 +218,13 @@ def test_a_first_layout_file_reads_into_the_same_codec(exported, tmp_path):
 
 def test_the_shipped_file_reads_into_a_codec():
     from neuroflyer.models.shipped import DEFAULT_NET
+    from neuroflyer.netx.metadata import FORMAT_VERSION
 
     with h5py.File(DEFAULT_NET, "r") as h5:
-        assert int(h5[GROUP].attrs["format_version"]) == 1, "the case this checks: a first-layout file"
+        assert int(h5[GROUP].attrs["format_version"]) == FORMAT_VERSION
     c = read_metadata(DEFAULT_NET).codec
     assert (c.ramp_steps, c.preroll, c.steps_per_control) == (8, True, 4) and c.dither > 0
+    np.testing.assert_array_equal(c.dither_signs, DITHER_SIGNS)  # the ASTROBEE preset's, carried by the file
 
 
 def test_a_first_layout_file_reads_its_sigma_delta_model(exported, tmp_path):

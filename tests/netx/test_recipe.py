@@ -28,7 +28,7 @@ def test_the_astrobee_preset_is_the_clis_and_argparse_holds_no_default():
     add_recipe_args(parser)
     assert all(v in (None, False) for v in vars(parser.parse_args([])).values())
     assert parse("--plain") == PLAIN and without_levers(ASTROBEE) == PLAIN
-    assert set(LEVERS) >= {"ramp_steps", "preroll", "output_trim", "obs_limit", "neuron_scales", "dither"}
+    assert set(LEVERS) >= {"ramp_steps", "preroll", "output_trim", "neuron_scales", "dither"}
 
 
 def test_importing_the_recipe_imports_no_torch_and_no_lava():
