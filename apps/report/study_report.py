@@ -3,7 +3,8 @@
 Each training seed contributes one value per cell: the mean over its held-out episodes (Table I; the paper's
 convention, ``apps.report.tables``) or its row's success and median (stress). The study's cell is the mean ± SD
 (ddof = 1) of those values over the seeds. The per-seed table gives each seed's median final errors on the
-held-out goals, ANN and SDNN, and flags an SDNN that misses ``FINAL_LIMIT`` where its own ANN does not.
+held-out goals, ANN and SDNN, and flags an SDNN that misses ``FINAL_LIMIT`` where its own ANN does not, and
+each seed's success at 4 control steps of action delay, SDNN against its own ANN (``DELAY_MARGIN``).
 """
 
 from __future__ import annotations
@@ -16,9 +17,14 @@ import numpy as np
 from neuroflyer import atomic
 from neuroflyer.apps.report.tables import TABLE1_COLUMNS, fmt, mean_sd, platform
 from neuroflyer.apps.study_units import SHIPPED, seed_folder
+from neuroflyer.envs.stress import CONDITIONS
 
 FINAL_LIMIT = {"final_position_m": 0.001, "final_orientation_deg": 0.1}
 """The project's figure: the SDNN's median final error on held-out goals, 0.1 cm and 0.1 deg."""
+DELAY_ROW = next(c for c in CONDITIONS if c.key == "action_delay").titles[1]
+"""The stress row at twice the suite's delay (4 control steps), beyond the figure the suite requires."""
+DELAY_MARGIN = 0.10
+"""The project's figure there: each seed's SDNN within 10 points of its own ANN's success."""
 TASKS = ("random", "undock")
 ANN, SDNN = "torch", "emulator"
 
@@ -147,7 +153,11 @@ def _per_seed_table(result: dict) -> list[str]:
     head = ["seed"]
     for task in TASKS:
         head += [f"ANN {task}", f"SDNN {task}"]
-    head += ["SDNN synops per Lava step / dense MACs", "within 0.1 cm, 0.1 deg"]
+    head += [
+        "SDNN synops per Lava step / dense MACs",
+        "within 0.1 cm, 0.1 deg",
+        f"{DELAY_ROW}: SDNN / ANN success",
+    ]
     lines = [
         "**Median final error on the held-out goals, per training seed (cm, deg)**",
         "",
@@ -170,6 +180,7 @@ def _per_seed_table(result: dict) -> list[str]:
         cells.append("–" if frac is None else f"{100 * frac:.1f} %")
         miss = [t for t in TASKS if (label, t) in missed]
         cells.append("yes" if ok else f"no ({', '.join(miss) or 'the ANN misses too'})")
+        cells.append(_delay(result["per_seed"][label]["stress"]))
         lines.append("| " + " | ".join(cells) + " |")
     finals = [result["per_seed"][s]["eval"].get(f"{SDNN}/random") for s in result["seeds"]]
     finals = [f for f in finals if f]
@@ -183,6 +194,15 @@ def _per_seed_table(result: dict) -> list[str]:
             f"{deg.mean():.3f} ± {deg.std(ddof=1):.3f} deg (range {deg.min():.3f}-{deg.max():.3f}).",
         ]
     return lines
+
+
+def _delay(stress: dict) -> str:
+    """The SDNN's and the ANN's success in ``DELAY_ROW``, and whether it is within ``DELAY_MARGIN``."""
+    sdnn, ann = (stress.get(f"{DELAY_ROW}/{b}", {}).get("success_rate") for b in (SDNN, ANN))
+    if sdnn is None or ann is None:
+        return "–"
+    within = "within" if ann - sdnn <= DELAY_MARGIN + 1e-9 else "not within"
+    return f"{100 * sdnn:.0f} % / {100 * ann:.0f} % ({within} {100 * DELAY_MARGIN:.0f} points)"
 
 
 def _final(values: dict) -> str:
@@ -230,8 +250,8 @@ def _note(result: dict) -> str:
     text = (
         f"Held-out goals: seeds {ev[0]}-{ev[-1]} of both tasks ({len(ev)} each); stress suite: seeds "
         f"{st[0]}-{st[-1]} ({len(st)} per task and row). Each seed was trained with the shipped training command, "
-        "converted with the default recipe and flown by the ANN (torch) and by the SDNN in the bit-exact "
-        "emulator of the Lava closed loop. Success: within 2 cm and 1 deg at the end."
+        "converted by `export` (its recipe, the `ASTROBEE` preset) and flown by the ANN (torch) and by the SDNN in "
+        "the bit-exact emulator of the Lava closed loop. Success: within 2 cm and 1 deg at the end."
     )
     if result["misses"]:
         text += " SDNN medians beyond 0.1 cm / 0.1 deg where the seed's ANN is within them: " + "; ".join(

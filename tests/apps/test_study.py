@@ -154,15 +154,18 @@ def _results(final_cm: dict, seeds: list[int]) -> dict:
     return {"config": {"seeds": seeds}, "results": rows}
 
 
-def _stress(success: float) -> dict:
+def _stress(success: float, delayed: tuple[float, float] = (1.0, 1.0)) -> dict:
+    """The nominal row's SDNN ``success``, and the SDNN's and ANN's at 4 steps of delay (``delayed``)."""
     stats = {"final_position_m": {"median": 0.001}, "final_orientation_deg": {"median": 0.05}}
-    row = {
-        "title": "nominal",
-        "backend": "emulator",
-        "tasks": {"random": stats},
-        "all": {"success_rate": success},
-    }
-    return {"seeds": [100000, 100001], "rows": [row]}
+    rows = [
+        {"title": title, "backend": backend, "tasks": {"random": stats}, "all": {"success_rate": rate}}
+        for title, backend, rate in (
+            ("nominal", "emulator", success),
+            (study_report.DELAY_ROW, "emulator", delayed[0]),
+            (study_report.DELAY_ROW, "torch", delayed[1]),
+        )
+    ]
+    return {"seeds": [100000, 100001], "rows": rows}
 
 
 def _write_seed(out: Path, label: str, results: dict, stress: dict) -> None:
@@ -179,7 +182,7 @@ def test_the_report_gives_mean_and_sd_over_seeds_and_names_a_seed_whose_sdnn_mis
             tmp_path,
             seed,
             _results({"torch": 0.01, "emulator": cm}, [100000]),
-            _stress(0.5 + 0.1 * int(seed)),
+            _stress(0.5 + 0.1 * int(seed), delayed=(0.85, 0.95) if seed == "2" else (0.8, 0.95)),
         )
     _write_seed(tmp_path, SHIPPED, _results({"torch": 0.01, "emulator": 0.06}, [100000]), _stress(1.0))
     result = study_report.collect(tmp_path, ["1", "2", "3", "4"])
@@ -195,6 +198,7 @@ def test_the_report_gives_mean_and_sd_over_seeds_and_names_a_seed_whose_sdnn_mis
     assert "seed 3 random (final_position_m, final_orientation_deg)" in text
     assert "| shipped (seed 1) |" in text and "(study_finals.png)" in text
     assert "| 10.0 % |" in text  # 525 synops per Lava step against the dense network's 5248 MACs
+    assert "| 85 % / 95 % (within 10 points) |" in text and "| 80 % / 95 % (not within 10 points) |" in text
     assert {p.name for p in paths} == {"study.md", "study_finals.png", "study.json"}
 
 
