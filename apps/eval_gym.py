@@ -270,11 +270,9 @@ def _fly_sdnn(path, env_id, seeds, steps, input_path):
 def report_limits(report: dict) -> int:
     """The conversion report's limits reached on the fit observations: one per layer and limit (its warnings
     say the same in words, among others that are not limits)."""
-    return sum(
-        int(e["peak_state"] >= e["state_limit"])
-        + int("peak_message" in e and e["peak_message"] >= e["message_limit"])
-        for e in report.get("layers", [])
-    )
+    from neuroflyer.netx.conversion_report import limits_reached
+
+    return sum(len(limits_reached(e)) for e in report.get("layers", []))
 
 
 def _returns(episodes) -> dict:

@@ -103,11 +103,12 @@ def build_report(
                 warnings.append(f"{name}: {clipped:.1%} of weights clipped to the 8-bit range")
             if i - 1 < len(scaled_biases):
                 entry["bias_clip_fraction"] = fp.clip_fraction(scaled_biases[i - 1])
-        if entry["peak_state"] >= fp.STATE_LIMIT:
+        reached = limits_reached(entry)
+        if "state" in reached:
             warnings.append(
                 f"{name}: state reached {entry['peak_state']:.2f}, beyond the 24-bit limit {fp.STATE_LIMIT:g}"
             )
-        if entry.get("peak_message", 0.0) >= fp.MESSAGE_LIMIT:
+        if "message" in reached:
             warnings.append(
                 f"{name}: a message reached {entry['peak_message']:.2f}, beyond the 16-bit limit {fp.MESSAGE_LIMIT:g}"
             )
@@ -149,6 +150,15 @@ def build_report(
         "layers": layers,
         "warnings": warnings,
     }
+
+
+def limits_reached(entry: dict) -> list[str]:
+    """The limits one layer of a report reached on the observations it was measured on: ``"state"`` where its
+    peak state is at or beyond ``state_limit``, ``"message"`` where it has messages and its peak one is at or
+    beyond ``message_limit``."""
+    return [
+        k for k in ("state", "message") if f"peak_{k}" in entry and entry[f"peak_{k}"] >= entry[f"{k}_limit"]
+    ]
 
 
 def format_report(report: dict) -> str:
