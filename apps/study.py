@@ -1,12 +1,13 @@
 """``neuroflyer study``: the paper's spread over training seeds.
 
-For each training seed: train with the shipped training command, convert with the default recipe, evaluate on
+For each training seed: train with the shipped training command, convert as the shipped SDNN is made (``finetune``
+with its defaults: the ``ASTROBEE`` conversion, then the DAgger stage), evaluate on
 held-out goals (Table I) and fly the stress suite; the shipped policy and SDNN are evaluated beside them on the
 same goals. ``DIR/study.md`` then gives Table I and the stress table as mean ± SD over the training seeds, each
 seed's medians, and the shipped files' row (``neuroflyer.apps.report.study_report``).
 
 Every (seed, stage) is a unit (``neuroflyer.apps.study_units``) run as its own ``neuroflyer`` command, on the
-workers (``--workers``) or as Ray tasks (``--ray``); stages run in waves (every training, then every export,
+workers (``--workers``) or as Ray tasks (``--ray``); stages run in waves (every training, then every conversion,
 then the evaluations), so a wave's units run side by side. Run the same command again to resume: finished units
 are skipped, a stopped training resumes from its last checkpoint, a stopped evaluation keeps its episodes.
 """

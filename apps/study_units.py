@@ -1,13 +1,14 @@
 """The units of ``neuroflyer study``: one (training seed, stage) each, run as a ``neuroflyer`` command.
 
 A unit is the command line a user would type for that stage (``train`` with the shipped training command,
-``export`` with the default recipe, ``eval`` on held-out goals, ``eval --stress``), run as its own process
+``finetune`` with its defaults, as the shipped SDNN is made: ``export``'s ``ASTROBEE`` conversion, then the
+DAgger stage; ``eval`` on held-out goals, ``eval --stress``), run as its own process
 with its output in a log file, so that the same unit runs alike here, in a worker process or as a Ray task on
 another machine (the study folder must then be on a shared file system). Every path a unit names is relative
 to the study folder (made absolute only to run it), so a moved study folder resumes.
 
 A unit that finishes writes a marker, ``done/<stage>.json``: its command line, the sha256 of its inputs (the
-files of earlier stages it reads: export the policy, the evaluations the policy and the SDNN) and of its
+files of earlier stages it reads: convert the policy, the evaluations the policy and the SDNN) and of its
 outputs. A unit is done when its marker names the command it would run, its inputs are the files it ran on and
 its outputs are unchanged; so a replaced policy re-runs every stage after it. A marker that names another
 command line is refused (the folder belongs to another study); a damaged marker (not JSON, not an object, of
@@ -31,10 +32,10 @@ from neuroflyer.errors import NeuroflyerError
 from neuroflyer.paths import file_sha256
 from neuroflyer.signals import exec_dies_with_parent
 
-STAGES = ("train", "export", "eval", "stress")
-"""The stages of one training seed, in order; each needs the one before (eval and stress need export)."""
+STAGES = ("train", "convert", "eval", "stress")
+"""The stages of one training seed, in order; each needs the one before (eval and stress need convert)."""
 SHIPPED = "shipped"
-"""The label of the shipped policy and SDNN, evaluated beside the study's seeds (no train or export)."""
+"""The label of the shipped policy and SDNN, evaluated beside the study's seeds (no train or convert)."""
 MARKER_FORMAT = 2
 """``done/<stage>.json``'s ``format``: 2 names paths relative to the study folder and the inputs' sha256."""
 PATH_OPTIONS = ("--out", "--policy", "--net", "--resume")
@@ -135,7 +136,7 @@ def units_of(settings: StudySettings, label: str):
         train = ["train", "--num-envs", s.num_envs, "--iterations", s.iterations, "--seed", label]
         train += ["--torch-threads", 1, "--out", run]
         units.append(("train", train, [], [policy]))
-        units.append(("export", ["export", "--policy", policy, "--out", net], [policy], [net]))
+        units.append(("convert", ["finetune", "--policy", policy, "--out", net], [policy], [net]))
     held_out = [
         "--tasks",
         "undock,random",
@@ -242,7 +243,7 @@ def _commands(unit: Unit) -> list[list[str]]:
     argv = list(unit.argv)
     out = argv[argv.index("--out") + 1]
     if unit.stage != "train":
-        # export and the stress suite replace their own files; eval keeps the episodes it has flown.
+        # convert and the stress suite replace their own files; eval keeps the episodes it has flown.
         flown = unit.path(out) / "episodes.jsonl"
         return [[*argv, "--resume"] if unit.stage == "eval" and flown.is_file() else argv]
     iterations = int(argv[argv.index("--iterations") + 1])

@@ -250,7 +250,8 @@ def _note(result: dict) -> str:
     text = (
         f"Held-out goals: seeds {ev[0]}-{ev[-1]} of both tasks ({len(ev)} each); stress suite: seeds "
         f"{st[0]}-{st[-1]} ({len(st)} per task and row). Each seed was trained with the shipped training command, "
-        "converted by `export` (its recipe, the `ASTROBEE` preset) and flown by the ANN (torch) and by the SDNN in "
+        "converted by `finetune` with its defaults (`export`'s `ASTROBEE` preset, then the DAgger stage), as the "
+        "shipped SDNN is made, and flown by the ANN (torch) and by the SDNN in "
         "the bit-exact emulator of the Lava closed loop. Success: within 2 cm and 1 deg at the end."
     )
     if result["misses"]:

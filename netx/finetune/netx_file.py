@@ -46,6 +46,25 @@ def read_params(path: str | Path) -> tuple[ChipParams, SdnnMetadata]:
     return params, meta
 
 
+def layers_sha256(path: str | Path) -> str:
+    """sha256 of every dataset and attribute under the file's ``layer/`` group, in name order: the network
+    alone, without the metadata (its report and provenance) that a rewrite changes."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    with open_netx(path) as h5:
+
+        def visit(name, obj):
+            if isinstance(obj, h5py.Dataset):
+                data = np.asarray(obj[()])
+                digest.update(f"{name}:{data.dtype.str}:{data.shape}".encode() + data.tobytes())
+            for key in sorted(obj.attrs):
+                digest.update(f"{name}@{key}".encode() + np.asarray(obj.attrs[key]).tobytes())
+
+        h5["layer"].visititems(visit)
+    return digest.hexdigest()
+
+
 def write_params(params: ChipParams, meta: SdnnMetadata, path: str | Path, **changes) -> SdnnMetadata:
     """Write ``params`` as a netx file with ``meta`` updated to them (thresholds, host codec) and to
     ``changes`` (other metadata fields, e.g. the report)."""

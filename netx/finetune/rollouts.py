@@ -17,17 +17,24 @@ from neuroflyer.netx.finetune.netx_file import chip_controller
 from neuroflyer.netx.sigma_delta import CHIP
 
 
-def fly_sdnn(params: ChipParams, task: str, seeds: Sequence[int], sigma_delta: str = CHIP, track_peaks=False):
+def fly_sdnn(
+    params: ChipParams,
+    task: str,
+    seeds: Sequence[int],
+    sigma_delta: str = CHIP,
+    track_peaks=False,
+    action_delay: int = 0,
+):
     """Episodes of ``params`` flown by the emulator, and the controller (its counts and peaks)."""
     ctl = chip_controller(params, len(seeds), sigma_delta, track_peaks)
-    return fly(ctl, eval_env_config(task), seeds), ctl
+    return fly(ctl, eval_env_config(task, action_delay=action_delay), seeds), ctl
 
 
-def fly_ann(actor, task: str, seeds: Sequence[int]):
-    """Episodes flown by the float actor."""
+def fly_ann(actor, task: str, seeds: Sequence[int], action_delay: int = 0):
+    """Episodes flown by the float actor (``action_delay`` control steps between its command and the fans)."""
     from neuroflyer.models.actor import ActorController
 
-    return fly(ActorController(actor), eval_env_config(task), seeds)
+    return fly(ActorController(actor), eval_env_config(task, action_delay=action_delay), seeds)
 
 
 def observation_batch(episodes) -> np.ndarray:

@@ -49,6 +49,10 @@ class FinetuneConfig:
     max_rmse_ratio: float = 1.02
     """Trajectory RMSE over the ANN's (position and orientation, on the validation flights) beyond which a round
     is ranked after every round within it (inf: not checked)."""
+    action_delays: tuple[int, ...] = ()
+    """Action delays (control steps) at which each round's random-goal episodes are flown again, so the ANN
+    also labels the states a late command swings the robot through, which nominal flights never visit (none by
+    default: rounds are kept by nominal validation, which does not see what they do under delay)."""
     validation: int = 24
     """Random-goal episodes (their own seeds) that pick the best round's parameters."""
     state_target: float = 28.0
@@ -112,8 +116,14 @@ def _finetune(actor, params: ChipParams, cfg: FinetuneConfig, progress) -> Finet
 
     def fly_data(p: ChipParams | None, seeds) -> np.ndarray:
         eps = []
-        for task, s in (("random", list(seeds)), ("undock", [0])):
-            eps += fly_ann(actor, task, s) if p is None else fly_sdnn(p, task, s, cfg.sigma_delta)[0]
+        flights = [("random", list(seeds), 0), ("undock", [0], 0)]
+        flights += [("random", list(seeds), d) for d in cfg.action_delays]
+        for task, s, d in flights:
+            eps += (
+                fly_ann(actor, task, s, d)
+                if p is None
+                else fly_sdnn(p, task, s, cfg.sigma_delta, action_delay=d)[0]
+            )
         obs = observation_batch(eps)
         return obs[:, : cfg.episode_steps] if cfg.episode_steps else obs
 

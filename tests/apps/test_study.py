@@ -20,23 +20,23 @@ from neuroflyer.apps.study_units import (
 from neuroflyer.paths import file_sha256
 
 
-def test_a_seed_runs_the_shipped_training_command_then_the_default_recipe(tmp_path):
-    train, export, evaluate, stress = units_of(StudySettings(out=tmp_path), "3")
+def test_a_seed_runs_the_shipped_training_command_then_the_shipped_conversion(tmp_path):
+    train, convert, evaluate, stress = units_of(StudySettings(out=tmp_path), "3")
     assert train.argv == tuple(
         "train --num-envs 1024 --iterations 800 --seed 3 --torch-threads 1 --out seed-3/train".split()
     )
-    assert export.argv == ("export", "--policy", "seed-3/train/policy.pt", "--out", "seed-3/sdnn.net")
-    assert export.inputs == train.outputs and evaluate.inputs == stress.inputs == (
+    assert convert.argv == ("finetune", "--policy", "seed-3/train/policy.pt", "--out", "seed-3/sdnn.net")
+    assert convert.inputs == train.outputs and evaluate.inputs == stress.inputs == (
         *train.outputs,
-        *export.outputs,
+        *convert.outputs,
     )
     assert "--stress" in stress.argv and "--stress" not in evaluate.argv
     for unit in (evaluate, stress):
         assert unit.argv[unit.argv.index("--seed-offset") + 1] == "100000"  # goals training never saw
-        assert unit.argv[unit.argv.index("--net") + 1] == export.outputs[0]
+        assert unit.argv[unit.argv.index("--net") + 1] == convert.outputs[0]
     # Run with the study folder's paths made absolute (the command's own folder may be anywhere).
-    assert export.runnable(list(export.argv)) == [
-        "export",
+    assert convert.runnable(list(convert.argv)) == [
+        "finetune",
         "--policy",
         str(tmp_path / "seed-3/train/policy.pt"),
         "--out",
@@ -89,22 +89,22 @@ def _marker(unit, **changes) -> None:
 
 
 def test_done_means_the_same_command_inputs_and_outputs(tmp_path):
-    train, export = units_of(StudySettings(out=tmp_path), "1")[:2]
-    assert not is_done(export)
-    policy, net = train.path(train.outputs[0]), export.path(export.outputs[0])
+    train, convert = units_of(StudySettings(out=tmp_path), "1")[:2]
+    assert not is_done(convert)
+    policy, net = train.path(train.outputs[0]), convert.path(convert.outputs[0])
     policy.parent.mkdir(parents=True)
     policy.write_bytes(b"policy")
     net.write_bytes(b"network")
-    _marker(export)
-    assert is_done(export)
+    _marker(convert)
+    assert is_done(convert)
     net.write_bytes(b"another network")
-    assert not is_done(export)
-    _marker(export)
-    policy.write_bytes(b"another policy")  # the SDNN was made from the old one: export runs again
-    assert not is_done(export)
-    _marker(export, argv=["export", "--plain"])
+    assert not is_done(convert)
+    _marker(convert)
+    policy.write_bytes(b"another policy")  # the SDNN was made from the old one: convert runs again
+    assert not is_done(convert)
+    _marker(convert, argv=["finetune", "--plain"])
     with pytest.raises(StudyError, match="give a new --out"):
-        is_done(export)
+        is_done(convert)
 
 
 @pytest.mark.parametrize(
@@ -266,7 +266,7 @@ class FakeCommands:
             iterations = int(argv[argv.index("--iterations") + 1])
             (out / f"model_{iterations - 1}.pt").write_bytes(b"checkpoint")
             (out / "policy.pt").write_bytes(f"policy of seed {unit.label}".encode())
-        elif unit.stage == "export":
+        elif unit.stage == "convert":
             out.write_bytes(b"sdnn of " + read)
         else:
             out.mkdir(parents=True, exist_ok=True)
@@ -302,7 +302,7 @@ def test_a_replaced_policy_runs_every_stage_after_it_again(tmp_path, fake, capsy
     assert main([*STUDY, "--out", str(out)]) == 0
     assert "4 of 8 units to run" in capsys.readouterr().err
     # train only records the new policy (its checkpoints are complete); everything after it runs again
-    assert fake.ran == [("export", "seed-1"), ("eval", "seed-1"), ("stress", "seed-1")]
+    assert fake.ran == [("convert", "seed-1"), ("eval", "seed-1"), ("stress", "seed-1")]
     assert b"a policy trained elsewhere" in (out / "seed-1" / "sdnn.net").read_bytes()
     assert (out / "seed-1" / "eval" / "results.json").read_text() != before
     marker = json.loads((out / "seed-1" / "done" / "eval.json").read_text())

@@ -9,9 +9,9 @@ from neuroflyer.models.shipped import DEFAULT_NET
 from neuroflyer.netx.emulator_controller import EmulatorController
 from neuroflyer.processes.closed_loop import fly_lava_episodes
 
-UNDOCK_FINAL_POSITION_M = 0.000582
-"""models/policies/README.md: the shipped SDNN ends the undock 0.058 cm and 0.033 deg from the goal."""
-UNDOCK_FINAL_ORIENTATION_DEG = 0.0332
+UNDOCK_FINAL_POSITION_M = 0.000571
+"""models/policies/README.md: the shipped SDNN ends the undock 0.057 cm and 0.020 deg from the goal."""
+UNDOCK_FINAL_ORIENTATION_DEG = 0.0197
 
 
 def test_shipped_sdnn_flies_the_undock_to_its_documented_figure_in_lava():

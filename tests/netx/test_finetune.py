@@ -110,7 +110,9 @@ def test_written_file_flies_as_the_chip_controller(coarse, tmp_path):
 
 @pytest.fixture(scope="module")
 def tuned(actor, coarse):
-    cfg = FinetuneConfig(rounds=1, episodes=3, epochs=4, batch=1, validation=6, lr=5e-4, seed0=20000)
+    cfg = FinetuneConfig(
+        rounds=1, episodes=3, epochs=4, batch=1, validation=6, lr=5e-4, seed0=20000, action_delays=()
+    )
     return finetune(actor, coarse, cfg, progress=lambda s: None)
 
 
@@ -138,7 +140,9 @@ def test_finetuned_file_runs_in_netx_exactly_as_emulated(tuned, tmp_path):
 
 
 def test_thresholds_learn_on_the_chip_grid(actor, coarse):
-    cfg = FinetuneConfig(rounds=1, episodes=2, epochs=1, validation=2, threshold_lr=0.05, seed0=20100)
+    cfg = FinetuneConfig(
+        rounds=1, episodes=2, epochs=1, validation=2, threshold_lr=0.05, seed0=20100, action_delays=()
+    )
     res = finetune(actor, coarse, cfg, progress=lambda s: None)
     last = res.history[-1]["thresholds"]
     assert all(isinstance(m, int) for m in last) and last != [6, 6]
@@ -151,9 +155,36 @@ def test_the_ann_labels_the_dithered_observation_the_sdnn_is_fed(actor, coarse, 
     quantize, label = train.quantized_inputs, train.ann_labels
     monkeypatch.setattr(train, "quantized_inputs", lambda obs, p: fed.append(obs) or quantize(obs, p))
     monkeypatch.setattr(train, "ann_labels", lambda a, obs: labelled.append(obs) or label(a, obs))
-    cfg = FinetuneConfig(rounds=1, episodes=1, epochs=1, batch=1, validation=1, seed0=20000)
+    cfg = FinetuneConfig(rounds=1, episodes=1, epochs=1, batch=1, validation=1, action_delays=())
     finetune(actor, coarse, cfg, progress=lambda s: None)
     offsets = labelled[0] - fed[0]
     assert np.abs(offsets).max() == pytest.approx(DITHER)
     flips = np.where(np.arange(fed[0].shape[1]) % 2, -1.0, 1.0)[:, None]
     np.testing.assert_allclose(offsets, np.broadcast_to(DITHER * flips * DITHER_SIGNS, fed[0].shape))
+
+
+def test_each_round_also_flies_its_goals_at_the_action_delays(actor, coarse, monkeypatch):
+    import neuroflyer.netx.finetune.train as train
+
+    flown, fed = [], []
+    fly_ann, fly_sdnn_, quantize = train.fly_ann, train.fly_sdnn, train.quantized_inputs
+
+    def ann(a, task, seeds, action_delay=0):
+        flown.append(("ann", task, action_delay))
+        return fly_ann(a, task, seeds, action_delay)
+
+    def sdnn(p, task, seeds, sigma_delta, action_delay=0, **kw):
+        flown.append(("sdnn", task, action_delay))
+        return fly_sdnn_(p, task, seeds, sigma_delta, action_delay=action_delay, **kw)
+
+    monkeypatch.setattr(train, "fly_ann", ann)
+    monkeypatch.setattr(train, "fly_sdnn", sdnn)
+    monkeypatch.setattr(train, "quantized_inputs", lambda obs, p: fed.append(obs) or quantize(obs, p))
+    cfg = FinetuneConfig(rounds=1, episodes=2, epochs=1, batch=1, validation=1, action_delays=(3,))
+    finetune(actor, coarse, cfg, progress=lambda s: None)
+    data = [f for f in flown if f[1] == "undock" or f[2]]  # validation flies the random goals undelayed
+    assert data == [("ann", "undock", 0), ("ann", "random", 3), ("sdnn", "undock", 0), ("sdnn", "random", 3)]
+    # the expert's and the round's flights, 2 random goals undelayed and 2 delayed plus the undock each
+    assert fed[0].shape[0] == 2 * (2 + 1 + 2)
+    late = fly_ann(actor, "random", [20000], 3)[0].observations
+    assert not np.allclose(late, fly_ann(actor, "random", [20000])[0].observations)

@@ -81,17 +81,32 @@ def layer_contents(path) -> dict:
 
 
 @pytest.mark.slow
-def test_exporting_the_shipped_policy_with_the_astrobee_preset_reproduces_its_network(tmp_path):
+def test_the_shipped_sdnn_is_the_astrobee_preset_fine_tuned_by_finetunes_defaults(tmp_path):
     from neuroflyer.apps.calibration import calibrate
     from neuroflyer.models.actor import load_policy
     from neuroflyer.models.shipped import DEFAULT_NET, DEFAULT_POLICY
+    from neuroflyer.netx.finetune.netx_file import layers_sha256
+    from neuroflyer.netx.finetune.pipeline import finetune_file
+    from neuroflyer.netx.finetune.train import FinetuneConfig
+    from neuroflyer.netx.metadata import read_metadata
 
     policy = load_policy(DEFAULT_POLICY)
     obs = calibrate(policy.actor, ASTROBEE)
-    again = convert(policy.actor, out=tmp_path / "again.net", recipe="astrobee", calibration=obs)
-    shipped = layer_contents(DEFAULT_NET)
-    assert len(shipped) > 20
-    assert layer_contents(again) == shipped
+    converted = convert(policy.actor, out=tmp_path / "converted.net", recipe="astrobee", calibration=obs)
+    block = read_metadata(DEFAULT_NET).report["finetune"]
+    assert layers_sha256(converted) == block["source_layers_sha256"]  # the conversion, bit for bit
+    finetune_file(policy.actor, converted, tmp_path / "again.net", FinetuneConfig(), progress=lambda s: None)
+    again, shipped = layer_contents(tmp_path / "again.net"), layer_contents(DEFAULT_NET)
+    assert len(shipped) > 20 and again.keys() == shipped.keys()
+    # Fine-tuning trains in float32, whose last bits differ between CPUs, so elsewhere a weight may round the
+    # other way; on the machine that made the file every integer is the same.
+    for name, (dtype, shape, data) in shipped.items():
+        if name.endswith(("weight", "bias")):
+            ours, theirs = (np.frombuffer(d, dtype=dtype).astype(np.int64) for d in (again[name][2], data))
+            assert again[name][:2] == (dtype, shape)
+            assert np.mean(ours == theirs) >= 0.98 and np.abs(ours - theirs).max() <= 2
+        else:
+            assert again[name] == shipped[name], name  # thresholds, neuron types, shapes
 
 
 # ------------------------------------------------------------------ nf.convert's destination (issue 28, 2 and 4)
