@@ -22,7 +22,8 @@ from pathlib import Path
 
 from neuroflyer.apps import bounds
 
-DEFAULT_SEEDS = "1,2,3,4"
+DEFAULT_SEEDS = "1,2,3,4,5,6,7,8"
+"""The training seeds a study runs unless told: the eight the published study (docs/study) is over."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

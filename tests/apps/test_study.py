@@ -344,3 +344,13 @@ def test_a_study_folder_in_the_package_data_is_refused_without_a_flag_it_lacks(t
         assert len(err) == 1 and "a study never writes there" in err[0], err
         assert "--allow-package-data" not in err[0]
     assert not (data / "study").exists()
+
+
+def test_a_study_runs_the_published_studys_seeds_unless_told():
+    from neuroflyer.apps.cli import build_parser
+
+    args = build_parser(["study"]).parse_args(["study"])
+    published = Path(__file__).resolve().parents[2] / "docs" / "study" / "study.md"
+    title = published.read_text().splitlines()[0]  # "# Study over 8 training seeds (1, 2, ...)"
+    seeds = title[title.index("(") + 1 : title.index(")")].replace(" ", "")
+    assert args.train_seeds == seeds == "1,2,3,4,5,6,7,8"
