@@ -106,14 +106,15 @@ def numbers(item: Number, count: int | None = None):
     return parse
 
 
-def optional(item: Number, off=("none", "off", "0")):
-    """The ``type=`` of an option that ``none``, ``off`` or ``0`` turns off (None), else ``item``."""
+def optional(item, off=("none", "off", "0")):
+    """The ``type=`` of an option that ``none``, ``off`` or ``0`` turns off (None), else ``item`` (a ``Number``
+    or a ``numbers`` list)."""
 
     def parse(text: str):
         return None if str(text).strip().lower() in off else item(text)
 
     parse.__name__ = item.__name__
-    parse.bound = item
+    parse.bound = getattr(item, "bound", item)
     return parse
 
 

@@ -52,12 +52,13 @@ def add_finetune_args(parser: argparse.ArgumentParser) -> None:
         default=d.tail_weight,
         help=f"extra loss weight of each episode's second half, at the goal (default {d.tail_weight:g})",
     )
+    delays = ",".join(map(str, d.action_delays)) or "none"
     g.add_argument(
         "--action-delays",
-        type=_delays,
-        default=None,
+        type=bounds.optional(bounds.numbers(bounds.DELAY_STEPS), off=("none", "off")),
+        default=delays,
         help="comma-separated action delays (control steps) at which each round also flies its random goals, "
-        f"or none (default {','.join(map(str, d.action_delays)) or 'none'})",
+        f"or none (default {delays})",
     )
     g.add_argument(
         "--finetune-seed0",
@@ -65,15 +66,6 @@ def add_finetune_args(parser: argparse.ArgumentParser) -> None:
         default=d.seed0,
         help=f"first fine-tuning episode seed (default {d.seed0})",
     )
-
-
-def _delays(text: str) -> str:
-    if str(text).strip().lower() in ("none", "off"):
-        return ""
-    return bounds.numbers(bounds.DELAY_STEPS)(text)
-
-
-_delays.bound = bounds.DELAY_STEPS
 
 
 def finetune_config(args: argparse.Namespace, sigma_delta: str):
@@ -88,9 +80,7 @@ def finetune_config(args: argparse.Namespace, sigma_delta: str):
         rate_penalty=args.rate_penalty,
         tail_weight=args.tail_weight,
         seed0=args.finetune_seed0,
-        action_delays=FinetuneConfig.action_delays
-        if args.action_delays is None
-        else tuple(int(v) for v in args.action_delays.split(",") if v.strip()),
+        action_delays=tuple(int(v) for v in (args.action_delays or "").split(",") if v.strip()),
         sigma_delta=sigma_delta,
     )
     for name in ("rounds", "episodes", "epochs"):

@@ -46,22 +46,35 @@ def read_params(path: str | Path) -> tuple[ChipParams, SdnnMetadata]:
     return params, meta
 
 
-def layers_sha256(path: str | Path) -> str:
-    """sha256 of every dataset and attribute under the file's ``layer/`` group, in name order: the network
-    alone, without the metadata (its report and provenance) that a rewrite changes."""
-    import hashlib
-
-    digest = hashlib.sha256()
+def layer_contents(path: str | Path) -> dict[str, tuple]:
+    """Every dataset (``(dtype, shape, bytes)``) and attribute (its bytes, as ``"name@key"``, keys sorted) under
+    the file's ``layer/`` group, in HDF5's name order: the network alone, without the metadata (its report and
+    provenance) that a rewrite changes."""
+    out: dict[str, tuple] = {}
     with open_netx(path) as h5:
 
         def visit(name, obj):
             if isinstance(obj, h5py.Dataset):
                 data = np.asarray(obj[()])
-                digest.update(f"{name}:{data.dtype.str}:{data.shape}".encode() + data.tobytes())
+                out[name] = (data.dtype.str, data.shape, data.tobytes())
             for key in sorted(obj.attrs):
-                digest.update(f"{name}@{key}".encode() + np.asarray(obj.attrs[key]).tobytes())
+                out[f"{name}@{key}"] = (np.asarray(obj.attrs[key]).tobytes(),)
 
         h5["layer"].visititems(visit)
+    return out
+
+
+def layers_sha256(path: str | Path) -> str:
+    """sha256 of ``layer_contents``, in its order."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    for name, value in layer_contents(path).items():
+        if len(value) == 1:  # an attribute
+            digest.update(name.encode() + value[0])
+        else:
+            dtype, shape, data = value
+            digest.update(f"{name}:{dtype}:{shape}".encode() + data)
     return digest.hexdigest()
 
 

@@ -6,7 +6,6 @@ import os
 import subprocess
 import sys
 
-import h5py
 import numpy as np
 import pytest
 
@@ -65,27 +64,12 @@ def test_the_input_thresholds_help_says_its_default():
     assert f"default {ASTROBEE.input_threshold}" in action.help and ASTROBEE.input_threshold == 0.0
 
 
-def layer_contents(path) -> dict:
-    """Every dataset (dtype, shape, bytes) and attribute under ``layer/``, by name."""
-    out = {}
-    with h5py.File(path, "r") as h5:
-
-        def visit(name, obj):
-            if isinstance(obj, h5py.Dataset):
-                out[name] = (obj.dtype.str, obj.shape, np.asarray(obj[()]).tobytes())
-            for key, value in obj.attrs.items():
-                out[f"{name}@{key}"] = np.asarray(value).tobytes()
-
-        h5["layer"].visititems(visit)
-    return out
-
-
 @pytest.mark.slow
 def test_the_shipped_sdnn_is_the_astrobee_preset_fine_tuned_by_finetunes_defaults(tmp_path):
     from neuroflyer.apps.calibration import calibrate
     from neuroflyer.models.actor import load_policy
     from neuroflyer.models.shipped import DEFAULT_NET, DEFAULT_POLICY
-    from neuroflyer.netx.finetune.netx_file import layers_sha256
+    from neuroflyer.netx.finetune.netx_file import layer_contents, layers_sha256
     from neuroflyer.netx.finetune.pipeline import finetune_file
     from neuroflyer.netx.finetune.train import FinetuneConfig
     from neuroflyer.netx.metadata import read_metadata
@@ -100,8 +84,9 @@ def test_the_shipped_sdnn_is_the_astrobee_preset_fine_tuned_by_finetunes_default
     assert len(shipped) > 20 and again.keys() == shipped.keys()
     # Fine-tuning trains in float32, whose last bits differ between CPUs, so elsewhere a weight may round the
     # other way; on the machine that made the file every integer is the same.
-    for name, (dtype, shape, data) in shipped.items():
+    for name, value in shipped.items():
         if name.endswith(("weight", "bias")):
+            dtype, shape, data = value
             ours, theirs = (np.frombuffer(d, dtype=dtype).astype(np.int64) for d in (again[name][2], data))
             assert again[name][:2] == (dtype, shape)
             assert np.mean(ours == theirs) >= 0.98 and np.abs(ours - theirs).max() <= 2
