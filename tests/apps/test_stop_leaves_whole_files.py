@@ -17,7 +17,7 @@ from neuroflyer.models.shipped import DEFAULT_POLICY
 
 MOMENTS = 10
 P = str(DEFAULT_POLICY)
-FAST = ["--calibration-obs", "{obs}", "--greedy-scales"]
+FAST = ["--calibration-obs", "{obs}", "--greedy-scales", "--no-neuron-scales"]
 """Calibration from a file and no scale search: the stops are what is tested, not the conversion."""
 COMMANDS = {
     "export": ["export", "--policy", P, "--out", "{d}/a.net", *FAST],
