@@ -9,6 +9,9 @@
                 arithmetic), the 8-bit-weight ANN (models.weight_floor: one scale per output neuron), the file's
                 own 8-bit weights as a float ANN (netx.finetune.netx_file.float_actor: the conversion's scales
                 and rounding, no time steps) and a random policy
+    resolve     the ANN against itself: it flies ``SELF_FACTOR - 1`` times as many seeds again, after the
+                held-out ones, and random splits of all its episodes into two sets of --seeds say how far one
+                set's mean return lies from another's (``self_agreement``): what --seeds episodes can resolve
 
 With ``--finetune-rounds N`` the conversion's finetune stage runs N DAgger rounds flying the task itself
 (``recipe.finetune_rounds``, ``convert(..., rollout=NAME)``).
@@ -95,6 +98,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 RESULTS, NET = "gym_eval.json", "sdnn.net"
+SELF_FACTOR = 4
+"""The ANN flies this many times --seeds episodes in all, for ``self_agreement`` (its flights are cheap)."""
+TARGET = 0.98
+"""The share of the ANN's mean return the issue asks of the SDNN; ``self_agreement`` says how often the ANN
+itself reaches it against another set of its own episodes."""
 """What ``--out`` receives."""
 USED = (
     "--env",
@@ -225,6 +233,9 @@ def evaluate(
         **counts,
     }
     row["paired"] = paired(row["sdnn"], row["ann"])
+    more = range(held_out[-1] + 1, held_out[-1] + 1 + (SELF_FACTOR - 1) * len(held_out))
+    others = [e.return_ for e in fly_gym(ann, env_id, more, steps)] if len(held_out) > 1 else []
+    row["ann_self"] = self_agreement([*row["ann"]["returns"], *others], len(held_out)) if others else None
     return row
 
 
@@ -302,6 +313,35 @@ def paired(sdnn: dict, ann: dict) -> dict:
     }
 
 
+def self_agreement(returns: list[float], n: int, target: float = TARGET, splits: int = 10000) -> dict:
+    """How far the mean of ``n`` of one policy's episodes lies from the mean of ``n`` others: over ``splits``
+    random splits of ``returns`` (at least 2 n, one per seed), two disjoint sets A and B of ``n`` each::
+
+        ratio = mean(A) / mean(B),   reach = P(ratio >= target),   low, high = its 5th and 95th percentiles
+
+    A conversion that flies exactly as the ANN does, on other seeds, meets ``target`` with probability
+    ``reach``; an SDNN whose share of the ANN's return lies within [low, high] is one ``n`` episodes cannot tell
+    from the ANN itself. Seeded, so the same returns give the same figures."""
+    import numpy as np
+
+    r = np.asarray(returns, dtype=np.float64)
+    if n < 1 or len(r) < 2 * n:
+        raise ValueError(f"self agreement needs at least {2 * n} returns for sets of {n}, got {len(r)}")
+    rng = np.random.default_rng(0)
+    order = np.argsort(rng.random((splits, len(r))), axis=1)[:, : 2 * n]
+    a, b = r[order[:, :n]].mean(axis=1), r[order[:, n:]].mean(axis=1)
+    ratio = a / np.where(b == 0, np.nan, b)
+    ratio = ratio[np.isfinite(ratio)]
+    return {
+        "episodes": len(r),
+        "n": n,
+        "target": target,
+        "reach": float(np.mean(ratio >= target)),
+        "low": float(np.percentile(ratio, 5)),
+        "high": float(np.percentile(ratio, 95)),
+    }
+
+
 def format_table(rows: list[dict]) -> str:
     """The Markdown table of ``evaluate``'s rows."""
     lines = [
@@ -324,6 +364,8 @@ def format_table(rows: list[dict]) -> str:
             f"{r['env']}: SDNN - ANN per held-out seed {p['mean']:+.1f} ± {p['se']:.1f} (SE), "
             f"{100 * p['fraction']:+.1f} ± {100 * p['fraction_se']:.1f} % of the ANN's mean"
         )
+        if r.get("ann_self"):
+            lines.append(_self_line(r))
     lines.append(
         f"{rows[0]['episodes']} held-out episodes (seeds {rows[0]['held_out_seeds'][0]}-"
         f"{rows[0]['held_out_seeds'][1]}), mean ± SD of the return; calibration on seeds "
@@ -343,6 +385,19 @@ def format_finetune(block: dict) -> str:
             f"{h.get('flight_violations', 0)} violations, peak {h.get('flight_peak', 0.0):.2f} of a limit"
         )
     return "\n".join(lines)
+
+
+def _self_line(row: dict) -> str:
+    s, verdict = row["ann_self"], ""
+    if row["ann"]["mean"] > 0:
+        share = row["sdnn"]["mean"] / row["ann"]["mean"]
+        inside = s["low"] <= share <= s["high"]
+        verdict = f"; the SDNN's {100 * share:.1f} % is {'inside' if inside else 'outside'} it"
+    return (
+        f"{row['env']}: the ANN against itself ({s['episodes']} episodes, {s['n']} against {s['n']} others): "
+        f"reaches {100 * s['target']:.0f} % of the others' mean in {100 * s['reach']:.0f} % of random splits, "
+        f"5-95 % range {100 * s['low']:.1f}-{100 * s['high']:.1f} %{verdict}"
+    )
 
 
 def _cell(row: dict, key: str) -> str:

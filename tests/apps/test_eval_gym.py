@@ -36,6 +36,21 @@ def test_the_paired_difference_is_per_seed_and_its_se_is_of_the_differences():
     assert p["se"] == pytest.approx(1.0 / 3**0.5)  # sd of (-5, -4, -6) is 1; the returns' own sd is 100
 
 
+def test_the_ann_against_itself_resolves_a_steady_policy_and_not_one_that_falls():
+    from neuroflyer.apps.eval_gym import self_agreement
+
+    steady = [1000.0 + i % 3 for i in range(40)]  # every episode within 0.2 % of the others
+    s = self_agreement(steady, 10)
+    assert s["reach"] == 1.0 and 0.998 < s["low"] <= 1.0 <= s["high"] < 1.002
+    assert s["episodes"] == 40 and s["n"] == 10 and s["target"] == 0.98
+    falls = [3000.0] * 32 + [500.0] * 8  # one episode in five falls early
+    f = self_agreement(falls, 10)
+    assert 0.2 < f["reach"] < 0.9 and f["low"] < 0.9 and f["high"] > 1.1  # ten episodes cannot tell 98 %
+    assert self_agreement(falls, 10) == f  # seeded: the same returns, the same figures
+    with pytest.raises(ValueError, match="at least 20 returns"):
+        self_agreement(falls[:19], 10)
+
+
 def test_eval_env_prints_the_table_and_writes_its_figures(tmp_path, capsys):
     out = tmp_path / "eval"
     assert main(["eval", "--env", "Hopper-v4", "--actor", str(HOPPER), "--out", str(out), *SHORT]) == 0
@@ -54,6 +69,8 @@ def test_eval_env_prints_the_table_and_writes_its_figures(tmp_path, capsys):
     assert row["ann"]["mean"] > row["random"]["mean"]  # the shipped actor hops; a random policy falls
     assert row["paired"]["mean"] == pytest.approx(row["sdnn"]["mean"] - row["ann"]["mean"])
     assert "Hopper-v4: SDNN - ANN per held-out seed" in text and "% of the ANN's mean" in text
+    assert "Hopper-v4: the ANN against itself (8 episodes, 2 against 2 others)" in text
+    assert row["ann_self"]["episodes"] == 8 and row["ann_self"]["low"] <= row["ann_self"]["high"]
     assert (
         "| file's weights, float (% of ANN) |" in text and row["floor_file"]["mean"] > row["random"]["mean"]
     )
