@@ -34,6 +34,7 @@ from neuroflyer.netx.fit import (
     with_hidden_thresholds,
 )
 from neuroflyer.netx.host import HostCodec
+from neuroflyer.netx.layer_bias import corrected_biases
 from neuroflyer.netx.metadata import SdnnMetadata, write_metadata
 from neuroflyer.netx.network import NetxNetwork, load_network
 from neuroflyer.netx.neuron_scales import neuron_scales
@@ -245,6 +246,8 @@ def export(
                     f"{what} reach {np.abs(arr).max():.3f}, beyond the 8-bit range +-{fp.WEIGHT_LIMIT:.3f}; "
                     "they would saturate. Convert with rescaling enabled."
                 )
+    if recipe.layer_bias_correction:
+        sb = corrected_biases(sw, sb, calib * np.asarray(scales.input_gain), ScaleLimits().weight)
     codec = host_codec(recipe, layout, scales, host_limit, vths)
     if not codec.clip_actions:  # the actor's own range, as the report and the user read it
         finished = codec.finish(fit_pre)

@@ -5,7 +5,8 @@
     calibrate   the observations the actor sees, split into fit and check episodes (``check_fraction``)
     saturate    the host's |obs| limit and the input gain c (fitted, fixed, the limit's own, or calibrated)
     scale       ReLU-homogeneous rescaling: one scale per hidden neuron (or per layer), within 8-bit weights,
-                24-bit states and 16-bit messages on the fit observations, shrunk until the check ones fit too
+                24-bit states and 16-bit messages on the fit observations, shrunk until the check ones fit too;
+                each hidden bias then corrected for the mean offset its layer's 8-bit weights make
     threshold   the hidden thresholds: given, or the sparsest whose own open-loop error on the check episodes
                 (against the same network with no dead band) is within ``action_error`` (``threshold = AUTO``),
                 optionally judged again by a rollout's score (``score_episodes``, ``netx.threshold_score``)
@@ -90,6 +91,10 @@ class ConversionRecipe:
     balance_scales: bool = True
     """With per-neuron scales: shrink hidden layers' scales where that lets the next layer's 8-bit weights
     round the float network more finely (``netx.fit.balance``)."""
+    layer_bias_correction: bool = True
+    """Set each hidden layer's bias so its neurons' mean input over the fit observations, with the 8-bit weights
+    of it and of the layers before it, is the float network's (``netx.layer_bias``); the output's offset is
+    ``bias_correction``'s."""
     search_scales: bool = True
     """With per-layer scales: search them for the smallest quantized error (False: the largest allowed)."""
     state_target: float = 24.0
@@ -236,7 +241,7 @@ class ConversionRecipe:
             raise NetxError("score episodes judge automatic thresholds only; the recipe's threshold is fixed")
         if not (_is_number(self.finetune_penalty) and self.finetune_penalty >= 0):
             raise NetxError(f"finetune penalty must be a number >= 0, got {self.finetune_penalty!r}")
-        for name in ("finetune_refit", "bias_correction"):
+        for name in ("finetune_refit", "bias_correction", "layer_bias_correction"):
             if not isinstance(getattr(self, name), bool):
                 raise NetxError(
                     f"{name.replace('_', ' ')} must be True or False, got {getattr(self, name)!r}"
@@ -297,6 +302,7 @@ ASTROBEE = ConversionRecipe(
     action_clip=(-1.0, 1.0),
     output_trim=True,
     bias_correction=False,
+    layer_bias_correction=False,
     allow_violations=True,
 )
 """The recipe tuned for the shipped Astrobee policy, each value chosen by flying closed loop on goals used

@@ -14,9 +14,11 @@ RECIPE = DEFAULT.replace(
     finetune_episodes=2,
     finetune_epochs=6,
     finetune_lr=3e-4,
+    layer_bias_correction=False,
 )
 """A fixed coarse threshold (no search: seconds; its dead band leaves an error to fine-tune away), scales near
-the limits, two toy flights per round."""
+the limits, two toy flights per round; the hidden biases as rounded (corrected, this toy's round 2 errs 28 % less
+than round 0 but flies nearer the limits than ``check_margin``, so round 0 is kept and the stage is not seen)."""
 
 
 def actor() -> nn.Sequential:
