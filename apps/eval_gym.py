@@ -98,12 +98,12 @@ def run(args: argparse.Namespace) -> int:
 
 
 RESULTS, NET = "gym_eval.json", "sdnn.net"
+"""What ``--out`` receives."""
 SELF_FACTOR = 4
 """The ANN flies this many times --seeds episodes in all, for ``self_agreement`` (its flights are cheap)."""
 TARGET = 0.98
-"""The share of the ANN's mean return the issue asks of the SDNN; ``self_agreement`` says how often the ANN
-itself reaches it against another set of its own episodes."""
-"""What ``--out`` receives."""
+"""The share of the ANN's mean return an SDNN is to keep; ``self_agreement`` says how often the ANN itself
+reaches it against another set of its own episodes."""
 USED = (
     "--env",
     "--actor",
