@@ -233,9 +233,11 @@ def evaluate(
         **counts,
     }
     row["paired"] = paired(row["sdnn"], row["ann"])
-    more = range(held_out[-1] + 1, held_out[-1] + 1 + (SELF_FACTOR - 1) * len(held_out))
-    others = [e.return_ for e in fly_gym(ann, env_id, more, steps)] if len(held_out) > 1 else []
-    row["ann_self"] = self_agreement([*row["ann"]["returns"], *others], len(held_out)) if others else None
+    row["ann_self"] = None
+    if len(held_out) > 1:
+        more = range(held_out[-1] + 1, held_out[-1] + 1 + (SELF_FACTOR - 1) * len(held_out))
+        others = [e.return_ for e in fly_gym(ann, env_id, more, steps)]
+        row["ann_self"] = self_agreement([*row["ann"]["returns"], *others], len(held_out))
     return row
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from neuroflyer.netx import fixed_point as fp
+from neuroflyer.netx.rescale import float_layers
 
 
 def corrected_biases(
@@ -26,14 +27,12 @@ def corrected_biases(
 ) -> list[np.ndarray]:
     """The hidden biases b'_l above for the scaled ``weights`` (L of them) and hidden ``biases`` (L - 1), on
     the input layer's values ``x`` (n, n_in); each within +-``limit``."""
-    x = np.asarray(x, dtype=np.float64)
-    h, h_q = x, np.rint(x * fp.WEIGHT_SCALE) / fp.WEIGHT_SCALE
+    step = 1 << fp.INPUT_EXP
+    h_q = np.rint(np.asarray(x, dtype=np.float64) * step) / step
     out = []
-    for w, b in zip(weights[:-1], biases, strict=True):
-        w = np.asarray(w, dtype=np.float64)
-        z = h @ w.T + b
-        z_q = h_q @ fp.quantize_8bit(w).T
+    for w, z in zip(weights, float_layers(weights, biases, x), strict=False):  # the hidden layers' z_l
+        z_q = h_q @ fp.quantize_8bit(np.asarray(w, dtype=np.float64)).T
         corrected = np.clip(z.mean(axis=0) - z_q.mean(axis=0), -limit, limit)
         out.append(corrected)
-        h, h_q = np.maximum(z, 0.0), np.maximum(z_q + fp.quantize_8bit(corrected), 0.0)
+        h_q = np.maximum(z_q + fp.quantize_8bit(corrected), 0.0)
     return out

@@ -10,9 +10,11 @@ from neuroflyer.errors import NeuroflyerError
 from neuroflyer.netx import fixed_point as fp
 from neuroflyer.netx.layer_bias import corrected_biases
 from neuroflyer.netx.recipe import ASTROBEE, DEFAULT, PLAIN
+from neuroflyer.netx.rescale import ScaleLimits
 
-LIMIT = 254 / 64 - 1 / 64
-BIAS_STEP = 2 / 64
+LIMIT = ScaleLimits().weight
+"""The bias range the scale stage keeps to, which ``convert`` passes on."""
+BIAS_STEP = fp.WEIGHT_STEP / fp.WEIGHT_SCALE
 """The 8-bit rounding's step (``fixed_point.quantize_8bit``): a corrected mean is within half of it."""
 
 
